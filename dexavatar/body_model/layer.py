@@ -1,0 +1,211 @@
+"""A stateless SMPL-X layer: parameters in, vertices, joints and keypoints out.
+
+Built on the ``smplx`` package's linear-blend-skinning primitives (``smplx.lbs``); the model
+holds only constant buffers, never the variables being optimised (those live with the
+optimiser). Shapes: B = any number of leading batch dims, V vertices, J = 55 joints.
+
+Frame (DESIGN §3): x = the body's left, y = up, z = forward; metres. Rest pose = T-pose.
+Parameters, all optional (zeros when omitted), axis-angle:
+
+=================  ============  ==========================================
+global_orient      (B, 3)        root orientation
+body_pose          (B, 21, 3)    joints 1-21 (``(B, 63)`` accepted)
+jaw_pose           (B, 3)
+leye_pose          (B, 3)
+reye_pose          (B, 3)
+left_hand_pose     (B, 15, 3)    flat-hand mean (``(B, 45)`` accepted)
+right_hand_pose    (B, 15, 3)
+betas              (B, Nb)       Nb <= the model's shape directions
+expression         (B, Ne)
+transl             (B, 3)
+=================  ============  ==========================================
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import roma
+import torch
+from smplx.lbs import batch_rigid_transform, blend_shapes, vertices2joints
+
+from dexavatar.body_model.model_file import ModelArrays, read_model_file
+from dexavatar.body_model.skeleton import NUM_JOINTS
+
+__all__ = ["BodyModel", "BodyOutput", "load_body_model", "POSE_KEYS", "KEYPOINT_LANDMARKS"]
+
+POSE_KEYS = {  # parameter -> (number of joints, first joint index in the full 55-joint pose)
+    "global_orient": (1, 0),
+    "body_pose": (21, 1),
+    "jaw_pose": (1, 22),
+    "leye_pose": (1, 23),
+    "reye_pose": (1, 24),
+    "left_hand_pose": (15, 25),
+    "right_hand_pose": (15, 40),
+}
+
+# Extra keypoints after the 55 joints, in smplx's VertexJointSelector order:
+# 55 nose, 56 R eye, 57 L eye, 58 R ear, 59 L ear, 60-65 feet, 66-70 left and 71-75 right tips.
+KEYPOINT_LANDMARKS = (
+    "nose", "reye", "leye", "rear", "lear",
+    "LBigToe", "LSmallToe", "LHeel", "RBigToe", "RSmallToe", "RHeel",
+    "lthumb", "lindex", "lmiddle", "lring", "lpinky",
+    "rthumb", "rindex", "rmiddle", "rring", "rpinky",
+)
+
+
+@dataclass
+class BodyOutput:
+    """vertices (B, V, 3), joints (B, 55, 3), keypoints (B, 76, 3) = joints + landmark vertices."""
+
+    vertices: torch.Tensor
+    joints: torch.Tensor
+    keypoints: torch.Tensor
+
+
+class BodyModel(torch.nn.Module):
+    """Stateless SMPL-X layer over an SMPL-X-format model file (licensed or open).
+
+    Use :func:`load_body_model` to build one. ``model(**params)`` returns a :class:`BodyOutput`.
+    """
+
+    def __init__(self, arrays: ModelArrays, num_betas: int = 10, num_expression: int = 10,
+                 dtype: torch.dtype = torch.float32):
+        super().__init__()
+        if num_betas > arrays.shapedirs.shape[-1]:
+            raise ValueError(
+                f"num_betas={num_betas} but {arrays.path} has {arrays.shapedirs.shape[-1]} shape directions."
+            )
+        if num_expression > arrays.exprdirs.shape[-1]:
+            raise ValueError(
+                f"num_expression={num_expression} but {arrays.path} has {arrays.exprdirs.shape[-1]} expression directions."
+            )
+        self.path, self.kind = arrays.path, arrays.kind
+        self.num_betas, self.num_expression = num_betas, num_expression
+        self.landmarks = dict(arrays.landmarks)
+        self.metadata = dict(arrays.metadata)
+
+        def buf(name, a, dt=dtype):
+            self.register_buffer(name, torch.as_tensor(np.ascontiguousarray(a), dtype=dt), persistent=False)
+
+        buf("v_template", arrays.v_template)  # (V, 3)
+        buf("faces", arrays.faces, torch.long)  # (F, 3)
+        buf("shapedirs", np.concatenate([arrays.shapedirs[..., :num_betas], arrays.exprdirs[..., :num_expression]], -1))
+        buf("J_regressor", arrays.J_regressor)  # (55, V)
+        buf("lbs_weights", arrays.weights)  # (V, 55)
+        buf("parents", arrays.parents, torch.long)
+        if arrays.posedirs is not None:
+            nV = arrays.v_template.shape[0]
+            buf("posedirs", arrays.posedirs.reshape(nV * 3, -1).T)  # (486, 3V), smplx's layout
+        else:
+            self.posedirs = None
+        buf("landmark_ids", [arrays.landmarks[k] for k in KEYPOINT_LANDMARKS], torch.long)
+
+    @property
+    def num_vertices(self) -> int:
+        return self.v_template.shape[0]
+
+    @property
+    def faces_np(self) -> np.ndarray:
+        """(F, 3) int64 numpy copy of the triangle indices."""
+        return self.faces.cpu().numpy()
+
+    def full_pose(self, **params) -> tuple[torch.Tensor, tuple[int, ...]]:
+        """The (N, 55, 3) axis-angle pose (N = product of the batch dims) and the batch shape."""
+        batch = _batch_shape(params, self.v_template)
+        n = int(np.prod(batch)) if batch else 1
+        ref = self.v_template
+        parts = []
+        for key, (count, _start) in POSE_KEYS.items():  # POSE_KEYS is in joint order
+            value = params.get(key)
+            if value is None:
+                parts.append(ref.new_zeros(n, count, 3))
+                continue
+            value = torch.as_tensor(value, dtype=ref.dtype, device=ref.device)
+            if value.numel() != n * count * 3:
+                want = (*batch, count, 3) if count > 1 else (*batch, 3)
+                raise ValueError(f"{key} has shape {tuple(value.shape)}; expected {want} (batch {batch}).")
+            parts.append(value.reshape(n, count, 3))
+        return torch.cat(parts, dim=1), batch
+
+    def forward(self, global_orient=None, body_pose=None, jaw_pose=None, leye_pose=None,
+                reye_pose=None, left_hand_pose=None, right_hand_pose=None, betas=None,
+                expression=None, transl=None) -> BodyOutput:
+        params = dict(global_orient=global_orient, body_pose=body_pose, jaw_pose=jaw_pose,
+                      leye_pose=leye_pose, reye_pose=reye_pose, left_hand_pose=left_hand_pose,
+                      right_hand_pose=right_hand_pose, betas=betas, expression=expression,
+                      transl=transl)
+        pose, batch = self.full_pose(**params)
+        n = pose.shape[0]
+        coeffs = pose.new_zeros(n, self.num_betas + self.num_expression)
+        if betas is not None:
+            betas = torch.as_tensor(betas, dtype=pose.dtype, device=pose.device).reshape(n, -1)
+            if betas.shape[1] > self.num_betas:
+                raise ValueError(f"betas has {betas.shape[1]} coefficients; this model takes at most {self.num_betas}.")
+            coeffs = torch.cat([betas, coeffs[:, betas.shape[1]:]], dim=1)
+        if expression is not None:
+            expression = torch.as_tensor(expression, dtype=pose.dtype, device=pose.device).reshape(n, -1)
+            if expression.shape[1] > self.num_expression:
+                raise ValueError(
+                    f"expression has {expression.shape[1]} coefficients; this model takes at most {self.num_expression}."
+                )
+            nb = self.num_betas
+            coeffs = torch.cat([coeffs[:, :nb], expression, coeffs[:, nb + expression.shape[1]:]], dim=1)
+
+        v_shaped = self.v_template + blend_shapes(coeffs, self.shapedirs)  # (N, V, 3)
+        J = vertices2joints(self.J_regressor, v_shaped)  # (N, 55, 3)
+        rot = roma.rotvec_to_rotmat(pose)  # (N, 55, 3, 3)
+        if self.posedirs is not None:
+            eye = torch.eye(3, dtype=pose.dtype, device=pose.device)
+            feature = (rot[:, 1:] - eye).reshape(n, -1)
+            v_shaped = v_shaped + (feature @ self.posedirs).reshape(n, -1, 3)
+        J_posed, A = batch_rigid_transform(rot, J, self.parents, dtype=pose.dtype)
+        T = torch.einsum("vj,njab->nvab", self.lbs_weights, A)  # (N, V, 4, 4)
+        verts = torch.einsum("nvab,nvb->nva", T[..., :3, :3], v_shaped) + T[..., :3, 3]
+        if transl is not None:
+            t = torch.as_tensor(transl, dtype=pose.dtype, device=pose.device).reshape(n, 1, 3)
+            verts, J_posed = verts + t, J_posed + t
+        keypoints = torch.cat([J_posed, verts[:, self.landmark_ids]], dim=1)
+        shape = tuple(batch) if batch else (1,)
+        return BodyOutput(
+            vertices=verts.reshape(*shape, -1, 3),
+            joints=J_posed.reshape(*shape, NUM_JOINTS, 3),
+            keypoints=keypoints.reshape(*shape, -1, 3),
+        )
+
+    def extra_repr(self) -> str:
+        return f"kind={self.kind}, path={self.path}, vertices={self.num_vertices}, betas={self.num_betas}"
+
+
+def _batch_shape(params: dict, ref: torch.Tensor) -> tuple[int, ...]:
+    """Leading batch dims, read from the first parameter given (its trailing dims stripped)."""
+    trailing = {"global_orient": 1, "jaw_pose": 1, "leye_pose": 1, "reye_pose": 1, "transl": 1,
+                "betas": 1, "expression": 1}
+    for key in ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose",
+                "leye_pose", "reye_pose", "betas", "expression", "transl"):
+        value = params.get(key)
+        if value is None:
+            continue
+        shape = tuple(torch.as_tensor(value).shape)
+        if key in trailing:
+            return shape[:-1]
+        count = POSE_KEYS[key][0]
+        if len(shape) >= 2 and shape[-2:] == (count, 3):
+            return shape[:-2]
+        if shape and shape[-1] == count * 3:
+            return shape[:-1]
+        raise ValueError(f"{key} has shape {shape}; expected (..., {count}, 3) or (..., {count * 3}).")
+    return ()
+
+
+def load_body_model(path=None, num_betas: int = 10, num_expression: int = 10,
+                    dtype: torch.dtype = torch.float32, device: str | torch.device = "cpu") -> BodyModel:
+    """The kit's SMPL-X layer over ``path`` (None: $DEXAVATAR_SMPLX_MODEL, else the open model).
+
+    Examples
+    --------
+    >>> model = load_body_model()                       # the open model (built on first use)
+    >>> out = model(body_pose=torch.zeros(4, 21, 3))    # out.vertices: (4, V, 3)
+    """
+    return BodyModel(read_model_file(path), num_betas=num_betas, num_expression=num_expression,
+                     dtype=dtype).to(device)

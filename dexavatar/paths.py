@@ -1,0 +1,84 @@
+"""Every path and cache location the kit uses, in one place.
+
+Nothing else in the kit builds a path from string pieces: notebooks, the runner and the CLI
+ask this module. Environment variables override the defaults:
+
+- ``DEXAVATAR_CACHE``: the user cache folder (default ``~/.cache/dexavatar``); the open body
+  model and anny's own build cache live below it.
+- ``DEXAVATAR_RESULTS``: where experiment outputs go (default ``<repo>/results``).
+- ``DEXAVATAR_SMPLX_MODEL``: a licensed SMPL-X ``.npz`` to use instead of the open model
+  (a parameter file's ``body_model.path`` takes precedence).
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+__all__ = [
+    "REPO_ROOT",
+    "PACKAGE_ROOT",
+    "cache_dir",
+    "anny_cache_dir",
+    "open_model_dir",
+    "results_root",
+    "results_dir",
+    "notebooks_dir",
+    "notebook_path",
+    "params_dir",
+    "params_path",
+    "smplx_model_from_env",
+]
+
+PACKAGE_ROOT = Path(__file__).resolve().parent
+REPO_ROOT = PACKAGE_ROOT.parent
+
+
+def cache_dir() -> Path:
+    """The kit's user cache folder (``$DEXAVATAR_CACHE`` or ``~/.cache/dexavatar``)."""
+    return Path(os.environ.get("DEXAVATAR_CACHE", Path.home() / ".cache" / "dexavatar")).expanduser()
+
+
+def anny_cache_dir() -> Path:
+    """Where the ``anny`` package caches its built model data (``$ANNY_CACHE_DIR`` if set)."""
+    env = os.environ.get("ANNY_CACHE_DIR")
+    return Path(env).expanduser() if env else cache_dir() / "anny"
+
+
+def open_model_dir() -> Path:
+    """Folder holding the built open SMPL-X-format model and its metadata."""
+    return cache_dir() / "open_model"
+
+
+def results_root() -> Path:
+    """Root of all experiment outputs (``$DEXAVATAR_RESULTS`` or ``<repo>/results``)."""
+    return Path(os.environ.get("DEXAVATAR_RESULTS", REPO_ROOT / "results")).expanduser()
+
+
+def results_dir(name: str) -> Path:
+    """Output folder of one experiment, e.g. ``results/00_body_model``."""
+    return results_root() / name
+
+
+def notebooks_dir() -> Path:
+    return REPO_ROOT / "notebooks"
+
+
+def notebook_path(name: str) -> Path:
+    """``notebooks/NAME.ipynb``; ``name`` may be given with or without the suffix."""
+    name = name[: -len(".ipynb")] if name.endswith(".ipynb") else name
+    return notebooks_dir() / f"{name}.ipynb"
+
+
+def params_dir() -> Path:
+    return REPO_ROOT / "params"
+
+
+def params_path(name: str) -> Path:
+    """``params/NAME.yaml``, the default parameter file of notebook ``NAME``."""
+    return params_dir() / f"{name}.yaml"
+
+
+def smplx_model_from_env() -> Path | None:
+    """The licensed SMPL-X file named by ``$DEXAVATAR_SMPLX_MODEL``, or None."""
+    env = os.environ.get("DEXAVATAR_SMPLX_MODEL")
+    return Path(env).expanduser() if env else None
