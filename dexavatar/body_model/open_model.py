@@ -87,7 +87,7 @@ def _side_bones(side: str) -> dict[str, list[str]]:
         "shoulder": [f"upperarm01.{s}", f"upperarm02.{s}"],
         "elbow": [f"lowerarm01.{s}", f"lowerarm02.{s}"],
         "wrist": [f"wrist.{s}"] + [f"metacarpal{k}.{s}" for k in range(1, 5)],
-        "hip": [f"pelvis.{s}", f"upperleg01.{s}", f"upperleg02.{s}"],
+        "hip": [f"upperleg01.{s}", f"upperleg02.{s}", f"pelvis.{s}"],
         "knee": [f"lowerleg01.{s}", f"lowerleg02.{s}"],
         "ankle": [f"foot.{s}"],
         "foot": [f"toe{t}-{k}.{s}" for t in range(1, 6) for k in range(1, 4) if not (t == 1 and k == 3)],

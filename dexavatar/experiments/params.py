@@ -1,0 +1,210 @@
+"""Parameter files for the notebooks: loading, profiles, validation against the notebook.
+
+A parameter file ``params/NAME.yaml`` is a flat mapping of notebook parameter name to value
+(values may be nested mappings or lists). An optional top-level ``profiles`` mapping holds named
+variants whose entries override the base keys::
+
+    n_frames: 200
+    optimizer: {lr: 0.01, steps: 500}
+    profiles:
+      quick: {n_frames: 10, optimizer: {steps: 20}}   # deep-merged: lr stays 0.01
+      full: {}
+
+Every key must be a parameter of the notebook's ``parameters`` cell (:func:`check_params`);
+a typo is an error, never silently ignored.
+
+The YAML loader used here reads ``1e-3`` as a float (plain PyYAML reads it as the string
+``"1e-3"`` because YAML 1.1 demands a dot in the mantissa).
+"""
+from __future__ import annotations
+
+import ast
+import copy
+import re
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping, NamedTuple
+
+import yaml
+
+__all__ = [
+    "KNOWN_PROFILES",
+    "NotebookParameter",
+    "load_params",
+    "parse_value",
+    "merge_params",
+    "expand_dotted",
+    "notebook_parameters",
+    "check_params",
+]
+
+#: Profiles the kit's parameter files use; ``profile=`` may name any profile a file defines.
+KNOWN_PROFILES = ("quick", "full")
+
+PROFILES_KEY = "profiles"
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also reads ``1e-3`` / ``5E+2`` (no dot) as floats."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+        |\.[0-9_]+(?:[eE][-+][0-9]+)?
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+
+def parse_value(text: str) -> Any:
+    """Parse one value the way a parameter file would (``3`` → int, ``true`` → bool, ``[1, 2]`` → list,
+    ``1e-3`` → float, ``null`` → None, anything else → the string itself)."""
+    try:
+        return yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError:
+        return text
+
+
+def merge_params(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict:
+    """``base`` updated by ``override``; nested mappings are merged key by key (a copy; inputs untouched)."""
+    out = copy.deepcopy(dict(base))
+    for key, value in override.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = merge_params(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def expand_dotted(overrides: Mapping[str, Any]) -> dict:
+    """``{"optimizer.lr": 0.1}`` → ``{"optimizer": {"lr": 0.1}}`` (keys without dots unchanged)."""
+    out: dict = {}
+    for key, value in overrides.items():
+        parts = str(key).split(".")
+        if any(not p for p in parts):
+            raise ValueError(f"invalid parameter name {key!r}")
+        nested: Any = value
+        for part in reversed(parts[1:]):
+            nested = {part: nested}
+        out = merge_params(out, {parts[0]: nested})
+    return out
+
+
+def load_params(path: str | Path, profile: str | None = None) -> dict:
+    """Read a YAML parameter file into a dict, applying ``profiles[profile]`` over the base keys.
+
+    Raises FileNotFoundError if the file is missing and ValueError if it is not valid YAML, its top
+    level is not a mapping, its ``profiles`` entry is malformed, or ``profile`` is not one of the
+    profiles it defines. A file without a ``profiles`` section accepts the kit's standard profile
+    names (:data:`KNOWN_PROFILES`) and returns its base keys for them.
+    """
+    path = Path(path).expanduser()
+    if not path.is_file():
+        raise FileNotFoundError(f"parameter file {path} not found (expected a YAML mapping of parameter: value)")
+    try:
+        data = yaml.load(path.read_text(encoding="utf-8"), Loader=_Loader)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"parameter file {path} could not be read: {exc}") from None
+    except yaml.YAMLError as exc:
+        detail = " ".join(str(exc).split())
+        raise ValueError(f"parameter file {path} is not valid YAML: {detail}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ValueError(
+            f"parameter file {path} must hold a mapping of parameter: value at the top level, "
+            f"found {type(data).__name__}"
+        )
+    bad = [k for k in data if not isinstance(k, str)]
+    if bad:
+        raise ValueError(f"parameter file {path}: parameter names must be strings, found {bad!r}")
+
+    profiles = data.pop(PROFILES_KEY, None)
+    if profiles is None:
+        if profile is not None and profile not in KNOWN_PROFILES:
+            raise ValueError(
+                f"parameter file {path} defines no profiles; unknown profile {profile!r} "
+                f"(standard profiles: {', '.join(KNOWN_PROFILES)})"
+            )
+        return data
+    if not isinstance(profiles, dict) or not all(isinstance(v, dict) or v is None for v in profiles.values()):
+        raise ValueError(
+            f"parameter file {path}: '{PROFILES_KEY}' must map profile names to mappings of parameter: value"
+        )
+    if profile is None:
+        return data
+    if profile not in profiles:
+        available = ", ".join(map(str, profiles)) or "(none)"
+        raise ValueError(f"parameter file {path} has no profile {profile!r}; available profiles: {available}")
+    return merge_params(data, profiles[profile] or {})
+
+
+class NotebookParameter(NamedTuple):
+    """One parameter of a notebook's ``parameters`` cell."""
+
+    type: str  # the annotation as written ("str", "int", "dict", "None" when unannotated ...)
+    default: Any  # the default evaluated as a Python literal (the source text if not a literal)
+    help: str  # the trailing comment
+
+
+def _inspect(notebook_path: Path) -> dict:
+    import nbformat
+    import papermill
+
+    try:
+        return papermill.inspect_notebook(str(notebook_path))
+    except ValueError as exc:  # no kernel name / language in the notebook's metadata
+        if "kernel" not in str(exc).lower() and "language" not in str(exc).lower():
+            raise
+    nb = nbformat.read(str(notebook_path), as_version=4)
+    nb.metadata.setdefault("kernelspec", {"name": "python3", "display_name": "Python 3", "language": "python"})
+    nb.metadata.setdefault("language_info", {"name": "python"})
+    with tempfile.TemporaryDirectory() as tmp:
+        copy_path = Path(tmp) / notebook_path.name
+        nbformat.write(nb, str(copy_path))
+        return papermill.inspect_notebook(str(copy_path))
+
+
+def notebook_parameters(notebook_path: str | Path) -> dict[str, NotebookParameter]:
+    """The notebook's parameters: ``name -> NotebookParameter(type, default, help)`` in cell order."""
+    notebook_path = Path(notebook_path)
+    if not notebook_path.is_file():
+        raise FileNotFoundError(f"notebook {notebook_path} not found")
+    out = {}
+    for name, info in _inspect(notebook_path).items():
+        source = info.get("default")
+        try:
+            default = ast.literal_eval(source) if isinstance(source, str) else source
+        except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
+            default = source
+        out[name] = NotebookParameter(str(info.get("inferred_type_name", "None")), default, info.get("help") or "")
+    return out
+
+
+def check_params(
+    params: Mapping[str, Any],
+    notebook_path: str | Path,
+    source: str | None = None,
+    notebook_params: Mapping[str, NotebookParameter] | None = None,
+) -> None:
+    """Raise ValueError naming every key of ``params`` that the notebook has no parameter for.
+
+    ``source`` (e.g. the parameter file) is named in the message; ``notebook_params`` may pass an
+    already computed :func:`notebook_parameters` result.
+    """
+    valid = notebook_params if notebook_params is not None else notebook_parameters(notebook_path)
+    unknown = [k for k in params if k not in valid]
+    if unknown:
+        where = f" (from {source})" if source else ""
+        names = ", ".join(repr(k) for k in unknown)
+        plural = "s" if len(unknown) > 1 else ""
+        raise ValueError(
+            f"unknown parameter{plural} {names}{where} for notebook {Path(notebook_path).name}; "
+            f"valid parameters: {', '.join(valid) or '(none: the notebook has no parameters cell)'}"
+        )

@@ -1,0 +1,207 @@
+"""Recording a notebook's outputs: metrics, figures and tables (called from the notebooks).
+
+Every function takes the notebook's ``results_dir`` parameter (the runner injects it as an
+absolute path) and writes below it::
+
+    results_dir/metrics.json          record_metrics (merged across calls)
+    results_dir/figures/NAME.png      save_figure
+    results_dir/tables/NAME.csv|.md   save_table
+
+Only the standard library is imported at module load; numpy, torch, pandas and matplotlib
+objects are recognised when passed in.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+__all__ = [
+    "METRICS_FILE",
+    "to_jsonable",
+    "write_json",
+    "load_metrics",
+    "record_metrics",
+    "save_figure",
+    "save_table",
+    "markdown_table",
+]
+
+METRICS_FILE = "metrics.json"
+
+
+def _float(x: float) -> float | None:
+    return x if math.isfinite(x) else None  # NaN / ±inf are not JSON
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Convert ``obj`` to plain JSON types: numpy / torch scalars and arrays to numbers and lists,
+    NaN and infinities to None, paths and dates to strings, tuples and sets to lists."""
+    if obj is None or isinstance(obj, (bool, str)):
+        return obj
+    if isinstance(obj, int):
+        return int(obj)
+    if isinstance(obj, float):
+        return _float(float(obj))
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, (set, frozenset)):
+        return [to_jsonable(v) for v in sorted(obj, key=repr)]
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    if isinstance(obj, (_dt.datetime, _dt.date, _dt.time)):
+        return obj.isoformat()
+    module = type(obj).__module__ or ""
+    if module.startswith("torch"):
+        if hasattr(obj, "detach"):  # tensor
+            obj = obj.detach().cpu()
+            return to_jsonable(obj.item() if obj.numel() == 1 and obj.dim() == 0 else obj.tolist())
+    if module.startswith("numpy"):
+        if hasattr(obj, "tolist"):  # ndarray and numpy scalars
+            return to_jsonable(obj.tolist())
+    if module.startswith("pandas"):
+        if hasattr(obj, "to_dict"):
+            return to_jsonable(obj.to_dict())
+        if hasattr(obj, "isoformat"):
+            return obj.isoformat()
+    if hasattr(obj, "item") and callable(obj.item):  # other array-likes with a scalar view
+        try:
+            return to_jsonable(obj.item())
+        except (TypeError, ValueError):
+            pass
+    if hasattr(obj, "tolist") and callable(obj.tolist):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, complex):
+        return {"real": _float(obj.real), "imag": _float(obj.imag)}
+    return str(obj)
+
+
+def write_json(path: str | Path, data: Any) -> Path:
+    """Write ``data`` (made JSON-safe) to ``path`` atomically, pretty-printed."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(to_jsonable(data), indent=2, allow_nan=False) + "\n"
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_metrics(results_dir: str | Path) -> dict:
+    """The metrics recorded in ``results_dir/metrics.json`` ({} if none)."""
+    path = Path(results_dir) / METRICS_FILE
+    if not path.is_file():
+        return {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def record_metrics(results_dir: str | Path, metrics: Mapping[str, Any] | None = None, /, **kw: Any) -> dict:
+    """Merge metrics into ``results_dir/metrics.json`` and return everything recorded so far.
+
+    ``record_metrics(results_dir, mpjpe=12.3, pa_mpjpe=8.1)`` or ``record_metrics(results_dir, {"mpjpe": 12.3})``
+    (both forms may be combined). Top-level keys replace earlier values of the same name.
+    """
+    new: dict[str, Any] = {}
+    if metrics is not None:
+        if not isinstance(metrics, Mapping):
+            raise TypeError(f"metrics must be a mapping of name: value, got {type(metrics).__name__}")
+        new.update(metrics)
+    new.update(kw)
+    results_dir = Path(results_dir)
+    data = load_metrics(results_dir)
+    data.update(to_jsonable(new))
+    write_json(results_dir / METRICS_FILE, data)
+    return data
+
+
+def _stem(name: str, suffixes: Sequence[str]) -> str:
+    name = str(name)
+    for suffix in suffixes:
+        if name.lower().endswith(suffix):
+            name = name[: -len(suffix)]
+    if not name or "/" in name or "\\" in name or name in (".", ".."):
+        raise ValueError(f"invalid output name {name!r} (a plain file name without folders is expected)")
+    return name
+
+
+def save_figure(fig: Any, results_dir: str | Path, name: str, dpi: int = 120, close: bool = False) -> Path:
+    """Save a matplotlib figure as ``results_dir/figures/NAME.png`` and return that path."""
+    path = Path(results_dir) / "figures" / f"{_stem(name, ['.png'])}.png"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi, bbox_inches="tight")
+    if close:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    return path
+
+
+def _cell(value: Any, float_format: str) -> str:
+    if isinstance(value, float) or type(value).__name__.startswith("float"):
+        try:
+            f = float(value)
+        except (TypeError, ValueError):
+            return str(value)
+        text = "nan" if math.isnan(f) else float_format.format(f)
+    elif value is None:
+        text = ""
+    else:
+        text = str(value)
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def markdown_table(rows: Sequence[Sequence[Any]], headers: Sequence[str], float_format: str = "{:.4g}") -> str:
+    """A GitHub-style Markdown table (padded so it also reads well in a terminal)."""
+    cells = [[_cell(h, float_format) for h in headers]] + [[_cell(v, float_format) for v in r] for r in rows]
+    widths = [max(3, *(len(r[i]) for r in cells)) for i in range(len(headers))]
+    numeric = [
+        bool(rows) and all(isinstance(r[i], (int, float)) and not isinstance(r[i], bool) or r[i] is None for r in rows)
+        for i in range(len(headers))
+    ]
+
+    def line(r: Sequence[str]) -> str:
+        return "| " + " | ".join(c.rjust(w) if num else c.ljust(w) for c, w, num in zip(r, widths, numeric)) + " |"
+
+    rule = "|" + "|".join(("-" * (w + 1) + ":") if num else ("-" * (w + 2)) for w, num in zip(widths, numeric)) + "|"
+    return "\n".join([line(cells[0]), rule, *(line(r) for r in cells[1:])]) + "\n"
+
+
+def save_table(df: Any, results_dir: str | Path, name: str, index: bool = False, float_format: str = "{:.4g}") -> tuple[Path, Path]:
+    """Write a pandas DataFrame as ``results_dir/tables/NAME.csv`` (full precision) and ``NAME.md``.
+
+    Returns ``(csv_path, md_path)``. The Markdown is produced by :func:`markdown_table`, so it does
+    not depend on the optional ``tabulate`` package.
+    """
+    stem = _stem(name, [".csv", ".md"])
+    folder = Path(results_dir) / "tables"
+    folder.mkdir(parents=True, exist_ok=True)
+    csv_path, md_path = folder / f"{stem}.csv", folder / f"{stem}.md"
+    df.to_csv(csv_path, index=index)
+    frame = df.reset_index() if index else df
+    rows = [[_native(v) for v in row] for row in frame.itertuples(index=False, name=None)]
+    md_path.write_text(markdown_table(rows, [str(c) for c in frame.columns], float_format), encoding="utf-8")
+    return csv_path, md_path
+
+
+def _native(value: Any) -> Any:
+    if type(value).__module__.startswith("numpy") and hasattr(value, "item"):
+        try:
+            return value.item()
+        except (TypeError, ValueError):
+            return value
+    return value

@@ -1,0 +1,534 @@
+"""Running the notebooks: one (:func:`run_notebook`) or all in order (:func:`reproduce`).
+
+``run_notebook("00_body_model")`` executes ``notebooks/00_body_model.ipynb`` with papermill and
+leaves in ``results/00_body_model/``:
+
+- ``00_body_model.ipynb``: the executed notebook (kept on failure, with papermill's error banner),
+- ``00_body_model.html``: the same exported to HTML,
+- ``provenance.json``: commit, parameters, environment, timing, status,
+- whatever the notebook writes through :mod:`dexavatar.experiments.record` (``metrics.json``,
+  ``figures/``, ``tables/``).
+
+The notebook receives the parameter file's values (``params/NAME.yaml`` by default, with the
+selected profile applied), then the overrides, then ``results_dir`` (absolute path of its results
+folder, always injected). It runs in a kernel on the current interpreter with the repository
+root as working directory.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import importlib.metadata
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+import traceback as _traceback
+import uuid
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+from jupyter_client.manager import AsyncKernelManager
+
+from .. import paths
+from .params import check_params, expand_dotted, load_params, merge_params, notebook_parameters
+from .record import load_metrics, markdown_table, to_jsonable, write_json
+
+__all__ = [
+    "ExperimentError",
+    "UnknownNotebookError",
+    "RunRecord",
+    "discover_notebooks",
+    "resolve_notebook",
+    "prepare_params",
+    "run_notebook",
+    "reproduce",
+    "format_summary",
+    "DEFAULT_KERNEL",
+    "TRACKED_PACKAGES",
+]
+
+DEFAULT_KERNEL = "python3"
+RESULTS_PARAM = "results_dir"
+PROVENANCE_FILE = "provenance.json"
+SUMMARY_STEM = "reproduce_summary"
+TRACKED_PACKAGES = (
+    "dexavatar", "torch", "numpy", "scipy", "smplx", "trimesh", "roma", "pandas", "matplotlib",
+    "papermill", "nbclient", "nbconvert", "ipykernel", "jupyter_client", "pyrender", "pyrender2", "anny",
+)  # fmt: skip
+
+
+class ExperimentError(ValueError):
+    """A problem with what the user asked for (unknown notebook, bad parameters)."""
+
+
+class UnknownNotebookError(ExperimentError):
+    def __init__(self, name: str, available: Sequence[str], folder: Path):
+        self.name, self.available = name, list(available)
+        listing = ", ".join(self.available) if self.available else f"none (no notebooks in {folder})"
+        super().__init__(f"unknown notebook {name!r}; available notebooks: {listing}")
+
+
+class CurrentInterpreterKernelManager(AsyncKernelManager):
+    """Kernel manager that starts the ``python3`` kernel on this very interpreter (``sys.executable``).
+
+    jupyter_client already maps a spec whose command is plain ``python`` to ``sys.executable``, but a
+    ``python3`` kernelspec installed elsewhere (e.g. ``~/.local/share/jupyter/kernels``) may name
+    another interpreter with an absolute path; that would run the notebooks without this
+    environment's packages. Other kernel names are left as their specs say.
+
+    On POSIX systems the kernel talks over local (IPC) sockets in the temp folder instead of
+    localhost TCP: nothing listens on a port, and ipykernel's "running over TCP without
+    encryption" warning is not printed on every run.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        ipc = os.path.join(tempfile.gettempdir(), f"dexavatar-kernel-{uuid.uuid4().hex[:12]}")
+        # (unix socket paths are limited to ~104 bytes; "-NNNNN" is appended per channel)
+        if os.name == "posix" and "transport" not in kwargs and "ip" not in kwargs and len(ipc) < 96:
+            self.transport = "ipc"
+            self.ip = ipc
+
+    @property
+    def kernel_spec(self):  # type: ignore[override]
+        spec = super().kernel_spec
+        if spec is not None and self.kernel_name == DEFAULT_KERNEL and spec.argv:
+            if spec.argv[0] != sys.executable:
+                spec.argv = [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"]
+        return spec
+
+
+@dataclass
+class RunRecord:
+    """Outcome of one notebook run."""
+
+    name: str
+    status: str  # "ok", "failed" (or "skipped" by reproduce after a failure with continue_on_error=False)
+    duration_s: float
+    results_dir: Path
+    error: str | None = None  # "Ename: evalue" of the failing cell (or the runner's error)
+    metrics: dict = field(default_factory=dict)  # results_dir/metrics.json
+    executed_notebook: Path | None = None
+    html: Path | None = None
+    failed_cell: int | None = None  # execution count ("In [N]") of the failing cell
+    parameters: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def error_line(self) -> str:
+        """First line of the error ("" when none)."""
+        return (self.error or "").strip().splitlines()[0] if (self.error or "").strip() else ""
+
+    def to_dict(self) -> dict:
+        return to_jsonable(asdict(self))
+
+
+# -- notebooks ---------------------------------------------------------------------------------
+
+
+def _notebooks_folder(notebooks_dir: str | Path | None) -> Path:
+    return Path(notebooks_dir) if notebooks_dir is not None else paths.notebooks_dir()
+
+
+def _order_key(name: str) -> tuple:
+    prefix = name.split("_", 1)[0]
+    return (0, int(prefix), name) if prefix.isdigit() else (1, 0, name)
+
+
+def discover_notebooks(notebooks_dir: str | Path | None = None) -> list[str]:
+    """Names (without ``.ipynb``) of the notebooks in ``notebooks/``, in ``NN_`` prefix order."""
+    folder = _notebooks_folder(notebooks_dir)
+    if not folder.is_dir():
+        return []
+    names = [p.stem for p in folder.glob("*.ipynb") if p.is_file() and not p.name.startswith((".", "_"))]
+    return sorted(names, key=_order_key)
+
+
+def _clean_name(name: str) -> str:
+    name = Path(str(name)).name
+    return name[: -len(".ipynb")] if name.endswith(".ipynb") else name
+
+
+def resolve_notebook(name: str, notebooks_dir: str | Path | None = None) -> tuple[str, Path]:
+    """``(name, path)`` of a notebook given by name, file name, path or unique prefix (``"00"``).
+
+    Raises :class:`UnknownNotebookError` listing the available notebooks.
+    """
+    folder = _notebooks_folder(notebooks_dir)
+    clean = _clean_name(name)
+    available = discover_notebooks(folder)
+    if clean in available:
+        return clean, (paths.notebook_path(clean) if notebooks_dir is None else folder / f"{clean}.ipynb")
+    matches = [n for n in available if clean and (n.startswith(clean + "_") or n.startswith(clean))]
+    if len(matches) == 1:
+        return resolve_notebook(matches[0], notebooks_dir)
+    raise UnknownNotebookError(str(name), available, folder)
+
+
+# -- parameters --------------------------------------------------------------------------------
+
+
+def _default_params_file(name: str, params_dir: str | Path | None) -> Path:
+    return Path(params_dir) / f"{name}.yaml" if params_dir is not None else paths.params_path(name)
+
+
+def prepare_params(
+    notebook: str | Path,
+    params_file: str | Path | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    profile: str | None = None,
+) -> dict:
+    """The validated parameters (without ``results_dir``) for a notebook: file + profile, then overrides.
+
+    Override keys may be dotted (``"optimizer.lr"``) to set one entry of a mapping parameter; the
+    rest of that mapping comes from the file or else from the notebook's default. Raises
+    ValueError/FileNotFoundError on a bad file or a key the notebook does not declare.
+    """
+    notebook = Path(notebook)
+    valid = notebook_parameters(notebook)
+    params: dict = {}
+    if params_file is not None:
+        params = load_params(params_file, profile=profile)
+        params.pop(RESULTS_PARAM, None)  # always injected by the runner
+        check_params(params, notebook, source=str(params_file), notebook_params=valid)
+    if overrides:
+        expanded = expand_dotted(overrides)
+        check_params(expanded, notebook, source="overrides", notebook_params=valid)
+        for key, value in expanded.items():
+            if isinstance(value, Mapping) and key not in params and isinstance(valid[key].default, dict):
+                params[key] = valid[key].default
+        params = merge_params(params, expanded)
+        params.pop(RESULTS_PARAM, None)
+    return params
+
+
+# -- provenance --------------------------------------------------------------------------------
+
+
+def _git(*args: str) -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", *args], cwd=paths.REPO_ROOT, capture_output=True, text=True, timeout=20, check=False
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
+def git_info() -> dict:
+    """``{"commit", "dirty", "branch"}`` of the repository; "unknown" for what git cannot tell."""
+    inside = _git("rev-parse", "--is-inside-work-tree") == "true"
+    if not inside:
+        return {"commit": "unknown", "dirty": "unknown", "branch": "unknown"}
+    status = _git("status", "--porcelain")
+    return {
+        "commit": _git("rev-parse", "HEAD") or "unknown",  # unknown also before the first commit
+        "dirty": bool(status) if status is not None else "unknown",
+        "branch": _git("rev-parse", "--abbrev-ref", "HEAD") or "unknown",
+    }
+
+
+def package_versions(names: Iterable[str] = TRACKED_PACKAGES) -> dict:
+    """Installed versions of ``names`` (packages that are not installed are left out)."""
+    out = {}
+    for name in names:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def _now() -> str:
+    return _dt.datetime.now().astimezone().isoformat(timespec="seconds")
+
+
+# -- running -----------------------------------------------------------------------------------
+
+
+def _export_html(executed: Path, html_path: Path) -> None:
+    import nbformat
+    from nbconvert import HTMLExporter
+
+    nb = nbformat.read(str(executed), as_version=4)
+    body, _ = HTMLExporter().from_notebook_node(nb, resources={"metadata": {"name": executed.stem}})
+    html_path.write_text(body, encoding="utf-8")
+
+
+def run_notebook(
+    name: str,
+    params_file: str | Path | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    profile: str | None = None,
+    results_root: str | Path | None = None,
+    kernel_name: str | None = None,
+    progress: bool = True,
+    *,
+    notebook: str | Path | None = None,
+    notebooks_dir: str | Path | None = None,
+    params_dir: str | Path | None = None,
+    raise_on_error: bool = False,
+    timeout: float | None = None,
+    start_timeout: float = 120,
+) -> RunRecord:
+    """Execute notebook ``name`` with papermill into its results folder and return a :class:`RunRecord`.
+
+    - ``params_file``: YAML parameters; default ``params/NAME.yaml`` (``params_dir/NAME.yaml``) if it exists.
+    - ``overrides``: values applied over the file (dotted keys reach into mapping parameters).
+    - ``profile``: the file's ``profiles`` entry to apply (``"quick"``, ``"full"``).
+    - ``results_root``: parent of the results folder (default :func:`paths.results_root`).
+    - ``notebook`` / ``notebooks_dir``: take the notebook from an explicit file / folder instead of
+      ``notebooks/`` (``name`` still names the results folder).
+    - ``timeout``: per-cell limit in seconds (default none).
+
+    Unknown notebooks and invalid parameters raise (:class:`ExperimentError`, ValueError,
+    FileNotFoundError) before anything runs. A notebook that fails while running gives a record
+    with ``status="failed"`` and the cell's error; it raises only with ``raise_on_error=True``.
+    """
+    import papermill
+    from papermill.exceptions import PapermillExecutionError
+
+    if notebook is not None:
+        nb_path = Path(notebook).expanduser().resolve()
+        if not nb_path.is_file():
+            raise FileNotFoundError(f"notebook {nb_path} not found")
+        name = _clean_name(name) if name else nb_path.stem
+    else:
+        name, nb_path = resolve_notebook(name, notebooks_dir)
+        nb_path = nb_path.resolve()
+
+    if params_file is None:
+        default = _default_params_file(name, params_dir)
+        params_file = default if default.is_file() else None
+    params_file = Path(params_file).expanduser().resolve() if params_file is not None else None
+    params = prepare_params(nb_path, params_file, overrides, profile)
+
+    out_dir = (Path(results_root) / name if results_root is not None else paths.results_dir(name)).expanduser()
+    out_dir = out_dir.resolve()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    executed, html_path, prov_path = out_dir / f"{name}.ipynb", out_dir / f"{name}.html", out_dir / PROVENANCE_FILE
+    for stale in (executed, html_path, prov_path, out_dir / "metrics.json"):  # outputs of an earlier run
+        stale.unlink(missing_ok=True)
+    params[RESULTS_PARAM] = str(out_dir)
+    kernel = kernel_name or DEFAULT_KERNEL
+
+    provenance: dict[str, Any] = {
+        "name": name,
+        "status": "running",
+        "error": None,
+        "failed_cell": None,
+        "notebook": str(nb_path),
+        "executed_notebook": str(executed),
+        "html": str(html_path),
+        "results_dir": str(out_dir),
+        "parameters": params,
+        "params_file": str(params_file) if params_file else None,
+        "profile": profile,
+        "overrides": dict(overrides or {}),
+        "seed": params.get("seed"),
+        "git": git_info(),
+        "python_version": platform.python_version(),
+        "python_executable": sys.executable,
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "packages": package_versions(),
+        "kernel_name": kernel,
+        "cwd": str(paths.REPO_ROOT),
+        "environment": {k: v for k, v in sorted(os.environ.items()) if k.startswith("DEXAVATAR_")},
+        "command": sys.argv,
+        "start_time": _now(),
+        "end_time": None,
+        "duration_s": None,
+    }
+    write_json(prov_path, provenance)
+
+    status, error, failed_cell, exc_to_raise = "ok", None, None, None
+    start = time.perf_counter()
+    try:
+        papermill.execute_notebook(
+            str(nb_path),
+            str(executed),
+            parameters=params,
+            kernel_name=kernel,
+            language="python",
+            progress_bar=progress,
+            log_output=False,
+            request_save_on_cell_execute=True,
+            start_timeout=start_timeout,
+            execution_timeout=timeout,
+            cwd=str(paths.REPO_ROOT),
+            kernel_manager_class=CurrentInterpreterKernelManager,
+        )
+    except PapermillExecutionError as exc:
+        status, failed_cell, exc_to_raise = "failed", exc.exec_count, exc
+        error = f"{exc.ename}: {exc.evalue}" if exc.evalue else str(exc.ename)
+    except KeyboardInterrupt:
+        provenance.update(status="interrupted", error="KeyboardInterrupt", end_time=_now(),
+                          duration_s=round(time.perf_counter() - start, 3))  # fmt: skip
+        write_json(prov_path, provenance)
+        raise
+    except Exception as exc:  # kernel died, timeout, kernel could not start ...
+        status, exc_to_raise = "failed", exc
+        error = f"{type(exc).__name__}: {exc}".strip()
+        provenance["traceback"] = _traceback.format_exc()
+    duration = time.perf_counter() - start
+
+    html_out: Path | None = None
+    if executed.is_file():
+        try:
+            _export_html(executed, html_path)
+            html_out = html_path
+        except Exception as exc:  # the HTML is a convenience; never lose the run over it
+            provenance["html_error"] = f"{type(exc).__name__}: {exc}"
+    metrics = load_metrics(out_dir)
+    provenance.update(
+        status=status,
+        error=error,
+        failed_cell=failed_cell,
+        html=str(html_out) if html_out else None,
+        executed_notebook=str(executed) if executed.is_file() else None,
+        end_time=_now(),
+        duration_s=round(duration, 3),
+        metrics=metrics,
+    )
+    write_json(prov_path, provenance)
+
+    record = RunRecord(
+        name=name,
+        status=status,
+        duration_s=round(duration, 3),
+        results_dir=out_dir,
+        error=error,
+        metrics=metrics,
+        executed_notebook=executed if executed.is_file() else None,
+        html=html_out,
+        failed_cell=failed_cell,
+        parameters=params,
+    )
+    if exc_to_raise is not None and raise_on_error:
+        raise exc_to_raise
+    return record
+
+
+# -- reproduce ---------------------------------------------------------------------------------
+
+
+def _fmt_duration(seconds: float) -> str:
+    if seconds < 60:
+        return f"{seconds:.1f} s"
+    minutes, sec = divmod(int(round(seconds)), 60)
+    return f"{minutes} min {sec:02d} s" if minutes < 60 else f"{minutes // 60} h {minutes % 60:02d} min"
+
+
+def format_summary(records: Sequence[RunRecord]) -> str:
+    """The reproduce summary: a Markdown table (name, status, duration, first error line) and totals."""
+    rows = [[r.name, r.status, _fmt_duration(r.duration_s), r.error_line] for r in records]
+    table = markdown_table(rows, ["notebook", "status", "duration", "error"]) if records else "(no notebooks)\n"
+    counts = {s: sum(r.status == s for r in records) for s in ("ok", "failed", "skipped")}
+    total = sum(r.duration_s for r in records)
+    parts = [f"{counts['ok']} ok", f"{counts['failed']} failed"] + (
+        [f"{counts['skipped']} skipped"] if counts["skipped"] else []
+    )
+    return f"{table}\n{len(records)} notebooks: {', '.join(parts)}; total {_fmt_duration(total)}\n"
+
+
+def reproduce(
+    names: Sequence[str] | None = None,
+    profile: str | None = "quick",
+    continue_on_error: bool = True,
+    params_dir: str | Path | None = None,
+    *,
+    notebooks_dir: str | Path | None = None,
+    results_root: str | Path | None = None,
+    kernel_name: str | None = None,
+    progress: bool = True,
+    cell_progress: bool = False,
+    timeout: float | None = None,
+    stream: Any = None,
+) -> list[RunRecord]:
+    """Run the notebooks (all, or ``names``) in order, each with ``params/NAME.yaml`` and ``profile``.
+
+    A failing notebook (or one whose parameters are invalid) is recorded and the next one runs; with
+    ``continue_on_error=False`` the rest are marked skipped. Prints the summary to ``stream``
+    (stdout) and writes ``results/reproduce_summary.json`` and ``.md``. Unknown names raise
+    :class:`UnknownNotebookError` before anything runs.
+    """
+    from tqdm.auto import tqdm
+
+    stream = stream if stream is not None else sys.stdout
+    if names is None:
+        selected = discover_notebooks(notebooks_dir)
+    else:
+        selected = []
+        for n in names:
+            resolved = resolve_notebook(n, notebooks_dir)[0]
+            if resolved not in selected:
+                selected.append(resolved)
+        selected.sort(key=_order_key)
+    root = (Path(results_root) if results_root is not None else paths.results_root()).expanduser().resolve()
+
+    started, t0 = _now(), time.perf_counter()
+    records: list[RunRecord] = []
+    failed = False
+    bar = tqdm(selected, desc="reproduce", unit="notebook", disable=not progress, file=sys.stderr)
+    for name in bar:
+        bar.set_postfix_str(name)
+        if failed and not continue_on_error:
+            records.append(RunRecord(name, "skipped", 0.0, root / name, error="skipped after an earlier failure"))
+            continue
+        try:
+            params_file = _default_params_file(name, params_dir)
+            rec = run_notebook(
+                name,
+                params_file=params_file if params_file.is_file() else None,
+                profile=profile,
+                results_root=root,
+                kernel_name=kernel_name,
+                progress=cell_progress,
+                notebooks_dir=notebooks_dir,
+                timeout=timeout,
+            )
+        except (ValueError, FileNotFoundError) as exc:  # invalid parameters for this notebook
+            rec = RunRecord(name, "failed", 0.0, root / name, error=f"invalid parameters: {exc}")
+        records.append(rec)
+        failed = failed or not rec.ok
+        if not rec.ok:
+            bar.write(f"{name}: FAILED: {rec.error_line}", file=sys.stderr)
+    bar.close()
+
+    summary = format_summary(records)
+    n_failed = sum(r.status == "failed" for r in records)
+    write_json(
+        root / f"{SUMMARY_STEM}.json",
+        {
+            "profile": profile,
+            "start_time": started,
+            "duration_s": round(time.perf_counter() - t0, 3),
+            "n_notebooks": len(records),
+            "n_ok": sum(r.ok for r in records),
+            "n_failed": n_failed,
+            "n_skipped": sum(r.status == "skipped" for r in records),
+            "git": git_info(),
+            "runs": [r.to_dict() for r in records],
+        },
+    )
+    (root / f"{SUMMARY_STEM}.md").write_text(
+        f"# Reproduce summary\n\nprofile: `{profile}`, started {started}\n\n{summary}", encoding="utf-8"
+    )
+    print(f"\n{summary}", end="", file=stream)
+    stream.flush() if hasattr(stream, "flush") else None
+    return records
+
+
+def load_summary(results_root: str | Path | None = None) -> dict:
+    """The last ``reproduce_summary.json`` ({} if none)."""
+    root = Path(results_root) if results_root is not None else paths.results_root()
+    path = root / f"{SUMMARY_STEM}.json"
+    return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}

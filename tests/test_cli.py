@@ -1,0 +1,128 @@
+"""The ``dexavatar`` command line (tiny notebooks in tmp_path; the real notebooks/ and results/ are untouched)."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from dexavatar import cli, paths
+
+PARAMS_CELL = 'x: int = 1  # the input value\nresults_dir: str = "results/tiny"  # where outputs go\n'
+RECORD_CELL = "from dexavatar.experiments.record import record_metrics\nrecord_metrics(results_dir, value=x * 2)\n"
+
+
+def make_notebook(path: Path, body: list[str]) -> Path:
+    nb = nbformat.v4.new_notebook()
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    cell = nbformat.v4.new_code_cell(PARAMS_CELL)
+    cell.metadata["tags"] = ["parameters"]
+    nb.cells = [cell] + [nbformat.v4.new_code_cell(src) for src in body]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    nbformat.write(nb, str(path))
+    return path
+
+
+@pytest.fixture()
+def kit(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """Point paths' notebooks/, params/ and results/ at tmp_path."""
+    make_notebook(tmp_path / "notebooks" / "00_good.ipynb", [RECORD_CELL])
+    make_notebook(tmp_path / "notebooks" / "01_bad.ipynb", ['raise RuntimeError("cell exploded")'])
+    (tmp_path / "params").mkdir()
+    monkeypatch.setattr(paths, "notebooks_dir", lambda: tmp_path / "notebooks")
+    monkeypatch.setattr(paths, "params_dir", lambda: tmp_path / "params")
+    monkeypatch.setenv("DEXAVATAR_RESULTS", str(tmp_path / "results"))
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def test_parse_set_types():
+    got = cli.parse_set(["a=3", "b=0.5", "c=true", "d=[1, 2]", "e=hello", "f=1e-3", "g.h=x=y", "i="])
+    assert got == {"a": 3, "b": 0.5, "c": True, "d": [1, 2], "e": "hello", "f": 0.001, "g.h": "x=y", "i": None}
+    assert type(got["a"]) is int
+    with pytest.raises(cli.UsageError, match="key=value"):
+        cli.parse_set(["novalue"])
+
+
+def _one_error_line(err: str) -> str:
+    assert "Traceback" not in err
+    lines = [line for line in err.splitlines() if line.startswith("error:")]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def test_run_unknown_name_lists_available(kit: Path, capsys: pytest.CaptureFixture):
+    assert cli.main(["run", "99_nope"]) == 2
+    line = _one_error_line(capsys.readouterr().err)
+    assert "99_nope" in line and "00_good, 01_bad" in line
+
+
+def test_run_input_errors_exit_2(kit: Path, capsys: pytest.CaptureFixture):
+    assert cli.main(["run", "00_good", "--set", "y=3"]) == 2
+    assert "'y'" in _one_error_line(capsys.readouterr().err)
+    assert cli.main(["run", "00_good", "--set", "x"]) == 2
+    assert "key=value" in _one_error_line(capsys.readouterr().err)
+    assert cli.main(["run", "00_good", "--params", "missing.yaml"]) == 2
+    assert "missing.yaml" in _one_error_line(capsys.readouterr().err)
+    (kit / "list.yaml").write_text("- 1\n")
+    assert cli.main(["run", "00_good", "--params", "list.yaml"]) == 2
+    assert "mapping" in _one_error_line(capsys.readouterr().err)
+    (kit / "params" / "00_good.yaml").write_text("x: 1\nxx: 2\n")  # typo in the default file
+    assert cli.main(["run", "00_good"]) == 2
+    assert "'xx'" in _one_error_line(capsys.readouterr().err)
+    assert cli.main(["reproduce", "--only", "nope"]) == 2
+    assert "00_good, 01_bad" in _one_error_line(capsys.readouterr().err)
+    assert cli.main(["run", "00_good", "--profile", "fast"]) == 2  # argparse choices
+    assert not (kit / "results" / "00_good").exists()
+
+
+def test_run_ok_with_set(kit: Path, capsys: pytest.CaptureFixture):
+    assert cli.main(["run", "00", "--set", "x=3", "--no-progress"]) == 0
+    metrics = json.loads((kit / "results" / "00_good" / "metrics.json").read_text())
+    assert metrics == {"value": 6}  # x arrived as the int 3
+    out = capsys.readouterr().out
+    assert "ok: 00_good" in out and "value=6" in out
+
+
+def test_run_failing_notebook_exit_1(kit: Path, capsys: pytest.CaptureFixture):
+    assert cli.main(["run", "01_bad", "--no-progress"]) == 1
+    line = _one_error_line(capsys.readouterr().err)
+    assert "RuntimeError: cell exploded" in line and "at In [3]" in line  # [1] parameters, [2] injected, [3] raise
+    assert str(Path("results") / "01_bad" / "01_bad.ipynb") in line
+    assert (kit / "results" / "01_bad" / "01_bad.ipynb").is_file()
+
+
+def test_build_model_prints_path_last(kit: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture):
+    calls = []
+
+    def build_open_model(force: bool = False) -> Path:
+        calls.append(force)
+        print("building ...")
+        return kit / "cache" / "SMPLX_OPEN.npz"
+
+    fake = types.ModuleType("dexavatar.body_model.open_model")
+    fake.build_open_model = build_open_model
+    monkeypatch.setitem(sys.modules, "dexavatar.body_model.open_model", fake)
+    assert cli.main(["build-model", "--force"]) == 0
+    assert calls == [True]
+    assert capsys.readouterr().out.splitlines()[-1] == str(kit / "cache" / "SMPLX_OPEN.npz")
+
+
+def test_info(kit: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture):
+    monkeypatch.setenv("DEXAVATAR_CACHE", str(kit / "cache"))
+    monkeypatch.setitem(sys.modules, "dexavatar.render", None)  # rendering module missing is tolerated
+    assert cli.main(["info"]) == 0
+    out = capsys.readouterr().out
+    assert str(kit / "cache") in out and str(kit / "results") in out
+    assert "rendering" in out and "00_good, 01_bad" in out and "body model" in out
+
+
+def test_python_m_dexavatar():
+    done = subprocess.run([sys.executable, "-m", "dexavatar", "--help"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and "reproduce" in done.stdout and "build-model" in done.stdout
+    done = subprocess.run([sys.executable, "-m", "dexavatar", "run"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
