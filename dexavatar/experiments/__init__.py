@@ -1,6 +1,7 @@
 """Experiments: parameter files, the notebook runner, and recording of results.
 
-- :mod:`.record` (light, used inside notebooks): ``record_metrics``, ``save_figure``, ``save_table``.
+- :mod:`.record` (light, used inside notebooks): ``record_metrics``, ``save_figure``, ``save_image``,
+  ``save_animation``, ``save_table``.
 - :mod:`.params`: ``load_params``, ``notebook_parameters``, ``check_params``.
 - :mod:`.runner`: ``run_notebook``, ``reproduce``, ``discover_notebooks``, ``RunRecord``.
 
@@ -12,7 +13,8 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from .record import load_metrics, record_metrics, save_figure, save_table, to_jsonable
+from .record import (load_metrics, record_metrics, save_animation, save_figure, save_image,
+                     save_table, to_jsonable)
 
 _LAZY = {
     "load_params": "params",
@@ -28,7 +30,8 @@ _LAZY = {
     "UnknownNotebookError": "runner",
 }
 
-__all__ = ["load_metrics", "record_metrics", "save_figure", "save_table", "to_jsonable", *_LAZY]
+__all__ = ["load_metrics", "record_metrics", "save_animation", "save_figure", "save_image", "save_table",
+           "to_jsonable", *_LAZY]
 
 
 def __getattr__(name: str) -> Any:

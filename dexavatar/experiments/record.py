@@ -151,6 +151,26 @@ def save_figure(fig: Any, results_dir: str | Path, name: str, dpi: int = 120, cl
     return path
 
 
+def save_image(image: Any, results_dir: str | Path, name: str) -> Path:
+    """Save an ``(H, W, 3|4) uint8`` image (e.g. a render) as ``results_dir/figures/NAME.png``."""
+    from PIL import Image
+    import numpy as np
+
+    path = Path(results_dir) / "figures" / f"{_stem(name, ['.png'])}.png"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(np.asarray(image, dtype=np.uint8)).save(path)
+    return path
+
+
+def save_animation(frames: Sequence[Any], results_dir: str | Path, name: str, fps: float = 8.0) -> Path:
+    """Save frames (each ``(H, W, 3|4) uint8``) as ``results_dir/figures/NAME.gif`` (or .mp4)."""
+    from dexavatar.render import save_video
+
+    stem = _stem(name, [".gif", ".mp4"])
+    suffix = ".mp4" if str(name).lower().endswith(".mp4") else ".gif"
+    return save_video(frames, Path(results_dir) / "figures" / f"{stem}{suffix}", fps=fps)
+
+
 def _cell(value: Any, float_format: str) -> str:
     if isinstance(value, float) or type(value).__name__.startswith("float"):
         try:

@@ -1,0 +1,48 @@
+# DexAvatar kit: the README's two commands.
+#   make reproduce   every notebook on the embedded default (open model + synthetic world) -> results/
+#   make test        the test suite
+# Both create .venv/ from environment.txt on first use, install libosmesa6 for off-screen
+# rendering when it is missing (as root; otherwise they print the command), and build or reuse
+# the cached open body model.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PROFILE ?= quick
+STAMP := $(VENV)/.installed
+
+.PHONY: reproduce test setup osmesa model benchmarks clean-results
+
+reproduce: setup osmesa model
+	$(PY) -m dexavatar reproduce --profile $(PROFILE)
+
+test: setup osmesa model
+	$(PY) -m pytest -q
+
+setup: $(STAMP)
+
+$(STAMP): environment.txt pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 10) else "Python >= 3.10 is needed (found " + sys.version.split()[0] + "); set PYTHON=python3.11")'
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --no-deps -r environment.txt
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	@touch $@
+
+osmesa:
+	@if ldconfig -p 2>/dev/null | grep -q 'libOSMesa\.so'; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		echo "installing libosmesa6 (off-screen rendering)"; \
+		apt-get install -y -qq libosmesa6 >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq libosmesa6; }; \
+	else \
+		echo "NOTE: off-screen rendering needs OSMesa. Run:  sudo apt-get install -y libosmesa6"; \
+		echo "      (without it renders are skipped in tests and fail in notebooks; everything else works)"; \
+	fi
+
+model: setup
+	$(PY) -m dexavatar build-model
+
+benchmarks: setup osmesa model
+	@for b in tests/benchmarks/bm_*.py; do echo "== $$b"; $(PY) $$b; done
+
+clean-results:
+	rm -rf results/*/ results/reproduce_summary.*

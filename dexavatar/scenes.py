@@ -1,0 +1,178 @@
+"""Ready-made views of the body model for notebooks: facts, regions, joint maps, poses, shapes.
+
+Each function returns an RGB ``(H, W, 3) uint8`` image (or a dict of numbers) so a notebook
+step is one call followed by ``save_png`` / ``imshow``. Rendering goes through
+:mod:`dexavatar.render` (off-screen, OSMesa).
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from dexavatar import camera as cam
+from dexavatar import render
+from dexavatar.body_model import joint_maps
+from dexavatar.body_model.poses import demo_pose
+from dexavatar.body_model.regions import REGION_NAMES, region_labels, vertex_regions
+
+__all__ = [
+    "model_facts", "body_camera", "hand_camera", "render_regions", "render_joint_map",
+    "render_poses", "render_hands", "render_shapes", "render_turntable",
+]
+
+REGION_COLORS = {  # lower body, upper body, LHand, RHand, head, face
+    0: (0.62, 0.62, 0.66), 1: (0.35, 0.55, 0.85), 2: (0.95, 0.55, 0.15), 3: (0.90, 0.25, 0.30),
+    4: (0.45, 0.75, 0.45), 5: (0.95, 0.85, 0.35),
+}
+
+
+def model_facts(model) -> dict:
+    """Numbers a student asks first: sizes, shape space, rest-pose measurements (m)."""
+    out = model()
+    v, J = out.vertices[0].detach().numpy(), out.joints[0].detach().numpy()
+    regions = vertex_regions(model)
+    facts = {
+        "model_kind": model.kind,
+        "model_path": str(model.path),
+        "vertices": int(model.num_vertices),
+        "faces": int(model.faces.shape[0]),
+        "joints": int(J.shape[0]),
+        "keypoints": int(out.keypoints.shape[1]),
+        "shape_directions": int(model.num_betas),
+        "expression_directions": int(model.num_expression),
+        "pose_correctives": model.posedirs is not None,
+        "stature_m": float(np.ptp(v[:, 1])),
+        "arm_span_m": float(np.ptp(v[:, 0])),
+        "region_vertices": {name: int(regions[name].sum()) for name in REGION_NAMES},
+    }
+    meta = model.metadata
+    if meta:
+        facts["shape_variance_explained"] = meta.get("shape_variance_explained")
+        rms = [x for x in meta.get("joint_regressor_rms_mm", {}).values() if x is not None]
+        facts["joint_regressor_worst_rms_mm"] = max(rms) if rms else None
+        facts["recipe_version"] = meta.get("recipe_version")
+        facts["anny_version"] = meta.get("anny_version")
+    return facts
+
+
+def body_camera(width: int = 360, height: int = 600) -> cam.PinholeCamera:
+    """A front camera framing a whole standing SMPL-X body (pelvis at y ~ -0.35)."""
+    return cam.front_camera(width=width, height=height, target=(0.0, -0.35, 0.0), extent=2.0)
+
+
+def _wide_camera(width: int = 600, height: int = 520) -> cam.PinholeCamera:
+    """Front camera framing a T-posed body including the outstretched arms."""
+    return cam.front_camera(width=width, height=height, target=(0.0, -0.35, 0.0), extent=2.05)
+
+
+def hand_camera(model, side: str = "right", pose=None, width: int = 320, height: int = 260):
+    """A camera looking down-forward at one hand (world position from the posed wrist)."""
+    out = model(**(pose or {}))
+    J = out.joints[0].detach().numpy()
+    wrist = J[20 if side == "left" else 21]
+    tip = out.keypoints[0, 68 if side == "left" else 73].detach().numpy()
+    centre = 0.5 * (wrist + tip)
+    eye = centre + np.array([0.0, 0.22, 0.28])
+    return cam.look_at(eye, centre, width, height, focal=cam.focal_from_fov(height, 40.0))
+
+
+def _mesh(model, params=None):
+    out = model(**(params or {}))
+    return out.vertices[0].detach().numpy(), model.faces_np, out
+
+
+def render_regions(model, regions=None) -> np.ndarray:
+    """The evaluation regions coloured on the T-pose, front and side, with a legend row."""
+    regions = regions or vertex_regions(model)
+    labels, names = region_labels(regions)
+    palette = [REGION_COLORS[i] for i in range(len(names))]
+    colors = render.colors_by_labels(labels, palette=palette)
+    v, f, _ = _mesh(model)
+    front = render.render_mesh(v, f, _wide_camera(), vertex_colors=colors, supersample=2)
+    side = render.render_mesh(v, f, cam.orbit_camera(90.0, _wide_camera(360, 520), target=(0, -0.35, 0)),
+                              vertex_colors=colors, supersample=2)
+    legend = _legend(names, palette)
+    return render.side_by_side([front, side, legend], titles=["front", "left side", "regions"])
+
+
+def _legend(names, palette, size=(200, 520)) -> np.ndarray:
+    from PIL import Image, ImageDraw
+
+    img = Image.new("RGB", size, (255, 255, 255))
+    draw = ImageDraw.Draw(img)
+    for i, (name, c) in enumerate(zip(names, palette)):
+        y = 40 + 34 * i
+        draw.rectangle([10, y, 34, y + 22], fill=tuple(int(255 * x) for x in c))
+        draw.text((44, y + 4), name, fill=(0, 0, 0))
+    return np.asarray(img)
+
+
+def render_joint_map(model, layout: str = "coco_wholebody", params=None) -> np.ndarray:
+    """Model keypoints mapped to a detector layout, projected on the rendered body.
+
+    layout: ``"coco_wholebody"`` (133; its 68 face points are not provided by the model) or
+    ``"openpose"`` (BODY25 + 2 x 21 hands). Body points red, left hand orange, right hand
+    magenta, landmark vertices (nose, eyes, ears, toes, fingertips) cyan.
+    """
+    v, f, out = _mesh(model, params)
+    camera = _wide_camera(700, 600)
+    image = render.render_mesh(v, f, camera, color=(0.85, 0.85, 0.85), background=(255, 255, 255), supersample=2)
+    kp = out.keypoints[0].detach().numpy()
+    if layout == "coco_wholebody":
+        index = np.asarray(joint_maps.COCO_WHOLEBODY)
+        groups = {"body": range(0, 23), "lhand": range(91, 112), "rhand": range(112, 133)}
+    elif layout == "openpose":
+        index = np.asarray(joint_maps.OPENPOSE_BODY25 + joint_maps.OPENPOSE_LHAND + joint_maps.OPENPOSE_RHAND)
+        groups = {"body": range(0, 25), "lhand": range(25, 46), "rhand": range(46, 67)}
+    else:
+        raise ValueError(f"unknown layout {layout!r}; expected 'coco_wholebody' or 'openpose'")
+    colors = {"body": (220, 30, 30), "lhand": (240, 140, 0), "rhand": (200, 0, 200)}
+    for group, rows in groups.items():
+        ids = index[list(rows)]
+        ids = ids[ids >= 0]
+        joints = ids[ids < 55]
+        marks = ids[ids >= 55]
+        image = render.draw_keypoints(image[..., :3], cam.project(kp[joints], camera), color=colors[group], radius=3.5)
+        image = render.draw_keypoints(image, cam.project(kp[marks], camera), color=(0, 170, 220), radius=3.5)
+    return image
+
+
+def render_poses(model, names=("t_pose", "signer_space", "fist", "point"), betas=None) -> np.ndarray:
+    """Named demonstration poses side by side (see :mod:`dexavatar.body_model.poses`)."""
+    images = []
+    for name in names:
+        params = demo_pose(name)
+        if betas is not None:
+            params["betas"] = torch.as_tensor(betas, dtype=torch.float32).reshape(1, -1)
+        v, f, _ = _mesh(model, params)
+        camera = _wide_camera(420, 520) if name == "t_pose" else body_camera(300, 520)
+        images.append(render.render_mesh(v, f, camera, supersample=2))
+    return render.side_by_side(images, titles=[n.replace("_", " ") for n in names])
+
+
+def render_hands(model, names=("flat_hand", "fist", "point"), side: str = "right") -> np.ndarray:
+    """Close-ups of one hand in several poses (flat hand = the rest pose)."""
+    images = []
+    for name in names:
+        params = demo_pose(name)
+        v, f, _ = _mesh(model, params)
+        images.append(render.render_mesh(v, f, hand_camera(model, side, params), supersample=2))
+    return render.side_by_side(images, titles=[f"{side} hand: {n.replace('_', ' ')}" for n in names])
+
+
+def render_shapes(model, betas_list, titles=None, pose: str = "arms_down") -> np.ndarray:
+    """The same pose on several body shapes (each ``betas`` a sequence of coefficients)."""
+    images = []
+    for betas in betas_list:
+        params = demo_pose(pose)
+        params["betas"] = torch.as_tensor(np.asarray(betas, dtype=np.float32)).reshape(1, -1)
+        v, f, _ = _mesh(model, params)
+        images.append(render.render_mesh(v, f, body_camera(300, 560), supersample=2))
+    titles = titles or [f"betas {np.round(np.asarray(b), 1).tolist()}" for b in betas_list]
+    return render.side_by_side(images, titles=titles)
+
+
+def render_turntable(model, pose: str = "signer_space", n_views: int = 12) -> list[np.ndarray]:
+    """RGBA frames of a posed body seen from ``n_views`` angles around it."""
+    v, f, _ = _mesh(model, demo_pose(pose))
+    return render.turntable(v, f, n_views=n_views, camera=body_camera(300, 520), target=(0.0, -0.35, 0.0))
