@@ -141,7 +141,7 @@ def render_poses(model, names=("t_pose", "signer_space", "fist", "point"), betas
     """Named demonstration poses side by side (see :mod:`dexavatar.body_model.poses`)."""
     images = []
     for name in names:
-        params = demo_pose(name)
+        params = demo_pose(name, model)
         if betas is not None:
             params["betas"] = torch.as_tensor(betas, dtype=torch.float32).reshape(1, -1)
         v, f, _ = _mesh(model, params)
@@ -154,7 +154,7 @@ def render_hands(model, names=("flat_hand", "fist", "point"), side: str = "right
     """Close-ups of one hand in several poses (flat hand = the rest pose)."""
     images = []
     for name in names:
-        params = demo_pose(name)
+        params = demo_pose(name, model)
         v, f, _ = _mesh(model, params)
         images.append(render.render_mesh(v, f, hand_camera(model, side, params), supersample=2))
     return render.side_by_side(images, titles=[f"{side} hand: {n.replace('_', ' ')}" for n in names])
@@ -164,7 +164,7 @@ def render_shapes(model, betas_list, titles=None, pose: str = "arms_down") -> np
     """The same pose on several body shapes (each ``betas`` a sequence of coefficients)."""
     images = []
     for betas in betas_list:
-        params = demo_pose(pose)
+        params = demo_pose(pose, model)
         params["betas"] = torch.as_tensor(np.asarray(betas, dtype=np.float32)).reshape(1, -1)
         v, f, _ = _mesh(model, params)
         images.append(render.render_mesh(v, f, body_camera(300, 560), supersample=2))
@@ -174,5 +174,5 @@ def render_shapes(model, betas_list, titles=None, pose: str = "arms_down") -> np
 
 def render_turntable(model, pose: str = "signer_space", n_views: int = 12) -> list[np.ndarray]:
     """RGBA frames of a posed body seen from ``n_views`` angles around it."""
-    v, f, _ = _mesh(model, demo_pose(pose))
+    v, f, _ = _mesh(model, demo_pose(pose, model))
     return render.turntable(v, f, n_views=n_views, camera=body_camera(300, 520), target=(0.0, -0.35, 0.0))

@@ -46,7 +46,7 @@ def main() -> None:
     if not render.rendering_available():
         print("rendering: unavailable (apt-get install -y libosmesa6)")
         return
-    v = model(**demo_pose("signer_space")).vertices[0].numpy()
+    v = model(**demo_pose("signer_space", model)).vertices[0].numpy()
     cam = camera.front_camera(514, 300)
     per = timeit(lambda: render.render_mesh(v, model.faces_np, cam), repeat=20)
     print(f"render 514x300, {model.num_vertices}-vertex body: {1000 * per:.1f} ms/frame")

@@ -1,0 +1,30 @@
+"""Motion data: the in-memory pose sequence and the real-data loaders / writers.
+
+>>> from dexavatar.data import load_motion
+>>> seq = load_motion("walk_poses.npz")            # AMASS, SMPL-X params or SignAvatars
+>>> out = model(**seq.slice(0, 8).to_params(num_betas=10))   # vertices (8, V, 3)
+"""
+from dexavatar.data.motion import (
+    AMASS_SMPLH_COLUMNS,
+    AMASS_SMPLX_COLUMNS,
+    SIGNAVATARS_COLUMNS,
+    SIGNAVATARS_DEFAULT_FPS,
+    SUPPORTED_FORMATS,
+    Z_UP_TO_Y_UP,
+    MotionSequence,
+    load_amass_npz,
+    load_motion,
+    load_signavatars_pkl,
+    load_smplx_params_npz,
+    save_amass_npz,
+    save_signavatars_pkl,
+    save_smplx_params_npz,
+    smplx_hands_mean,
+)
+
+__all__ = [
+    "MotionSequence", "load_motion", "load_amass_npz", "save_amass_npz", "load_signavatars_pkl",
+    "save_signavatars_pkl", "load_smplx_params_npz", "save_smplx_params_npz", "smplx_hands_mean",
+    "AMASS_SMPLH_COLUMNS", "AMASS_SMPLX_COLUMNS", "SIGNAVATARS_COLUMNS", "SIGNAVATARS_DEFAULT_FPS",
+    "SUPPORTED_FORMATS", "Z_UP_TO_Y_UP",
+]

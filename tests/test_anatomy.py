@@ -1,0 +1,253 @@
+"""Anatomical frames, conversions, limits, the biomech penalty, the body filter, the hand rectifier."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import assert_close
+from dexavatar.anatomy import (
+    BODY_JOINTS, HAND_JOINTS, alternative_euler, biomech_penalty, body_angles_to_pose, body_frames,
+    body_pose_to_angles, filter_body, filter_precision_recall, hand_angles_to_pose, hand_frames,
+    hand_pose_to_angles, limit_tables, load_body_limits, load_hand_limits, mirror_hand_pose,
+    rectify_hands, violations,
+)
+from dexavatar.body_model import joint_index
+from dexavatar.body_model.poses import demo_pose, handshape_angles
+
+
+@pytest.fixture(scope="module")
+def hf(body_model64):
+    return hand_frames(body_model64)
+
+
+@pytest.fixture(scope="module")
+def bf(body_model64):
+    return body_frames(body_model64)
+
+
+def random_angles(n, scale=(40.0, 40.0, 80.0), seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return (torch.rand(n, 15, 3, generator=g, dtype=torch.float64) * 2 - 1) * torch.tensor(scale, dtype=torch.float64)
+
+
+# ---------------------------------------------------------------------------------------------
+# frames and conversions
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_hand_angles_round_trip(hf, side):
+    angles = random_angles(200)
+    back = hand_pose_to_angles(hand_angles_to_pose(angles, side, hf), side, hf)
+    assert_close(back, angles, atol=1e-8, what=f"{side} (twist, splay, bend)")
+    pose = torch.randn(50, 15, 3, dtype=torch.float64) * 0.5
+    again = hand_angles_to_pose(hand_pose_to_angles(pose, side, hf), side, hf)
+    assert_close(torch.cos(again.norm(dim=-1)), torch.cos(pose.norm(dim=-1)), atol=1e-8)
+
+
+def test_body_angles_round_trip(bf):
+    g = torch.Generator().manual_seed(1)
+    angles = (torch.rand(100, 6, 3, generator=g, dtype=torch.float64) * 2 - 1) * torch.tensor([150.0, 80.0, 150.0], dtype=torch.float64)
+    pose = body_angles_to_pose(angles, bf)
+    assert pose.shape == (100, 21, 3)
+    assert_close(body_pose_to_angles(pose, bf), angles, atol=1e-8, what="XYZ Euler")
+
+
+def test_euler_convention_is_intrinsic_xyz(bf):
+    angles = torch.tensor([[[20.0, 30.0, 40.0]] * 6], dtype=torch.float64)
+    pose = body_angles_to_pose(angles, bf)[0, joint_index("left_shoulder") - 1]
+    import roma
+
+    R = roma.rotvec_to_rotmat(pose)
+    Rx, Ry, Rz = (roma.rotvec_to_rotmat(torch.tensor(v, dtype=torch.float64)) for v in
+                  ([np.radians(20), 0, 0], [0, np.radians(30), 0], [0, 0, np.radians(40)]))
+    assert_close(R, Rx @ Ry @ Rz, atol=1e-3, what="R = Rx Ry Rz (the open model's frame is the T-pose frame)")
+
+
+def test_alternative_euler_is_the_same_rotation():
+    import roma
+
+    angles = torch.tensor([[10.0, 70.0, -30.0], [-150.0, -20.0, 100.0]], dtype=torch.float64)
+    R1 = roma.euler_to_rotmat("XYZ", angles, degrees=True)
+    R2 = roma.euler_to_rotmat("XYZ", alternative_euler(angles), degrees=True)
+    assert_close(R1, R2, atol=1e-10)
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_positive_bend_curls_towards_the_palm(body_model64, hf, side):
+    """Numerical check on the model: +bend moves every fingertip to the palm side (-y in the T-pose)."""
+    rest = body_model64()
+    tips = [body_model64.landmarks[f"{side[0]}{f}"] for f in ("thumb", "index", "middle", "ring", "pinky")]
+    a = torch.zeros(15, 3, dtype=torch.float64)
+    a[:, 2] = 30.0
+    out = body_model64(**{f"{side}_hand_pose": hand_angles_to_pose(a, side, hf)[None]})
+    dy = (out.vertices[0, tips, 1] - rest.vertices[0, tips, 1]).numpy()
+    assert np.all(dy < -0.02), f"{side}: fingertips must move towards the palm, dy={dy}"
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_positive_splay_moves_towards_the_little_finger(body_model64, hf, side):
+    """The KNOWN-Hand splay sign check: +splay of the index MCP brings it towards the middle finger,
+    +splay of the pinky MCP takes it away from the ring finger."""
+    s = side[0]
+    lm = body_model64.landmarks
+    rest = body_model64().vertices[0]
+
+    def gap(v, a, b):
+        return float((v[lm[f"{s}{a}"]] - v[lm[f"{s}{b}"]]).norm())
+
+    for finger, other, closer in (("index", "middle", True), ("pinky", "ring", False)):
+        a = torch.zeros(15, 3, dtype=torch.float64)
+        a[HAND_JOINTS.index(f"{finger}1"), 1] = 15.0
+        v = body_model64(**{f"{side}_hand_pose": hand_angles_to_pose(a, side, hf)[None]}).vertices[0]
+        assert (gap(v, finger, other) < gap(rest, finger, other)) == closer, f"{side} {finger}"
+
+
+def test_left_and_right_give_mirrored_answers(hf):
+    pose = torch.randn(30, 15, 3, dtype=torch.float64) * 0.4
+    right = hand_pose_to_angles(pose, "right", hf)
+    left = hand_pose_to_angles(mirror_hand_pose(pose), "left", hf)
+    assert_close(left, right, atol=1e-3, what="mirrored hands, same anatomical angles")
+    limits = load_hand_limits()
+    bad = torch.zeros(1, 15, 3, dtype=torch.float64)
+    bad[0, HAND_JOINTS.index("index2"), 2] = -40.0
+    r = rectify_hands(hand_angles_to_pose(bad, "right", hf), "right", hf, limits)
+    l_ = rectify_hands(hand_angles_to_pose(bad, "left", hf), "left", hf, limits)
+    assert_close(r.angles_after, l_.angles_after, atol=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# limits and penalty
+# ---------------------------------------------------------------------------------------------
+def test_limit_tables_load_with_sources():
+    tables = limit_tables()
+    assert {"released", "clinical"} <= set(tables["body"])
+    assert {"kit", "manotorch", "known", "clinical"} <= set(tables["hand"])
+    for name in tables["body"]:
+        t = load_body_limits(name)
+        assert t.source and np.all(t.lo <= t.hi) and t.joints == BODY_JOINTS
+    for name in tables["hand"]:
+        t = load_hand_limits(name)
+        assert t.source and np.all(t.lo <= t.hi) and t.joints == HAND_JOINTS
+    released = load_body_limits()
+    assert released.lo[BODY_JOINTS.index("left_elbow")].tolist() == [-120, -160, -140]  # DESIGN §4.2
+    with pytest.raises(FileNotFoundError, match="available"):
+        load_body_limits("nonexistent")
+
+
+def test_clinical_body_table_obeys_the_mirror_rule():
+    t = load_body_limits("clinical")
+    for part in ("shoulder", "elbow", "wrist"):
+        L, R = BODY_JOINTS.index(f"left_{part}"), BODY_JOINTS.index(f"right_{part}")
+        assert t.lo[L, 0] == t.lo[R, 0] and t.hi[L, 0] == t.hi[R, 0]
+        assert np.all(t.lo[L, 1:] == -t.hi[R, 1:]) and np.all(t.hi[L, 1:] == -t.lo[R, 1:])
+
+
+def test_biomech_penalty_zero_inside_positive_outside_and_differentiable():
+    limits = load_hand_limits()
+    inside = torch.zeros(4, 15, 3, dtype=torch.float64, requires_grad=True)
+    assert biomech_penalty(inside, limits).item() == 0.0
+    outside = torch.zeros(4, 15, 3, dtype=torch.float64)
+    outside[:, HAND_JOINTS.index("index2"), 2] = -20.0  # PIP hyperextended by 20 degrees
+    outside.requires_grad_(True)
+    loss = biomech_penalty(outside, limits)
+    assert loss.item() == pytest.approx(4 * np.radians(20.0) ** 2, rel=1e-6)
+    loss.backward()
+    g = outside.grad[:, HAND_JOINTS.index("index2"), 2]
+    assert torch.all(g < 0), "the gradient must push the bend back up into the bounds"
+    lin = biomech_penalty(outside.detach(), limits, mode="linear_mean", reduce="none")
+    assert lin.shape == (4,) and torch.allclose(lin, torch.full((4,), np.radians(20.0) / 45, dtype=torch.float64))
+
+
+# ---------------------------------------------------------------------------------------------
+# body filter
+# ---------------------------------------------------------------------------------------------
+def test_body_filter_keeps_t_pose_and_signing_rest_pose(body_model64, bf):
+    limits = load_body_limits()
+    poses = torch.cat([demo_pose(n, body_model64, dtype=torch.float64)["body_pose"]
+                       for n in ("t_pose", "signer_space", "arms_down")])
+    result = filter_body(poses, bf, limits)
+    assert result.keep.all(), result.reasons
+
+
+def _arm(bf, joint, angles):
+    a = torch.zeros(1, 6, 3, dtype=torch.float64)
+    a[0, BODY_JOINTS.index(joint)] = torch.tensor(angles, dtype=torch.float64)
+    return body_angles_to_pose(a, bf)
+
+
+def test_body_filter_rejects_with_the_right_reason(bf):
+    limits = load_body_limits()
+    behind = _arm(bf, "left_shoulder", [0.0, 40.0, -30.0])  # upper arm swung back behind the torso
+    raised = _arm(bf, "right_shoulder", [0.0, 0.0, -110.0])  # outstretched arm raised overhead
+    twisted = _arm(bf, "left_elbow", [150.0, -40.0, 0.0])
+    nan = torch.full((1, 21, 3), float("nan"), dtype=torch.float64)
+    result = filter_body(torch.cat([behind, raised, twisted, nan]), bf, limits)
+    assert not result.keep.any()
+    reasons = result.reasons
+    assert "signer_space.left_behind_torso" in reasons[0] and "right" not in reasons[0]
+    assert reasons[1] == "right_shoulder.Z"
+    assert reasons[2].startswith("left_elbow.")  # which axis depends on the Euler branch judged
+    assert reasons[3] == "invalid"
+    summary = result.summary()
+    assert summary.loc["invalid", "frames"] == 1
+
+
+def test_body_filter_adduction_rule(bf):
+    limits = load_body_limits("clinical")  # the clinical table allows 135 of adduction; the rule caps 130
+    across = _arm(bf, "right_shoulder", [0.0, 133.0, 0.0])
+    result = filter_body(across, bf, limits)
+    assert result.reasons[0] == "signer_space.right_adduction"
+
+
+def test_precision_recall():
+    keep = np.array([True, False, False, True, True])
+    corrupted = np.array([False, True, False, True, False])
+    pr = filter_precision_recall(keep, corrupted)
+    assert pr["precision"] == 0.5 and pr["recall"] == 0.5 and pr["clean_kept"] == pytest.approx(2 / 3)
+
+
+# ---------------------------------------------------------------------------------------------
+# hand rectifier
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_flat_hand_and_fist_lie_inside_the_hand_limits(hf, side):
+    limits = load_hand_limits()
+    flat = torch.zeros(1, 15, 3, dtype=torch.float64)
+    fist = hand_angles_to_pose(torch.as_tensor(handshape_angles("fist"))[None], side, hf)
+    for name, pose in (("flat", flat), ("fist", fist)):
+        excess = violations(hand_pose_to_angles(pose, side, hf), limits)
+        assert torch.all(excess == 0), f"{side} {name}: {[HAND_JOINTS[i] for i in torch.nonzero(excess.abs().sum(-1)[0]).flatten()]}"
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_hyperextended_pip_and_twisted_finger_are_flagged_and_rectified(hf, side):
+    limits = load_hand_limits()
+    angles = torch.zeros(2, 15, 3, dtype=torch.float64)
+    angles[:, :, 2] = 20.0  # a relaxed, slightly bent hand
+    pip, mcp = HAND_JOINTS.index("middle2"), HAND_JOINTS.index("ring1")
+    angles[0, pip, 2] = -40.0  # PIP hyperextended by 40 degrees
+    angles[1, mcp, 0] = 30.0  # finger twisted by 30 degrees
+    result = rectify_hands(hand_angles_to_pose(angles, side, hf), side, hf, limits)
+    assert result.excess_before[0, pip, 2] < 0 and result.excess_before[1, mcp, 0] > 0
+    flagged = np.argwhere(np.any(result.excess_before != 0, axis=-1))
+    assert flagged.tolist() == [[0, pip], [1, mcp]]
+    assert np.abs(result.excess_after).max() < 1e-6
+    assert result.angles_after[0, pip, 2] == pytest.approx(0.0, abs=1e-6)
+    assert result.angles_after[1, mcp, 0] == pytest.approx(10.0, abs=1e-6)
+    assert result.correction_deg[0, pip] == pytest.approx(40.0, abs=1e-4)
+    assert result.correction_deg[1, mcp] == pytest.approx(20.0, abs=1e-4)
+    untouched = np.ones((2, 15), bool)
+    untouched[0, pip] = untouched[1, mcp] = False
+    assert np.all(result.correction_deg[untouched] < 1e-6), "joints inside the bounds are left alone"
+
+
+def test_rectifier_with_splay_scaling(hf):
+    limits = load_hand_limits("known")
+    angles = torch.zeros(1, 15, 3, dtype=torch.float64)
+    i = HAND_JOINTS.index("index1")
+    angles[0, i] = torch.tensor([0.0, -30.0, 70.0], dtype=torch.float64)  # spread while fully bent
+    result = rectify_hands(hand_angles_to_pose(angles, "right", hf), "right", hf, limits)
+    assert result.angles_after[0, i, 1] == pytest.approx(0.0, abs=1e-6)
+    assert np.abs(result.excess_after).max() < 1e-6
+    with pytest.raises(ValueError, match="NaN"):
+        rectify_hands(torch.full((1, 15, 3), float("nan")), "right", hf, limits)
