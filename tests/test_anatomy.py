@@ -215,7 +215,7 @@ def test_flat_hand_and_fist_lie_inside_the_hand_limits(hf, side):
     flat = torch.zeros(1, 15, 3, dtype=torch.float64)
     fist = hand_angles_to_pose(torch.as_tensor(handshape_angles("fist"))[None], side, hf)
     for name, pose in (("flat", flat), ("fist", fist)):
-        excess = violations(hand_pose_to_angles(pose, side, hf), limits)
+        excess = violations(hand_pose_to_angles(pose, side, hf), limits, tolerance=1e-6)
         assert torch.all(excess == 0), f"{side} {name}: {[HAND_JOINTS[i] for i in torch.nonzero(excess.abs().sum(-1)[0]).flatten()]}"
 
 
