@@ -20,6 +20,7 @@ __all__ = [
     "cache_dir",
     "anny_cache_dir",
     "open_model_dir",
+    "corpus_dir",
     "results_root",
     "results_dir",
     "notebooks_dir",
@@ -47,6 +48,11 @@ def anny_cache_dir() -> Path:
 def open_model_dir() -> Path:
     """Folder holding the built open SMPL-X-format model and its metadata."""
     return cache_dir() / "open_model"
+
+
+def corpus_dir(kind: str, profile: str) -> Path:
+    """Where the embedded synthetic corpus ``kind`` (body / hand / generic) of a profile is kept."""
+    return cache_dir() / "corpora" / f"{kind}_{profile}"
 
 
 def results_root() -> Path:

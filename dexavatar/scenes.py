@@ -16,8 +16,9 @@ from dexavatar.body_model.poses import demo_pose
 from dexavatar.body_model.regions import REGION_NAMES, region_labels, vertex_regions
 
 __all__ = [
-    "model_facts", "body_camera", "hand_camera", "render_regions", "render_joint_map",
-    "render_poses", "render_hands", "render_shapes", "render_turntable",
+    "model_facts", "body_camera", "upper_body_camera", "hand_camera", "render_regions",
+    "render_joint_map", "render_poses", "render_hands", "render_shapes", "render_turntable",
+    "render_frames", "render_hand_comparison",
 ]
 
 REGION_COLORS = {  # lower body, upper body, LHand, RHand, head, face
@@ -63,6 +64,11 @@ def body_camera(width: int = 360, height: int = 600) -> cam.PinholeCamera:
 def _wide_camera(width: int = 600, height: int = 520) -> cam.PinholeCamera:
     """Front camera framing a T-posed body including the outstretched arms."""
     return cam.front_camera(width=width, height=height, target=(0.0, -0.35, 0.0), extent=2.05)
+
+
+def upper_body_camera(width: int = 300, height: int = 320) -> cam.PinholeCamera:
+    """A front camera framing the upper body and signer space of a body at the origin."""
+    return cam.front_camera(width=width, height=height, target=(0.0, 0.05, 0.0), extent=1.25)
 
 
 def hand_camera(model, side: str = "right", pose=None, width: int = 320, height: int = 260):
@@ -176,3 +182,32 @@ def render_turntable(model, pose: str = "signer_space", n_views: int = 12) -> li
     """RGBA frames of a posed body seen from ``n_views`` angles around it."""
     v, f, _ = _mesh(model, demo_pose(pose, model))
     return render.turntable(v, f, n_views=n_views, camera=body_camera(300, 520), target=(0.0, -0.35, 0.0))
+
+
+def _index(params: dict, i: int) -> dict:
+    return {k: v[i:i + 1] for k, v in params.items() if v is not None}
+
+
+def render_frames(model, params: dict, indices, titles=None, color=None) -> np.ndarray:
+    """Upper-body renders of frames ``indices`` of a batch of parameters (each ``(N, ...)``)."""
+    images = []
+    for i in indices:
+        v, f, _ = _mesh(model, _index(params, int(i)))
+        kwargs = {} if color is None else {"color": color}
+        images.append(render.render_mesh(v, f, upper_body_camera(), supersample=2, **kwargs))
+    if not images:
+        raise ValueError("render_frames: no frames to render")
+    return render.side_by_side(images, titles=titles)
+
+
+def render_hand_comparison(model, side: str, poses: dict, frame: int = 0) -> np.ndarray:
+    """One frame of one hand under several labelled poses (e.g. raw / rectified / clean).
+
+    ``poses``: label -> hand pose ``(N, 15, 3)`` (axis-angle).
+    """
+    images = []
+    for label, pose in poses.items():
+        params = {f"{side}_hand_pose": torch.as_tensor(pose[frame:frame + 1], dtype=torch.float32)}
+        v, f, _ = _mesh(model, params)
+        images.append(render.render_mesh(v, f, hand_camera(model, side, params, 260, 220), supersample=2))
+    return render.side_by_side(images, titles=list(poses))

@@ -242,3 +242,16 @@ def test_environment_variable_selects_the_model(tmp_path, monkeypatch):
     path = _smplx_like(tmp_path / "SMPLX_NEUTRAL.npz")
     monkeypatch.setenv("DEXAVATAR_SMPLX_MODEL", str(path))
     assert load_body_model().kind == "smplx"
+
+
+def test_keypoints_only_forward_matches_the_full_one(body_model, tmp_path):
+    p = random_params(4, 7)
+    full = body_model(**p)
+    light = body_model(**p, vertices=False)
+    assert light.vertices is None
+    assert_close(light.joints, full.joints, atol=2e-5, what="joints")
+    assert_close(light.keypoints, full.keypoints, atol=2e-5, what="keypoints")
+    # with pose correctives too (a synthetic official-layout file has random posedirs)
+    model = load_body_model(_smplx_like(tmp_path / "SMPLX_NEUTRAL.npz"))
+    q = random_params(2, 8)
+    assert_close(model(**q, vertices=False).keypoints, model(**q).keypoints, atol=1e-4, what="keypoints with posedirs")

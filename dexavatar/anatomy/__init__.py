@@ -3,7 +3,8 @@
 >>> from dexavatar.anatomy import body_frames, hand_frames, load_body_limits, filter_body
 """
 from dexavatar.anatomy.filtering import (
-    BodyFilterResult, HandRectifyResult, filter_body, filter_precision_recall, rectify_hands,
+    BodyFilterResult, HandRectifyResult, filter_body, filter_precision_recall, fingertip_error_mm,
+    rectify_hands, rotation_distance_deg,
 )
 from dexavatar.anatomy.frames import (
     BODY_AXES, BODY_JOINTS, HAND_AXES, HAND_JOINTS, BodyFrames, HandFrames, body_angles_to_pose,
@@ -21,5 +22,6 @@ __all__ = [
     "hand_pose_to_angles", "hand_angles_to_pose", "mirror_hand_pose", "mirror_body_angles",
     "JointLimits", "load_body_limits", "load_hand_limits", "limit_tables", "violations",
     "biomech_penalty", "effective_bounds", "alternative_euler", "closest_euler", "BodyFilterResult", "filter_body",
-    "filter_precision_recall", "HandRectifyResult", "rectify_hands",
+    "filter_precision_recall", "HandRectifyResult", "rectify_hands", "rotation_distance_deg",
+    "fingertip_error_mm",
 ]

@@ -23,7 +23,7 @@ from dexavatar.anatomy.frames import (
 from dexavatar.anatomy.limits import JointLimits, closest_euler, effective_bounds, violations
 
 __all__ = ["SIGNER_SPACE_MAX_ADDUCTION", "BodyFilterResult", "filter_body", "HandRectifyResult",
-           "rectify_hands", "filter_precision_recall"]
+           "rectify_hands", "filter_precision_recall", "rotation_distance_deg", "fingertip_error_mm"]
 
 SIGNER_SPACE_MAX_ADDUCTION = 130.0  # degrees of horizontal adduction (paper §3.2.1)
 _SIGN = {"left": -1.0, "right": 1.0}  # adduction is -Y on the left, +Y on the right
@@ -155,3 +155,24 @@ def rectify_hands(hand_pose, side: str, frames: HandFrames, limits: JointLimits)
         excess_after=violations(after, limits).numpy(),
         correction_deg=correction.numpy(),
     )
+
+
+def rotation_distance_deg(pose_a, pose_b) -> np.ndarray:
+    """Per joint rotation angle between two axis-angle poses ``(..., J, 3)`` -> ``(..., J)`` degrees."""
+    Ra = roma.rotvec_to_rotmat(torch.as_tensor(pose_a, dtype=torch.float64))
+    Rb = roma.rotvec_to_rotmat(torch.as_tensor(pose_b, dtype=torch.float64))
+    return torch.rad2deg(roma.rotmat_to_rotvec(Ra.transpose(-1, -2) @ Rb).norm(dim=-1)).numpy()
+
+
+def fingertip_error_mm(model, side: str, pose_a, pose_b, batch: int = 4096) -> np.ndarray:
+    """Distance (mm) between the five fingertips of two hand poses ``(T, 15, 3)`` of one hand,
+    posed on ``model`` with the body at rest -> ``(T, 5)`` (thumb, index, middle, ring, pinky)."""
+    pose_a, pose_b = torch.as_tensor(pose_a), torch.as_tensor(pose_b)
+    first = 66 if side == "left" else 71  # fingertip keypoints (dexavatar.body_model.joint_maps)
+    out = []
+    with torch.no_grad():
+        for i in range(0, len(pose_a), batch):
+            ka = model(**{f"{side}_hand_pose": pose_a[i:i + batch]}, vertices=False).keypoints[:, first:first + 5]
+            kb = model(**{f"{side}_hand_pose": pose_b[i:i + batch]}, vertices=False).keypoints[:, first:first + 5]
+            out.append(1000.0 * (ka - kb).norm(dim=-1).double().numpy())
+    return np.concatenate(out) if out else np.zeros((0, 5))

@@ -56,9 +56,10 @@ KEYPOINT_LANDMARKS = (
 
 @dataclass
 class BodyOutput:
-    """vertices (B, V, 3), joints (B, 55, 3), keypoints (B, 76, 3) = joints + landmark vertices."""
+    """vertices (B, V, 3) (None with ``vertices=False``), joints (B, 55, 3), keypoints (B, 76, 3)
+    = joints + landmark vertices."""
 
-    vertices: torch.Tensor
+    vertices: torch.Tensor | None
     joints: torch.Tensor
     keypoints: torch.Tensor
 
@@ -100,6 +101,9 @@ class BodyModel(torch.nn.Module):
         else:
             self.posedirs = None
         buf("landmark_ids", [arrays.landmarks[k] for k in KEYPOINT_LANDMARKS], torch.long)
+        # joints and landmark vertices without the full mesh (``forward(..., vertices=False)``)
+        self.register_buffer("J_template", self.J_regressor @ self.v_template, persistent=False)  # (55, 3)
+        self.register_buffer("J_dirs", torch.einsum("jv,vcn->jcn", self.J_regressor, self.shapedirs), persistent=False)
 
     @property
     def num_vertices(self) -> int:
@@ -130,7 +134,13 @@ class BodyModel(torch.nn.Module):
 
     def forward(self, global_orient=None, body_pose=None, jaw_pose=None, leye_pose=None,
                 reye_pose=None, left_hand_pose=None, right_hand_pose=None, betas=None,
-                expression=None, transl=None) -> BodyOutput:
+                expression=None, transl=None, vertices: bool = True) -> BodyOutput:
+        """Pose and shape the model (parameters as in the module doc).
+
+        ``vertices=False`` skins only the landmark vertices: ``joints`` and ``keypoints`` are
+        the same, ``vertices`` is None, and it costs a fraction of a full forward (for losses
+        on keypoints only).
+        """
         params = dict(global_orient=global_orient, body_pose=body_pose, jaw_pose=jaw_pose,
                       leye_pose=leye_pose, reye_pose=reye_pose, left_hand_pose=left_hand_pose,
                       right_hand_pose=right_hand_pose, betas=betas, expression=expression,
@@ -152,23 +162,33 @@ class BodyModel(torch.nn.Module):
             nb = self.num_betas
             coeffs = torch.cat([coeffs[:, :nb], expression, coeffs[:, nb + expression.shape[1]:]], dim=1)
 
-        v_shaped = self.v_template + blend_shapes(coeffs, self.shapedirs)  # (N, V, 3)
-        J = vertices2joints(self.J_regressor, v_shaped)  # (N, 55, 3)
+        ids = None if vertices else self.landmark_ids
+        template = self.v_template if ids is None else self.v_template[ids]
+        dirs = self.shapedirs if ids is None else self.shapedirs[ids]
+        v_shaped = template + blend_shapes(coeffs, dirs)  # (N, V or L, 3)
+        if ids is None:
+            J = vertices2joints(self.J_regressor, v_shaped)  # (N, 55, 3)
+        else:
+            J = self.J_template + blend_shapes(coeffs, self.J_dirs)
         rot = roma.rotvec_to_rotmat(pose)  # (N, 55, 3, 3)
         if self.posedirs is not None:
             eye = torch.eye(3, dtype=pose.dtype, device=pose.device)
             feature = (rot[:, 1:] - eye).reshape(n, -1)
-            v_shaped = v_shaped + (feature @ self.posedirs).reshape(n, -1, 3)
+            posedirs = self.posedirs if ids is None else \
+                self.posedirs.reshape(self.posedirs.shape[0], -1, 3)[:, ids].reshape(self.posedirs.shape[0], -1)
+            v_shaped = v_shaped + (feature @ posedirs).reshape(n, -1, 3)
         J_posed, A = batch_rigid_transform(rot, J, self.parents, dtype=pose.dtype)
-        T = torch.einsum("vj,njab->nvab", self.lbs_weights, A)  # (N, V, 4, 4)
+        weights = self.lbs_weights if ids is None else self.lbs_weights[ids]
+        T = torch.einsum("vj,njab->nvab", weights, A)  # (N, V or L, 4, 4)
         verts = torch.einsum("nvab,nvb->nva", T[..., :3, :3], v_shaped) + T[..., :3, 3]
         if transl is not None:
             t = torch.as_tensor(transl, dtype=pose.dtype, device=pose.device).reshape(n, 1, 3)
             verts, J_posed = verts + t, J_posed + t
-        keypoints = torch.cat([J_posed, verts[:, self.landmark_ids]], dim=1)
+        marks = verts[:, self.landmark_ids] if ids is None else verts
+        keypoints = torch.cat([J_posed, marks], dim=1)
         shape = tuple(batch) if batch else (1,)
         return BodyOutput(
-            vertices=verts.reshape(*shape, -1, 3),
+            vertices=verts.reshape(*shape, -1, 3) if ids is None else None,
             joints=J_posed.reshape(*shape, NUM_JOINTS, 3),
             keypoints=keypoints.reshape(*shape, -1, 3),
         )

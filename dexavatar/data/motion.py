@@ -291,6 +291,22 @@ class MotionSequence:
             frame_data={k: v[sl].copy() for k, v in self.frame_data.items()},
         )
 
+    def take(self, index) -> "MotionSequence":
+        """The frames picked by ``index`` (a boolean mask (T,) or integer indices) as a new
+        sequence. The fps is kept; ``meta["frames_taken"]`` records that the frames may no
+        longer be evenly spaced (filtered corpora)."""
+        index = np.asarray(index)
+        if index.dtype == bool and index.shape != (len(self),):
+            raise ValueError(f"{self.source}: a frame mask must have shape ({len(self)},), got {index.shape}.")
+        kw = {name: (None if getattr(self, name) is None else getattr(self, name)[index].copy())
+              for name in (*_FRAME_FIELDS, *_OPTIONAL_FRAME_FIELDS)}
+        betas = self.betas[index].copy() if self.per_frame_betas else self.betas.copy()
+        return MotionSequence(
+            **kw, betas=betas, fps=self.fps, gender=self.gender, source=self.source,
+            layout=self.layout, meta=dict(self.meta, frames_taken=True),
+            frame_data={k: v[index].copy() for k, v in self.frame_data.items()},
+        )
+
     @classmethod
     def concat(cls, sequences: Iterable["MotionSequence"]) -> "MotionSequence":
         """Frames of several sequences one after another.

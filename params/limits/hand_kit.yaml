@@ -15,8 +15,8 @@
 #   (KNOWN-Hand's -45 would let retargeting errors through).
 # - thumb: manotorch's anatomy loss (CMC twist +-45, splay [-15, 45], bend [0, 45]; MCP splay +-10,
 #   bend [0, 90]; IP bend [0, 90]) widened where a natural fist and a flat hand need it on the
-#   model's frames: CMC splay down to -45 and bend to 70 (opposition), IP hyperextension to -20
-#   (clinical thumb IP hyperextension is common; KNOWN-Hand allows 45).
+#   model's frames: CMC splay down to -45 and bend to 70 (opposition), MCP hyperextension to -30
+#   and IP hyperextension to -20 (clinically common; KNOWN-Hand allows MCP y [-100, 0] and IP 45).
 name: kit
 description: Kit default (manotorch + KNOWN-Hand + clinical; see the comments).
 source: manotorch anatomy loss; KNOWN-Hand constants.py (Zhang et al. 2024); eatonhand clinical ROM (DESIGN §4.3)
@@ -36,5 +36,5 @@ joints:
   ring2:   {min: [-10,  -5,   0], max: [10,  5, 110]}
   ring3:   {min: [-10,  -5, -10], max: [10,  5,  90]}
   thumb1:  {min: [-45, -45,   0], max: [45, 45,  70]}
-  thumb2:  {min: [-10, -10,   0], max: [10, 10,  90]}
+  thumb2:  {min: [-10, -10, -30], max: [10, 10,  90]}
   thumb3:  {min: [-10,  -5, -20], max: [10,  5,  90]}
