@@ -18,7 +18,7 @@ from dexavatar.body_model.regions import REGION_NAMES, region_labels, vertex_reg
 __all__ = [
     "model_facts", "body_camera", "upper_body_camera", "hand_camera", "render_regions",
     "render_joint_map", "render_poses", "render_hands", "render_shapes", "render_turntable",
-    "render_frames", "render_hand_comparison",
+    "render_frames", "render_hand_comparison", "render_rectification_examples",
 ]
 
 REGION_COLORS = {  # lower body, upper body, LHand, RHand, head, face
@@ -188,16 +188,17 @@ def _index(params: dict, i: int) -> dict:
     return {k: v[i:i + 1] for k, v in params.items() if v is not None}
 
 
-def render_frames(model, params: dict, indices, titles=None, color=None) -> np.ndarray:
-    """Upper-body renders of frames ``indices`` of a batch of parameters (each ``(N, ...)``)."""
+def render_frames(model, params: dict, titles=None, color=None) -> np.ndarray:
+    """Upper-body renders, side by side, of every frame of a batch of parameters (each ``(N, ...)``)."""
+    n = len(next(iter(params.values())))
     images = []
-    for i in indices:
+    for i in range(n):
         v, f, _ = _mesh(model, _index(params, int(i)))
         kwargs = {} if color is None else {"color": color}
         images.append(render.render_mesh(v, f, upper_body_camera(), supersample=2, **kwargs))
     if not images:
         raise ValueError("render_frames: no frames to render")
-    return render.side_by_side(images, titles=titles)
+    return render.side_by_side(images, titles=titles, title_size=10)
 
 
 def render_hand_comparison(model, side: str, poses: dict, frame: int = 0) -> np.ndarray:
@@ -205,9 +206,27 @@ def render_hand_comparison(model, side: str, poses: dict, frame: int = 0) -> np.
 
     ``poses``: label -> hand pose ``(N, 15, 3)`` (axis-angle).
     """
-    images = []
+    images, camera = [], hand_camera(model, side, None, 260, 220)  # one camera for every pose
     for label, pose in poses.items():
         params = {f"{side}_hand_pose": torch.as_tensor(pose[frame:frame + 1], dtype=torch.float32)}
         v, f, _ = _mesh(model, params)
-        images.append(render.render_mesh(v, f, hand_camera(model, side, params, 260, 220), supersample=2))
+        images.append(render.render_mesh(v, f, camera, supersample=2))
     return render.side_by_side(images, titles=list(poses))
+
+
+def render_rectification_examples(model, rect, side: str = "right", n: int = 3) -> np.ndarray:
+    """Rows of raw / rectified (/ clean) renders of the ``n`` most-corrected frames of one hand
+    (``rect``: :class:`dexavatar.data.cleaning.HandCorpusRectification`)."""
+    from dexavatar.data.cleaning import hand_examples
+
+    poses = {"raw": rect.raw[side], "rectified": rect.rectified[side]}
+    if rect.clean[side] is not None:
+        poses["clean"] = rect.clean[side]
+    rows = []
+    for i in hand_examples(rect, side, n):
+        row = render_hand_comparison(model, side, poses, i)
+        rows.append(render.side_by_side([row], titles=[f"frame {i}: total correction "
+                                                       f"{rect.results[side].correction_deg[i].sum():.0f} deg"]))
+    width = max(r.shape[1] for r in rows)
+    rows = [np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0)), constant_values=255) for r in rows]
+    return np.concatenate(rows, axis=0)

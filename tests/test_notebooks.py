@@ -29,3 +29,35 @@ def test_00_body_model(tmp_path, open_model_path):
         assert (out / "figures" / f"{name}.png").stat().st_size > 5000, name
     assert (out / "figures" / "turntable.gif").exists()
     assert (out / "00_body_model.html").exists() and (out / "provenance.json").exists()
+
+
+def test_01_body_filtering(tmp_path, open_model_path):
+    record = run_notebook("01_body_filtering", results_root=tmp_path, progress=False,
+                          overrides={"corpus_profile": "tiny", "n_render": 1})
+    assert record.ok, record.error
+    out = tmp_path / "01_body_filtering"
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["labelled"] and "embedded synthetic" in m["data"]
+    assert m["frames"] > 100 and 0 < m["kept"] < m["frames"]
+    # the filter catches the injected corruptions far better than chance
+    assert m["filter_recall"] > 0.7 and m["filter_precision"] > 0.6
+    assert set(m["recall_per_kind"]) <= {"over_elevated", "behind_torso", "outstretched", "over_twisted", "jitter"}
+    assert (out / "filtered_corpus" / "manifest.json").exists()
+    assert json.loads((out / "filtered_corpus" / "manifest.json").read_text())["frames"] == m["kept"]
+    for name in ("angle_histograms", "rejections_per_rule", "examples"):
+        assert (out / "figures" / f"{name}.png").exists()
+
+
+def test_02_hand_rectification(tmp_path, open_model_path):
+    record = run_notebook("02_hand_rectification", results_root=tmp_path, progress=False,
+                          overrides={"corpus_profile": "tiny", "n_render": 1})
+    assert record.ok, record.error
+    out = tmp_path / "02_hand_rectification"
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["violating_joint_frames_before"] > 0
+    assert m["violating_joint_frames_after"] == 0 and m["max_excess_after_deg"] < 1e-3
+    assert m["to_clean_rectified_deg_on_artefacts"] < m["to_clean_raw_deg_on_artefacts"]
+    assert m["fingertip_to_clean_rectified_mm"] < m["fingertip_to_clean_raw_mm"]
+    assert (out / "rectified_corpus" / "manifest.json").exists()
+    for name in ("right_hand_violations", "right_hand_angle_histograms", "distance_to_clean", "hands_before_after"):
+        assert (out / "figures" / f"{name}.png").exists()

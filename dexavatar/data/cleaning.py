@@ -32,7 +32,8 @@ from dexavatar.anatomy import (
 __all__ = [
     "prepare_corpus", "BodyFrameTable", "stack_body_frames", "body_filter_metrics",
     "per_kind_recall", "write_filtered_corpus", "HandCorpusRectification", "rectify_corpus",
-    "hand_rectification_metrics", "write_rectified_corpus",
+    "hand_rectification_metrics", "write_rectified_corpus", "corpus_overview", "body_examples",
+    "hand_examples", "hand_distance_samples", "data_label", "headline", "violation_groups",
 ]
 
 SIDES = ("left", "right")
@@ -76,6 +77,32 @@ def prepare_corpus(kind: str, corpus_path: str = "", profile: str = "quick", mod
     if current != want:
         generate_corpus(kind, config, folder, model=model, progress=progress)
     return folder, load_corpus(folder)
+
+
+def headline(metrics: dict) -> dict:
+    """The scalar entries of a metrics dict (for display)."""
+    return {k: v for k, v in metrics.items() if not isinstance(v, (dict, list))}
+
+
+def data_label(kind: str, corpus_path: str = "", profile: str = "quick") -> str:
+    """How results are labelled: the embedded synthetic corpus or the user's folder."""
+    if corpus_path:
+        return f"real data: {corpus_path}"
+    return f"embedded synthetic {kind} corpus (DexAvatar kit, profile {profile}); not the paper's data"
+
+
+def corpus_overview(folder: Path, sequences):
+    """Frames per split (and per label kind) of a corpus, as a DataFrame."""
+    import pandas as pd
+
+    from dexavatar.data.corpora import corpus_summary
+
+    if (Path(folder) / "manifest.json").exists():
+        try:
+            return corpus_summary(folder)
+        except (KeyError, ValueError):
+            pass
+    return pd.DataFrame({"files": [len(sequences)], "frames": [sum(len(s) for s in sequences)]}, index=["total"])
 
 
 @dataclass
@@ -148,6 +175,27 @@ def body_filter_metrics(result, frames: BodyFrameTable) -> dict:
         for s in sorted(set(frames.split))
     }
     return metrics
+
+
+def body_examples(result, frames: BodyFrameTable, n: int = 4, seed: int = 0) -> tuple[list[int], list[str]]:
+    """Frames to show: up to ``n`` rejected ones (the most frequent rules first, one each) and
+    ``n`` kept ones; returns frame indices and titles."""
+    rng = np.random.default_rng(seed)
+    picked, titles = [], []
+    for rule in result.summary().index:
+        if len(picked) >= n:
+            break
+        rows = np.flatnonzero(result.rules[rule].to_numpy() & ~np.isin(np.arange(len(frames)), picked))
+        if len(rows):
+            i = int(rng.choice(rows))
+            picked.append(i)
+            label = f" [{frames.corruption[i] or 'clean'}]" if frames.corruption is not None else ""
+            titles.append(f"rejected: {rule}{label}")
+    kept = np.flatnonzero(result.keep)
+    for i in rng.choice(kept, size=min(n, len(kept)), replace=False) if len(kept) else []:
+        picked.append(int(i))
+        titles.append("kept")
+    return picked, titles
 
 
 def _write(sequences, folder: Path, kind: str, note: dict) -> Path:
@@ -248,6 +296,36 @@ def hand_rectification_metrics(rect: HandCorpusRectification, model=None, tolera
     keys = m["per_side"]["left"].keys()
     m |= {k: float(np.mean([m["per_side"][sd][k] for sd in SIDES])) for k in keys}
     return m
+
+
+def hand_examples(rect: HandCorpusRectification, side: str, n: int = 3, spacing: int = 60) -> list[int]:
+    """The ``n`` frames of one hand with the largest total correction, at least ``spacing``
+    frames apart (so the examples come from different moments)."""
+    total = rect.results[side].correction_deg.sum(-1)
+    picked: list[int] = []
+    for i in np.argsort(-total, kind="stable"):
+        if total[i] <= 0 or len(picked) == n:
+            break
+        if all(abs(int(i) - j) >= spacing for j in picked):
+            picked.append(int(i))
+    return picked
+
+
+def violation_groups(rect: HandCorpusRectification, side: str) -> dict[str, np.ndarray]:
+    """Frame masks (N,) of one hand: no joint out of bounds / some joint out of bounds."""
+    violating = np.any(rect.results[side].excess_before != 0, axis=(1, 2))
+    return {"inside": ~violating, "violating": violating}
+
+
+def hand_distance_samples(rect: HandCorpusRectification, side: str) -> dict[str, np.ndarray]:
+    """Per corrupted joint-frame, the rotation distance (deg) to the clean pose of the raw and
+    of the rectified pose (empty without labels)."""
+    if rect.clean[side] is None or rect.artefacts[side] is None:
+        raise ValueError(f"the corpus has no clean {side} hand poses / artefact labels (real data): "
+                         "the distance to the clean poses cannot be measured")
+    bad = rect.artefacts[side] != 0
+    return {"raw": rotation_distance_deg(rect.raw[side], rect.clean[side])[bad],
+            "rectified": rotation_distance_deg(rect.rectified[side], rect.clean[side])[bad]}
 
 
 def write_rectified_corpus(sequences, rect: HandCorpusRectification, folder: str | Path, source: str = "") -> Path:
