@@ -21,6 +21,8 @@ __all__ = [
     "anny_cache_dir",
     "open_model_dir",
     "corpus_dir",
+    "checkpoints_dir",
+    "checkpoint_path",
     "results_root",
     "results_dir",
     "notebooks_dir",
@@ -88,3 +90,14 @@ def smplx_model_from_env() -> Path | None:
     """The licensed SMPL-X file named by ``$DEXAVATAR_SMPLX_MODEL``, or None."""
     env = os.environ.get("DEXAVATAR_SMPLX_MODEL")
     return Path(env).expanduser() if env else None
+
+
+def checkpoints_dir() -> Path:
+    """Where trained prior checkpoints are kept (``results/checkpoints``); later notebooks find
+    them here by name (``checkpoint_path("signbposer_f")``)."""
+    return results_root() / "checkpoints"
+
+
+def checkpoint_path(name: str) -> Path:
+    """``results/checkpoints/NAME.pt``."""
+    return checkpoints_dir() / f"{name}.pt"

@@ -249,6 +249,10 @@ def test_keypoints_only_forward_matches_the_full_one(body_model, tmp_path):
     full = body_model(**p)
     light = body_model(**p, vertices=False)
     assert light.vertices is None
+    ids = torch.tensor([0, 5, 100, body_model.num_vertices - 1])
+    some = body_model(**p, vertices=ids)
+    assert_close(some.vertices, full.vertices[:, ids], atol=2e-5, what="vertex subset")
+    assert_close(some.keypoints, full.keypoints, atol=2e-5, what="keypoints with a vertex subset")
     assert_close(light.joints, full.joints, atol=2e-5, what="joints")
     assert_close(light.keypoints, full.keypoints, atol=2e-5, what="keypoints")
     # with pose correctives too (a synthetic official-layout file has random posedirs)

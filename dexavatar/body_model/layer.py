@@ -134,12 +134,13 @@ class BodyModel(torch.nn.Module):
 
     def forward(self, global_orient=None, body_pose=None, jaw_pose=None, leye_pose=None,
                 reye_pose=None, left_hand_pose=None, right_hand_pose=None, betas=None,
-                expression=None, transl=None, vertices: bool = True) -> BodyOutput:
+                expression=None, transl=None, vertices=True) -> BodyOutput:
         """Pose and shape the model (parameters as in the module doc).
 
         ``vertices=False`` skins only the landmark vertices: ``joints`` and ``keypoints`` are
         the same, ``vertices`` is None, and it costs a fraction of a full forward (for losses
-        on keypoints only).
+        on keypoints only). ``vertices=ids`` (a LongTensor (K,)) skins only those vertices:
+        ``vertices`` is then (B, K, 3) (e.g. a hand region, or a subsample for a mesh loss).
         """
         params = dict(global_orient=global_orient, body_pose=body_pose, jaw_pose=jaw_pose,
                       leye_pose=leye_pose, reye_pose=reye_pose, left_hand_pose=left_hand_pose,
@@ -162,7 +163,12 @@ class BodyModel(torch.nn.Module):
             nb = self.num_betas
             coeffs = torch.cat([coeffs[:, :nb], expression, coeffs[:, nb + expression.shape[1]:]], dim=1)
 
-        ids = None if vertices else self.landmark_ids
+        if isinstance(vertices, bool):
+            subset = None
+            ids = None if vertices else self.landmark_ids
+        else:  # a vertex subset plus the landmarks
+            subset = torch.as_tensor(vertices, dtype=torch.long, device=pose.device).reshape(-1)
+            ids = torch.cat([subset, self.landmark_ids])
         template = self.v_template if ids is None else self.v_template[ids]
         dirs = self.shapedirs if ids is None else self.shapedirs[ids]
         v_shaped = template + blend_shapes(coeffs, dirs)  # (N, V or L, 3)
@@ -184,11 +190,16 @@ class BodyModel(torch.nn.Module):
         if transl is not None:
             t = torch.as_tensor(transl, dtype=pose.dtype, device=pose.device).reshape(n, 1, 3)
             verts, J_posed = verts + t, J_posed + t
-        marks = verts[:, self.landmark_ids] if ids is None else verts
+        if ids is None:
+            marks, out_verts = verts[:, self.landmark_ids], verts
+        elif subset is None:
+            marks, out_verts = verts, None
+        else:
+            marks, out_verts = verts[:, len(subset):], verts[:, :len(subset)]
         keypoints = torch.cat([J_posed, marks], dim=1)
         shape = tuple(batch) if batch else (1,)
         return BodyOutput(
-            vertices=verts.reshape(*shape, -1, 3) if ids is None else None,
+            vertices=out_verts.reshape(*shape, -1, 3) if out_verts is not None else None,
             joints=J_posed.reshape(*shape, NUM_JOINTS, 3),
             keypoints=keypoints.reshape(*shape, -1, 3),
         )
