@@ -61,3 +61,38 @@ def test_02_hand_rectification(tmp_path, open_model_path):
     assert (out / "rectified_corpus" / "manifest.json").exists()
     for name in ("right_hand_violations", "right_hand_angle_histograms", "distance_to_clean", "hands_before_after"):
         assert (out / "figures" / f"{name}.png").exists()
+
+
+def test_03_train_prior(tmp_path, open_model_path, monkeypatch):
+    monkeypatch.setenv("DEXAVATAR_RESULTS", str(tmp_path))  # checkpoints go to tmp too
+    record = run_notebook("03_train_prior", results_root=tmp_path, progress=False,
+                          overrides={"kind": "hand", "variant": "f+bio", "latent_dim": 8, "corpus_profile": "tiny",
+                                     "training": "tiny", "n_render": 1})
+    assert record.ok, record.error
+    m = json.loads((tmp_path / "03_train_prior" / "metrics.json").read_text())
+    assert m["prior"] == "signhposer_f+bio_z8_b1.5"
+    assert (tmp_path / "checkpoints" / "signhposer_f+bio_z8_b1.5.pt").exists()
+    for key in ("dev_mpjpe_mm", "dev_mpvpe_mm", "test_mpjpe_mm", "test_mpvpe_mm"):
+        assert 0 < m[key] < 200, key
+    assert 0.0 <= m["sample_violation_rate"] <= 1.0
+    assert (tmp_path / "03_train_prior" / "figures" / "loss_curves.png").exists()
+
+
+def test_04_prior_sweeps_and_10_explore(tmp_path, open_model_path, monkeypatch):
+    monkeypatch.setenv("DEXAVATAR_RESULTS", str(tmp_path))
+    record = run_notebook("04_prior_sweeps", results_root=tmp_path, progress=False,
+                          overrides={"kinds": ["hand"], "latents_hand": [6], "variants": ["u", "f"],
+                                     "corpus_profile": "tiny", "training": "tiny"})
+    assert record.ok, record.error
+    out = tmp_path / "04_prior_sweeps"
+    table = (out / "tables" / "table_S2.csv").read_text().splitlines()
+    assert len(table) == 3 and "DEV MPJPE" in table[0]  # header + u + f
+    assert json.loads((out / "metrics.json").read_text())["failed"] == 0
+    assert (tmp_path / "checkpoints" / "signhposer_f_z6.pt").exists()
+    record = run_notebook("10_explore_priors", results_root=tmp_path, progress=False,
+                          overrides={"hand_variant": "f", "hand_latent": 6, "body_latent": 5, "n_samples": 2,
+                                     "traverse_dims": [0]})
+    assert record.ok, record.error
+    m = json.loads((tmp_path / "10_explore_priors" / "metrics.json").read_text())
+    assert m["hand_prior"]["trained_here"] is False and m["body_prior"]["trained_here"] is True
+    assert (tmp_path / "10_explore_priors" / "figures" / "handshape_interpolation.png").exists()

@@ -1,0 +1,46 @@
+"""Helpers of the classroom notebook 10_explore_priors: find (or quickly train) a prior, and
+pairs of poses to interpolate between."""
+from __future__ import annotations
+
+import torch
+
+from dexavatar import paths
+from dexavatar.priors.models import PriorConfig
+
+__all__ = ["load_or_train_prior", "arm_pose_pair", "handshape_pair"]
+
+
+def load_or_train_prior(config: PriorConfig, body_model, training: str = "tiny", progress: bool = False):
+    """The prior of ``config`` from ``results/checkpoints`` (written by notebooks 03 / 04), or,
+    when that checkpoint does not exist yet, one trained now with the ``training`` budget on the
+    embedded tiny corpus (and saved). Returns ``(prior, info)``; ``info`` says which it was."""
+    from dexavatar.priors import DATA_PROFILES, data_hash, load_checkpoint, prior_dataset, save_checkpoint, train_config, train_prior
+
+    path = paths.checkpoint_path(config.name)
+    if path.exists():
+        prior, cfg, meta = load_checkpoint(path)
+        return prior, {"name": cfg.name, "checkpoint": str(path), "trained_here": False,
+                       "train_profile": (meta.get("train_config").profile if meta.get("train_config") else None)}
+    data = prior_dataset(config.kind, config.variant, body_model, profile="tiny", **DATA_PROFILES[training])
+    result = train_prior(config, train_config(training), data, body_model, progress=progress)
+    save_checkpoint(path, result.model, result.prior_config, result.train_config, data_hash(data), result.history)
+    return result.model, {"name": config.name, "checkpoint": str(path), "trained_here": True, "train_profile": training}
+
+
+def arm_pose_pair(body_model) -> tuple[torch.Tensor, torch.Tensor]:
+    """Two body poses ``(21, 3)``: arms down, and hands up in signer space."""
+    from dexavatar.body_model.poses import demo_pose
+
+    return (demo_pose("arms_down", body_model)["body_pose"][0],
+            demo_pose("signer_space", body_model)["body_pose"][0])
+
+
+def handshape_pair(body_model) -> tuple[torch.Tensor, torch.Tensor]:
+    """Two right-hand poses ``(15, 3)``: a flat hand and a fist (anatomical handshapes)."""
+    from dexavatar.anatomy import hand_angles_to_pose, hand_frames
+    from dexavatar.body_model.poses import handshape_angles
+
+    frames = hand_frames(body_model)
+    flat, fist = (hand_angles_to_pose(torch.as_tensor(handshape_angles(n)), "right", frames).float()
+                  for n in ("flat", "fist"))
+    return flat, fist

@@ -1,0 +1,128 @@
+"""Hyper-parameter sweeps of Supp Tables S1 (SignBPoser) and S2 (SignHPoser).
+
+The sweep runs notebook ``03_train_prior`` through papermill once per configuration (each run
+has its own results folder, executed notebook and metrics) and assembles the tables from the
+recorded metrics. Grids (DESIGN §4.5): latent size {31, 32, 33} (body) / {22, 23, 24} (hand);
+data variants u (unfiltered), f (filtered / rectified), f+bio (f + biomech loss); for f+bio the
+biomech constant {0.5, 1.5, 2.5}.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+__all__ = ["SWEEP_GRIDS", "SweepRun", "sweep_runs", "grid_runs", "run_sweep", "sweep_table",
+           "save_sweep_tables", "PAPER_NOTE", "TABLE_NAMES"]
+
+TABLE_NAMES = {"body": "S1", "hand": "S2"}
+
+SWEEP_GRIDS = {
+    "body": {"latent_dim": (31, 32, 33), "variant": ("u", "f", "f+bio"), "biomech_weight": (0.5, 1.5, 2.5)},
+    "hand": {"latent_dim": (22, 23, 24), "variant": ("u", "f", "f+bio"), "biomech_weight": (0.5, 1.5, 2.5)},
+}
+PAPER_NOTE = {
+    "body": "paper Supp Table S1 (SignBPoser, real data): MPJPE about 5.7-7.6 mm across the grid",
+    "hand": "paper Supp Table S2 (SignHPoser, real data): MPJPE about 0.37-0.60 mm across the grid",
+}
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    kind: str
+    variant: str
+    latent_dim: int
+    biomech_weight: float
+
+    @property
+    def name(self) -> str:
+        bio = f"_b{self.biomech_weight:g}" if self.variant == "f+bio" else ""
+        return f"{self.kind}_{self.variant.replace('+', '')}_L{self.latent_dim}{bio}"
+
+
+def sweep_runs(kind: str, latents=None, variants=None, biomech_weights=None) -> list[SweepRun]:
+    """The runs of one table; the biomech constant only varies for f+bio (others use 1.5, unused)."""
+    grid = SWEEP_GRIDS[kind]
+    latents = tuple(latents or grid["latent_dim"])
+    variants = tuple(variants or grid["variant"])
+    weights = tuple(biomech_weights or grid["biomech_weight"])
+    runs = []
+    for v in variants:
+        for L in latents:
+            for w in (weights if v == "f+bio" else (1.5,)):
+                runs.append(SweepRun(kind, v, int(L), float(w)))
+    return runs
+
+
+def grid_runs(kinds, latents_body, latents_hand, variants, biomech_weights, generic_baseline: bool = True) -> list[SweepRun]:
+    """The runs of the tables ``kinds`` (body -> S1, hand -> S2) in one list, plus (by default)
+    the generic VPoser-like prior (latent 32) as the baseline row of S1."""
+    latents = {"body": latents_body, "hand": latents_hand}
+    unknown = [k for k in kinds if k not in latents]
+    if unknown:
+        raise ValueError(f"unknown sweep kinds {unknown}; expected body and/or hand")
+    runs = [r for k in kinds for r in sweep_runs(k, latents[k], variants, biomech_weights)]
+    if generic_baseline and "body" in kinds:
+        runs.append(SweepRun("generic", "u", 32, 1.5))
+    return runs
+
+
+def run_sweep(runs: list[SweepRun], results_dir: str | Path, base: dict | None = None,
+              progress: bool = True) -> pd.DataFrame:
+    """Run notebook 03 for every configuration into ``results_dir/runs/<name>/``; a run that fails
+    is recorded (status, error) and the sweep goes on. Returns one row per run."""
+    from tqdm.auto import tqdm
+
+    from dexavatar.experiments.runner import run_notebook
+
+    rows = []
+    root = Path(results_dir) / "runs"
+    for run in tqdm(runs, desc="sweep", disable=not progress):
+        # checkpoints keep their canonical names (PriorConfig.name): later notebooks find them
+        overrides = dict(base or {}) | {"kind": run.kind, "variant": run.variant, "latent_dim": run.latent_dim,
+                                         "biomech_weight": run.biomech_weight, "checkpoint_name": "",
+                                         "n_render": 1}
+        record = run_notebook("03_train_prior", overrides=overrides, results_root=root / run.name, progress=False)
+        rows.append({"run": run.name, "kind": run.kind, "variant": run.variant, "latent_dim": run.latent_dim,
+                     "biomech_weight": run.biomech_weight if run.variant == "f+bio" else None,
+                     "status": record.status, "error": record.error_line if not record.ok else "",
+                     "seconds": round(record.duration_s, 1), **(record.metrics or {})})
+    return pd.DataFrame(rows)
+
+
+def sweep_table(runs: pd.DataFrame, kind: str, data_label: str) -> pd.DataFrame:
+    """Supp Table S1 / S2 layout: one row per (variant, latent, biomech constant), DEV and TEST
+    MPJPE / MPVPE in mm, with the data the numbers come from."""
+    cols = ["dev_mpjpe_mm", "dev_mpvpe_mm", "test_mpjpe_mm", "test_mpvpe_mm", "sample_violation_rate"]
+    kinds = ("body", "generic") if kind == "body" else (kind,)
+    df = runs[runs.kind.isin(kinds)].copy()
+    for c in cols:
+        if c not in df:
+            df[c] = float("nan")
+    df["variant"] = [("VPoser-like (generic)" if k == "generic" else v) for k, v in zip(df.kind, df.variant)]
+    for c in cols:  # the generic prior is scored on the sign corpus's DEV / TEST
+        if f"sign_{c}" in df:
+            df.loc[df.kind == "generic", c] = df.loc[df.kind == "generic", f"sign_{c}"]
+    df["bio const"] = df["biomech_weight"].map(lambda w: "-" if w is None or pd.isna(w) else f"{w:g}")
+    table = df[["variant", "latent_dim", "bio const", *cols]].rename(columns={
+        "latent_dim": "latent", "dev_mpjpe_mm": "DEV MPJPE", "dev_mpvpe_mm": "DEV MPVPE",
+        "test_mpjpe_mm": "TEST MPJPE", "test_mpvpe_mm": "TEST MPVPE",
+        "sample_violation_rate": "samples out of bounds"})
+    table.attrs["data"] = data_label
+    table.attrs["paper"] = PAPER_NOTE[kind]
+    return table.reset_index(drop=True)
+
+
+def save_sweep_tables(runs: pd.DataFrame, kinds, results_dir, corpus_path: str = "",
+                      corpus_profile: str = "quick") -> dict[str, pd.DataFrame]:
+    """Build and save (``tables/table_S1``, ``table_S2``: CSV + Markdown) the tables of ``kinds``."""
+    from dexavatar.data.cleaning import data_label
+    from dexavatar.experiments import save_table
+
+    out = {}
+    for kind in kinds:
+        table = sweep_table(runs, kind, data_label(kind, corpus_path, corpus_profile))
+        save_table(table, results_dir, f"table_{TABLE_NAMES[kind]}")
+        out[TABLE_NAMES[kind]] = table
+    return out
