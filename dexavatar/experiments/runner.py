@@ -16,6 +16,8 @@ root as working directory.
 """
 from __future__ import annotations
 
+import logging
+
 import datetime as _dt
 import importlib.metadata
 import json
@@ -258,7 +260,9 @@ def _export_html(executed: Path, html_path: Path) -> None:
     from nbconvert import HTMLExporter
 
     nb = nbformat.read(str(executed), as_version=4)
-    body, _ = HTMLExporter().from_notebook_node(nb, resources={"metadata": {"name": executed.stem}})
+    quiet = logging.getLogger("dexavatar.html_export")  # nbconvert warns about images without alt text
+    quiet.setLevel(logging.ERROR)
+    body, _ = HTMLExporter(log=quiet).from_notebook_node(nb, resources={"metadata": {"name": executed.stem}})
     html_path.write_text(body, encoding="utf-8")
 
 
