@@ -1,4 +1,5 @@
-"""Motion data: the in-memory pose sequence and the real-data loaders / writers.
+"""Data: pose sequences and their real-data loaders / writers, 2D detections (MMPose / COCO /
+Sapiens / OpenPose), the SGNify evaluation layout; corpora and cleaning live in submodules.
 
 >>> from dexavatar.data import load_motion
 >>> seq = load_motion("walk_poses.npz")            # AMASS, SMPL-X params or SignAvatars
@@ -22,7 +23,14 @@ from dexavatar.data.motion import (
     smplx_hands_mean,
 )
 
+from dexavatar.data.detections import (
+    Keypoints2D, load_coco_wholebody, load_mmpose_wholebody, load_openpose_folder, load_sapiens_json,
+)
+from dexavatar.data.sgnify import SgnifyEvalSet, read_segments, read_signs
+
 __all__ = [
+    "Keypoints2D", "load_mmpose_wholebody", "load_coco_wholebody", "load_sapiens_json",
+    "load_openpose_folder", "SgnifyEvalSet", "read_signs", "read_segments",
     "MotionSequence", "load_motion", "load_amass_npz", "save_amass_npz", "load_signavatars_pkl",
     "save_signavatars_pkl", "load_smplx_params_npz", "save_smplx_params_npz", "smplx_hands_mean",
     "AMASS_SMPLH_COLUMNS", "AMASS_SMPLX_COLUMNS", "SIGNAVATARS_COLUMNS", "SIGNAVATARS_DEFAULT_FPS",

@@ -1,0 +1,361 @@
+"""2D keypoint detections from real detectors, in the kit's two layouts (DESIGN §3).
+
+One in-memory representation, :class:`Keypoints2D`:
+
+=============  ==========  ==================================================================
+xy             (T, K, 2)   float32 pixels (x right, y down); 0 where a point is missing
+conf           (T, K)      float32 in [0, 1]; 0 = missing (no person, NaN, unlabelled)
+layout         str         ``"coco_wholebody"`` (K = 133) or ``"openpose"`` (K = 67)
+image_size     (W, H)      or None when the file does not say
+source         str         the file / folder it came from
+frame_ids      list[int]   one per row (frame number, or annotation id for COCO files)
+=============  ==========  ==================================================================
+
+Layouts: ``coco_wholebody`` is the 133-point COCO-WholeBody order (0-16 body, 17-22 feet,
+23-90 face, 91-111 left hand, 112-132 right hand), matching
+:data:`dexavatar.body_model.joint_maps.COCO_WHOLEBODY`; ``openpose`` is BODY25 (25) + left
+hand (21) + right hand (21) = 67 points, matching ``OPENPOSE_BODY25`` / ``OPENPOSE_LHAND`` /
+``OPENPOSE_RHAND`` concatenated (the face is not kept).
+
+Conventions shared by all loaders:
+
+- A frame is never dropped: a frame with no person has conf 0 everywhere (xy 0).
+- A NaN / inf coordinate or score gives conf 0 and xy 0 for that point.
+- Scores are clipped to [0, 1] (MMPose heatmap scores can exceed 1: in the real SOUP
+  predictions 1,506 of 5,453 scores are above 1, up to 1.06).
+- ``image_size=(W, H)`` can be passed to the loaders whose files do not record it.
+- Several people in a frame: the instance with the highest mean keypoint score is kept.
+- Every malformed file raises :class:`DetectionFormatError` naming the file and the problem.
+
+Formats:
+
+- :func:`load_mmpose_wholebody`: MMPose ``--save-predictions`` JSON, a list of
+  ``{frame_id, instances: [{keypoints (133, 2), keypoint_scores (133,), bbox, ...}]}``.
+  Frames missing from the list but inside [min frame_id, max frame_id] get conf 0.
+- :func:`load_coco_wholebody`: COCO-WholeBody annotations (``keypoints`` 17 body,
+  ``foot_kpts`` 6, ``face_kpts`` 68, ``lefthand_kpts`` 21, ``righthand_kpts`` 21, each as flat
+  x, y, v triples) -> one row per annotation; conf = 1 where v > 0 (labelled, visible or not),
+  else 0. Human annotations carry no score, so visibility is the only confidence there is.
+- :func:`load_sapiens_json`: Sapiens pose demo output. Source (read through the kit's search
+  tool): facebookresearch/sapiens ``lite/demo/vis_pose.py``, ``img_save_and_viz`` writes, per
+  input image, ``<image stem>.json`` = ``{"instance_info": [{"keypoints": [[x, y], ...],
+  "keypoint_scores": [...]}, ...]}`` (one entry per detected box, original-image pixels, no
+  image size). Only the 133-point (COCO-WholeBody) models are accepted here.
+- :func:`load_openpose_folder`: OpenPose ``--write_json`` output, one ``*_keypoints.json`` per
+  frame (sorted by file name) with ``people: [{pose_keypoints_2d (75), hand_left_keypoints_2d
+  (63), hand_right_keypoints_2d (63), face_keypoints_2d}]`` as x, y, c triples. The frame id
+  is the last integer in the file name before ``_keypoints`` (else the sorted position).
+"""
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "Keypoints2D", "DetectionFormatError", "LAYOUTS", "NUM_COCO_WHOLEBODY", "NUM_OPENPOSE",
+    "COCO_WHOLEBODY_PARTS", "load_mmpose_wholebody", "load_coco_wholebody", "load_sapiens_json",
+    "load_openpose_folder",
+]
+
+NUM_COCO_WHOLEBODY = 133
+NUM_OPENPOSE = 25 + 21 + 21
+LAYOUTS = {"coco_wholebody": NUM_COCO_WHOLEBODY, "openpose": NUM_OPENPOSE}
+# COCO-WholeBody annotation keys in layout order, with their point counts (checked against the
+# ViTPose / COCO-WholeBody sample annotations).
+COCO_WHOLEBODY_PARTS = [
+    ("keypoints", 17), ("foot_kpts", 6), ("face_kpts", 68), ("lefthand_kpts", 21),
+    ("righthand_kpts", 21),
+]
+
+
+class DetectionFormatError(ValueError):
+    """A detection file that cannot be read; the message names the file and the problem."""
+
+
+@dataclass
+class Keypoints2D:
+    """2D keypoints per frame; see the module docstring for the fields."""
+
+    xy: np.ndarray
+    conf: np.ndarray
+    layout: str
+    image_size: tuple[int, int] | None = None
+    source: str = ""
+    frame_ids: list[int] = field(default_factory=list)
+
+    def __post_init__(self):
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {sorted(LAYOUTS)}, got {self.layout!r}")
+        xy = np.asarray(self.xy, dtype=np.float32)
+        conf = np.asarray(self.conf, dtype=np.float32)
+        k = LAYOUTS[self.layout]
+        if xy.ndim != 3 or xy.shape[1:] != (k, 2):
+            raise ValueError(f"xy must be (T, {k}, 2) for layout {self.layout!r}, got {xy.shape}")
+        if conf.shape != xy.shape[:2]:
+            raise ValueError(f"conf must be {xy.shape[:2]}, got {conf.shape}")
+        bad = ~np.isfinite(xy).all(-1) | ~np.isfinite(conf)
+        conf = np.where(bad, 0.0, np.clip(conf, 0.0, 1.0)).astype(np.float32)
+        xy = np.where(bad[..., None], 0.0, xy).astype(np.float32)
+        self.xy, self.conf = xy, conf
+        if not self.frame_ids:
+            self.frame_ids = list(range(len(xy)))
+        if len(self.frame_ids) != len(xy):
+            raise ValueError(f"{len(self.frame_ids)} frame_ids for {len(xy)} frames")
+        self.frame_ids = [int(f) for f in self.frame_ids]
+        if self.image_size is not None:
+            self.image_size = (int(self.image_size[0]), int(self.image_size[1]))
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.xy.shape[0])
+
+    @property
+    def num_keypoints(self) -> int:
+        return int(self.xy.shape[1])
+
+    def __len__(self) -> int:
+        return self.num_frames
+
+    def with_conf(self) -> np.ndarray:
+        """(T, K, 3): x, y, confidence (the layout fitting code usually wants)."""
+        return np.concatenate([self.xy, self.conf[..., None]], axis=-1)
+
+
+# ----------------------------------------------------------------------------------- helpers
+def _fail(path, problem) -> DetectionFormatError:
+    return DetectionFormatError(f"{path}: {problem}")
+
+
+def _read_json(path):
+    path = Path(path)
+    if not path.is_file():
+        raise _fail(path, "no such file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise _fail(path, f"cannot read ({e})") from None
+    try:
+        # NaN / Infinity literals are accepted by Python's json (MMPose can write them)
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise _fail(path, f"not valid JSON ({e})") from None
+
+
+def _as_float(values, shape, path, what):
+    """Array of floats with ``shape``; None values become NaN."""
+    try:
+        arr = np.asarray(values, dtype=np.float64)  # fast path; None -> NaN
+    except (TypeError, ValueError):
+        try:  # ragged nesting: flatten by hand
+            arr = np.array([np.nan if v is None else v for v in _flatten(values)], dtype=np.float64)
+        except (TypeError, ValueError) as e:
+            raise _fail(path, f"{what} is not numeric ({e})") from None
+    if arr.size != math.prod(shape):
+        raise _fail(path, f"{what} has {arr.size} values, expected shape {shape} ({math.prod(shape)} values)")
+    return arr.reshape(shape)
+
+
+def _flatten(values):
+    if isinstance(values, (list, tuple)):
+        for v in values:
+            yield from _flatten(v)
+    else:
+        yield values
+
+
+def _best_instance(instances, path, where, k):
+    """(xy (k, 2), score (k,)) of the instance with the highest mean score (NaN-safe), or None."""
+    if instances is None:
+        return None
+    if not isinstance(instances, list):
+        raise _fail(path, f"{where}: instances must be a list, got {type(instances).__name__}")
+    best, best_mean = None, -np.inf
+    for i, inst in enumerate(instances):
+        if not isinstance(inst, dict) or "keypoints" not in inst or "keypoint_scores" not in inst:
+            raise _fail(path, f"{where}, instance {i}: needs 'keypoints' and 'keypoint_scores'")
+        xy = _as_float(inst["keypoints"], (k, 2), path, f"{where}, instance {i} keypoints")
+        sc = _as_float(inst["keypoint_scores"], (k,), path, f"{where}, instance {i} keypoint_scores")
+        finite = np.where(np.isfinite(sc), sc, 0.0)
+        mean = float(finite.mean()) if k else 0.0
+        if best is None or mean > best_mean:
+            best, best_mean = (xy, sc), mean
+    return best
+
+
+# ----------------------------------------------------------------------------------- loaders
+def load_mmpose_wholebody(path, image_size=None) -> Keypoints2D:
+    """MMPose COCO-WholeBody predictions JSON -> :class:`Keypoints2D` (``coco_wholebody``).
+
+    The file is a list of ``{frame_id, instances: [...]}`` (MMPose inferencer /
+    ``demo/topdown_demo_with_mmdet.py --save-predictions``). Rows cover every frame id from the
+    smallest to the largest present; frames with no instance or absent from the list get conf 0.
+    With several instances the one with the highest mean ``keypoint_scores`` is kept. A dict
+    with ``instance_info`` (the MMPose demo's ``{meta_info, instance_info}`` wrapper) is also
+    accepted.
+    """
+    path = Path(path)
+    data = _read_json(path)
+    if isinstance(data, dict) and "instance_info" in data:
+        data = data["instance_info"]
+    if not isinstance(data, list):
+        raise _fail(path, f"expected a list of {{frame_id, instances}}, got {type(data).__name__}")
+    k = NUM_COCO_WHOLEBODY
+    frames = {}
+    for n, entry in enumerate(data):
+        if not isinstance(entry, dict) or "frame_id" not in entry or "instances" not in entry:
+            raise _fail(path, f"entry {n}: needs 'frame_id' and 'instances'")
+        fid = entry["frame_id"]
+        if isinstance(fid, bool) or not isinstance(fid, (int, float)) or int(fid) != fid:
+            raise _fail(path, f"entry {n}: frame_id {fid!r} is not an integer")
+        fid = int(fid)
+        if fid in frames:
+            raise _fail(path, f"frame_id {fid} appears twice")
+        frames[fid] = _best_instance(entry["instances"], path, f"frame_id {fid}", k)
+    if not frames:
+        return Keypoints2D(np.zeros((0, k, 2)), np.zeros((0, k)), "coco_wholebody", image_size, str(path), [])
+    ids = list(range(min(frames), max(frames) + 1))
+    xy = np.zeros((len(ids), k, 2))
+    conf = np.zeros((len(ids), k))
+    for t, fid in enumerate(ids):
+        got = frames.get(fid)
+        if got is not None:
+            xy[t], conf[t] = got
+    return Keypoints2D(xy, conf, "coco_wholebody", image_size, str(path), ids)
+
+
+def load_coco_wholebody(path, image_id=None) -> Keypoints2D:
+    """COCO-WholeBody annotations JSON -> one row per person annotation (``coco_wholebody``).
+
+    ``image_id``: keep only that image's annotations (error if it has none or is unknown).
+    Confidence is 1 where the visibility flag v > 0 (labelled: 1 occluded, 2 visible), else 0.
+    ``frame_ids`` are the annotation ids; ``image_size`` is set when all rows come from one image
+    listed in ``images``.
+    """
+    path = Path(path)
+    data = _read_json(path)
+    if not isinstance(data, dict) or not isinstance(data.get("annotations"), list):
+        raise _fail(path, "expected a COCO dict with an 'annotations' list")
+    images = {}
+    for im in data.get("images", []) or []:
+        if isinstance(im, dict) and "id" in im:
+            images[im["id"]] = im
+    anns = data["annotations"]
+    if image_id is not None:
+        if images and image_id not in images:
+            raise _fail(path, f"image_id {image_id} is not in 'images'")
+        anns = [a for a in anns if isinstance(a, dict) and a.get("image_id") == image_id]
+        if not anns:
+            raise _fail(path, f"image_id {image_id} has no annotations")
+    k = NUM_COCO_WHOLEBODY
+    xy = np.zeros((len(anns), k, 2))
+    conf = np.zeros((len(anns), k))
+    ids, img_ids = [], set()
+    for t, ann in enumerate(anns):
+        if not isinstance(ann, dict):
+            raise _fail(path, f"annotation {t} is not an object")
+        aid = ann.get("id", t)
+        start = 0
+        for key, n in COCO_WHOLEBODY_PARTS:
+            if key not in ann:
+                raise _fail(path, f"annotation {aid}: missing '{key}' (not a COCO-WholeBody file?)")
+            trip = _as_float(ann[key], (n, 3), path, f"annotation {aid} '{key}'")
+            xy[t, start:start + n] = trip[:, :2]
+            conf[t, start:start + n] = np.where(np.isfinite(trip[:, 2]) & (trip[:, 2] > 0), 1.0, 0.0)
+            start += n
+        ids.append(int(aid))
+        img_ids.add(ann.get("image_id"))
+    size = None
+    if len(img_ids) == 1:
+        im = images.get(next(iter(img_ids)))
+        if im is not None and "width" in im and "height" in im:
+            size = (im["width"], im["height"])
+    return Keypoints2D(xy, conf, "coco_wholebody", size, str(path), ids)
+
+
+def _frame_number(name: str, default: int) -> int:
+    nums = re.findall(r"\d+", name)
+    return int(nums[-1]) if nums else default
+
+
+def load_sapiens_json(path_or_folder, image_size=None) -> Keypoints2D:
+    """Sapiens 133-keypoint output: one JSON file, or a folder of per-image ``*.json``.
+
+    Files are sorted by name; the frame id is the last integer in the file stem (else the
+    sorted position; ids must then be unique). Highest-mean-score instance per image; an empty
+    ``instance_info`` gives conf 0. Rows follow the sorted files (no gap filling).
+    """
+    p = Path(path_or_folder)
+    if p.is_dir():
+        files = sorted(f for f in p.glob("*.json") if f.is_file())
+        if not files:
+            raise _fail(p, "no *.json files in folder")
+    elif p.is_file():
+        files = [p]
+    else:
+        raise _fail(p, "no such file or folder")
+    k = NUM_COCO_WHOLEBODY
+    xy = np.zeros((len(files), k, 2))
+    conf = np.zeros((len(files), k))
+    ids = []
+    for t, f in enumerate(files):
+        data = _read_json(f)
+        if not isinstance(data, dict) or "instance_info" not in data:
+            raise _fail(f, "expected a dict with 'instance_info' (Sapiens pose output)")
+        got = _best_instance(data["instance_info"], f, "instance_info", k)
+        if got is not None:
+            xy[t], conf[t] = got
+        ids.append(_frame_number(f.stem, t))
+    if len(set(ids)) != len(ids):
+        ids = list(range(len(files)))
+    return Keypoints2D(xy, conf, "coco_wholebody", image_size, str(p), ids)
+
+
+_OPENPOSE_PARTS = [("pose_keypoints_2d", 25), ("hand_left_keypoints_2d", 21),
+                   ("hand_right_keypoints_2d", 21)]
+
+
+def load_openpose_folder(folder, image_size=None) -> Keypoints2D:
+    """OpenPose ``*_keypoints.json`` folder -> :class:`Keypoints2D` (``openpose``, 67 points).
+
+    Frames sorted by file name; with several people the one with the highest mean confidence
+    over the 67 points is kept; no person (or a missing hand array) -> conf 0 for those points.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise _fail(folder, "not a folder")
+    files = sorted(f for f in folder.glob("*_keypoints.json") if f.is_file())
+    if not files:
+        raise _fail(folder, "no *_keypoints.json files in folder")
+    k = NUM_OPENPOSE
+    xy = np.zeros((len(files), k, 2))
+    conf = np.zeros((len(files), k))
+    ids = []
+    for t, f in enumerate(files):
+        data = _read_json(f)
+        if not isinstance(data, dict) or not isinstance(data.get("people"), list):
+            raise _fail(f, "expected a dict with a 'people' list (OpenPose --write_json)")
+        best, best_mean = None, -np.inf
+        for i, person in enumerate(data["people"]):
+            if not isinstance(person, dict) or "pose_keypoints_2d" not in person:
+                raise _fail(f, f"person {i}: missing 'pose_keypoints_2d'")
+            trip = np.zeros((k, 3))
+            start = 0
+            for key, n in _OPENPOSE_PARTS:
+                vals = person.get(key) or []
+                if len(vals):  # OpenPose writes [] for parts it did not run
+                    trip[start:start + n] = _as_float(vals, (n, 3), f, f"person {i} '{key}'")
+                start += n
+            c = np.where(np.isfinite(trip[:, 2]), trip[:, 2], 0.0)
+            if best is None or c.mean() > best_mean:
+                best, best_mean = trip, c.mean()
+        if best is not None:
+            xy[t], conf[t] = best[:, :2], best[:, 2]
+        ids.append(_frame_number(f.name[: -len("_keypoints.json")], t))
+    if len(set(ids)) != len(ids):
+        ids = list(range(len(files)))
+    return Keypoints2D(xy, conf, "openpose", image_size, str(folder), ids)
