@@ -1,0 +1,310 @@
+"""Interpenetration term L_pen of the fitting objective on the CPU (DESIGN §4.6).
+
+SMPLify-X detects colliding triangle pairs with a CUDA-only BVH and penalises them with a conic
+distance field. This module is the CPU path:
+
+- :func:`find_collisions`: colliding triangle pairs found with python-fcl (``fcl.BVHModel``,
+  OBB-RSS trees, BVH-vs-BVH ``fcl.collide`` with contacts, which carry the triangle ids
+  ``b1``/``b2``).
+- :func:`penetration_loss`: a differentiable, batched torch penalty: the bi-directional
+  intrusion depth of each colliding pair.
+- :class:`PenetrationTerm`: detection under ``no_grad`` on the current vertices, then the
+  penalty; a callable for the optimiser.
+
+Self-intersection filter (the analogue of SMPLify-X's part-segmentation filter, which ignores
+collisions between neighbouring parts): triangles are labelled with a *part*, the group of
+skinning joints dominating their vertices (:data:`BODY_PARTS`: torso, head, upper arms, forearms,
+hands, thighs, shins, feet). Parts are collided pairwise; pairs of parts that are adjacent in the
+kinematic tree (:data:`ADJACENT_PARTS`: torso-head, torso-upper arm, upper arm-forearm,
+forearm-hand, torso-thigh, thigh-shin, shin-foot), whose triangles touch or cross at the seams
+in any pose, are skipped, and so is a part against itself (no finger-finger or within-torso
+collisions; self-contact within a hand is not penalised). Triangle pairs sharing a vertex are
+dropped. Part pairs whose axis-aligned bounding boxes do not overlap are skipped before any BVH is
+built; the others are cropped to the triangles touching the overlap of the two boxes and only the
+crops get a BVH (python-fcl has no refit, so trees are rebuilt each call; the crops are small:
+about 10 ms a call on the posed open model, 2 CPU cores).
+
+Known limit of the penalty: it is local to the detected pairs (the triangles crossing the other
+surface), like SMPLify-X's, so with re-detection it measures the crossing region, not the volume
+of the intrusion; it is zero for a part entirely inside another (no crossing triangles).
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from dexavatar.body_model.skeleton import JOINT_NAMES, joint_index
+
+__all__ = [
+    "BODY_PARTS", "ADJACENT_PARTS", "face_parts", "part_pairs", "find_collisions",
+    "penetration_loss", "PenetrationTerm",
+]
+
+_LH = list(range(25, 40))
+_RH = list(range(40, 55))
+
+#: part name -> SMPL-X joints whose skinning weight dominates the part's vertices
+BODY_PARTS: dict[str, list[int]] = {
+    "torso": [joint_index(n) for n in ("pelvis", "spine1", "spine2", "spine3", "neck",
+                                          "left_collar", "right_collar")],
+    "head": [joint_index(n) for n in ("head", "jaw", "left_eye", "right_eye")],
+    "left_upper_arm": [joint_index("left_shoulder")],
+    "right_upper_arm": [joint_index("right_shoulder")],
+    "left_forearm": [joint_index("left_elbow")],
+    "right_forearm": [joint_index("right_elbow")],
+    "left_hand": [joint_index("left_wrist")] + _LH,
+    "right_hand": [joint_index("right_wrist")] + _RH,
+    "left_thigh": [joint_index("left_hip")],
+    "right_thigh": [joint_index("right_hip")],
+    "left_shin": [joint_index("left_knee")],
+    "right_shin": [joint_index("right_knee")],
+    "left_foot": [joint_index("left_ankle"), joint_index("left_foot")],
+    "right_foot": [joint_index("right_ankle"), joint_index("right_foot")],
+}
+assert sorted(j for js in BODY_PARTS.values() for j in js) == list(range(len(JOINT_NAMES)))
+
+#: part pairs never tested: neighbours in the kinematic tree (their surfaces meet at the seams)
+ADJACENT_PARTS: frozenset[frozenset[str]] = frozenset(frozenset(p) for p in [
+    ("torso", "head"),
+    *[(a.format(s), b.format(s)) for s in ("left", "right") for a, b in [
+        ("torso", "{}_upper_arm"), ("{}_upper_arm", "{}_forearm"), ("{}_forearm", "{}_hand"),
+        ("torso", "{}_thigh"), ("{}_thigh", "{}_shin"), ("{}_shin", "{}_foot")]],
+])
+
+
+def _np(x, dtype=np.float64) -> np.ndarray:
+    if isinstance(x, torch.Tensor):
+        x = x.detach().cpu().numpy()
+    return np.asarray(x, dtype=dtype)
+
+
+def face_parts(lbs_weights, faces) -> tuple[np.ndarray, list[str]]:
+    """Part label (F,) of every triangle and the part names (order of :data:`BODY_PARTS`).
+
+    A vertex belongs to the part of its dominant skinning joint; a triangle to the part most of its
+    vertices belong to (the first vertex's on a three-way tie).
+    """
+    W = _np(lbs_weights)
+    F = _np(faces, np.int64)
+    names = list(BODY_PARTS)
+    joint_part = np.empty(W.shape[1], dtype=np.int64)
+    for k, n in enumerate(names):
+        joint_part[BODY_PARTS[n]] = k
+    vp = joint_part[W.argmax(1)]
+    fp = vp[F]  # (F, 3)
+    lab = fp[:, 0].copy()
+    same12 = fp[:, 1] == fp[:, 2]
+    lab[same12] = fp[same12, 1]
+    return lab, names
+
+
+def part_pairs(names: list[str], skip_adjacent: bool = True) -> list[tuple[int, int]]:
+    """Index pairs (i < j) of parts to collide: all distinct pairs minus :data:`ADJACENT_PARTS`."""
+    out = []
+    for i in range(len(names)):
+        for j in range(i + 1, len(names)):
+            if skip_adjacent and frozenset((names[i], names[j])) in ADJACENT_PARTS:
+                continue
+            out.append((i, j))
+    return out
+
+
+def _bvh(v: np.ndarray, f: np.ndarray):
+    import fcl
+
+    used, f = np.unique(f, return_inverse=True)  # only the vertices the triangles use
+    v = np.ascontiguousarray(v[used])
+    f = np.ascontiguousarray(f.reshape(-1, 3).astype(np.int32))
+    m = fcl.BVHModel()
+    m.beginModel(len(v), len(f))
+    m.addSubModel(v, f)
+    m.endModel()
+    return fcl.CollisionObject(m, fcl.Transform())
+
+
+def find_collisions(vertices, faces, face_labels=None, candidate_pairs=None,
+                    max_contacts: int = 100000) -> np.ndarray:
+    """Colliding triangle pairs ``(P, 2)`` int64 (sorted rows, each pair once).
+
+    ``vertices``: (V, 3) numpy array or tensor (one mesh); ``faces``: (F, 3).
+    ``face_labels`` (F,) int: triangle groups (e.g. :func:`face_parts`); triangles are only tested
+    against triangles of other groups, listed in ``candidate_pairs`` (a list of label pairs; None:
+    all distinct label pairs; a pair (g, g) tests a group against itself). ``face_labels=None``:
+    one group, the mesh against itself as a whole (meaningful for meshes made of separate
+    components: neighbouring triangles of a connected surface touch at their edges).
+    Pairs of triangles sharing a vertex are always dropped. Each tested group pair is first
+    cropped to the triangles touching the overlap of the two groups' bounding boxes, and BVHs are
+    built for those crops only (python-fcl has no refit; the crops are small). ``max_contacts``
+    bounds the contacts fcl reports per group pair.
+    """
+    import fcl
+
+    v = np.ascontiguousarray(_np(vertices))
+    F = np.ascontiguousarray(_np(faces, np.int64))
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise ValueError(f"vertices must be (V, 3) (one mesh), got {v.shape}")
+    if face_labels is None:
+        face_labels = np.zeros(len(F), dtype=np.int64)
+        candidate_pairs = [(0, 0)]
+    lab = _np(face_labels, np.int64)
+    groups = np.unique(lab)
+    if candidate_pairs is None:
+        candidate_pairs = [(int(a), int(b)) for i, a in enumerate(groups) for b in groups[i + 1:]]
+    idx = {int(g): np.flatnonzero(lab == g) for g in groups}
+    tri = v[F]  # (F, 3, 3)
+    tlo, thi = tri.min(axis=1), tri.max(axis=1)  # per-triangle boxes (F, 3)
+    lo = {g: tlo[ii].min(0) for g, ii in idx.items()}
+    hi = {g: thi[ii].max(0) for g, ii in idx.items()}
+
+    found = []
+    for a, b in candidate_pairs:
+        if a not in idx or b not in idx:
+            continue
+        blo, bhi = np.maximum(lo[a], lo[b]), np.minimum(hi[a], hi[b])
+        if np.any(blo > bhi):
+            continue  # the parts' boxes do not overlap
+        # crop both parts to the triangles touching the boxes' overlap: small trees to build
+        sub = []
+        for g in (a, b):
+            ii = idx[g]
+            ii = ii[np.all(tlo[ii] <= bhi, axis=1) & np.all(thi[ii] >= blo, axis=1)]
+            sub.append(ii)
+        if len(sub[0]) == 0 or len(sub[1]) == 0:
+            continue
+        oa, ob = (_bvh(v, F[ii].astype(np.int32)) for ii in sub)
+        req = fcl.CollisionRequest(num_max_contacts=max_contacts, enable_contact=True)
+        res = fcl.CollisionResult()
+        if fcl.collide(oa, ob, req, res) == 0:
+            continue
+        c = np.array([(ct.b1, ct.b2) for ct in res.contacts], dtype=np.int64).reshape(-1, 2)
+        found.append(np.stack([sub[0][c[:, 0]], sub[1][c[:, 1]]], axis=1))
+    if not found:
+        return np.zeros((0, 2), dtype=np.int64)
+    pairs = np.concatenate(found)
+    pairs = np.sort(pairs, axis=1)
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    # drop pairs sharing a vertex (neighbours on the surface)
+    fa, fb = F[pairs[:, 0]], F[pairs[:, 1]]
+    share = (fa[:, :, None] == fb[:, None, :]).any(axis=(1, 2))
+    pairs = pairs[~share]
+    return np.unique(pairs, axis=0)
+
+
+def _one_way(p: torch.Tensor, q: torch.Tensor, max_depth: float | None, margin: float) -> torch.Tensor:
+    """Depths (B, P, 3) of the vertices p (B, P, 3, 3) behind the planes of triangles q (B, P, 3, 3).
+
+    Zero for vertices in front of the plane, deeper than ``max_depth`` or whose projection on the
+    plane lies outside the triangle grown by ``margin`` (in barycentric units).
+    """
+    e1 = q[..., 1, :] - q[..., 0, :]
+    e2 = q[..., 2, :] - q[..., 0, :]
+    n = torch.linalg.cross(e1, e2, dim=-1)
+    n = n / n.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    r = p - q[..., :1, :]
+    d = (r * n[..., None, :]).sum(-1)  # (B, P, 3) signed distance
+    depth = (-d).clamp_min(0.0)
+    with torch.no_grad():  # barycentric coordinates of the projection (a mask, no gradient)
+        d11, d12, d22 = (e1 * e1).sum(-1), (e1 * e2).sum(-1), (e2 * e2).sum(-1)
+        r1, r2 = (r * e1[..., None, :]).sum(-1), (r * e2[..., None, :]).sum(-1)
+        den = (d11 * d22 - d12 * d12).clamp_min(1e-30)[..., None]
+        b1 = (d22[..., None] * r1 - d12[..., None] * r2) / den
+        b2 = (d11[..., None] * r2 - d12[..., None] * r1) / den
+        keep = (b1 >= -margin) & (b2 >= -margin) & (1.0 - b1 - b2 >= -margin)
+        if max_depth is not None:
+            keep &= depth <= max_depth
+    return torch.where(keep, depth, torch.zeros_like(depth))
+
+
+def penetration_loss(vertices: torch.Tensor, faces, pairs, max_depth: float | None = None,
+                     margin: float = 0.5, reduction: str = "sum") -> torch.Tensor:
+    """Bi-directional intrusion depth of colliding triangle pairs, ``(B,)``.
+
+    For each pair (a, b): the depth behind b's plane (b's outward normal, from the mesh winding)
+    of each vertex of a lying in b's inner half-space with its projection inside b grown by
+    ``margin`` (barycentric units), and the same with a and b swapped. Each intruding vertex counts
+    once, with its largest depth over its pairs; the loss is the sum ("sum") or mean ("mean") of
+    the squared depths. The triangles of a detected pair intersect, so the intruding vertices lie
+    within about a triangle size of the other plane; ``max_depth`` (model units) optionally ignores
+    deeper ones (e.g. a vertex on the far side of a thin part). The gradient pushes a's vertices out along b's
+    normal and b's vertices back along it (and vice versa): the surfaces separate.
+
+    ``vertices`` (B, V, 3) or (V, 3); ``pairs`` (P, 2) triangle ids (the same for every batch
+    element) or a list of B such arrays. Exactly zero
+    (with a zero gradient) when there are no pairs.
+    """
+    squeeze = vertices.ndim == 2
+    if squeeze:
+        vertices = vertices[None]
+    F = torch.as_tensor(_np(faces, np.int64), device=vertices.device)
+    if isinstance(pairs, (list, tuple)):
+        if len(pairs) != vertices.shape[0]:
+            raise ValueError(f"{len(pairs)} pair arrays for a batch of {vertices.shape[0]}")
+        out = torch.stack([penetration_loss(vertices[i], F, pr, max_depth, margin, reduction) for i, pr in enumerate(pairs)])
+        return out[0] if squeeze else out
+    pr = torch.as_tensor(_np(pairs, np.int64), device=vertices.device).reshape(-1, 2)
+    if pr.shape[0] == 0:
+        out = (vertices * 0.0).sum(dim=(-1, -2))
+        return out[0] if squeeze else out
+    ia, ib = F[pr[:, 0]], F[pr[:, 1]]  # (P, 3) vertex ids
+    ta, tb = vertices[:, ia], vertices[:, ib]  # (B, P, 3, 3)
+    da = _one_way(ta, tb, max_depth, margin)  # depths of a's vertices behind b
+    db = _one_way(tb, ta, max_depth, margin)
+    # each intruding vertex counts once, with its largest depth over the pairs it is in
+    ids = torch.cat([ia.reshape(-1), ib.reshape(-1)])
+    dep = torch.cat([da.reshape(da.shape[0], -1), db.reshape(db.shape[0], -1)], dim=1)  # (B, 6P)
+    per_vertex = vertices.new_zeros(vertices.shape[0], vertices.shape[1])
+    per_vertex = per_vertex.scatter_reduce(1, ids.expand(dep.shape[0], -1), dep, reduce="amax", include_self=True)
+    sq = per_vertex ** 2
+    out = sq.sum(-1) if reduction == "sum" else sq.sum(-1) / torch.unique(ids).numel()
+    return out[0] if squeeze else out
+
+
+class PenetrationTerm:
+    """L_pen for the optimiser: ``term(vertices (B, V, 3)) -> (B,)`` loss.
+
+    Detection (:func:`find_collisions` with the part filter, per batch element, under no_grad)
+    runs on the current vertices every call; the penalty (:func:`penetration_loss`) is
+    differentiable. ``parts``: None (the :data:`BODY_PARTS` split of ``model``'s skinning weights)
+    or a ``(face_labels, candidate_pairs)`` tuple of your own. ``max_pairs``: keep at most this many
+    pairs per element (the first ones, in triangle order) to bound the cost. ``max_depth``,
+    ``margin``, ``reduction``: as in :func:`penetration_loss`. ``last_pairs``: the pairs of the
+    last call, one array per batch element.
+    """
+
+    def __init__(self, model, parts=None, max_pairs: int | None = 20000,
+                 max_depth: float | None = None, margin: float = 0.5, reduction: str = "sum"):
+        self.faces = _np(model.faces, np.int64)
+        if parts is None:
+            lab, names = face_parts(model.lbs_weights, self.faces)
+            self.face_labels, self.candidate_pairs = lab, part_pairs(names)
+            self.part_names = names
+        else:
+            self.face_labels, self.candidate_pairs = _np(parts[0], np.int64), list(parts[1])
+            self.part_names = None
+        self.max_pairs = max_pairs
+        self.max_depth = max_depth
+        self.margin = margin
+        self.reduction = reduction
+        self.last_pairs: list[np.ndarray] = []
+
+    def detect(self, vertices) -> list[np.ndarray]:
+        v = _np(vertices)
+        if v.ndim == 2:
+            v = v[None]
+        out = []
+        for b in range(v.shape[0]):
+            p = find_collisions(v[b], self.faces, self.face_labels, self.candidate_pairs)
+            if self.max_pairs is not None:
+                p = p[: self.max_pairs]
+            out.append(p)
+        return out
+
+    def __call__(self, vertices: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            pairs = self.detect(vertices)
+        self.last_pairs = pairs
+        if vertices.ndim == 2:
+            return penetration_loss(vertices, self.faces, pairs[0], max_depth=self.max_depth, margin=self.margin,
+                                    reduction=self.reduction)
+        return penetration_loss(vertices, self.faces, pairs, max_depth=self.max_depth, margin=self.margin,
+                                    reduction=self.reduction)

@@ -1,0 +1,179 @@
+"""L_pen on the CPU (dexavatar.fitting.collision): detection with python-fcl, torch penalty."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+fcl = pytest.importorskip("fcl")
+trimesh = pytest.importorskip("trimesh")
+
+from dexavatar.fitting import PenetrationTerm, face_parts, find_collisions, penetration_loss  # noqa: E402
+
+
+def two_spheres(offset: float):
+    """Two unit icospheres, the second shifted by ``offset`` along x: vertices, faces, labels."""
+    s = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+    v0 = np.asarray(s.vertices)
+    f0 = np.asarray(s.faces, dtype=np.int64)
+    v = np.concatenate([v0, v0 + [offset, 0.0, 0.0]])
+    f = np.concatenate([f0, f0 + len(v0)])
+    lab = np.repeat([0, 1], len(f0))
+    return v, f, lab, len(v0)
+
+
+def two_boxes(offset: float):
+    b = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+    b = b.subdivide().subdivide()
+    v0, f0 = np.asarray(b.vertices), np.asarray(b.faces, dtype=np.int64)
+    v = np.concatenate([v0, v0 + [offset, 0.2, 0.1]])
+    f = np.concatenate([f0, f0 + len(v0)])
+    return v, f, np.repeat([0, 1], len(f0)), len(v0)
+
+
+@pytest.mark.parametrize("make,overlap,apart", [(two_spheres, 1.6, 2.2), (two_boxes, 0.8, 1.2)])
+def test_overlapping_meshes(make, overlap, apart):
+    v, f, lab, n0 = make(overlap)
+    pairs = find_collisions(v, f, lab)
+    assert len(pairs) > 0
+    assert np.all(lab[pairs[:, 0]] != lab[pairs[:, 1]])
+    # the same without labels: separate components, one group
+    assert len(find_collisions(v, f)) == len(pairs)
+    x = torch.tensor(v, dtype=torch.float64, requires_grad=True)
+    loss = penetration_loss(x, f, pairs)
+    assert loss.shape == () and float(loss.detach()) > 0
+    loss.backward()
+    g = x.grad
+    assert torch.isfinite(g).all()
+    # the gradient separates the meshes: the second one is pushed along +x, the first along -x
+    assert g[n0:, 0].sum() < 0 < g[:n0, 0].sum()
+    # moving the second mesh rigidly along the (mean) negative gradient lowers the loss: a small
+    # step for the same pairs; a larger one with re-detected pairs (the pair set is discrete)
+    shift = torch.zeros_like(x)
+    shift[n0:, 0] = 0.02
+    big = torch.zeros_like(x)
+    big[n0:, 0] = 0.5 * (apart - overlap)
+    with torch.no_grad():
+        l1 = penetration_loss(x + shift, f, pairs)
+        l1_det = penetration_loss(x + big, f, find_collisions((x + big).numpy(), f, lab))
+    assert float(l1) < float(loss.detach()) and float(l1_det) < float(loss.detach())
+    # batched: (B, V, 3) -> (B,)
+    xb = torch.stack([x.detach(), x.detach() + shift])
+    lb = penetration_loss(xb, f, pairs)
+    assert lb.shape == (2,) and lb[1] < lb[0]
+
+    # apart: no pairs, loss exactly 0 with a zero gradient
+    v2, f2, lab2, _ = make(apart)
+    p2 = find_collisions(v2, f2, lab2)
+    assert p2.shape == (0, 2)
+    x2 = torch.tensor(v2, requires_grad=True)
+    l2 = penetration_loss(x2[None], f2, p2)
+    assert l2.shape == (1,) and float(l2.detach()[0]) == 0.0
+    l2.sum().backward()
+    assert torch.count_nonzero(x2.grad) == 0
+
+
+def test_candidate_pairs_filter():
+    v, f, lab, _ = two_spheres(1.6)
+    assert len(find_collisions(v, f, lab, candidate_pairs=[])) == 0
+    assert len(find_collisions(v, f, lab, candidate_pairs=[(0, 1)])) > 0
+
+
+# --- the open body model --------------------------------------------------------------------
+
+def _pen_pose(model):
+    """signer_space with the right upper arm further forward/down and the elbow flexed more:
+    the right forearm and hand go through the chest."""
+    from dexavatar.body_model.poses import _rotvec, demo_pose
+    from dexavatar.body_model.skeleton import joint_index
+
+    p = demo_pose("signer_space", model)
+    p["body_pose"][0, joint_index("right_shoulder") - 1] = torch.tensor(_rotvec(("y", 60.0), ("z", 80.0)), dtype=torch.float32)
+    p["body_pose"][0, joint_index("right_elbow") - 1] = torch.tensor(_rotvec(("y", 140.0)), dtype=torch.float32)
+    return p
+
+
+@pytest.fixture(scope="module")
+def term(body_model):
+    return PenetrationTerm(body_model)
+
+
+def test_face_parts_cover_the_body(body_model):
+    lab, names = face_parts(body_model.lbs_weights, body_model.faces)
+    assert lab.shape == (body_model.faces.shape[0],)
+    assert set(np.unique(lab)) == set(range(len(names)))
+
+
+@pytest.mark.parametrize("name", ["t_pose", "arms_down", "signer_space", "point"])
+def test_rest_and_demo_poses_have_few_collisions(body_model, term, name):
+    from dexavatar.body_model.poses import demo_pose
+
+    v = body_model(**demo_pose(name, body_model)).vertices
+    pairs = term.detect(v)[0]
+    assert len(pairs) <= 5, f"{name}: {len(pairs)} colliding pairs"
+
+
+def test_hand_through_chest(body_model, term):
+    from dexavatar.body_model.skeleton import joint_index
+
+    p = _pen_pose(body_model)
+    body = p["body_pose"].clone().requires_grad_(True)
+    out = body_model(**{**p, "body_pose": body})
+    loss = term(out.vertices)
+    pairs = term.last_pairs[0]
+    assert loss.shape == (1,) and len(pairs) > 20 and float(loss.detach()[0]) > 0
+    names = term.part_names
+    parts = {frozenset((names[term.face_labels[a]], names[term.face_labels[b]])) for a, b in pairs}
+    assert frozenset(("torso", "right_forearm")) in parts or frozenset(("torso", "right_hand")) in parts
+    loss.sum().backward()
+    g = body.grad
+    assert torch.isfinite(g).all()
+    assert g[0, joint_index("right_shoulder") - 1].abs().sum() > 0
+    l0 = float(loss.detach()[0])
+    with torch.no_grad():
+        # a small step along the negative gradient lowers the loss for the same pairs ...
+        small = body - 0.02 * g / g.norm()
+        v_small = body_model(**{**p, "body_pose": small}).vertices
+        assert float(penetration_loss(v_small, body_model.faces, pairs)[0]) < l0
+        # ... and one normalised step of 0.2 rad moves the hand out: re-detected loss and pairs drop
+        v_new = body_model(**{**p, "body_pose": body - 0.2 * g / g.norm()}).vertices
+        l_new = term(v_new)
+    assert float(l_new[0]) < l0 and len(term.last_pairs[0]) < len(pairs)
+
+
+def test_optimising_the_body_pose_removes_the_penetration(body_model, term):
+    """A few Adam steps on L_pen alone (re-detecting each step) take the hand out of the chest."""
+    p = _pen_pose(body_model)
+    body = p["body_pose"].clone().requires_grad_(True)
+    opt = torch.optim.Adam([body], lr=0.02)
+    n_pairs = []
+    for _ in range(20):
+        opt.zero_grad()
+        loss = term(body_model(**{**p, "body_pose": body}).vertices).sum()
+        n_pairs.append(len(term.last_pairs[0]))
+        if n_pairs[-1] == 0:
+            break
+        (1000.0 * loss).backward()
+        assert torch.isfinite(body.grad).all()
+        opt.step()
+    assert n_pairs[0] > 20 and n_pairs[-1] == 0, n_pairs
+    assert (body - p["body_pose"]).abs().max() < 0.5  # a small correction, not a new pose
+
+
+def test_batched_term(body_model, term):
+    from dexavatar.body_model.poses import demo_pose
+
+    p0, p1 = demo_pose("t_pose", body_model), _pen_pose(body_model)
+    p = {k: torch.cat([p0[k], p1[k]]) for k in p0}
+    v = body_model(**p).vertices.detach().requires_grad_(True)
+    loss = term(v)
+    assert loss.shape == (2,) and float(loss.detach()[0]) == 0.0 and float(loss.detach()[1]) > 0
+    assert len(term.last_pairs[0]) == 0 and len(term.last_pairs[1]) > 0
+    loss.sum().backward()
+    assert torch.isfinite(v.grad).all() and torch.count_nonzero(v.grad[0]) == 0
+    # the vertex gradient of the penetrating frame lives on the right arm / hand and the torso only
+    lab = term.face_labels
+    names = term.part_names
+    moved = np.unique(body_model.faces.numpy()[np.isin(lab, [names.index(n) for n in ("torso", "right_forearm", "right_hand")])])
+    g = v.grad[1].abs().sum(-1).numpy()
+    assert g[np.setdiff1d(np.arange(len(g)), moved)].max() == 0 and g.max() > 0
