@@ -1,8 +1,26 @@
-"""Fitting (DESIGN §4.6): terms of the fitting objective. So far: L_pen on the CPU."""
+"""Fitting (paper §3.4, DESIGN §4.6): the objective's terms, the CPU interpenetration term and
+the Hand Decision Maker. (The staged optimiser and the method presets come next.)
+
+- :mod:`.objective`: Geman-McClure, joint weights, the 2D keypoint term, latent prior,
+  temporal and biomech terms, projection of the model keypoints.
+- :mod:`.collision`: L_pen (python-fcl BVH detection, differentiable intrusion penalty).
+- :mod:`.hand_decision`: the released wrist-motion rule and a small SGNify-style classifier.
+"""
 from dexavatar.fitting.collision import (
     ADJACENT_PARTS, BODY_PARTS, PenetrationTerm, face_parts, find_collisions, part_pairs,
     penetration_loss,
 )
+from dexavatar.fitting.hand_decision import (
+    Decision, HandClassifier, decision_accuracy, hand_features, released_rule, resolve,
+)
+from dexavatar.fitting.objective import (
+    body_biomech_loss, gmof, hand_biomech_loss, joint_loss, joint_weights, latent_prior_loss,
+    model_keypoints_2d, previous_frames, temporal_loss,
+)
 
-__all__ = ["ADJACENT_PARTS", "BODY_PARTS", "PenetrationTerm", "face_parts", "find_collisions",
-           "part_pairs", "penetration_loss"]
+__all__ = [
+    "ADJACENT_PARTS", "BODY_PARTS", "PenetrationTerm", "face_parts", "find_collisions", "part_pairs",
+    "penetration_loss", "Decision", "HandClassifier", "decision_accuracy", "hand_features",
+    "released_rule", "resolve", "body_biomech_loss", "gmof", "hand_biomech_loss", "joint_loss",
+    "joint_weights", "latent_prior_loss", "model_keypoints_2d", "previous_frames", "temporal_loss",
+]
