@@ -9,6 +9,7 @@ fcl = pytest.importorskip("fcl")
 trimesh = pytest.importorskip("trimesh")
 
 from dexavatar.fitting import PenetrationTerm, face_parts, find_collisions, penetration_loss  # noqa: E402
+from dexavatar.body_model.poses import demo_pose  # noqa: E402
 
 
 def two_spheres(offset: float):
@@ -81,17 +82,6 @@ def test_candidate_pairs_filter():
 
 # --- the open body model --------------------------------------------------------------------
 
-def _pen_pose(model):
-    """signer_space with the right upper arm further forward/down and the elbow flexed more:
-    the right forearm and hand go through the chest."""
-    from dexavatar.body_model.poses import _rotvec, demo_pose
-    from dexavatar.body_model.skeleton import joint_index
-
-    p = demo_pose("signer_space", model)
-    p["body_pose"][0, joint_index("right_shoulder") - 1] = torch.tensor(_rotvec(("y", 60.0), ("z", 80.0)), dtype=torch.float32)
-    p["body_pose"][0, joint_index("right_elbow") - 1] = torch.tensor(_rotvec(("y", 140.0)), dtype=torch.float32)
-    return p
-
 
 @pytest.fixture(scope="module")
 def term(body_model):
@@ -116,7 +106,7 @@ def test_rest_and_demo_poses_have_few_collisions(body_model, term, name):
 def test_hand_through_chest(body_model, term):
     from dexavatar.body_model.skeleton import joint_index
 
-    p = _pen_pose(body_model)
+    p = demo_pose("hand_through_chest", body_model)
     body = p["body_pose"].clone().requires_grad_(True)
     out = body_model(**{**p, "body_pose": body})
     loss = term(out.vertices)
@@ -143,7 +133,7 @@ def test_hand_through_chest(body_model, term):
 
 def test_optimising_the_body_pose_removes_the_penetration(body_model, term):
     """A few Adam steps on L_pen alone (re-detecting each step) take the hand out of the chest."""
-    p = _pen_pose(body_model)
+    p = demo_pose("hand_through_chest", body_model)
     body = p["body_pose"].clone().requires_grad_(True)
     opt = torch.optim.Adam([body], lr=0.02)
     n_pairs = []
@@ -163,7 +153,7 @@ def test_optimising_the_body_pose_removes_the_penetration(body_model, term):
 def test_batched_term(body_model, term):
     from dexavatar.body_model.poses import demo_pose
 
-    p0, p1 = demo_pose("t_pose", body_model), _pen_pose(body_model)
+    p0, p1 = demo_pose("t_pose", body_model), demo_pose("hand_through_chest", body_model)
     p = {k: torch.cat([p0[k], p1[k]]) for k in p0}
     v = body_model(**p).vertices.detach().requires_grad_(True)
     loss = term(v)

@@ -19,7 +19,7 @@ from dexavatar.body_model.skeleton import joint_index
 
 __all__ = ["DEMO_POSES", "HANDSHAPES", "demo_pose", "handshape_angles"]
 
-DEMO_POSES = ("t_pose", "signer_space", "fist", "flat_hand", "point", "arms_down")
+DEMO_POSES = ("t_pose", "signer_space", "fist", "flat_hand", "point", "arms_down", "hand_through_chest")
 
 
 def _rotvec(*rotations: tuple[str, float]) -> np.ndarray:
@@ -71,7 +71,7 @@ def demo_pose(name: str, model=None, batch: int = 1, dtype: torch.dtype = torch.
     def set_joint(joint: str, rotvec: np.ndarray):
         body[joint_index(joint) - 1] = rotvec
 
-    if name in ("signer_space", "fist", "point", "arms_down"):
+    if name in ("signer_space", "fist", "point", "arms_down", "hand_through_chest"):
         # arms lowered; for signing, upper arms forward and forearms up to the chest
         down = 72.0 if name == "arms_down" else 65.0
         fwd = 0.0 if name == "arms_down" else 28.0
@@ -82,7 +82,11 @@ def demo_pose(name: str, model=None, batch: int = 1, dtype: torch.dtype = torch.
             set_joint("right_elbow", _rotvec(("y", 100.0)))
             set_joint("left_wrist", _rotvec(("x", -20.0)))
             set_joint("right_wrist", _rotvec(("x", -20.0)))
-    shapes = {"fist": ("fist", "fist"), "point": ("flat", "point"), "signer_space": ("relaxed", "relaxed")}
+    if name == "hand_through_chest":  # an impossible pose: the right forearm and hand inside the torso
+        set_joint("right_shoulder", _rotvec(("y", 60.0), ("z", 80.0)))
+        set_joint("right_elbow", _rotvec(("y", 140.0)))
+    shapes = {"fist": ("fist", "fist"), "point": ("flat", "point"), "signer_space": ("relaxed", "relaxed"),
+              "hand_through_chest": ("relaxed", "relaxed")}
     hands = {"left": np.zeros((15, 3)), "right": np.zeros((15, 3))}
     if name in shapes:
         if model is None:

@@ -6,18 +6,12 @@ from __future__ import annotations
 
 import os
 import platform
-import time
 
 import torch
 
+from _timing import timeit
 
-def timeit(fn, repeat: int, warmup: int = 2) -> float:
-    for _ in range(warmup):
-        fn()
-    t0 = time.perf_counter()
-    for _ in range(repeat):
-        fn()
-    return (time.perf_counter() - t0) / repeat
+
 
 
 def main() -> None:

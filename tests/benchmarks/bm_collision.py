@@ -8,30 +8,13 @@ from __future__ import annotations
 
 import os
 import platform
-import time
 
 import torch
 
-
-def timeit(fn, repeat: int, warmup: int = 2) -> float:
-    for _ in range(warmup):
-        fn()
-    t0 = time.perf_counter()
-    for _ in range(repeat):
-        fn()
-    return (time.perf_counter() - t0) / repeat
+from _timing import timeit
 
 
-def penetrating_pose(model):
-    """signer_space with the right upper arm further forward/down and the elbow flexed to 140°:
-    the right forearm and hand go through the chest."""
-    from dexavatar.body_model.poses import _rotvec, demo_pose
-    from dexavatar.body_model.skeleton import joint_index
 
-    p = demo_pose("signer_space", model)
-    p["body_pose"][0, joint_index("right_shoulder") - 1] = torch.tensor(_rotvec(("y", 60.0), ("z", 80.0)), dtype=torch.float32)
-    p["body_pose"][0, joint_index("right_elbow") - 1] = torch.tensor(_rotvec(("y", 140.0)), dtype=torch.float32)
-    return p
 
 
 def main() -> None:
@@ -46,7 +29,7 @@ def main() -> None:
     print(f"model: {model.kind}, {model.num_vertices} vertices, {model.faces.shape[0]} faces, "
           f"{len(term.candidate_pairs)} part pairs tested")
     poses = {n: demo_pose(n, model) for n in ("t_pose", "arms_down", "signer_space", "fist")}
-    poses["penetrating"] = penetrating_pose(model)
+    poses["penetrating"] = demo_pose("hand_through_chest", model)
     for name, p in poses.items():
         with torch.no_grad():
             v = model(**p).vertices
