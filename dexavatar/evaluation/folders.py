@@ -1,0 +1,240 @@
+"""Evaluate a folder of predicted meshes against an SGNify-layout ground-truth folder.
+
+Ground truth (``gt_dir``, read with :class:`dexavatar.data.sgnify.SgnifyEvalSet`)::
+
+    gt_dir/signs.txt                         <Name> 0 (one-handed) | <Name> ~0 (two-handed)
+    gt_dir/segment.json                      {sign: [start, end]}: central frames range(start, end)
+    gt_dir/<sign>/gt_meshes/<frame:06d>.obj
+
+Predictions (``pred_dir``), one folder per sign, either layout (per sign, ``meshes/`` wins when
+it holds any ``.obj``)::
+
+    pred_dir/<sign>/<frame:06d>.obj          flat
+    pred_dir/<sign>/meshes/<frame:06d>.obj   as written by the kit's fitting runs
+
+Frame numbers are the video frame numbers of ``segment.json`` (not 0-based per clip). Every
+mesh must have the vertex order and count of the body model whose regions are used.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from .metrics import Evaluation, evaluate_sequences
+
+__all__ = ["evaluate_folders", "evaluate_command", "main", "read_obj_vertices", "prediction_folder",
+           "EvaluationInputError"]
+
+_SHOW = 10
+
+
+class EvaluationInputError(ValueError):
+    """Missing / extra / malformed input files; the message names them."""
+
+
+def read_obj_vertices(path) -> np.ndarray:
+    """The ``v`` lines of a Wavefront .obj, in file order -> ``(V, 3)`` float64 (no reordering,
+    no merging; colours after x y z are ignored)."""
+    path = Path(path)
+    rows = [line.split()[1:4] for line in path.read_text(encoding="utf-8", errors="replace").splitlines()
+            if line.startswith("v ") or line.startswith("v\t")]
+    try:
+        v = np.asarray(rows, dtype=np.float64)
+    except ValueError as e:
+        raise EvaluationInputError(f"{path}: malformed vertex line ({e})") from None
+    if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
+        raise EvaluationInputError(f"{path}: no vertices (expected 'v x y z' lines)")
+    return v
+
+
+def prediction_folder(pred_dir, sign: str) -> Path | None:
+    """The folder holding a sign's predicted meshes (``<sign>/meshes/`` or ``<sign>/``), or None."""
+    base = Path(pred_dir) / sign
+    if not base.is_dir():
+        return None
+    sub = base / "meshes"
+    if sub.is_dir() and any(sub.glob("*.obj")):
+        return sub
+    return base
+
+
+def _listing(problems: list[str]) -> str:
+    shown = problems[:_SHOW]
+    more = f"\n  ... and {len(problems) - _SHOW} more" if len(problems) > _SHOW else ""
+    return "\n".join("  " + p for p in shown) + more
+
+
+class _MeshSequences(Mapping):
+    """``{sign: (T, V, 3)}`` read from .obj files on access (nothing cached)."""
+
+    def __init__(self, files: dict, n_vertices: int, model_name: str):
+        self.files, self.n_vertices, self.model_name = files, n_vertices, model_name
+
+    def __getitem__(self, sign):
+        out = []
+        for path in self.files[sign]:
+            v = read_obj_vertices(path)
+            if len(v) != self.n_vertices:
+                raise EvaluationInputError(
+                    f"{path}: {len(v)} vertices, but the body model ({self.model_name}) has {self.n_vertices}; "
+                    "pass the model the meshes came from (model=... / --model PATH, e.g. the licensed "
+                    "SMPL-X file for SMPL-X meshes)")
+            out.append(v)
+        return np.stack(out)
+
+    def __iter__(self):
+        return iter(self.files)
+
+    def __len__(self):
+        return len(self.files)
+
+
+def _resolve_model(model):
+    from dexavatar.body_model.layer import load_body_model
+
+    if model is None:
+        return load_body_model()
+    if isinstance(model, (str, Path)):
+        return load_body_model(model)
+    return model
+
+
+def evaluate_folders(pred_dir, gt_dir, model=None, dominant: str = "right", allow_missing: bool = False,
+                     progress: bool = True) -> Evaluation:
+    """TR-V2V / MPVPE of ``pred_dir`` against the SGNify folder ``gt_dir`` (layouts: module doc).
+
+    ``model``: a body model or a model file path (None: ``load_body_model()``, the open model);
+    used only for the vertex regions, so it must be the model the meshes came from.
+    ``dominant``: the signer's dominant hand (``"right"``/``"left"``) for one-handed signs.
+    ``allow_missing``: skip missing prediction frames / sign folders (listed in
+    ``Evaluation.missing``) and ignore extra frames (``Evaluation.extra``) instead of failing.
+
+    Every sign and frame is checked before any mesh is read; problems raise ONE
+    :class:`EvaluationInputError` naming the sign folders / frame files (the first ten, then a
+    count); missing ground-truth meshes always raise. A mesh whose vertex count differs from the
+    model's raises naming the file, both counts and the fix. Only meshes are compared (no
+    joints), so the result has the region TR-V2V columns and MPVPE, not MPJPE.
+    """
+    from dexavatar.body_model.regions import vertex_regions
+    from dexavatar.data.sgnify import SgnifyEvalSet
+
+    pred_dir, gt_dir = Path(pred_dir), Path(gt_dir)
+    if not pred_dir.is_dir():
+        raise EvaluationInputError(f"prediction folder {pred_dir} does not exist")
+    ev = SgnifyEvalSet(gt_dir)
+    names = ev.sign_names
+    no_seg = [s for s in names if s not in ev.segments]
+    if no_seg:
+        raise EvaluationInputError(f"{gt_dir / ev.layout.segments_file}: no segment for sign(s) {no_seg}")
+    if not names:
+        raise EvaluationInputError(f"{gt_dir / ev.layout.signs_file}: no signs listed")
+
+    # ---- check everything first (cheap: file existence only)
+    problems, missing, extra, plan = [], {}, {}, {}
+    gt_problems = []
+    for s in names:
+        frames = list(ev.central_frames(s))
+        gt_paths = {f: ev.mesh_path(s, f) for f in frames}
+        for f, p in gt_paths.items():
+            if p is None:
+                gt_problems.append(ev.layout.mesh.format(sign=s, frame=f))
+        folder = prediction_folder(pred_dir, s)
+        if folder is None:
+            problems.append(f"missing sign folder: {s}/")
+            missing[s] = frames
+            continue
+        rel = folder.relative_to(pred_dir)
+        wanted = {f"{f:06d}.obj": f for f in frames}
+        have = {p.name for p in folder.glob("*.obj")}
+        lack = [f for name, f in wanted.items() if name not in have]
+        more = sorted(have - set(wanted))
+        for f in lack:
+            problems.append(f"missing frame: {rel.as_posix()}/{f:06d}.obj")
+        for name in more:
+            problems.append(f"extra frame (not a central frame {frames[0]}..{frames[-1]}): {rel.as_posix()}/{name}")
+        if lack:
+            missing[s] = lack
+        if more:
+            extra[s] = more
+        ok = [f for f in frames if f not in set(lack)]
+        if ok:
+            plan[s] = [(f, folder / f"{f:06d}.obj", gt_paths[f]) for f in ok]
+    if gt_problems:
+        raise EvaluationInputError(
+            f"ground truth {gt_dir}: {len(gt_problems)} central-frame mesh(es) missing:\n" + _listing(gt_problems))
+    if problems and not allow_missing:
+        raise EvaluationInputError(
+            f"predictions {pred_dir}: {len(problems)} problem(s) against the central frames of {gt_dir} "
+            "(allow_missing=True / --allow-missing skips missing frames and ignores extra ones):\n" + _listing(problems))
+    if not plan:
+        raise EvaluationInputError(f"predictions {pred_dir}: no predicted frame to evaluate for any sign")
+
+    # ---- read and evaluate, one sign at a time (meshes are not kept)
+    model = _resolve_model(model)
+    regions = vertex_regions(model)
+    n_model = int(len(regions["FBody"]))
+    model_name = str(getattr(model, "path", None) or "the given model")
+    preds = _MeshSequences({s: [pp for _f, pp, _g in plan[s]] for s in plan}, n_model, model_name)
+    gts = _MeshSequences({s: [gp for _f, _p, gp in plan[s]] for s in plan}, n_model, model_name)
+    signs = [dict(name=s, one_handed=ev.one_handed(s), dominant=dominant, regions=regions) for s in plan]
+    result = evaluate_sequences(preds, gts, signs, missing=missing if allow_missing else None,
+                                progress=progress)
+    result.extra = {k: list(v) for k, v in extra.items()}
+    result.info = {"pred_dir": str(pred_dir), "gt_dir": str(gt_dir), "model": str(getattr(model, "path", "")),
+                   "vertices": n_model, "dominant": dominant,
+                   "missing_frames": int(sum(len(v) for v in missing.values())) if allow_missing else 0}
+    return result
+
+
+def evaluate_command(pred_dir, gt_dir, out=None, model_path=None, dominant: str = "right",
+                     allow_missing: bool = False) -> int:
+    """``dexavatar evaluate PRED_DIR GT_DIR``: print the pooled table as Markdown; with ``out``
+    write ``evaluation.csv``, ``evaluation_per_sign.csv`` and ``metrics.json`` there.
+
+    Returns 0, or 2 after printing one ``error: ...`` line (stderr) for invalid input.
+    """
+    from dexavatar.data.sgnify import SgnifyFormatError
+
+    try:
+        result = evaluate_folders(pred_dir, gt_dir, model=model_path, dominant=dominant,
+                                  allow_missing=allow_missing)
+    except (EvaluationInputError, SgnifyFormatError, ValueError, FileNotFoundError, KeyError) as e:
+        msg = e.args[0] if isinstance(e, KeyError) and e.args else e
+        print(f"error: {' '.join(str(msg).split())}", file=sys.stderr)
+        return 2
+    print(result.markdown())
+    if result.missing:
+        n = sum(len(v) for v in result.missing.values())
+        print(f"\n(skipped {n} missing frame(s) in {len(result.missing)} sign(s))")
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        result.table.to_csv(out / "evaluation.csv")
+        result.per_sign.to_csv(out / "evaluation_per_sign.csv")
+        (out / "metrics.json").write_text(json.dumps(result.to_dict(), indent=2) + "\n", encoding="utf-8")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m dexavatar.evaluation.folders PRED_DIR GT_DIR [--out DIR] [--model PATH]
+    [--dominant right|left] [--allow-missing]``."""
+    ap = argparse.ArgumentParser(prog="dexavatar evaluate", description=(
+        "TR-V2V / MPVPE of predicted .obj meshes against an SGNify-layout ground-truth folder."))
+    ap.add_argument("pred_dir")
+    ap.add_argument("gt_dir")
+    ap.add_argument("--out", default=None, help="folder for evaluation.csv, evaluation_per_sign.csv, metrics.json")
+    ap.add_argument("--model", default=None, help="body model file the meshes came from (default: the open model)")
+    ap.add_argument("--dominant", default="right", choices=("right", "left"))
+    ap.add_argument("--allow-missing", action="store_true", help="skip missing frames instead of failing")
+    a = ap.parse_args(argv)
+    return evaluate_command(a.pred_dir, a.gt_dir, out=a.out, model_path=a.model, dominant=a.dominant,
+                            allow_missing=a.allow_missing)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
