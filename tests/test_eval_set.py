@@ -157,3 +157,47 @@ def test_frames_spread(body_model):
     assert all(5 <= f <= 15 for f in frames) and len(set(frames)) > 1
     for s, a in zip(es.signs, es.arrays):
         assert a["kp2d"].shape[0] == a["body_pose"].shape[0] == s["frames"]
+
+
+# ------------------------------------------------------------------------------ corruptions
+from dexavatar.data.eval_set import CORRUPTION_KINDS, corrupted_config  # noqa: E402
+
+_GT = ("betas", "global_orient", "transl", "body_pose", "left_hand_pose", "right_hand_pose", "joints3d",
+       "gt_kp2d", "kp_valid", "in_frame", "frame_ids", "camera_K", "camera_R", "camera_t")
+
+
+def _kp_error(es):
+    return float(np.mean([np.linalg.norm(a["kp2d"] - a["gt_kp2d"], axis=-1)[:, a["kp_valid"]].mean()
+                          for a in es.arrays]))
+
+
+def test_corrupted_config_levels():
+    base = EvalSetConfig.tiny()
+    assert corrupted_config(base, "blur", 0) is base
+    for kind in CORRUPTION_KINDS:
+        cfg = corrupted_config(base, kind, 3)
+        assert cfg.seed == base.seed and cfg.num_signs == base.num_signs
+    assert corrupted_config(base, "occlusion", 1).occlusion
+    half = corrupted_config(base, "noise", 1.5)
+    lo, hi = corrupted_config(base, "noise", 1), corrupted_config(base, "noise", 2)
+    assert lo.kp_noise_px < half.kp_noise_px < hi.kp_noise_px
+    with pytest.raises(ValueError, match="unknown corruption"):
+        corrupted_config(base, "rain", 1)
+    with pytest.raises(ValueError, match="level"):
+        corrupted_config(base, "blur", 4)
+
+
+@pytest.mark.parametrize("kind", ["blur", "occlusion", "noise"])
+def test_corruption_levels_raise_error_and_keep_ground_truth(body_model, tiny, kind):
+    base = EvalSetConfig.tiny()
+    errors, confs = [], []
+    for level in range(4):
+        es = tiny if level == 0 else generate_eval_set(corrupted_config(base, kind, level), body_model)
+        assert [s["name"] for s in es.signs] == [s["name"] for s in tiny.signs]
+        for a, b in zip(es.arrays, tiny.arrays):
+            for k in _GT:
+                np.testing.assert_array_equal(a[k], b[k], err_msg=f"{kind} {level}: {k}")
+        errors.append(_kp_error(es))
+        confs.append(float(np.mean([a["kp_conf"][:, a["kp_valid"]].mean() for a in es.arrays])))
+    assert all(e1 < e2 for e1, e2 in zip(errors, errors[1:])), (kind, errors)
+    assert confs[-1] < confs[0], (kind, confs)

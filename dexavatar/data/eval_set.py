@@ -39,6 +39,42 @@ under the skin, `_DEPTH_TOL`: 1.5 cm for finger joints to 10-14 cm for shoulders
 confidence x ``occluded_conf`` and noise x ``occluded_noise_scale``, and are missed (confidence
 0) with probability ``occluded_miss``; any point's confidence is dropped (x U(0, 0.5)) with
 probability ``conf_drop``; the hands' points are exchanged with probability ``swap_prob`` per frame.
+Fast points also lose confidence, x exp(-``blur_conf`` x speed) (0 by default), and the occlusion
+tolerances are ``_DEPTH_TOL`` x ``occlusion_tol_scale`` (1 by default).
+
+Corruptions for the robustness study (DESIGN §5): :func:`corrupted_config` ``(base, kind, level)``
+returns ``base`` with one corruption's severity applied; the ground truth (signers, motion, GT
+parameters, meshes, camera) is identical at every level for the same seed, because every random
+draw before the detector model is unchanged and the detector model draws the same numbers at
+every setting: only the detector outputs (``kp2d``, ``kp_conf``, ``occluded``) change, plus the
+frames that :func:`dexavatar.data.eval_export.render_sign_frames` renders (``render_blur_frames``,
+``image_noise_std``). Level 0 is ``base`` itself; level L adds ``table[L] - table[0]`` to each
+parameter (``occlusion_tol_scale`` and the render settings are set, not added; ``occlusion`` is
+switched on for every occlusion level > 0); fractional levels interpolate linearly;
+probabilities are clipped to [0, 1]. :data:`CORRUPTION_LEVELS`:
+
+=========  ========================  =======  ======  ======  ======
+kind       parameter                 0        1       2       3
+=========  ========================  =======  ======  ======  ======
+blur       ``blur_factor``           0.15     0.40    0.80    1.20
+blur       ``blur_conf`` (/ px/frm)  0        0.010   0.020   0.040
+blur       ``render_blur_frames``    0        0.5     1.0     1.5
+occlusion  ``occluded_conf``         0.35     0.25    0.15    0.05
+occlusion  ``occluded_miss``         0.20     0.35    0.50    0.70
+occlusion  ``occluded_noise_scale``  3.0      4.0     6.0     8.0
+occlusion  ``occlusion_tol_scale``   1.0      0.8     0.6     0.4
+noise      ``image_noise_std``       0        10      20      40
+noise      ``kp_noise_px``           2.0      3.0     4.5     7.0
+noise      ``hand_noise_px``         1.5      2.5     4.0     6.0
+noise      ``conf_drop``             0.03     0.06    0.10    0.15
+=========  ========================  =======  ======  ======  ======
+
+``blur`` = motion blur: a larger velocity-dependent error along each point's image motion and
+lower confidence on fast points; rendered frames average the mesh over ``render_blur_frames``
+frames of motion. ``occlusion`` = self-occlusion severity: occluded points keep less confidence,
+are missed more often and get more noise, and thinner depth margins make more points count as
+hidden. ``noise`` = Gaussian image noise (sigma ``image_noise_std`` grey levels in the rendered
+frames): larger keypoint noise everywhere and more confidence drops.
 """
 from __future__ import annotations
 
@@ -51,7 +87,8 @@ import numpy as np
 import pandas as pd
 import torch
 
-__all__ = ["EvalSetConfig", "EvalSet", "generate_eval_set", "occluded_points", "in_frame", "LHAND", "RHAND"]
+__all__ = ["EvalSetConfig", "EvalSet", "generate_eval_set", "occluded_points", "in_frame", "LHAND", "RHAND",
+           "corrupted_config", "CORRUPTION_LEVELS", "CORRUPTION_KINDS"]
 
 LHAND = slice(91, 112)
 RHAND = slice(112, 133)
@@ -92,6 +129,10 @@ class EvalSetConfig:
     occluded_conf: float = 0.35
     occluded_noise_scale: float = 3.0
     occluded_miss: float = 0.2
+    blur_conf: float = 0.0             # confidence x exp(-blur_conf x speed (px / frame))
+    occlusion_tol_scale: float = 1.0   # x _DEPTH_TOL (smaller: more points count as hidden)
+    render_blur_frames: float = 0.0    # rendered frames: motion blur over this many frames
+    image_noise_std: float = 0.0       # rendered frames: Gaussian noise sigma, grey levels (0-255)
 
     @classmethod
     def tiny(cls, **kw) -> "EvalSetConfig":
@@ -115,6 +156,11 @@ class EvalSetConfig:
         for name in ("conf_drop", "swap_prob", "occluded_miss", "regressor_bias"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1]")
+        for name in ("blur_conf", "render_blur_frames", "image_noise_std"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0")
+        if self.occlusion_tol_scale <= 0:
+            raise ValueError("occlusion_tol_scale must be positive")
 
 
 @dataclass
@@ -189,6 +235,8 @@ def _detections(cfg: EvalSetConfig, rng, gt_uv, valid, occluded):
     xy = gt_uv + noise + blur
     err = np.linalg.norm(noise + blur, axis=-1)
     conf = np.clip(rng.normal(0.92, 0.03, (T, K)), 0.0, 1.0) * np.exp(-err / 40.0)
+    if cfg.blur_conf > 0:
+        conf = conf * np.exp(-cfg.blur_conf * speed)
     conf = np.where(occluded, conf * cfg.occluded_conf, conf)
     conf = np.where(occluded & (rng.random((T, K)) < cfg.occluded_miss), 0.0, conf)
     conf = np.where(rng.random((T, K)) < cfg.conf_drop, conf * rng.uniform(0, 0.5, (T, K)), conf)
@@ -210,6 +258,48 @@ _DEPTH_TOL[9:11] = 0.04  # wrists
 _DEPTH_TOL[11:17] = 0.14  # hips, knees, ankles
 _DEPTH_TOL[91:] = 0.015  # finger joints
 _DEPTH_TOL[[91, 112]] = 0.03  # hand roots (the wrists)
+
+
+#: kind -> parameter -> values at levels 0, 1, 2, 3 (see the module doc's table)
+CORRUPTION_LEVELS = {
+    "blur": {"blur_factor": (0.15, 0.40, 0.80, 1.20), "blur_conf": (0.0, 0.01, 0.02, 0.04),
+             "render_blur_frames": (0.0, 0.5, 1.0, 1.5)},
+    "occlusion": {"occluded_conf": (0.35, 0.25, 0.15, 0.05), "occluded_miss": (0.20, 0.35, 0.50, 0.70),
+                  "occluded_noise_scale": (3.0, 4.0, 6.0, 8.0), "occlusion_tol_scale": (1.0, 0.8, 0.6, 0.4)},
+    "noise": {"image_noise_std": (0.0, 10.0, 20.0, 40.0), "kp_noise_px": (2.0, 3.0, 4.5, 7.0),
+              "hand_noise_px": (1.5, 2.5, 4.0, 6.0), "conf_drop": (0.03, 0.06, 0.10, 0.15)},
+}
+CORRUPTION_KINDS = tuple(CORRUPTION_LEVELS)
+_SET_NOT_ADDED = {"occlusion_tol_scale", "render_blur_frames", "image_noise_std"}
+_PROBABILITIES = {"occluded_conf", "occluded_miss", "conf_drop"}
+
+
+def corrupted_config(base: EvalSetConfig, kind: str, level: int | float) -> EvalSetConfig:
+    """``base`` with the ``kind`` corruption ("blur", "occlusion", "noise") at severity ``level``
+    (0 = ``base``; up to 3; fractions interpolate). Only detector outputs and rendered frames
+    change; the ground truth stays the same (module doc, table :data:`CORRUPTION_LEVELS`)."""
+    from dataclasses import replace
+
+    if kind not in CORRUPTION_LEVELS:
+        raise ValueError(f"unknown corruption kind {kind!r}; expected one of {CORRUPTION_KINDS}")
+    top = len(next(iter(CORRUPTION_LEVELS[kind].values()))) - 1
+    level = float(level)
+    if not 0.0 <= level <= top:
+        raise ValueError(f"corruption level must be in [0, {top}], got {level}")
+    if level == 0:
+        return base
+    grid = np.arange(top + 1)
+    changes = {}
+    for name, values in CORRUPTION_LEVELS[kind].items():
+        value = float(np.interp(level, grid, values))
+        if name not in _SET_NOT_ADDED:
+            value = getattr(base, name) + value - values[0]
+        if name in _PROBABILITIES:
+            value = min(max(value, 0.0), 1.0)
+        changes[name] = max(value, 0.0) if name != "occlusion_tol_scale" else value
+    if kind == "occlusion":
+        changes["occlusion"] = True
+    return replace(base, **changes)
 
 
 def in_frame(uv, width: int, height: int) -> np.ndarray:
@@ -288,7 +378,8 @@ def generate_eval_set(config: EvalSetConfig | None = None, model=None, folder: s
         camera = _upper_body_camera(kp3d, cfg.width, cfg.height)
         coco3d, valid = select(kp3d, COCO_WHOLEBODY)
         gt_uv = np.where(valid[:, None], project(coco3d, camera), 0.0)  # the 68 face points: 0, invalid
-        occluded = occluded_points(verts, faces, coco3d, camera) if cfg.occlusion else np.zeros((T, 133), bool)
+        occluded = (occluded_points(verts, faces, coco3d, camera, _DEPTH_TOL * cfg.occlusion_tol_scale)
+                    if cfg.occlusion else np.zeros((T, 133), bool))
         occluded &= valid[None]
         xy, conf, swapped = _detections(cfg, rng, gt_uv, valid, occluded)
         inside = in_frame(gt_uv, cfg.width, cfg.height) & valid[None]
