@@ -38,6 +38,10 @@ osmesa:
 		echo "      (without it renders are skipped in tests and fail in notebooks; everything else works)"; \
 	fi
 
+# optional detection extra (MediaPipe Holistic offline, pose-format .pose files)
+detect: setup
+	$(PY) -m pip install --quiet --no-deps -r environment-detect.txt
+
 model: setup
 	$(PY) -m dexavatar build-model
 

@@ -1,0 +1,29 @@
+"""Fit your own video on a CPU: read a clip, detect 2D keypoints, initialise, show the result.
+
+- :mod:`~dexavatar.video.io`: :func:`read_frames` (a video file or a folder of images) and
+  :func:`write_video`; every unreadable input raises :class:`VideoInputError`.
+- :mod:`~dexavatar.video.detect`: :func:`detect_holistic`, offline MediaPipe Holistic
+  (optional extra: ``make detect``) mapped into COCO-WholeBody 133.
+- :mod:`~dexavatar.video.pose_file`: :func:`load_pose_file` for ``.pose`` files of the
+  ``pose-format`` package (MediaPipe Holistic or OpenPose layout).
+- :mod:`~dexavatar.video.initialise`: :func:`camera_from_torso`, a camera and per-frame body
+  translation from the detected torso, without learned regressors.
+- :mod:`~dexavatar.video.overlay`: :func:`overlay_video` and :func:`side_by_side_video`.
+
+Exports of fitted meshes (OBJ sequences, animated glTF) live in :mod:`dexavatar.export`.
+Nothing here imports mediapipe or pose-format until it is used.
+"""
+from __future__ import annotations
+
+from dexavatar.video.io import VideoInputError, read_frames, write_video
+from dexavatar.video.detect import DetectorUnavailable, detect_holistic, holistic_landmarks, holistic_to_coco
+from dexavatar.video.pose_file import load_pose_file
+from dexavatar.video.initialise import camera_from_torso, default_focal, video_camera
+from dexavatar.video.overlay import overlay_video, side_by_side_video
+
+__all__ = [
+    "VideoInputError", "read_frames", "write_video",
+    "DetectorUnavailable", "detect_holistic", "holistic_landmarks", "holistic_to_coco",
+    "load_pose_file", "camera_from_torso", "default_focal", "video_camera",
+    "overlay_video", "side_by_side_video",
+]

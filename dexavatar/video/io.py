@@ -1,0 +1,210 @@
+"""Read a video (file or folder of frames) into memory, and write one.
+
+:func:`read_frames` returns ``(frames (T, H, W, 3) uint8 RGB, fps)``. Sources:
+
+- a video file (anything ffmpeg reads: .mp4, .mov, .avi, .mkv, .webm, ...), decoded through
+  imageio-ffmpeg (in the kit's main environment);
+- a folder of images (.png, .jpg, .jpeg, .bmp, .tif, .tiff, .webp), read in natural sort order
+  (``frame_2`` before ``frame_10``); all must have the same size; its fps is ``folder_fps``;
+- a single image file (one frame).
+
+Every problem with the input (missing path, empty folder, corrupt or unsupported file, images
+of different sizes, no frames) raises :class:`VideoInputError`, a ``ValueError`` whose message
+names the file and says what to do; no decoder traceback escapes.
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["VideoInputError", "IMAGE_SUFFIXES", "read_frames", "write_video"]
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
+
+
+class VideoInputError(ValueError):
+    """A video or frame folder that cannot be read; the message names it and says what to do."""
+
+
+def _natural_key(path: Path):
+    return [int(s) if s.isdigit() else s.lower() for s in re.split(r"(\d+)", path.name)]
+
+
+def _as_rgb(image: np.ndarray, where) -> np.ndarray:
+    image = np.asarray(image)
+    if image.dtype != np.uint8:
+        if np.issubdtype(image.dtype, np.integer) and image.max(initial=0) > 255:  # 16-bit images
+            image = (image / 257.0).round()
+        image = np.clip(image, 0, 255).astype(np.uint8)
+    if image.ndim == 2:
+        image = np.repeat(image[..., None], 3, axis=2)
+    if image.ndim != 3 or image.shape[2] not in (1, 3, 4):
+        raise VideoInputError(f"{where}: expected an RGB image, got an array of shape {image.shape}")
+    if image.shape[2] == 1:
+        image = np.repeat(image, 3, axis=2)
+    return np.ascontiguousarray(image[..., :3])
+
+
+def _check_args(max_frames, stride):
+    if max_frames is not None and (int(max_frames) != max_frames or max_frames < 1):
+        raise ValueError(f"max_frames: expected a positive integer or None, got {max_frames!r}")
+    if int(stride) != stride or stride < 1:
+        raise ValueError(f"stride: expected a positive integer, got {stride!r}")
+
+
+def _progress(iterable, total, desc, enabled):
+    if not enabled:
+        return iterable
+    from tqdm.auto import tqdm
+
+    return tqdm(iterable, total=total, desc=desc, unit="frame", leave=False)
+
+
+def _read_image(path: Path) -> np.ndarray:
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as im:
+            im = im.convert("RGB") if im.mode not in ("RGB", "L", "I;16", "I") else im
+            return _as_rgb(np.asarray(im), path)
+    except (UnidentifiedImageError, OSError, ValueError) as e:
+        raise VideoInputError(f"{path}: not a readable image ({type(e).__name__}: {e}); "
+                              f"re-save it as PNG or JPEG, or remove it from the folder") from None
+
+
+def _read_folder(folder: Path, max_frames, stride, progress, folder_fps):
+    files = sorted((p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES),
+                   key=_natural_key)
+    if not files:
+        others = sorted(p.name for p in folder.iterdir())[:5]
+        hint = f" (it holds {', '.join(others)}{', ...' if len(others) == 5 else ''})" if others else " (it is empty)"
+        raise VideoInputError(f"{folder}: no image frames ({', '.join(IMAGE_SUFFIXES)}) in this folder{hint}; "
+                              f"pass a video file, or a folder of frames such as one written by "
+                              f"`ffmpeg -i clip.mp4 {folder}/frame_%06d.png`")
+    files = files[::stride]
+    if max_frames is not None:
+        files = files[:max_frames]
+    frames = []
+    for path in _progress(files, len(files), f"reading {folder.name}", progress):
+        image = _read_image(path)
+        if frames and image.shape != frames[0].shape:
+            raise VideoInputError(f"{path}: size {image.shape[1]}x{image.shape[0]} differs from the first frame "
+                                  f"{files[0].name} ({frames[0].shape[1]}x{frames[0].shape[0]}); all frames of a "
+                                  f"folder must have the same size (resize them, or split the folder)")
+        frames.append(image)
+    return np.stack(frames), float(folder_fps)
+
+
+def _read_video(path: Path, max_frames, stride, progress):
+    try:
+        import imageio.v2 as imageio
+        import imageio_ffmpeg  # noqa: F401  (the plugin's binary)
+    except ImportError:
+        raise VideoInputError(f"{path}: reading video files needs imageio and imageio-ffmpeg "
+                              f"(`pip install imageio imageio-ffmpeg`, part of `make setup`), or extract "
+                              f"the frames to a folder of PNGs and pass the folder") from None
+    hint = ("check that the file plays (e.g. `ffprobe FILE`), re-encode it "
+            "(`ffmpeg -i FILE -c:v libx264 -pix_fmt yuv420p out.mp4`), or extract its frames to a "
+            "folder of PNGs and pass the folder")
+    frames = []
+    fps = None
+    try:
+        reader = imageio.get_reader(path, format="FFMPEG")
+    except Exception as e:  # imageio raises OSError / RuntimeError / IndexError depending on the damage
+        raise VideoInputError(f"{path}: not a readable video ({type(e).__name__}: {_short(e)}); "
+                              f"{hint.replace('FILE', str(path))}") from None
+    try:
+        meta = reader.get_meta_data()
+        fps = float(meta.get("fps") or 0.0) or None
+        total = None
+        duration = meta.get("duration")
+        if fps and duration and np.isfinite(duration):
+            total = int(round(fps * duration))
+            total = -(-total // stride)
+            if max_frames is not None:
+                total = min(total, max_frames)
+        iterator = _progress(enumerate(reader), total, f"reading {path.name}", progress)
+        for i, frame in iterator:
+            if i % stride:
+                continue
+            frames.append(_as_rgb(frame, path))
+            if max_frames is not None and len(frames) >= max_frames:
+                break
+    except VideoInputError:
+        raise
+    except Exception as e:
+        if not frames:
+            raise VideoInputError(f"{path}: cannot decode the video ({type(e).__name__}: {_short(e)}); "
+                                  f"{hint.replace('FILE', str(path))}") from None
+        # a truncated file: keep the frames decoded so far (ffmpeg does the same)
+    finally:
+        try:
+            reader.close()
+        except Exception:
+            pass
+    if not frames:
+        raise VideoInputError(f"{path}: the video has no frames; {hint.replace('FILE', str(path))}")
+    return np.stack(frames), float(fps or 25.0)
+
+
+def _short(e: BaseException, n: int = 200) -> str:
+    text = " ".join(str(e).split())
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def read_frames(source, max_frames: int | None = None, stride: int = 1, progress: bool = True,
+                folder_fps: float = 25.0) -> tuple[np.ndarray, float]:
+    """Read a video file, a folder of frames or one image into memory.
+
+    Parameters
+    ----------
+    source : str or Path
+        Video file, folder of images, or image file.
+    max_frames : int, optional
+        Keep at most this many frames (after ``stride``).
+    stride : int
+        Keep every ``stride``-th frame (the returned fps is divided by it).
+    progress : bool
+        Show a tqdm progress bar.
+    folder_fps : float
+        Frame rate reported for folders and single images (they carry none).
+
+    Returns
+    -------
+    frames : (T, H, W, 3) uint8
+        RGB frames.
+    fps : float
+        Frames per second of the returned frames (the file's rate / ``stride``; 25 when a
+        video file does not say).
+
+    Raises
+    ------
+    VideoInputError
+        Missing path, empty folder, unreadable or corrupt file, mixed frame sizes, no frames.
+    """
+    _check_args(max_frames, stride)
+    path = Path(source).expanduser()
+    if not path.exists():
+        raise VideoInputError(f"{path}: no such file or folder; pass a video file (.mp4, .mov, ...) "
+                              f"or a folder of frames (.png / .jpg)")
+    if path.is_dir():
+        frames, fps = _read_folder(path, max_frames, stride, progress, folder_fps)
+        return frames, fps / stride
+    if path.suffix.lower() in IMAGE_SUFFIXES:
+        return _read_image(path)[None], float(folder_fps)
+    frames, fps = _read_video(path, max_frames, stride, progress)
+    return frames, fps / stride
+
+
+def write_video(frames, path, fps: float = 25.0) -> Path:
+    """Write frames ((T, H, W, 3|4) uint8, or a list) as .mp4 (H.264) or .gif; returns the path.
+
+    Thin wrapper over :func:`dexavatar.render.save_video` (odd sizes are padded by one pixel).
+    """
+    from dexavatar.render import save_video
+
+    if len(frames) == 0:
+        raise ValueError(f"write_video: no frames to write to {path}")
+    return save_video(list(frames) if not isinstance(frames, np.ndarray) else frames, path, fps=fps)
