@@ -1,0 +1,535 @@
+"""The staged LBFGS fit (paper §3.4, DESIGN §4.6): observations + a method preset -> SMPL-X per frame.
+
+:func:`fit_signs` fits a list of :class:`~dexavatar.fitting.observations.SignObservations` with
+a :class:`~dexavatar.fitting.methods.Method`. Two schedules:
+
+- **temporal** presets (DexAvatar): frame after frame, each frame's body pose pulled towards the
+  previous frame's fit (frame 0: towards the regressor's pose), every sign's frame t optimised
+  together in one batch (the signs are independent problems; one LBFGS over the sum of their
+  losses, which is what lets two cores work on 10+ signs at once);
+- **independent** presets (SMPLify-X, EVA*-like): every frame of every sign on its own, in
+  batches of ``batch_size``.
+
+Per stage: ``torch.optim.LBFGS`` (strong-Wolfe line search, ``lr``, ``iterations``, tolerances
+from the preset) over the free variables: the priors' latents (or axis-angle poses where a
+preset has no prior), optionally global orientation, translation and shape. The loss terms are
+those of :mod:`dexavatar.fitting.objective` and :mod:`dexavatar.fitting.collision`, weighted as
+:mod:`dexavatar.fitting.methods` documents.
+
+Guards: a batch element whose loss or gradient turns non-finite gets a zero gradient (it cannot
+poison the others through the shared line search), and after each stage an element whose
+variables are non-finite is reset to its values before the stage and flagged. Frames without
+keypoints still finish (priors and init supervision decide them) and are flagged. Per-term loss
+histories are kept for every evaluation.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+import torch
+
+from dexavatar.fitting.methods import Method, load_method
+from dexavatar.fitting.observations import SignObservations
+
+__all__ = ["FitResult", "fit_signs", "fit_sign", "load_priors", "fit_vertices", "TERMS", "FIT_FLAGS",
+           "reprojection_error"]
+
+#: loss terms recorded in the histories (weighted, per element)
+TERMS = ("total", "data", "init", "body_prior", "hand_prior", "temporal", "collision", "body_biomech",
+         "hand_biomech", "shape")
+#: flags a fit can add to a frame (besides the input flags of SignObservations.input_flags)
+FIT_FLAGS = ("nonfinite_loss", "reset_nonfinite", "optimizer_error")
+
+_PARAM_KEYS = ("global_orient", "transl", "body_pose", "left_hand_pose", "right_hand_pose")
+_CORE = 11  # body_pose joints 0-10 (hips, spine, knees, ankles, feet): the released "core"
+
+
+@dataclass
+class FitResult:
+    """One sign fitted by one method.
+
+    ``params``: ``betas (10,)`` or ``(T, 10)``, ``global_orient``/``transl (T, 3)``, ``body_pose
+    (T, 21, 3)``, ``left_hand_pose``/``right_hand_pose (T, 15, 3)`` (numpy float32); ``latents``:
+    ``body``/``left``/``right`` ``(T, L)`` where a prior was used; ``flags``: per frame, a list of
+    input / fit flags; ``history``: one row per loss evaluation (frame, stage, step, :data:`TERMS`);
+    ``decision``: the Hand Decision Maker's verdict; ``seconds``: this sign's share of the time.
+    """
+
+    name: str
+    method: str
+    params: dict
+    latents: dict = field(default_factory=dict)
+    flags: list = field(default_factory=list)
+    history: pd.DataFrame | None = None
+    decision: dict = field(default_factory=dict)
+    seconds: float = 0.0
+    camera: object = None
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.params["body_pose"].shape[0])
+
+    def flagged_frames(self) -> dict[int, list[str]]:
+        return {t: f for t, f in enumerate(self.flags) if f}
+
+
+# ----------------------------------------------------------------------------------- priors
+def load_priors(method: Method, body_model=None, train_if_missing: str | None = "quick", progress: bool = False) -> dict:
+    """The priors a preset names, ``{"body": prior or None, "hand": prior or None}``.
+
+    Checkpoints come from ``results/checkpoints/NAME.pt`` (written by notebooks 03 / 04). A
+    missing one is trained now with the ``train_if_missing`` budget on the embedded corpus (and
+    saved), or, with ``train_if_missing=None``, is an error that says which notebook writes it.
+    """
+    from dexavatar import paths
+    from dexavatar.priors import load_checkpoint
+
+    out = {}
+    for part in ("body", "hand"):
+        name = getattr(method, f"{part}_prior")
+        if not name:
+            out[part] = None
+            continue
+        path = paths.checkpoint_path(name)
+        if path.exists():
+            prior, _, _ = load_checkpoint(path)
+        elif train_if_missing:
+            from dexavatar.priors.explore import load_or_train_prior
+
+            prior, _ = load_or_train_prior(_config_from_name(name), body_model, training=train_if_missing,
+                                           progress=progress)
+        else:
+            raise FileNotFoundError(f"method {method.name!r} needs the prior checkpoint {path}; train it with "
+                                    f"`dexavatar run 03_train_prior` (or the sweeps, 04_prior_sweeps)")
+        prior.eval()
+        for p in prior.parameters():
+            p.requires_grad_(False)
+        out[part] = prior
+    return out
+
+
+def _config_from_name(name: str):
+    """``signbposer_f+bio_z33_b1.5`` -> its PriorConfig."""
+    from dexavatar.priors.models import PRIOR_NAMES, PriorConfig
+
+    kinds = {v: k for k, v in PRIOR_NAMES.items()}
+    for stem, kind in kinds.items():
+        if name.startswith(stem + "_"):
+            rest = name[len(stem) + 1:].split("_")
+            variant, latent = rest[0], int(rest[1][1:])
+            kw = {"c6": float(rest[2][1:])} if len(rest) > 2 else {}
+            return PriorConfig(kind, variant=variant, latent_dim=latent, **kw)
+    raise ValueError(f"cannot read a prior configuration from the checkpoint name {name!r}")
+
+
+# ----------------------------------------------------------------------------------- helpers
+def _relaxed_hands(body_model) -> dict:
+    from dexavatar.anatomy import hand_angles_to_pose, hand_frames
+    from dexavatar.body_model.poses import handshape_angles
+
+    fh = hand_frames(body_model)
+    return {s: hand_angles_to_pose(torch.as_tensor(handshape_angles("relaxed")), s, fh).float() for s in ("left", "right")}
+
+
+def _coco_groups():
+    from dexavatar.fitting.objective import COCO_LEFT_HAND, COCO_RIGHT_HAND
+
+    face = np.zeros(133, bool)
+    face[0:5] = True  # nose, eyes, ears: the face points the model provides
+    body = np.zeros(133, bool)
+    body[5:23] = True
+    hands = np.zeros(133, bool)
+    hands[list(COCO_LEFT_HAND + COCO_RIGHT_HAND)] = True
+    return body, hands, face
+
+
+def _decide(obs: SignObservations, method: Method) -> dict:
+    from dexavatar.fitting.hand_decision import released_rule, resolve
+
+    out = {"one_handed": bool(obs.one_handed), "truth": obs.dominant, "used": None, "rule": None}
+    if not obs.one_handed or method.one_handed == "off":
+        return out
+    if method.one_handed == "truth":
+        if obs.dominant is None:
+            raise ValueError(f"{obs.name}: the preset asks for the true dominant hand, which these observations lack")
+        out["used"] = obs.dominant
+        return out
+    d = released_rule(obs.kp2d, obs.conf)
+    out.update(used=resolve(d), rule=d.label, scores={k: float(v) for k, v in d.scores.items()})
+    return out
+
+
+def _project(points, R, t, f, c):
+    """points (B, N, 3) world -> (B, N, 2) pixels with per-element cameras."""
+    cam = torch.einsum("bij,bnj->bni", R, points) + t[:, None]
+    z = cam[..., 2:3].clamp(min=1e-3)
+    return cam[..., :2] / z * f[:, None] + c[:, None]
+
+
+class _Batch:
+    """Constants of one batch of elements (each one frame of one sign)."""
+
+    def __init__(self, rows, obs_list, decisions, method, relaxed, dtype):
+        from dexavatar.fitting.objective import joint_weights
+
+        self.rows = rows  # list of (sign index, frame)
+        B = len(rows)
+        g = lambda f: torch.as_tensor(np.stack([f(obs_list[s], t) for s, t in rows]), dtype=dtype)  # noqa: E731
+        self.kp = g(lambda o, t: o.kp2d[t])
+        self.conf = g(lambda o, t: o.conf[t])
+        mask = []
+        for s, _ in rows:
+            d = decisions[s]["used"]
+            mask.append(joint_weights(one_handed=d).numpy())
+        self.mask = torch.as_tensor(np.stack(mask), dtype=dtype)
+        cams = [obs_list[s].camera for s, _ in rows]
+        self.R = torch.as_tensor(np.stack([np.asarray(c.R) for c in cams]), dtype=dtype)
+        self.t = torch.as_tensor(np.stack([np.asarray(c.t) for c in cams]), dtype=dtype)
+        self.f = torch.as_tensor([[c.fx, c.fy] for c in cams], dtype=dtype)
+        self.c = torch.as_tensor([[c.cx, c.cy] for c in cams], dtype=dtype)
+        self.H = torch.as_tensor([float(c.height) for c in cams], dtype=dtype)
+        self.betas = g(lambda o, t: o.init["betas"])
+        self.orient = g(lambda o, t: o.init["global_orient"][t])
+        self.transl = g(lambda o, t: o.init["transl"][t])
+        self.body_target = g(lambda o, t: o.init["body_pose"][t])
+        tgt = {}
+        for side in ("left", "right"):
+            key = f"{side}_hand_pose"
+            if method.hand_target == "hamer":
+                tgt[side] = g(lambda o, t, side=side, key=key: (o.hands[side][t] if o.hands is not None else o.init[key][t]))
+            else:
+                tgt[side] = g(lambda o, t, key=key: o.init[key][t])
+        self.hand_target = tgt
+        self.relaxed = {s: relaxed[s].to(dtype).expand(B, 15, 3) for s in relaxed}
+        self.temporal_ref = None
+
+
+# ----------------------------------------------------------------------------------- the fit
+class _Fitter:
+    def __init__(self, method: Method, body_model, priors: dict, progress: bool):
+        from dexavatar.anatomy import body_frames, hand_frames, load_body_limits, load_hand_limits
+
+        self.m = method
+        self.model = body_model
+        self.priors = priors
+        self.progress = progress
+        self.dtype = body_model.v_template.dtype
+        self.fb, self.fh = body_frames(body_model), hand_frames(body_model)
+        self.body_limits, self.hand_limits = load_body_limits(), load_hand_limits()
+        self.relaxed = _relaxed_hands(body_model)
+        body, hands, face = _coco_groups()
+        self.groups = {k: torch.as_tensor(v) for k, v in (("body", body), ("hands", hands), ("face", face))}
+        self.pen = None
+        if any(s["collision"] > 0 for s in method.stages):
+            from dexavatar.fitting.collision import PenetrationTerm
+
+            self.pen = PenetrationTerm(body_model, max_pairs=method.penetration["max_pairs"])
+        self.faces = torch.as_tensor(np.asarray(body_model.faces_np, np.int64))
+
+    # -- variables ---------------------------------------------------------------------------
+    def init_vars(self, b: _Batch, previous: dict | None) -> dict:
+        m, B = self.m, len(b.rows)
+        free = set(m.free)
+        v = {}
+        if previous is not None:
+            v = {k: x.detach().clone() for k, x in previous.items()}
+        else:
+            bp, hp = self.priors["body"], self.priors["hand"]
+            if bp is not None:
+                v["body"] = (bp.encode(b.body_target).mean.detach() if m.latent_init == "encode"
+                             else torch.zeros(B, bp.latent_dim, dtype=self.dtype))
+            else:
+                v["body"] = b.body_target.clone() if m.latent_init == "encode" else torch.zeros(B, 21, 3, dtype=self.dtype)
+            for side in ("left", "right"):
+                if hp is not None:
+                    v[side] = (hp.encode_hand(b.hand_target[side], side).mean.detach() if m.latent_init == "encode"
+                               else torch.zeros(B, hp.latent_dim, dtype=self.dtype))
+                else:
+                    v[side] = (b.hand_target[side].clone() if m.latent_init == "encode" else b.relaxed[side].clone())
+            v["global_orient"], v["transl"], v["betas"] = b.orient.clone(), b.transl.clone(), b.betas.clone()
+        for k, x in v.items():
+            x.requires_grad_(k in free or (k in ("left", "right") and "hands" in free) or (k == "body" and "body" in free))
+        return v
+
+    def decode(self, v: dict) -> dict:
+        bp, hp = self.priors["body"], self.priors["hand"]
+        out = {"global_orient": v["global_orient"], "transl": v["transl"], "betas": v["betas"]}
+        out["body_pose"] = bp.decode(v["body"])["pose"] if bp is not None else v["body"]
+        for side in ("left", "right"):
+            out[f"{side}_hand_pose"] = hp.decode_hand(v[side], side)["pose"] if hp is not None else v[side]
+        return out
+
+    # -- loss ------------------------------------------------------------------------------
+    def terms(self, v: dict, b: _Batch, w: dict, pairs=None) -> tuple[dict, dict]:
+        from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
+        from dexavatar.fitting.objective import body_biomech_loss, gmof, hand_biomech_loss, temporal_loss
+
+        m = self.m
+        p = self.decode(v)
+        out = self.model(global_orient=p["global_orient"], body_pose=p["body_pose"], left_hand_pose=p["left_hand_pose"],
+                         right_hand_pose=p["right_hand_pose"], betas=p["betas"], transl=p["transl"],
+                         vertices=pairs[0] if pairs is not None else False)
+        uv = _project(out.keypoints, b.R, b.t, b.f, b.c)
+        proj, valid = select(uv, COCO_WHOLEBODY)
+        gamma = (w["body_joints"] * self.groups["body"] + w["hand_joints"] * self.groups["hands"]
+                 + w["face_joints"] * self.groups["face"]).to(self.dtype)
+        gamma = gamma * torch.as_tensor(valid, dtype=self.dtype) * b.mask
+        wj = gamma * b.conf
+        active = wj != 0
+        res = torch.where(active[..., None], proj - b.kp, torch.zeros_like(proj))
+        scale = w["data"] * 1000.0 / b.H
+        T = {}
+        T["data"] = scale ** 2 * (wj ** 2 * gmof(res, m.sigma_px).sum(-1)).sum(-1)
+        bp_ = p["body_pose"]
+        T["init"] = (w["init_body_core"] * (bp_[:, :_CORE] - b.body_target[:, :_CORE]).abs().flatten(1).sum(-1)
+                     + w["init_body_rest"] * (bp_[:, _CORE:] - b.body_target[:, _CORE:]).abs().flatten(1).sum(-1)
+                     + w["init_lhand"] * (p["left_hand_pose"] - b.hand_target["left"]).abs().flatten(1).sum(-1)
+                     + w["init_rhand"] * (p["right_hand_pose"] - b.hand_target["right"]).abs().flatten(1).sum(-1))
+        if self.priors["body"] is not None:
+            T["body_prior"] = w["body_prior"] ** 2 * v["body"].square().sum(-1)
+        else:
+            T["body_prior"] = w["body_prior"] ** 2 * v["body"].square().flatten(1).sum(-1)
+        if self.priors["hand"] is not None:
+            T["hand_prior"] = w["hand_prior"] ** 2 * (v["left"].square().sum(-1) + v["right"].square().sum(-1))
+        else:
+            T["hand_prior"] = w["hand_prior"] ** 2 * sum((v[s] - b.relaxed[s]).square().flatten(1).sum(-1)
+                                                         for s in ("left", "right"))
+        zero = bp_.new_zeros(bp_.shape[0])
+        T["temporal"] = (w["temporal"] * temporal_loss(bp_, b.temporal_ref, sigma=100.0)
+                         if (w["temporal"] > 0 and b.temporal_ref is not None) else zero)
+        T["body_biomech"] = (w["body_biomech"] * body_biomech_loss(bp_, self.fb, self.body_limits, mode=m.biomech_mode)
+                             if w["body_biomech"] > 0 else zero)
+        T["hand_biomech"] = (w["hand_biomech"] * sum(hand_biomech_loss(p[f"{s}_hand_pose"], s, self.fh, self.hand_limits,
+                                                                       mode=m.biomech_mode) for s in ("left", "right"))
+                             if w["hand_biomech"] > 0 else zero)
+        T["shape"] = (w["shape"] ** 2 * v["betas"].square().sum(-1)) if "betas" in m.free else zero
+        if pairs is not None:
+            from dexavatar.fitting.collision import penetration_loss
+
+            unit = float(m.penetration["unit_m"])
+            T["collision"] = w["collision"] * penetration_loss(out.vertices, pairs[1], pairs[2]) / unit ** 2
+        else:
+            T["collision"] = zero
+        T["total"] = sum(T[k] for k in TERMS if k != "total")
+        return T, p
+
+    # -- one batch through every stage -----------------------------------------------------
+    def run(self, b: _Batch, v: dict, history: list, flags: list, bar=None) -> dict:
+        m = self.m
+        params = [x for x in v.values() if x.requires_grad]
+        B = len(b.rows)
+        for si, w in enumerate(m.stages):
+            if not params:
+                break
+            snapshot = {k: x.detach().clone() for k, x in v.items()}
+            use_pen = self.pen is not None and w["collision"] > 0
+            state = {"evals": 0, "pairs": None}
+            opt = torch.optim.LBFGS(params, lr=m.lbfgs["lr"], max_iter=int(m.lbfgs["iterations"]),
+                                    tolerance_grad=m.lbfgs["tolerance_grad"], tolerance_change=m.lbfgs["tolerance_change"],
+                                    history_size=int(m.lbfgs["history_size"]), line_search_fn="strong_wolfe")
+
+            def closure():
+                opt.zero_grad()
+                pairs = None
+                if use_pen:
+                    if state["pairs"] is None or state["evals"] % int(m.penetration["refresh"]) == 0:
+                        with torch.no_grad():
+                            verts = self._vertices(v)
+                        state["pairs"] = self._local_pairs(self.pen.detect(verts))
+                    pairs = state["pairs"]
+                T, _ = self.terms(v, b, w, pairs)
+                total = T["total"]
+                finite = torch.isfinite(total)
+                loss = torch.where(finite, total, torch.zeros_like(total)).sum()
+                if loss.requires_grad:
+                    loss.backward()
+                bad = ~finite
+                for x in params:
+                    if x.grad is not None:
+                        g = torch.nan_to_num(x.grad, nan=0.0, posinf=0.0, neginf=0.0)
+                        if bad.any():
+                            g[bad] = 0.0
+                        x.grad.copy_(g)
+                if bad.any():
+                    for i in torch.nonzero(bad).flatten().tolist():
+                        flags[i].add("nonfinite_loss")
+                history.append((si, state["evals"], torch.stack([T[k].detach() for k in TERMS], -1).numpy().copy()))
+                state["evals"] += 1
+                return loss
+
+            try:
+                opt.step(closure)
+            except (RuntimeError, ValueError):
+                for k, x in v.items():
+                    with torch.no_grad():
+                        x.copy_(snapshot[k])
+                for i in range(B):
+                    flags[i].add("optimizer_error")
+            with torch.no_grad():
+                for i in range(B):
+                    if not all(torch.isfinite(x[i]).all() for x in v.values()):
+                        for k, x in v.items():
+                            x[i] = snapshot[k][i]
+                        flags[i].add("reset_nonfinite")
+            if bar is not None:
+                bar.set_postfix(stage=si + 1, refresh=False)
+        return v
+
+    def _local_pairs(self, pairs: list) -> tuple | None:
+        """Detected pairs (face ids, per element) -> the vertex subset they touch, those faces
+        renumbered into it and the pairs renumbered into those faces (the penalty then skins
+        only these vertices). None when nothing collides anywhere in the batch."""
+        nonempty = [p for p in pairs if len(p)]
+        if not nonempty:
+            return None
+        faces = self.faces.numpy()
+        used_f = np.unique(np.concatenate([p.reshape(-1) for p in nonempty]))
+        ids = np.unique(faces[used_f].reshape(-1))
+        local_faces = np.searchsorted(ids, faces[used_f])
+        local_pairs = [np.searchsorted(used_f, p) if len(p) else np.zeros((0, 2), np.int64) for p in pairs]
+        return torch.as_tensor(ids), torch.as_tensor(local_faces), local_pairs
+
+    def _vertices(self, v):
+        p = self.decode(v)
+        return self.model(**{k: p[k] for k in ("global_orient", "transl", "betas", "body_pose", "left_hand_pose",
+                                               "right_hand_pose")}).vertices
+
+
+def _init_only(obs: SignObservations, method: Method, decision: dict) -> FitResult:
+    params = {k: obs.init[k].copy() for k in _PARAM_KEYS}
+    params["betas"] = obs.init["betas"].copy()
+    return FitResult(obs.name, method.name, params, {}, [list(f) for f in obs.input_flags()], None, decision, 0.0,
+                     obs.camera)
+
+
+def fit_signs(observations, method, body_model, priors: dict | None = None, progress: bool = True,
+              train_if_missing: str | None = "quick") -> list[FitResult]:
+    """Fit every sign of ``observations`` (a list of SignObservations) with ``method`` (a
+    :class:`Method` or a preset name). ``priors``: ``{"body": .., "hand": ..}`` to reuse loaded
+    priors (default: :func:`load_priors`). Returns one :class:`FitResult` per sign, in order."""
+    method = load_method(method) if isinstance(method, str) else method
+    obs_list = list(observations)
+    if not obs_list:
+        raise ValueError("fit_signs: no observations given")
+    decisions = [_decide(o, method) for o in obs_list]
+    if method.kind == "init_only":
+        return [_init_only(o, method, d) for o, d in zip(obs_list, decisions)]
+    priors = load_priors(method, body_model, train_if_missing) if priors is None else priors
+    fitter = _Fitter(method, body_model, priors, progress)
+    n_frames = [o.num_frames for o in obs_list]
+    out_params = [{k: np.zeros((n, *s), np.float32) for k, s in (("global_orient", (3,)), ("transl", (3,)),
+                   ("body_pose", (21, 3)), ("left_hand_pose", (15, 3)), ("right_hand_pose", (15, 3)), ("betas", (10,)))}
+                  for n in n_frames]
+    out_latents = [{} for _ in obs_list]
+    fit_flags = [[set() for _ in range(n)] for n in n_frames]
+    hist_rows = [[] for _ in obs_list]
+    seconds = np.zeros(len(obs_list))
+
+    def batches():
+        if method.temporal:
+            for t in range(max(n_frames)):
+                yield [(s, t) for s in range(len(obs_list)) if n_frames[s] > t]
+        else:
+            rows = [(s, t) for s in range(len(obs_list)) for t in range(n_frames[s])]
+            size = max(1, int(method.batch_size))
+            for i in range(0, len(rows), size):
+                yield rows[i:i + size]
+
+    from tqdm.auto import tqdm
+
+    total = max(n_frames) if method.temporal else -(-sum(n_frames) // max(1, int(method.batch_size)))
+    bar = tqdm(batches(), total=total, desc=f"fit {method.label}", unit="frame" if method.temporal else "batch",
+               disable=not progress)
+    prev_vars, prev_pose = {}, {}
+    for rows in bar:
+        t0 = time.perf_counter()
+        b = _Batch(rows, obs_list, decisions, method, fitter.relaxed, fitter.dtype)
+        previous = None
+        if method.temporal:
+            ref = [prev_pose.get(s, obs_list[s].init["body_pose"][0]) for s, _ in rows]
+            b.temporal_ref = torch.as_tensor(np.stack(ref), dtype=fitter.dtype)
+            if method.warm_start and all(s in prev_vars for s, _ in rows):
+                previous = {k: torch.stack([prev_vars[s][k] for s, _ in rows]) for k in prev_vars[rows[0][0]]}
+        v = fitter.init_vars(b, previous)
+        history: list = []
+        flags = [set() for _ in rows]
+        v = fitter.run(b, v, history, flags, bar)
+        with torch.no_grad():
+            p = fitter.decode(v)
+        for i, (s, t) in enumerate(rows):
+            for k in _PARAM_KEYS:
+                out_params[s][k][t] = p[k][i].detach().numpy()
+            out_params[s]["betas"][t] = p["betas"][i].detach().numpy()
+            for k in ("body", "left", "right"):
+                if k in v and fitter.priors.get("body" if k == "body" else "hand") is not None:
+                    out_latents[s].setdefault(k, np.zeros((n_frames[s], v[k].shape[-1]), np.float32))[t] = v[k][i].detach().numpy()
+            fit_flags[s][t] |= flags[i]
+            prev_vars[s] = {k: x[i].detach() for k, x in v.items()}
+            prev_pose[s] = p["body_pose"][i].detach().numpy()
+        for si, step, vals in history:
+            for i, (s, t) in enumerate(rows):
+                hist_rows[s].append((t, si, step, *vals[i].tolist()))
+        dt = time.perf_counter() - t0
+        for s, _ in rows:
+            seconds[s] += dt / len(rows)
+    results = []
+    for s, o in enumerate(obs_list):
+        params = out_params[s]
+        if "betas" not in method.free:
+            params["betas"] = o.init["betas"].copy()
+        flags = [sorted(set(fi) | set(ff)) for fi, ff in zip(o.input_flags(), fit_flags[s])]
+        hist = pd.DataFrame(hist_rows[s], columns=["frame", "stage", "step", *TERMS])
+        results.append(FitResult(o.name, method.name, params, out_latents[s], flags, hist, decisions[s],
+                                 float(seconds[s]), o.camera))
+    return results
+
+
+def fit_sign(observations: SignObservations, method, body_model, **kw) -> FitResult:
+    """One sign (:func:`fit_signs` with a list of one)."""
+    return fit_signs([observations], method, body_model, **kw)[0]
+
+
+def _params_tensors(result: FitResult, dtype) -> dict:
+    T = result.num_frames
+    shapes = {"global_orient": (3,), "transl": (3,), "body_pose": (21, 3), "left_hand_pose": (15, 3),
+              "right_hand_pose": (15, 3)}
+    p = {k: torch.as_tensor(result.params[k], dtype=dtype) if k in result.params else torch.zeros(T, *shapes[k], dtype=dtype)
+         for k in _PARAM_KEYS}
+    betas = np.asarray(result.params["betas"])
+    p["betas"] = torch.as_tensor(np.broadcast_to(betas, (T, betas.shape[-1])).copy(), dtype=dtype)
+    return p
+
+
+@torch.no_grad()
+def fit_vertices(result: FitResult, body_model, batch: int = 64, keypoints: bool = False):
+    """The fitted meshes ``(T, V, 3)`` (and, with ``keypoints=True``, the model keypoints
+    ``(T, 76, 3)``), world metres, numpy float32."""
+    p = _params_tensors(result, body_model.v_template.dtype)
+    verts, kps = [], []
+    for i in range(0, result.num_frames, batch):
+        out = body_model(**{k: x[i:i + batch] for k, x in p.items()})
+        verts.append(out.vertices.numpy())
+        kps.append(out.keypoints.numpy())
+    v = np.concatenate(verts).astype(np.float32)
+    return (v, np.concatenate(kps).astype(np.float32)) if keypoints else v
+
+
+@torch.no_grad()
+def reprojection_error(result: FitResult, observations: SignObservations, body_model, min_conf: float = 0.3) -> dict:
+    """Mean pixel distance between the fit's projected keypoints and the detections with
+    confidence > ``min_conf`` (COCO-WholeBody points the model provides), overall, body and hands."""
+    from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
+    from dexavatar.camera import project
+
+    _, kp = fit_vertices(result, body_model, keypoints=True)
+    uv, valid = select(project(kp.astype(np.float64), observations.camera), COCO_WHOLEBODY)
+    err = np.linalg.norm(uv - observations.kp2d, axis=-1)
+    ok = (observations.conf > min_conf) & valid[None]
+    out = {}
+    for name, sl in (("all", slice(0, 133)), ("body", slice(0, 23)), ("hands", slice(91, 133))):
+        e = err[:, sl][ok[:, sl]]
+        out[name] = float(e.mean()) if e.size else float("nan")
+    return out

@@ -1,0 +1,183 @@
+"""Method presets (``params/methods/*.yaml``): a fitting method is data, not code.
+
+A preset names the priors, the free variables, the options and the stage schedule. Weights are
+lists with one value per stage (a scalar applies to every stage); the number of stages is the
+longest list. A preset may start from another (``base: dexavatar``) and override keys; nested
+mappings merge key by key. Unknown keys are errors.
+
+Keys (defaults in :data:`DEFAULTS`):
+
+==================  =============================================================================
+``label``           the name tables print
+``kind``            ``fit`` or ``init_only`` (the regressors' output, no optimisation)
+``body_prior``      checkpoint name of the body prior (``results/checkpoints/NAME.pt``), or
+                    ``""``: the body pose is optimised directly as axis-angle
+``hand_prior``      checkpoint name of the hand prior, or ``""`` (direct axis-angle)
+``free``            what is optimised: ``body``, ``hands`` (latents, or poses without a prior),
+                    and optionally ``global_orient``, ``transl``, ``betas``
+``temporal``        frame after frame with the temporal term (else all frames independently)
+``warm_start``      sequential fits start each frame from the previous frame's solution
+``latent_init``     ``zero`` (released code) or ``encode`` (the regressor pose's posterior mean)
+``one_handed``      ``decision`` (Hand Decision Maker), ``truth`` (oracle, for ablations), ``off``
+``decision``        ``released`` (wrist-motion ratio rule)
+``hand_target``     init-supervision target of the hands: ``hamer`` (hand regressor) or
+                    ``regressor`` (the body regressor's hands)
+``sigma_px``        Geman-McClure scale of the keypoint term (pixels, paper: 100)
+``biomech_mode``    ``linear_mean`` (released code) or ``squared`` (paper eq. 8)
+``penetration``     ``refresh`` (re-detect colliding pairs every N evaluations), ``max_pairs``,
+                    ``unit_m`` (intrusion depths are measured in this unit, default 0.01 = cm)
+``lbfgs``           ``lr``, ``iterations`` (per stage), ``tolerance_grad``, ``tolerance_change``,
+                    ``history_size``
+``batch_size``      elements (signs x frames) optimised together
+``weights``         per-stage lists: ``data`` (x 1000 / H, squared), ``init_body_core``,
+                    ``init_body_rest``, ``init_lhand``, ``init_rhand`` (L1 on the pose),
+                    ``body_prior``, ``hand_prior`` (w, applied as w² ‖z‖²; direct poses: w² ‖θ − mean‖²),
+                    ``body_joints``, ``hand_joints``, ``face_joints`` (per-joint γ, squared with
+                    the confidence, released code), ``collision``, ``shape`` (w² ‖β‖²),
+                    ``temporal`` (body only), ``body_biomech``, ``hand_biomech``
+==================  =============================================================================
+
+Loss scale follows the released code (DESIGN §4.6): ``data² Σ_i (γ_i ω_i)² ρ(r_i)`` summed over
+joints and coordinates, ρ = Geman-McClure(σ = ``sigma_px``), the body regressor's 11 core joints
+(body_pose 0-10: hips, spine, knees, ankles, feet) supervised apart from the rest.
+"""
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from dexavatar import paths
+
+__all__ = ["Method", "load_method", "list_methods", "methods_dir", "WEIGHT_KEYS", "DEFAULTS"]
+
+WEIGHT_KEYS = ("data", "init_body_core", "init_body_rest", "init_lhand", "init_rhand", "body_prior",
+               "hand_prior", "body_joints", "hand_joints", "face_joints", "collision", "shape", "temporal",
+               "body_biomech", "hand_biomech")
+FREE_KEYS = ("body", "hands", "global_orient", "transl", "betas")
+
+DEFAULTS = {
+    "label": "",
+    "description": "",
+    "kind": "fit",
+    "body_prior": "",
+    "hand_prior": "",
+    "free": ["body", "hands"],
+    "temporal": False,
+    "warm_start": True,
+    "latent_init": "zero",
+    "one_handed": "off",
+    "decision": "released",
+    "hand_target": "regressor",
+    "sigma_px": 100.0,
+    "biomech_mode": "linear_mean",
+    "penetration": {"refresh": 10, "max_pairs": 4000, "unit_m": 0.01},
+    "lbfgs": {"lr": 0.5, "iterations": 30, "tolerance_grad": 1e-9, "tolerance_change": 1e-9, "history_size": 100},
+    "batch_size": 64,
+    "weights": {k: 0.0 for k in WEIGHT_KEYS},
+}
+
+
+def methods_dir() -> Path:
+    return paths.params_dir() / "methods"
+
+
+def list_methods() -> list[str]:
+    """Names of the presets in ``params/methods``."""
+    return sorted(p.stem for p in methods_dir().glob("*.yaml"))
+
+
+@dataclass(frozen=True)
+class Method:
+    """A loaded preset (see the module doc). ``stages``: one weight dict per stage."""
+
+    name: str
+    options: dict
+    stages: tuple = field(default_factory=tuple)
+    source: str = ""
+
+    def __getattr__(self, key):
+        opts = object.__getattribute__(self, "options")
+        if key in opts:
+            return opts[key]
+        raise AttributeError(key)
+
+    @property
+    def num_stages(self) -> int:
+        return len(self.stages)
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, **copy.deepcopy(self.options), "source": self.source}
+
+
+def _merge(base: dict, override: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in override.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _read(path: Path) -> dict:
+    from dexavatar.experiments.params import _Loader
+    import yaml
+
+    try:
+        data = yaml.load(path.read_text(encoding="utf-8"), Loader=_Loader) or {}
+    except yaml.YAMLError as e:
+        raise ValueError(f"method preset {path}: not valid YAML ({e})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"method preset {path}: expected a mapping of keys, got {type(data).__name__}")
+    return data
+
+
+def _resolve(name_or_path, seen: tuple = ()) -> tuple[dict, Path]:
+    p = Path(str(name_or_path))
+    path = p if (p.suffix in (".yaml", ".yml") or p.is_file()) else methods_dir() / f"{name_or_path}.yaml"
+    if not path.exists():
+        raise FileNotFoundError(f"no method preset {name_or_path!r} (looked for {path}); presets: "
+                                f"{', '.join(list_methods())}")
+    if path.resolve() in seen:
+        raise ValueError(f"method preset {path}: 'base' chain loops ({' -> '.join(str(s) for s in seen)})")
+    data = _read(path)
+    base = data.pop("base", None)
+    if base:
+        parent, _ = _resolve(base, seen + (path.resolve(),))
+        data = _merge(parent, data)
+    return data, path
+
+
+def load_method(name_or_path, **overrides) -> Method:
+    """A preset by name (``params/methods/NAME.yaml``) or path; ``overrides`` merge on top
+    (e.g. ``load_method("dexavatar", lbfgs={"iterations": 10})``)."""
+    data, path = _resolve(name_or_path)
+    data = _merge(data, overrides)
+    unknown = sorted(set(data) - set(DEFAULTS))
+    if unknown:
+        raise ValueError(f"method preset {path}: unknown keys {unknown}; known: {sorted(DEFAULTS)}")
+    opts = _merge(DEFAULTS, data)
+    w_unknown = sorted(set(opts["weights"]) - set(WEIGHT_KEYS))
+    if w_unknown:
+        raise ValueError(f"method preset {path}: unknown weights {w_unknown}; known: {list(WEIGHT_KEYS)}")
+    for key, allowed in (("kind", ("fit", "init_only")), ("latent_init", ("zero", "encode")),
+                         ("one_handed", ("decision", "truth", "off")), ("decision", ("released",)),
+                         ("hand_target", ("hamer", "regressor")), ("biomech_mode", ("linear_mean", "squared"))):
+        if opts[key] not in allowed:
+            raise ValueError(f"method preset {path}: {key} must be one of {allowed}, got {opts[key]!r}")
+    bad_free = sorted(set(opts["free"]) - set(FREE_KEYS))
+    if bad_free:
+        raise ValueError(f"method preset {path}: free may hold {FREE_KEYS}, got {bad_free}")
+    lengths = {k: len(v) for k, v in opts["weights"].items() if isinstance(v, (list, tuple))}
+    n = max(lengths.values(), default=1)
+    wrong = {k: m for k, m in lengths.items() if m not in (1, n)}
+    if wrong:
+        raise ValueError(f"method preset {path}: weight lists must have one value per stage ({n}); got {wrong}")
+    stages = tuple({k: float(v[i] if isinstance(v, (list, tuple)) and len(v) == n else
+                             (v[0] if isinstance(v, (list, tuple)) else v)) for k, v in opts["weights"].items()}
+                   for i in range(n))
+    name = Path(path).stem
+    if not opts["label"]:
+        opts["label"] = name
+    return Method(name, opts, stages, str(path))

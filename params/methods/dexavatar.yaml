@@ -1,0 +1,32 @@
+# DexAvatar (paper §3.4): sign-language priors, temporal term, interpenetration, body and hand
+# biomechanics; the released 3-stage schedule (DESIGN §4.6, from the released code's config).
+# Kit additions: the hand biomech term (the paper's L_hbiomech, absent from the released code).
+label: DexAvatar
+description: SignBPoser + SignHPoser (f+bio), temporal, L_pen, body + hand biomech, Hand Decision Maker
+body_prior: signbposer_f+bio_z33_b1.5
+hand_prior: signhposer_f+bio_z23_b1.5
+free: [body, hands]          # the released choice: latents only; add global_orient, transl to free them
+temporal: true
+warm_start: true
+latent_init: zero
+one_handed: decision
+decision: released
+hand_target: hamer
+sigma_px: 100
+biomech_mode: linear_mean
+weights:
+  data: 1
+  init_body_core: 1200
+  init_body_rest: 1200
+  init_lhand: 1200
+  init_rhand: 1200
+  body_prior: 4.78
+  hand_prior: [0, 4.78, 4.78]
+  body_joints: [0.5, 1.0, 1.5]
+  hand_joints: [0.5, 1.5, 2.5]
+  face_joints: [1, 1, 2]
+  collision: [0.5, 1.0, 1.5]
+  shape: 5
+  temporal: 2000
+  body_biomech: 100
+  hand_biomech: 100

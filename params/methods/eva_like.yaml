@@ -1,0 +1,14 @@
+# EVA*-like: SMPLify-X's schedule with initialisation supervision from the regressors (body from
+# SMPLer-X, hands from HaMeR) and one-handed handling (the Hand Decision Maker). No sign priors,
+# no temporal term, no biomechanics. Orientation / translation fixed from the regressor.
+base: smplifyx
+label: EVA*-like
+description: SMPLify-X + init supervision (SMPLer-X body, HaMeR hands) + one-handed handling
+free: [body, hands]
+one_handed: decision
+hand_target: hamer
+weights:
+  init_body_core: 1200
+  init_body_rest: 1200
+  init_lhand: 1200
+  init_rhand: 1200
