@@ -5,6 +5,9 @@
     dexavatar run NAME [--params FILE] [--profile quick|full] [--set key=value ...]
     dexavatar reproduce [--profile quick|full] [--only NAME ...]
     dexavatar build-model [--force]
+    dexavatar fit INPUT --out DIR [--method dexavatar] [--meshes] [--overlays]
+    dexavatar evaluate PRED_DIR GT_DIR [--out DIR]
+    dexavatar fit-video VIDEO --out DIR
     dexavatar info
 
 Exit codes: 0 success, 1 a notebook (or the model build) failed, 2 invalid input (unknown
@@ -98,8 +101,103 @@ def build_parser() -> argparse.ArgumentParser:
     build = sub.add_parser("build-model", help="build the open SMPL-X-format body model into the cache")
     build.add_argument("--force", action="store_true", help="rebuild even if a built model exists")
 
+    fit = sub.add_parser("fit", help="fit a method preset to a folder of detector outputs (or the synthetic set)")
+    fit.add_argument("input", metavar="INPUT",
+                     help="an SGNify-layout folder (signs.txt, <sign>/keypoints, <sign>/smplerx, optional "
+                          "<sign>/hamer), one sign folder, or synthetic:PROFILE (tiny, quick, full)")
+    fit.add_argument("--out", required=True, metavar="DIR", help="output folder (one sub-folder per sign)")
+    fit.add_argument("--method", default="dexavatar", help="preset name in params/methods or a YAML path (default: dexavatar)")
+    fit.add_argument("--model", metavar="NPZ", help="SMPL-X model file (default: $DEXAVATAR_SMPLX_MODEL, else the open model)")
+    fit.add_argument("--meshes", action="store_true", help="write one .obj per frame")
+    fit.add_argument("--overlays", action="store_true", help="render the fit over each frame (PNG)")
+    fit.add_argument("--signs", nargs="+", metavar="SIGN", help="fit only these signs")
+    fit.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+    ev = sub.add_parser("evaluate", help="TR-V2V of predicted meshes against SGNify-layout ground truth")
+    ev.add_argument("pred_dir", metavar="PRED_DIR", help="<sign>/<frame:06d>.obj or <sign>/meshes/<frame:06d>.obj")
+    ev.add_argument("gt_dir", metavar="GT_DIR", help="SGNify layout: signs.txt, segment.json, <sign>/gt_meshes/")
+    ev.add_argument("--out", metavar="DIR", help="write evaluation.csv, evaluation_per_sign.csv, metrics.json here")
+    ev.add_argument("--model", metavar="NPZ", help="the body model the meshes come from (for the regions)")
+    ev.add_argument("--dominant", choices=["left", "right"], default="right", help="dominant hand of one-handed signs")
+    ev.add_argument("--allow-missing", action="store_true", help="skip missing frames (listed) instead of failing")
+
+    try:
+        from .video.cli import add_parser as _add_video
+    except ImportError:  # the video package is part of the kit; keep the CLI usable if it breaks
+        _add_video = None
+    if _add_video is not None:
+        _add_video(sub)
+
     sub.add_parser("info", help="show paths, the body model that would be used, and rendering support")
     return parser
+
+
+def _cmd_fit(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .body_model import load_body_model
+    from .fitting.fit import fit_signs, reprojection_error
+    from .fitting.methods import load_method
+    from .fitting.outputs import save_fit
+
+    method = load_method(args.method)
+    model = load_body_model(args.model)
+    frames = {}
+    src = str(args.input)
+    if src.startswith("synthetic:"):
+        from .experiments.fitting_runs import synthetic_source
+
+        obs = synthetic_source(src.split(":", 1)[1], model).observations
+    else:
+        from .fitting.observations import load_observations, load_sign_folder
+
+        root = Path(src).expanduser()
+        if not root.exists():
+            raise UsageError(f"input {src} not found")
+        obs = load_observations(root) if (root / "signs.txt").exists() else [load_sign_folder(root)]
+        if args.overlays:
+            frames = {o.name: _read_sign_frames(root if not (root / "signs.txt").exists() else root / o.name, o)
+                      for o in obs}
+    if args.signs:
+        missing = sorted(set(args.signs) - {o.name for o in obs})
+        if missing:
+            raise UsageError(f"unknown sign(s) {missing}; the input has {[o.name for o in obs][:10]}")
+        obs = [o for o in obs if o.name in args.signs]
+    results = fit_signs(obs, method, model, progress=not args.no_progress)
+    out = Path(args.out).expanduser()
+    for r, o in zip(results, obs):
+        save_fit(r, out, model, meshes=args.meshes, overlays=args.overlays, frames=frames.get(o.name), observations=o)
+        rep = reprojection_error(r, o, model)
+        flagged = r.flagged_frames()
+        print(f"{r.name}: {r.num_frames} frames, {r.seconds / max(r.num_frames, 1):.2f} s/frame, reprojection "
+              f"{rep['all']:.1f} px" + (f", {len(flagged)} flagged frames" if flagged else "")
+              + (f", dominant hand {r.decision['used']}" if r.decision.get("used") else ""))
+    print(f"fits: {_show(out)}")
+    return EXIT_OK
+
+
+def _read_sign_frames(sign_dir: Path, obs):
+    """The sign's frames (images/<frame:06d>.png) for overlays, or None when absent."""
+    from .data.sgnify import IMAGE_EXTS
+
+    import imageio.v3 as iio
+    import numpy as np
+
+    imgs = []
+    for f in obs.frame_ids:
+        path = next((sign_dir / "images" / f"{int(f):06d}{e}" for e in IMAGE_EXTS
+                     if (sign_dir / "images" / f"{int(f):06d}{e}").exists()), None)
+        if path is None:
+            return None
+        imgs.append(np.asarray(iio.imread(path))[..., :3])
+    return np.stack(imgs)
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from .evaluation.folders import evaluate_command
+
+    return evaluate_command(args.pred_dir, args.gt_dir, out=args.out, model_path=args.model, dominant=args.dominant,
+                            allow_missing=args.allow_missing)
 
 
 # -- commands ----------------------------------------------------------------------------------
@@ -227,7 +325,17 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"run": _cmd_run, "reproduce": _cmd_reproduce, "build-model": _cmd_build_model, "info": _cmd_info}
+COMMANDS = {"run": _cmd_run, "reproduce": _cmd_reproduce, "build-model": _cmd_build_model, "info": _cmd_info,
+            "fit": _cmd_fit, "evaluate": _cmd_evaluate}
+
+
+def _video_command(args):
+    from .video.cli import run
+
+    return run(args)
+
+
+COMMANDS["fit-video"] = _video_command
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -244,7 +352,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         # For run / reproduce these are raised before anything runs: unknown notebook (the runner's
         # ExperimentError is a ValueError), bad parameter file, unknown parameter. Failures inside a
         # notebook come back as a failed RunRecord, not as exceptions.
-        if args.command not in ("run", "reproduce") and not isinstance(exc, UsageError):
+        if args.command not in ("run", "reproduce", "fit", "evaluate", "fit-video") and not isinstance(exc, UsageError):
             raise
         _error(str(exc))
         return EXIT_USAGE

@@ -23,7 +23,9 @@ Per sign (``EvalSet.sign(i)``, and ``folder/signs/<name>.npz`` when ``folder`` i
 ``hamer_{left,right}_hand_pose`` (T, 15, 3)  HaMeR-like per-hand outputs (truth + noise)
 ``init_*``                 SMPLer-X-like start: ``init_betas``, ``init_body_pose``,
                            ``init_{left,right}_hand_pose`` (truth blended toward the mean pose
-                           by ``regressor_bias`` + noise; the mean is the zero body pose and
+                           by ``regressor_bias`` + noise; the mean is the arms-down standing pose
+                           (:func:`~dexavatar.body_model.poses.demo_pose` "arms_down", the
+                           average of the everyday poses a regressor learns from) and
                            the relaxed handshape), ``init_cam_t`` (T, 3) (camera
                            translation + noise)
 ``camera_K`` (3, 3), ``camera_R``, ``camera_t``  the camera (OpenCV convention)
@@ -120,8 +122,8 @@ class EvalSetConfig:
     conf_drop: float = 0.03
     swap_prob: float = 0.02
     blur_factor: float = 0.15
-    regressor_bias: float = 0.3
-    param_noise: float = 0.05          # rad, SMPLer-X-like body / hand parameters
+    regressor_bias: float = 0.1        # calibrated: init-only UBody(-F) ~ 52 mm, between OSX (47) and SGNify (56), Table 1
+    param_noise: float = 0.03          # rad, SMPLer-X-like body / hand parameters
     hamer_pose_noise: float = 0.04     # rad, HaMeR-like hand pose
     hamer_kp3d_noise: float = 0.004    # m
     cam_t_noise: float = 0.03          # m
@@ -350,6 +352,9 @@ def generate_eval_set(config: EvalSetConfig | None = None, model=None, folder: s
     one_mask = np.zeros(cfg.num_signs, bool)
     one_mask[order[:cfg.one_handed]] = True
     dtype = model.v_template.dtype
+    from dexavatar.body_model.poses import demo_pose
+
+    mean_body = demo_pose("arms_down", model)["body_pose"][0].double().numpy()
     mean_hand = {s: hand_angles_to_pose(torch.as_tensor(handshape_angles("relaxed")), s, fh).double().numpy()
                  for s in ("left", "right")}
     signs, arrays, files = [], [], []
@@ -403,7 +408,8 @@ def generate_eval_set(config: EvalSetConfig | None = None, model=None, folder: s
             init = (1 - cfg.regressor_bias) * pose + cfg.regressor_bias * mean_hand[side]
             a[f"init_{side}_hand_pose"] = (init + rng.normal(0, cfg.param_noise, pose.shape)).astype(np.float32)
         bp = gt["body_pose"]
-        a["init_body_pose"] = ((1 - cfg.regressor_bias) * bp + rng.normal(0, cfg.param_noise, bp.shape)).astype(np.float32)
+        a["init_body_pose"] = ((1 - cfg.regressor_bias) * bp + cfg.regressor_bias * mean_body
+                               + rng.normal(0, cfg.param_noise, bp.shape)).astype(np.float32)
         a["init_betas"] = ((1 - cfg.regressor_bias) * betas + rng.normal(0, 0.1, betas.shape)).astype(np.float32)
         a["init_cam_t"] = (np.asarray(camera.t)[None] + rng.normal(0, cfg.cam_t_noise, (T, 3))).astype(np.float32)
         shape = out["script"][0]["shape"]

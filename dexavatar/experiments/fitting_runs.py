@@ -1,0 +1,204 @@
+"""Fit methods on an evaluation set and score them: what notebooks 05-09 call.
+
+An *evaluation source* is either the synthetic evaluation set (the embedded default, a profile
+name or an :class:`~dexavatar.data.eval_set.EvalSetConfig`, optionally corrupted) or a real
+SGNify-layout folder with detector outputs (:func:`~dexavatar.fitting.observations.load_observations`
+and ``<sign>/gt_meshes``). :func:`run_method` fits one preset on it, caches the fits under
+``results/fits/<method>__<key>/`` (``key`` hashes the preset, the source and the prior
+checkpoints, so a later notebook reuses an earlier one's fits instead of recomputing them) and
+returns the scores; :func:`compare_methods` does several and builds the table.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from dexavatar import paths
+
+__all__ = ["EvalSource", "synthetic_source", "real_source", "run_method", "compare_methods", "MethodRun",
+           "decision_report", "EVAL_PROFILES"]
+
+#: evaluation-set sizes of the profiles (the synthetic stand-in for the SGNify set)
+EVAL_PROFILES = {
+    "tiny": dict(num_signs=3, one_handed=1, frames_per_sign=4, occlusion=False),
+    "quick": dict(num_signs=8, one_handed=2, frames_per_sign=10),
+    "full": dict(),
+}
+
+
+@dataclass
+class EvalSource:
+    """Observations to fit and the ground truth to score against."""
+
+    name: str
+    label: str
+    observations: list
+    signs: list                      # dicts: name, one_handed, dominant
+    key: str
+    gt: object = None                # callable sign index -> (T, V, 3) ground-truth vertices
+    eval_set: object = None
+    info: dict = field(default_factory=dict)
+
+    @property
+    def num_frames(self) -> int:
+        return int(sum(o.num_frames for o in self.observations))
+
+
+def _hash(obj) -> str:
+    return hashlib.sha1(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:10]
+
+
+def synthetic_source(profile="quick", model=None, corruption: tuple | None = None, **overrides) -> EvalSource:
+    """The embedded evaluation set of ``profile`` (:data:`EVAL_PROFILES`) with ``overrides`` of
+    :class:`~dexavatar.data.eval_set.EvalSetConfig` fields, optionally ``corruption = (kind, level)``."""
+    from dexavatar.data.eval_set import EvalSetConfig, corrupted_config, generate_eval_set
+    from dexavatar.fitting.fit import FitResult, fit_vertices
+    from dexavatar.fitting.observations import eval_set_observations
+
+    if model is None:
+        raise ValueError("synthetic_source needs the body model")
+    if profile not in EVAL_PROFILES:
+        raise ValueError(f"unknown evaluation profile {profile!r}; choose one of {tuple(EVAL_PROFILES)}")
+    cfg = EvalSetConfig(**{**EVAL_PROFILES[profile], **overrides})
+    if corruption is not None and corruption[1]:
+        cfg = corrupted_config(cfg, corruption[0], corruption[1])
+    es = generate_eval_set(cfg, model)
+    obs = eval_set_observations(es)
+    signs = [{"name": s["name"], "one_handed": bool(s["one_handed"]), "dominant": s["dominant"]} for s in es.signs]
+
+    def gt(i):
+        return fit_vertices(FitResult(obs[i].name, "gt", dict(obs[i].gt)), model)
+
+    what = f"{cfg.num_signs} signs x {cfg.frames_per_sign} frames"
+    corr = f", {corruption[0]} level {corruption[1]}" if corruption and corruption[1] else ""
+    label = f"embedded synthetic evaluation set ({what}, profile {profile}{corr}); not the SGNify set"
+    key = _hash({"eval": asdict(cfg), "v": 1})
+    return EvalSource(f"synthetic_{profile}" + (f"_{corruption[0]}{corruption[1]}" if corr else ""), label, obs, signs,
+                      key, gt, es, {"config": asdict(cfg)})
+
+
+def real_source(root, model=None) -> EvalSource:
+    """A real SGNify-layout folder with detector outputs (``keypoints/``, ``smplerx/``,
+    optional ``hamer/`` per sign) and ``gt_meshes/``."""
+    from dexavatar.data.sgnify import SgnifyEvalSet
+    from dexavatar.evaluation.folders import read_obj_vertices
+    from dexavatar.fitting.observations import load_observations
+
+    root = Path(root)
+    obs = load_observations(root)
+    sg = SgnifyEvalSet(root)
+    signs = [{"name": o.name, "one_handed": bool(sg.one_handed(o.name)), "dominant": o.dominant or "right"} for o in obs]
+
+    def gt(i):
+        name = obs[i].name
+        return np.stack([read_obj_vertices(sg.mesh_path(name, int(f))) for f in obs[i].frame_ids])
+
+    key = _hash({"real": str(root.resolve()), "signs": [o.name for o in obs], "frames": [len(o.frame_ids) for o in obs]})
+    return EvalSource("real", f"real data: {root}", obs, signs, key, gt)
+
+
+@dataclass
+class MethodRun:
+    method: str
+    label: str
+    results: list
+    evaluation: object
+    seconds: float
+    seconds_per_frame: float
+    folder: Path | None
+    reused: bool = False
+
+    def row(self) -> dict:
+        t = self.evaluation.table.iloc[0].to_dict()
+        return {"method": self.label, **t, "s_per_frame": self.seconds_per_frame}
+
+
+def _prior_files(method) -> list:
+    out = []
+    for name in (method.body_prior, method.hand_prior):
+        if name:
+            p = paths.checkpoint_path(name)
+            out.append([name, p.stat().st_mtime if p.exists() else None])
+    return out
+
+
+def evaluate_results(results, source: EvalSource, model):
+    from dexavatar.body_model.regions import vertex_regions
+    from dexavatar.evaluation import evaluate_sequences
+    from dexavatar.fitting.fit import fit_vertices
+
+    regions = vertex_regions(model)
+    preds = {r.name: fit_vertices(r, model) for r in results}
+    gts = {o.name: source.gt(i) for i, o in enumerate(source.observations)}
+    signs = [{**s, "regions": regions} for s in source.signs]
+    return evaluate_sequences(preds, gts, signs)
+
+
+def run_method(method, source: EvalSource, model, reuse: bool = True, progress: bool = True, priors=None,
+               **overrides) -> MethodRun:
+    """Fit ``method`` (a preset name or Method) on ``source``, score it, cache the fits."""
+    from dexavatar.fitting.fit import fit_signs
+    from dexavatar.fitting.methods import Method, load_method
+    from dexavatar.fitting.outputs import load_fit, save_fit
+
+    m = method if isinstance(method, Method) else load_method(method, **overrides)
+    spec = {k: v for k, v in m.to_dict().items() if k not in ("source", "label", "description")}
+    key = _hash({"method": spec, "source": source.key, "priors": _prior_files(m)})
+    folder = paths.results_root() / "fits" / f"{m.name}__{source.name}__{key}"
+    done = folder / "run.json"
+    if reuse and done.exists():
+        meta = json.loads(done.read_text())
+        results = [load_fit(folder / o.name) for o in source.observations]
+        ev = evaluate_results(results, source, model)
+        return MethodRun(m.name, m.label, results, ev, meta["seconds"], meta["seconds_per_frame"], folder, True)
+    t0 = time.perf_counter()
+    results = fit_signs(source.observations, m, model, priors=priors, progress=progress)
+    seconds = time.perf_counter() - t0
+    ev = evaluate_results(results, source, model)
+    for r in results:
+        save_fit(r, folder)
+    spf = seconds / max(source.num_frames, 1)
+    done.write_text(json.dumps({"method": m.name, "label": m.label, "source": source.label, "seconds": seconds,
+                                "seconds_per_frame": spf, "evaluation": ev.to_dict()}, indent=1, default=str))
+    return MethodRun(m.name, m.label, results, ev, seconds, spf, folder, False)
+
+
+def compare_methods(methods, source: EvalSource, model, reuse: bool = True, progress: bool = True) -> tuple[pd.DataFrame, dict]:
+    """Run each preset of ``methods``; the table (one row per method, TR-V2V per region in mm,
+    MPVPE, seconds per frame) and the runs by preset name."""
+    runs = {}
+    for name in methods:
+        runs[name] = run_method(name, source, model, reuse=reuse, progress=progress)
+    table = pd.DataFrame([r.row() for r in runs.values()]).set_index("method")
+    return table, runs
+
+
+def decision_report(source: EvalSource) -> dict:
+    """The Hand Decision Maker on ``source``: the released rule's dominant-hand accuracy on the
+    one-handed signs, and the SGNify-style classifier's one- vs two-handed accuracy over all
+    signs (leave-one-out, when there are at least 4 signs of which some of each class)."""
+    from dexavatar.fitting.hand_decision import HandClassifier, decision_accuracy, hand_features, released_rule, resolve
+
+    pairs = list(zip(source.observations, source.signs))
+    one = [(o, s) for o, s in pairs if s["one_handed"]]
+    truth = [s["dominant"] for _, s in one]
+    labels = [released_rule(o.kp2d, o.conf).label for o, _ in one]
+    out = {"one_handed_signs": len(one), "signs": len(pairs),
+           "released_rule": decision_accuracy([resolve(lab) for lab in labels], truth) if one else None,
+           "released_rule_labels": {s["name"]: lab for (_, s), lab in zip(one, labels)},
+           "truth": {s["name"]: d for (_, s), d in zip(one, truth)}}
+    classes = ["one" if s["one_handed"] else "two" for _, s in pairs]
+    if len(pairs) >= 4 and len(set(classes)) == 2:
+        feats = [hand_features(o.kp2d, o.conf) for o, _ in pairs]
+        preds = []
+        for i in range(len(pairs)):
+            clf = HandClassifier().fit(feats[:i] + feats[i + 1:], classes[:i] + classes[i + 1:])
+            preds.append(clf.predict(feats[i]))
+        out["classifier_one_vs_two_loo"] = decision_accuracy(preds, classes)
+    return out

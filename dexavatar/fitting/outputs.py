@@ -1,0 +1,142 @@
+"""Fit outputs on disk, per sign and method (what ``dexavatar fit`` and the notebooks write).
+
+``<out>/<sign>/``:
+
+=====================  =============================================================================
+``params.npz``         per-frame SMPL-X parameters (``global_orient``, ``transl``, ``body_pose``,
+                       ``left_hand_pose``, ``right_hand_pose`` (T, ...), ``betas``), the latents
+                       (``latent_body``, ``latent_left``, ``latent_right``) where a prior was used,
+                       the camera (``camera_K`` (3, 3), ``camera_R``, ``camera_t``, ``image_size``)
+``fit.json``           method, decision of the Hand Decision Maker, per-frame flags, seconds
+``losses.csv``         the per-term loss history (frame, stage, step, terms)
+``meshes/``            ``<frame:06d>.obj`` per frame (optional; ~1 MB each for the open model)
+``overlays/``          ``<frame:06d>.png`` the fit drawn over the input frame (optional)
+=====================  =============================================================================
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from dexavatar.fitting.fit import FitResult, fit_vertices
+
+__all__ = ["save_fit", "load_fit", "save_fits", "write_meshes", "render_overlays"]
+
+_PARAMS = ("global_orient", "transl", "body_pose", "left_hand_pose", "right_hand_pose", "betas")
+
+
+def _camera_arrays(camera) -> dict:
+    if camera is None:
+        return {}
+    K = np.array([[camera.fx, 0, camera.cx], [0, camera.fy, camera.cy], [0, 0, 1]], np.float64)
+    return {"camera_K": K, "camera_R": np.asarray(camera.R, np.float64), "camera_t": np.asarray(camera.t, np.float64),
+            "image_size": np.array([camera.width, camera.height])}
+
+
+def write_meshes(vertices: np.ndarray, faces: np.ndarray, folder, frame_ids=None) -> list[Path]:
+    """``vertices (T, V, 3)`` -> ``folder/<frame:06d>.obj`` (plain OBJ, vertex order kept)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    ids = range(len(vertices)) if frame_ids is None else frame_ids
+    faces = np.asarray(faces) + 1
+    face_text = "\n".join(f"f {a} {b} {c}" for a, b, c in faces)
+    out = []
+    for fid, v in zip(ids, vertices):
+        path = folder / f"{int(fid):06d}.obj"
+        with open(path, "w") as fh:
+            fh.write("# DexAvatar kit fit\n")
+            np.savetxt(fh, v, fmt="v %.6f %.6f %.6f")
+            fh.write(face_text + "\n")
+        out.append(path)
+    return out
+
+
+def render_overlays(vertices, faces, camera, frames=None, keypoints=None, conf=None, alpha: float = 0.75):
+    """The fit rendered with its camera over ``frames (T, H, W, 3)`` (white when None), detected
+    keypoints (``(T, 133, 2)``, confident ones) drawn on top. Returns ``(T, H, W, 3)`` uint8."""
+    from dexavatar.render import draw_keypoints, overlay, render_mesh
+
+    T = len(vertices)
+    out = []
+    for t in range(T):
+        rgba = render_mesh(vertices[t], faces, camera)
+        base = frames[t] if frames is not None else np.full((camera.height, camera.width, 3), 255, np.uint8)
+        img = overlay(base, rgba, alpha=alpha)
+        if keypoints is not None:
+            c = None if conf is None else conf[t]
+            img = draw_keypoints(img, keypoints[t], c, radius=1.5)
+        out.append(img)
+    return np.stack(out)
+
+
+def save_fit(result: FitResult, folder, body_model=None, meshes: bool = False, overlays: bool = False,
+             frames=None, observations=None) -> Path:
+    """Write one sign's fit to ``folder/<sign>/`` (module doc). ``meshes`` / ``overlays`` need
+    ``body_model``; overlays use ``frames`` (T, H, W, 3) when given and draw
+    ``observations``' keypoints."""
+    out = Path(folder) / result.name
+    out.mkdir(parents=True, exist_ok=True)
+    arrays = {k: np.asarray(result.params[k]) for k in _PARAMS}
+    arrays.update({f"latent_{k}": v for k, v in result.latents.items()})
+    arrays.update(_camera_arrays(result.camera))
+    np.savez_compressed(out / "params.npz", **arrays)
+    meta = {"sign": result.name, "method": result.method, "frames": result.num_frames, "seconds": round(result.seconds, 4),
+            "decision": result.decision, "flags": result.flags}
+    (out / "fit.json").write_text(json.dumps(meta, indent=1, default=_json_default))
+    if result.history is not None:
+        result.history.to_csv(out / "losses.csv", index=False, float_format="%.6g")
+    if meshes or overlays:
+        if body_model is None:
+            raise ValueError("save_fit: meshes / overlays need the body model")
+        verts = fit_vertices(result, body_model)
+        if meshes:
+            write_meshes(verts, body_model.faces_np, out / "meshes")
+        if overlays:
+            from dexavatar.render import save_png
+
+            kp = conf = None
+            if observations is not None:
+                kp, conf = observations.kp2d, observations.conf
+            imgs = render_overlays(verts, body_model.faces_np, result.camera, frames, kp, conf)
+            for t, img in enumerate(imgs):
+                save_png(img, out / "overlays" / f"{t:06d}.png")
+    return out
+
+
+def save_fits(results, folder, body_model=None, meshes: bool = False) -> list[Path]:
+    return [save_fit(r, folder, body_model, meshes=meshes) for r in results]
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, float) and not np.isfinite(o):
+        return None
+    raise TypeError(type(o).__name__)
+
+
+def load_fit(sign_folder) -> FitResult:
+    """Read back what :func:`save_fit` wrote (``folder/<sign>``)."""
+    from dexavatar.camera import PinholeCamera
+
+    folder = Path(sign_folder)
+    path = folder / "params.npz"
+    if not path.exists():
+        raise FileNotFoundError(f"no fit in {folder} (expected {path.name}, written by save_fit / dexavatar fit)")
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads((folder / "fit.json").read_text()) if (folder / "fit.json").exists() else {}
+    camera = None
+    if "camera_K" in arrays:
+        K, (w, h) = arrays["camera_K"], arrays["image_size"]
+        camera = PinholeCamera(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), int(w), int(h),
+                               arrays["camera_R"], arrays["camera_t"])
+    hist = pd.read_csv(folder / "losses.csv") if (folder / "losses.csv").exists() else None
+    return FitResult(meta.get("sign", folder.name), meta.get("method", ""), {k: arrays[k] for k in _PARAMS},
+                     {k[len("latent_"):]: v for k, v in arrays.items() if k.startswith("latent_")},
+                     meta.get("flags", []), hist, meta.get("decision", {}), float(meta.get("seconds", 0.0)), camera)
