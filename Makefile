@@ -11,7 +11,7 @@ PY := $(VENV)/bin/python
 PROFILE ?= quick
 STAMP := $(VENV)/.installed
 
-.PHONY: reproduce test setup osmesa model benchmarks clean-results
+.PHONY: reproduce test setup osmesa model detect benchmarks clean-results
 
 reproduce: setup osmesa model
 	$(PY) -m dexavatar reproduce --profile $(PROFILE)

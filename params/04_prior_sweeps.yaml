@@ -7,6 +7,7 @@ biomech_weights: [0.5, 1.5, 2.5]
 corpus_path: ""
 corpus_profile: quick
 training: quick
+design: full          # full: the paper grid; one_factor: each factor around the default (quick profile)
 profiles:
-  quick: {training: quick, corpus_profile: quick}
+  quick: {training: quick, corpus_profile: quick, design: one_factor}
   full: {training: full, corpus_profile: full}

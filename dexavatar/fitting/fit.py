@@ -77,15 +77,18 @@ class FitResult:
 
 
 # ----------------------------------------------------------------------------------- priors
-def load_priors(method: Method, body_model=None, train_if_missing: str | None = "quick", progress: bool = False) -> dict:
+def load_priors(method: Method, body_model=None, train_if_missing: str | None = "fit", progress: bool = False) -> dict:
     """The priors a preset names, ``{"body": prior or None, "hand": prior or None}``.
 
-    Checkpoints come from ``results/checkpoints/NAME.pt`` (written by notebooks 03 / 04). A
-    missing one is trained now with the ``train_if_missing`` budget on the embedded corpus (and
-    saved), or, with ``train_if_missing=None``, is an error that says which notebook writes it.
+    Checkpoints come from ``results/checkpoints/NAME.pt``. One that is missing, or was trained
+    with a weaker budget than ``train_if_missing`` (tiny < quick < fit < full), is trained now
+    with that budget on the embedded corpus and saved (the fitting budget "fit" by default: the
+    quick sweep priors reconstruct too coarsely for a latent-space fit). ``None``: use what is
+    there, and a missing checkpoint is an error that says which notebook writes it.
     """
     from dexavatar import paths
     from dexavatar.priors import load_checkpoint
+    from dexavatar.priors.explore import load_or_train_prior
 
     out = {}
     for part in ("body", "hand"):
@@ -94,16 +97,14 @@ def load_priors(method: Method, body_model=None, train_if_missing: str | None = 
             out[part] = None
             continue
         path = paths.checkpoint_path(name)
-        if path.exists():
-            prior, _, _ = load_checkpoint(path)
-        elif train_if_missing:
-            from dexavatar.priors.explore import load_or_train_prior
-
+        if train_if_missing:
             prior, _ = load_or_train_prior(_config_from_name(name), body_model, training=train_if_missing,
-                                           progress=progress)
+                                           progress=progress, at_least=train_if_missing)
+        elif path.exists():
+            prior, _, _ = load_checkpoint(path)
         else:
             raise FileNotFoundError(f"method {method.name!r} needs the prior checkpoint {path}; train it with "
-                                    f"`dexavatar run 03_train_prior` (or the sweeps, 04_prior_sweeps)")
+                                    f"`dexavatar run 03_train_prior` (or pass a training budget)")
         prior.eval()
         for p in prior.parameters():
             p.requires_grad_(False)
@@ -406,7 +407,7 @@ def _init_only(obs: SignObservations, method: Method, decision: dict) -> FitResu
 
 
 def fit_signs(observations, method, body_model, priors: dict | None = None, progress: bool = True,
-              train_if_missing: str | None = "quick") -> list[FitResult]:
+              train_if_missing: str | None = "fit") -> list[FitResult]:
     """Fit every sign of ``observations`` (a list of SignObservations) with ``method`` (a
     :class:`Method` or a preset name). ``priors``: ``{"body": .., "hand": ..}`` to reuse loaded
     priors (default: :func:`load_priors`). Returns one :class:`FitResult` per sign, in order."""

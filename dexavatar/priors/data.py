@@ -56,6 +56,7 @@ SPLITS = ("train", "dev", "test")
 DATA_PROFILES = {
     "tiny": {"max_train_frames": 1000, "max_eval_frames": 200},
     "quick": {"max_train_frames": 8000, "max_eval_frames": 500},
+    "fit": {"max_train_frames": 12000, "max_eval_frames": 500},
     "full": {"max_train_frames": None, "max_eval_frames": None},
 }
 

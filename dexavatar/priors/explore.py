@@ -7,21 +7,39 @@ import torch
 from dexavatar import paths
 from dexavatar.priors.models import PriorConfig
 
-__all__ = ["load_or_train_prior", "arm_pose_pair", "handshape_pair"]
+__all__ = ["BUDGET_RANK", "checkpoint_budget", "load_or_train_prior", "arm_pose_pair", "handshape_pair"]
 
 
-def load_or_train_prior(config: PriorConfig, body_model, training: str = "tiny", progress: bool = False):
+#: training budgets from weakest to strongest (a checkpoint of a weaker budget is retrained on demand)
+BUDGET_RANK = {"tiny": 0, "quick": 1, "fit": 2, "full": 3}
+
+
+def checkpoint_budget(path) -> str | None:
+    """The training profile a checkpoint was trained with (None if unknown)."""
+    from dexavatar.priors import load_checkpoint
+
+    _, _, meta = load_checkpoint(path)
+    tc = meta.get("train_config")
+    return getattr(tc, "profile", None) if tc is not None else None
+
+
+def load_or_train_prior(config: PriorConfig, body_model, training: str = "tiny", progress: bool = False,
+                        at_least: str | None = None):
     """The prior of ``config`` from ``results/checkpoints`` (written by notebooks 03 / 04), or,
-    when that checkpoint does not exist yet, one trained now with the ``training`` budget on the
-    embedded tiny corpus (and saved). Returns ``(prior, info)``; ``info`` says which it was."""
+    when that checkpoint does not exist yet (or, with ``at_least``, was trained with a weaker
+    budget than ``at_least``), one trained now with the ``training`` budget on the embedded corpus
+    (tiny for the tiny budget, else quick) and saved. Returns ``(prior, info)``."""
     from dexavatar.priors import DATA_PROFILES, data_hash, load_checkpoint, prior_dataset, save_checkpoint, train_config, train_prior
 
     path = paths.checkpoint_path(config.name)
-    if path.exists():
+    weaker = (at_least is not None and path.exists()
+              and BUDGET_RANK.get(checkpoint_budget(path) or "tiny", 0) < BUDGET_RANK[at_least])
+    if path.exists() and not weaker:
         prior, cfg, meta = load_checkpoint(path)
         return prior, {"name": cfg.name, "checkpoint": str(path), "trained_here": False,
                        "train_profile": (meta.get("train_config").profile if meta.get("train_config") else None)}
-    data = prior_dataset(config.kind, config.variant, body_model, profile="tiny", **DATA_PROFILES[training])
+    corpus = "tiny" if training == "tiny" else "quick"
+    data = prior_dataset(config.kind, config.variant, body_model, profile=corpus, **DATA_PROFILES[training])
     result = train_prior(config, train_config(training), data, body_model, progress=progress)
     save_checkpoint(path, result.model, result.prior_config, result.train_config, data_hash(data), result.history)
     return result.model, {"name": config.name, "checkpoint": str(path), "trained_here": True, "train_profile": training}

@@ -8,6 +8,8 @@ biomech constant {0.5, 1.5, 2.5}.
 """
 from __future__ import annotations
 
+from dexavatar.priors.models import PriorConfig
+
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -55,14 +57,37 @@ def sweep_runs(kind: str, latents=None, variants=None, biomech_weights=None) -> 
     return runs
 
 
-def grid_runs(kinds, latents_body, latents_hand, variants, biomech_weights, generic_baseline: bool = True) -> list[SweepRun]:
+def one_factor_runs(kind: str, latents, variants, biomech_weights) -> list[SweepRun]:
+    """A one-factor-at-a-time design around the paper's default (f+bio, default latent, c6 = 1.5):
+    every latent size at the default, every biomech constant at the default latent, every other
+    variant at the default latent — 7 runs instead of the full grid's 15."""
+    from dexavatar.priors.models import DEFAULT_LATENT
+
+    L0, w0 = DEFAULT_LATENT[kind], 1.5
+    runs = [SweepRun(kind, "f+bio", int(L), w0) for L in latents]
+    runs += [SweepRun(kind, "f+bio", L0, float(w)) for w in biomech_weights if float(w) != w0]
+    runs += [SweepRun(kind, v, L0, w0) for v in variants if v != "f+bio"]
+    seen, out = set(), []
+    for r in runs:
+        if r.name not in seen:
+            seen.add(r.name)
+            out.append(r)
+    return out
+
+
+def grid_runs(kinds, latents_body, latents_hand, variants, biomech_weights, generic_baseline: bool = True,
+              design: str = "full") -> list[SweepRun]:
     """The runs of the tables ``kinds`` (body -> S1, hand -> S2) in one list, plus (by default)
-    the generic VPoser-like prior (latent 32) as the baseline row of S1."""
+    the generic VPoser-like prior (latent 32) as the baseline row of S1. ``design``: "full" (the
+    paper's grid) or "one_factor" (:func:`one_factor_runs`, the quick profile's)."""
     latents = {"body": latents_body, "hand": latents_hand}
     unknown = [k for k in kinds if k not in latents]
     if unknown:
         raise ValueError(f"unknown sweep kinds {unknown}; expected body and/or hand")
-    runs = [r for k in kinds for r in sweep_runs(k, latents[k], variants, biomech_weights)]
+    if design not in ("full", "one_factor"):
+        raise ValueError(f"design must be 'full' or 'one_factor', got {design!r}")
+    make = sweep_runs if design == "full" else one_factor_runs
+    runs = [r for k in kinds for r in make(k, latents[k], variants, biomech_weights)]
     if generic_baseline and "body" in kinds:
         runs.append(SweepRun("generic", "u", 32, 1.5))
     return runs
@@ -79,9 +104,11 @@ def run_sweep(runs: list[SweepRun], results_dir: str | Path, base: dict | None =
     rows = []
     root = Path(results_dir) / "runs"
     for run in tqdm(runs, desc="sweep", disable=not progress):
-        # checkpoints keep their canonical names (PriorConfig.name): later notebooks find them
+        # sweep checkpoints live under checkpoints/sweeps/ (canonical names there), apart from the
+        # priors the fitting uses (checkpoints/NAME.pt, trained with the fitting budget)
+        cfg = PriorConfig(run.kind, run.variant, latent_dim=run.latent_dim, c6=run.biomech_weight)
         overrides = dict(base or {}) | {"kind": run.kind, "variant": run.variant, "latent_dim": run.latent_dim,
-                                         "biomech_weight": run.biomech_weight, "checkpoint_name": "",
+                                         "biomech_weight": run.biomech_weight, "checkpoint_name": f"sweeps/{cfg.name}",
                                          "n_render": 1}
         record = run_notebook("03_train_prior", overrides=overrides, results_root=root / run.name, progress=False)
         rows.append({"run": run.name, "kind": run.kind, "variant": run.variant, "latent_dim": run.latent_dim,

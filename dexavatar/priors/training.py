@@ -86,6 +86,13 @@ class TrainConfig:
                              profile="full"), **kw})
 
     @classmethod
+    def fit(cls, **kw) -> "TrainConfig":
+        """The budget of the priors the fitting uses in the quick reproduce run: ~10x the quick
+        budget (the quick priors' reconstruction error limits what a latent-space fit can reach)."""
+        return cls(**{**dict(epochs=12, batch_size=128, max_train_frames=12000, max_dev_frames=1024, patience=None,
+                             profile="fit"), **kw})
+
+    @classmethod
     def tiny(cls, **kw) -> "TrainConfig":
         """A few seconds at most (tests, smoke runs)."""
         return cls(**{**dict(epochs=2, batch_size=64, max_train_frames=512, max_dev_frames=128, patience=None,
@@ -102,7 +109,7 @@ class TrainConfig:
 
 def train_config(profile: str = "quick", **overrides) -> TrainConfig:
     """The :class:`TrainConfig` of a profile name (tiny / quick / full) with overrides."""
-    makers = {"tiny": TrainConfig.tiny, "quick": TrainConfig.quick, "full": TrainConfig.full}
+    makers = {"tiny": TrainConfig.tiny, "quick": TrainConfig.quick, "fit": TrainConfig.fit, "full": TrainConfig.full}
     if profile not in makers:
         raise ValueError(f"unknown training profile {profile!r}; choose one of {tuple(makers)}")
     return makers[profile](**overrides)

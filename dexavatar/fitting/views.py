@@ -1,0 +1,131 @@
+"""Figures of the fitting notebooks: loss curves, per-frame errors, overlay strips, turntables."""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["plot_loss_curves", "per_frame_errors", "plot_per_frame_errors", "overlay_strip", "result_turntable",
+           "plot_method_bars", "plot_robustness"]
+
+_SHOWN = ("data", "init", "body_prior", "hand_prior", "temporal", "collision", "body_biomech", "hand_biomech")
+
+
+def plot_loss_curves(histories: dict, frame: int | None = None):
+    """Per-term weighted losses over the LBFGS evaluations of one frame (default: the middle
+    one), one panel per method; ``histories`` = {label: FitResult.history}. Stage boundaries dashed."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(histories), figsize=(4.6 * len(histories), 3.2), squeeze=False)
+    for ax, (label, h) in zip(axes[0], histories.items()):
+        if h is None or h.empty:
+            ax.set_title(f"{label}: no optimisation")
+            ax.axis("off")
+            continue
+        f = int(np.median(h["frame"].unique())) if frame is None else frame
+        d = h[h["frame"] == f].reset_index(drop=True)
+        for term in _SHOWN:
+            if term in d and (d[term] > 0).any():
+                ax.plot(d.index, d[term].clip(lower=1e-6), label=term, lw=1.2)
+        ax.plot(d.index, d["total"], "k-", lw=2, label="total")
+        for b in np.flatnonzero(np.diff(d["stage"].to_numpy())) + 0.5:
+            ax.axvline(b, color="grey", ls="--", lw=0.8)
+        ax.set_yscale("log")
+        ax.set_xlabel("loss evaluation (stages dashed)")
+        ax.set_title(f"{label}, frame {f}", fontsize=10)
+    axes[0, -1].legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    return fig
+
+
+def per_frame_errors(vertices: dict, gt: np.ndarray, regions: dict, one_handed: bool = False,
+                     dominant: str = "right") -> pd.DataFrame:
+    """TR-V2V per frame (mm): ``vertices`` = {label: (T, V, 3)}, ``gt`` (T, V, 3); one row per
+    (method, frame), a column per region."""
+    from dexavatar.evaluation.metrics import REGIONS, sign_regions, tr_v2v_sums
+
+    idx = sign_regions(regions, one_handed, dominant)
+    rows = []
+    for label, v in vertices.items():
+        for t in range(len(gt)):
+            sums = tr_v2v_sums(v[t:t + 1], gt[t:t + 1], idx)
+            rows.append({"method": label, "frame": t, **{r: s / n for r, (s, n) in sums.items() if n}})
+    cols = ["method", "frame", *[r for r in REGIONS if r in idx]]
+    return pd.DataFrame(rows)[cols]
+
+
+def plot_per_frame_errors(df: pd.DataFrame, regions=("UBody(-F)", "LHand", "RHand")):
+    import matplotlib.pyplot as plt
+
+    regions = [r for r in regions if r in df]
+    fig, axes = plt.subplots(1, len(regions), figsize=(4.2 * len(regions), 3.0), squeeze=False)
+    for ax, r in zip(axes[0], regions):
+        for m, d in df.groupby("method", sort=False):
+            ax.plot(d["frame"], d[r], "o-", ms=3, label=m)
+        ax.set_title(f"TR-V2V {r} (mm)", fontsize=10)
+        ax.set_xlabel("frame")
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def overlay_strip(images: dict, frames=(0, -1), pad: int = 4):
+    """A grid: one row per label of ``images`` ({label: (T, H, W, 3)}), the chosen frames as columns."""
+    from dexavatar.render import side_by_side
+
+    rows = []
+    for label, imgs in images.items():
+        idx = [f % len(imgs) for f in frames]
+        rows.append(side_by_side([imgs[i] for i in idx], titles=[f"{label} · frame {i}" for i in idx], pad=pad))
+    width = max(r.shape[1] for r in rows)
+    rows = [np.pad(r, ((0, pad), (0, width - r.shape[1]), (0, 0)), constant_values=255) for r in rows]
+    return np.concatenate(rows, axis=0)
+
+
+def result_turntable(vertices: np.ndarray, faces, n_views: int = 12):
+    """Turntable views of one fitted frame ``vertices (V, 3)``."""
+    from dexavatar.render import turntable
+
+    return turntable(vertices, faces, n_views=n_views)
+
+
+def plot_method_bars(table: pd.DataFrame, regions=("UBody(-F)", "LHand", "RHand"), paper: pd.DataFrame | None = None,
+                     title: str = ""):
+    """Grouped bars of TR-V2V per region and method (kit rows; paper rows hatched when given)."""
+    import matplotlib.pyplot as plt
+
+    regions = [r for r in regions if r in table]
+    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(table) * len(regions) / 2, 3.4))
+    n = len(table)
+    w = 0.8 / max(n, 1)
+    x = np.arange(len(regions))
+    for i, (name, row) in enumerate(table.iterrows()):
+        ax.bar(x + i * w - 0.4 + w / 2, [row[r] for r in regions], w, label=str(name))
+    if paper is not None:
+        for j, r in enumerate(regions):
+            if r in paper:
+                ax.hlines(paper[r].min(), j - 0.4, j + 0.4, colors="k", linestyles=":", lw=1)
+    ax.set_xticks(x, regions)
+    ax.set_ylabel("TR-V2V (mm)")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    return fig
+
+
+def plot_robustness(df: pd.DataFrame, region: str = "UBody(-F)"):
+    """Error against severity: ``df`` rows (kind, level, method, <region>...); one panel per kind."""
+    import matplotlib.pyplot as plt
+
+    kinds = list(dict.fromkeys(df["kind"]))
+    fig, axes = plt.subplots(1, len(kinds), figsize=(4.0 * len(kinds), 3.0), squeeze=False, sharey=True)
+    for ax, k in zip(axes[0], kinds):
+        d = df[df["kind"] == k]
+        for m, dm in d.groupby("method", sort=False):
+            dm = dm.sort_values("level")
+            ax.plot(dm["level"], dm[region], "o-", label=m)
+        ax.set_title(f"{k}", fontsize=10)
+        ax.set_xlabel("severity level")
+    axes[0, 0].set_ylabel(f"TR-V2V {region} (mm)")
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    return fig

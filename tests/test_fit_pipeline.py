@@ -1,0 +1,119 @@
+"""Fit outputs on disk, the method-run pipeline and the `dexavatar fit` / `evaluate` commands."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from dexavatar.fitting.methods import WEIGHT_KEYS
+
+#: a prior-free preset (direct axis-angle poses), cheap enough for tests
+NO_PRIORS = """
+label: test preset
+body_prior: ""
+hand_prior: ""
+temporal: true
+latent_init: encode
+one_handed: decision
+hand_target: hamer
+lbfgs: {iterations: 8}
+weights:
+  data: 1
+  init_body_core: 1200
+  init_body_rest: 1200
+  init_lhand: 1200
+  init_rhand: 1200
+  body_joints: 1
+  hand_joints: 1
+  temporal: 2000
+  body_biomech: 100
+"""
+
+
+@pytest.fixture(scope="module")
+def preset(tmp_path_factory):
+    path = tmp_path_factory.mktemp("methods") / "noprior.yaml"
+    path.write_text(NO_PRIORS)
+    return path
+
+
+@pytest.fixture(scope="module")
+def tiny_source(body_model):
+    from dexavatar.experiments.fitting_runs import synthetic_source
+
+    return synthetic_source("tiny", body_model)
+
+
+def test_save_and_load_round_trip(tmp_path, body_model, tiny_source, preset):
+    from dexavatar.fitting.fit import fit_signs
+    from dexavatar.fitting.outputs import load_fit, save_fit
+
+    obs = tiny_source.observations[0]
+    res = fit_signs([obs], str(preset), body_model, progress=False)[0]
+    folder = save_fit(res, tmp_path, body_model, meshes=True, overlays=True, observations=obs)
+    assert (folder / "params.npz").exists() and (folder / "losses.csv").exists()
+    objs = sorted((folder / "meshes").glob("*.obj"))
+    assert len(objs) == obs.num_frames
+    assert len(sorted((folder / "overlays").glob("*.png"))) == obs.num_frames
+    back = load_fit(folder)
+    for k, v in res.params.items():
+        np.testing.assert_allclose(back.params[k], v, err_msg=k)
+    assert back.flags == res.flags and back.method == res.method
+    assert back.camera.fx == pytest.approx(obs.camera.fx) and back.camera.width == obs.camera.width
+    assert len(back.history) == len(res.history)
+    from dexavatar.evaluation.folders import read_obj_vertices
+    from dexavatar.fitting.fit import fit_vertices
+
+    np.testing.assert_allclose(read_obj_vertices(objs[1]), fit_vertices(res, body_model)[1], atol=2e-6)
+    with pytest.raises(FileNotFoundError, match="params.npz"):
+        load_fit(tmp_path / "nothing")
+
+
+def test_run_method_scores_caches_and_reuses(tmp_path, monkeypatch, body_model, tiny_source, preset):
+    from dexavatar.experiments.fitting_runs import compare_methods, decision_report, run_method
+
+    monkeypatch.setenv("DEXAVATAR_RESULTS", str(tmp_path))
+    first = run_method(str(preset), tiny_source, body_model, progress=False)
+    assert not first.reused and (first.folder / "run.json").exists()
+    t = first.evaluation.table.iloc[0]
+    assert np.isfinite([t["UBody(-F)"], t["LHand"], t["RHand"]]).all()
+    again = run_method(str(preset), tiny_source, body_model, progress=False)
+    assert again.reused and again.evaluation.table.equals(first.evaluation.table)
+    table, runs = compare_methods(["init_only", str(preset)], tiny_source, body_model, progress=False)
+    assert list(table.index) == ["init-only", "test preset"]
+    assert (table["UBody(-F)"] > 0).all()
+    rep = decision_report(tiny_source)
+    assert rep["one_handed_signs"] == 1 and rep["released_rule"]["n"] == 1
+
+
+def test_subset_keeps_ground_truth_aligned(body_model, tiny_source):
+    sub = tiny_source.subset([2])
+    assert [s["name"] for s in sub.signs] == [tiny_source.signs[2]["name"]]
+    np.testing.assert_array_equal(sub.gt(0), tiny_source.gt(2))
+    assert sub.key != tiny_source.key
+
+
+def test_cli_fit_and_evaluate(tmp_path, body_model, preset, capsys):
+    from dexavatar.cli import main
+    from dexavatar.data.eval_export import export_eval_set
+    from dexavatar.data.eval_set import EvalSetConfig, generate_eval_set
+
+    es = generate_eval_set(EvalSetConfig.tiny(num_signs=2, frames_per_sign=3), body_model)
+    root = tmp_path / "sgnify"
+    export_eval_set(es, root, body_model, meshes=True, progress=False)
+    out = tmp_path / "fits"
+    assert main(["fit", str(root), "--out", str(out), "--method", str(preset), "--meshes", "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "reprojection" in printed and "s/frame" in printed
+    for s in es.signs:
+        assert len(list((out / s["name"] / "meshes").glob("*.obj"))) == 3
+    ev_out = tmp_path / "eval"
+    assert main(["evaluate", str(out), str(root), "--out", str(ev_out)]) == 0
+    metrics = json.loads((ev_out / "metrics.json").read_text())
+    assert "UBody(-F)" in json.dumps(metrics)
+    # a missing input: one error line, exit code 2
+    assert main(["fit", str(tmp_path / "nope"), "--out", str(out)]) == 2
+    assert "error:" in capsys.readouterr().err
+    assert main(["fit", str(root), "--out", str(out), "--method", "no_such_preset"]) == 2
+    assert "no method preset" in capsys.readouterr().err
