@@ -88,7 +88,7 @@ def test_04_prior_sweeps_and_10_explore(tmp_path, open_model_path, monkeypatch):
     table = (out / "tables" / "table_S2.csv").read_text().splitlines()
     assert len(table) == 3 and "DEV MPJPE" in table[0]  # header + u + f
     assert json.loads((out / "metrics.json").read_text())["failed"] == 0
-    assert (tmp_path / "checkpoints" / "signhposer_f_z6.pt").exists()
+    assert (tmp_path / "checkpoints" / "sweeps" / "signhposer_f_z6.pt").exists()
     record = run_notebook("10_explore_priors", results_root=tmp_path, progress=False,
                           overrides={"hand_variant": "f", "hand_latent": 6, "body_latent": 5, "n_samples": 2,
                                      "traverse_dims": [0]})
@@ -96,3 +96,23 @@ def test_04_prior_sweeps_and_10_explore(tmp_path, open_model_path, monkeypatch):
     m = json.loads((tmp_path / "10_explore_priors" / "metrics.json").read_text())
     assert m["hand_prior"]["trained_here"] is False and m["body_prior"]["trained_here"] is True
     assert (tmp_path / "10_explore_priors" / "figures" / "handshape_interpolation.png").exists()
+
+
+def test_05_fit_sign(tmp_path, open_model_path, monkeypatch):
+    """Two prior-free presets on the tiny synthetic set (the default presets need trained priors)."""
+    monkeypatch.setenv("DEXAVATAR_RESULTS", str(tmp_path))
+    preset = tmp_path / "quickfit.yaml"
+    preset.write_text("base: dexavatar\nlabel: quickfit\nbody_prior: ''\nhand_prior: ''\nlatent_init: encode\n"
+                      "lbfgs: {iterations: 5}\n")
+    record = run_notebook("05_fit_sign", results_root=tmp_path, progress=False,
+                          overrides={"eval_profile": "tiny", "methods": ["init_only", str(preset)], "turntable_views": 2})
+    assert record.ok, record.error
+    out = tmp_path / "05_fit_sign"
+    m = json.loads((out / "metrics.json").read_text())
+    assert set(m["methods"]) == {"init-only", "quickfit"}
+    for row in m["methods"].values():
+        assert 0 < row["UBody(-F)"] < 500
+    assert m["decision"]["quickfit"]["one_handed"] in (True, False)
+    for name in ("overlays", "loss_curves", "per_frame_error"):
+        assert (out / "figures" / f"{name}.png").exists(), name
+    assert (out / "tables" / "fit_summary.csv").exists()

@@ -22,7 +22,7 @@ import pandas as pd
 from dexavatar import paths
 
 __all__ = ["EvalSource", "synthetic_source", "real_source", "run_method", "compare_methods", "MethodRun",
-           "decision_report", "EVAL_PROFILES"]
+           "decision_report", "EVAL_PROFILES", "sign_frames", "sign_overlays", "sign_errors", "evaluate_results"]
 
 #: evaluation-set sizes of the profiles (the synthetic stand-in for the SGNify set)
 EVAL_PROFILES = {
@@ -48,6 +48,16 @@ class EvalSource:
     @property
     def num_frames(self) -> int:
         return int(sum(o.num_frames for o in self.observations))
+
+    def subset(self, indices) -> "EvalSource":
+        """The signs ``indices`` (positions in this source) as a source of their own."""
+        idx = [int(i) % len(self.observations) for i in indices]
+        gt = self.gt
+        names = [self.signs[i]["name"] for i in idx]
+        return EvalSource(f"{self.name}_{'-'.join(names)}" if len(idx) < 4 else f"{self.name}_sub{_hash(names)}",
+                          self.label, [self.observations[i] for i in idx], [self.signs[i] for i in idx],
+                          _hash([self.key, idx]), (lambda j: gt(idx[j])) if gt is not None else None, self.eval_set,
+                          {**self.info, "indices": idx, "parent": self.name})
 
 
 def _hash(obj) -> str:
@@ -141,24 +151,38 @@ def evaluate_results(results, source: EvalSource, model):
 
 
 def run_method(method, source: EvalSource, model, reuse: bool = True, progress: bool = True, priors=None,
-               **overrides) -> MethodRun:
-    """Fit ``method`` (a preset name or Method) on ``source``, score it, cache the fits."""
+               train_if_missing: str | None = "quick", **overrides) -> MethodRun:
+    """Fit ``method`` (a preset name or Method) on ``source``, score it, cache the fits.
+
+    The cache key ignores the preset's name, label and description: two presets with the same
+    settings (e.g. ``dexavatar_bp_f_bio`` and ``dexavatar``) share one set of fits. A missing
+    prior checkpoint is trained with the ``train_if_missing`` budget (:func:`~dexavatar.fitting.fit.load_priors`)."""
     from dexavatar.fitting.fit import fit_signs
     from dexavatar.fitting.methods import Method, load_method
     from dexavatar.fitting.outputs import load_fit, save_fit
 
     m = method if isinstance(method, Method) else load_method(method, **overrides)
-    spec = {k: v for k, v in m.to_dict().items() if k not in ("source", "label", "description")}
+    spec = {k: v for k, v in m.to_dict().items() if k not in ("name", "source", "label", "description")}
+    if priors is None and train_if_missing and any(t is None for _, t in _prior_files(m)):
+        from dexavatar.fitting.fit import load_priors
+
+        priors = load_priors(m, model, train_if_missing)  # trains and saves them first: the key sees them
     key = _hash({"method": spec, "source": source.key, "priors": _prior_files(m)})
-    folder = paths.results_root() / "fits" / f"{m.name}__{source.name}__{key}"
+    fits = paths.results_root() / "fits"
+    folder = fits / f"{m.name}__{source.name}__{key}"
     done = folder / "run.json"
+    if reuse and not done.exists():  # the same fits under another preset's name
+        same = sorted(fits.glob(f"*__{source.name}__{key}/run.json")) if fits.is_dir() else []
+        if same:
+            folder, done = same[0].parent, same[0]
     if reuse and done.exists():
         meta = json.loads(done.read_text())
         results = [load_fit(folder / o.name) for o in source.observations]
         ev = evaluate_results(results, source, model)
         return MethodRun(m.name, m.label, results, ev, meta["seconds"], meta["seconds_per_frame"], folder, True)
     t0 = time.perf_counter()
-    results = fit_signs(source.observations, m, model, priors=priors, progress=progress)
+    results = fit_signs(source.observations, m, model, priors=priors, progress=progress,
+                        train_if_missing=train_if_missing)
     seconds = time.perf_counter() - t0
     ev = evaluate_results(results, source, model)
     for r in results:
@@ -169,12 +193,15 @@ def run_method(method, source: EvalSource, model, reuse: bool = True, progress: 
     return MethodRun(m.name, m.label, results, ev, seconds, spf, folder, False)
 
 
-def compare_methods(methods, source: EvalSource, model, reuse: bool = True, progress: bool = True) -> tuple[pd.DataFrame, dict]:
-    """Run each preset of ``methods``; the table (one row per method, TR-V2V per region in mm,
+def compare_methods(methods, source: EvalSource, model, reuse: bool = True, progress: bool = True,
+                    train_if_missing: str | None = "quick", **overrides) -> tuple[pd.DataFrame, dict]:
+    """Run each preset of ``methods`` (``overrides`` passed to every preset, e.g.
+    ``lbfgs={"iterations": 5}``); the table (one row per method, TR-V2V per region in mm,
     MPVPE, seconds per frame) and the runs by preset name."""
     runs = {}
     for name in methods:
-        runs[name] = run_method(name, source, model, reuse=reuse, progress=progress)
+        runs[name] = run_method(name, source, model, reuse=reuse, progress=progress,
+                                train_if_missing=train_if_missing, **overrides)
     table = pd.DataFrame([r.row() for r in runs.values()]).set_index("method")
     return table, runs
 
@@ -202,3 +229,35 @@ def decision_report(source: EvalSource) -> dict:
             preds.append(clf.predict(feats[i]))
         out["classifier_one_vs_two_loo"] = decision_accuracy(preds, classes)
     return out
+
+
+def sign_frames(source: EvalSource, i: int, model, corruption=None):
+    """Frames ``(T, H, W, 3)`` of sign ``i``: the synthetic set's ground truth rendered with its
+    camera (what a video of the signer would show), or None for a real source without images."""
+    if source.eval_set is None:
+        return None
+    from dexavatar.data.eval_export import render_sign_frames
+
+    j = source.info.get("indices", list(range(len(source.observations))))[i]
+    return render_sign_frames(source.eval_set, j, model, corruption=corruption)
+
+
+def sign_overlays(runs: dict, source: EvalSource, i: int, model, frames=None) -> dict:
+    """{method label: (T, H, W, 3)} the fits of sign ``i`` over its frames, detections drawn."""
+    from dexavatar.fitting.fit import fit_vertices
+    from dexavatar.fitting.outputs import render_overlays
+
+    obs = source.observations[i]
+    return {r.label: render_overlays(fit_vertices(r.results[i], model), model.faces_np, obs.camera, frames, obs.kp2d,
+                                     obs.conf) for r in runs.values()}
+
+
+def sign_errors(runs: dict, source: EvalSource, i: int, model) -> pd.DataFrame:
+    """Per-frame TR-V2V (mm) of sign ``i`` for every run (:func:`~dexavatar.fitting.views.per_frame_errors`)."""
+    from dexavatar.body_model.regions import vertex_regions
+    from dexavatar.fitting.fit import fit_vertices
+    from dexavatar.fitting.views import per_frame_errors
+
+    s = source.signs[i]
+    verts = {r.label: fit_vertices(r.results[i], model) for r in runs.values()}
+    return per_frame_errors(verts, source.gt(i), vertex_regions(model), s["one_handed"], s["dominant"])

@@ -25,13 +25,17 @@ def checkpoint_budget(path) -> str | None:
 
 def load_or_train_prior(config: PriorConfig, body_model, training: str = "tiny", progress: bool = False,
                         at_least: str | None = None):
-    """The prior of ``config`` from ``results/checkpoints`` (written by notebooks 03 / 04), or,
+    """The prior of ``config`` from ``results/checkpoints`` (written by notebook 03 and the
+    fitting notebooks; without ``at_least`` also ``results/checkpoints/sweeps``, notebook 04), or,
     when that checkpoint does not exist yet (or, with ``at_least``, was trained with a weaker
     budget than ``at_least``), one trained now with the ``training`` budget on the embedded corpus
     (tiny for the tiny budget, else quick) and saved. Returns ``(prior, info)``."""
     from dexavatar.priors import DATA_PROFILES, data_hash, load_checkpoint, prior_dataset, save_checkpoint, train_config, train_prior
 
     path = paths.checkpoint_path(config.name)
+    sweep = paths.checkpoint_path(f"sweeps/{config.name}")
+    if at_least is None and not path.exists() and sweep.exists():
+        path = sweep  # the sweeps' checkpoint of the same configuration (notebook 04)
     weaker = (at_least is not None and path.exists()
               and BUDGET_RANK.get(checkpoint_budget(path) or "tiny", 0) < BUDGET_RANK[at_least])
     if path.exists() and not weaker:

@@ -1,6 +1,10 @@
 # DexAvatar (paper §3.4): sign-language priors, temporal term, interpenetration, body and hand
 # biomechanics; the released 3-stage schedule (DESIGN §4.6, from the released code's config).
-# Kit additions: the hand biomech term (the paper's L_hbiomech, absent from the released code).
+# Kit additions: the hand biomech term (the paper's L_hbiomech, absent from the released code), and
+# latents started at the regressor's pose (its posterior mean, latent_init: encode) instead of zero:
+# the released code runs up to 30 x 30 LBFGS iterations a stage on a GPU, the kit's CPU budget is
+# 30 a stage, from which a zero start does not reach the regressor's neighbourhood (measured on the
+# synthetic set: UBody(-F) 45.9 mm from zero vs 29.2 mm encoded, 6 signs x 6 frames).
 label: DexAvatar
 description: SignBPoser + SignHPoser (f+bio), temporal, L_pen, body + hand biomech, Hand Decision Maker
 body_prior: signbposer_f+bio_z33_b1.5
@@ -8,7 +12,7 @@ hand_prior: signhposer_f+bio_z23_b1.5
 free: [body, hands]          # the released choice: latents only; add global_orient, transl to free them
 temporal: true
 warm_start: true
-latent_init: zero
+latent_init: encode
 one_handed: decision
 decision: released
 hand_target: hamer

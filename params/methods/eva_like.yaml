@@ -5,6 +5,7 @@ base: smplifyx
 label: EVA*-like
 description: SMPLify-X + init supervision (SMPLer-X body, HaMeR hands) + one-handed handling
 free: [body, hands]
+latent_init: encode   # starts from the regressors' poses, as DexAvatar does
 one_handed: decision
 hand_target: hamer
 weights:

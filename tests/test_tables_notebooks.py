@@ -1,0 +1,94 @@
+"""Notebooks 06-09 (the paper's tables) end to end through papermill on the tiny evaluation set.
+
+One test runs all four in order on one results tree, as ``dexavatar reproduce`` does: priors
+missing in the fresh tree are trained once with the tiny budget, and fits are shared between
+the notebooks through ``results/fits`` (DexAvatar of 06 is reused by 07 and 08)."""
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from dexavatar.experiments.report import build_report
+from dexavatar.experiments.runner import run_notebook
+
+pytestmark = pytest.mark.slow
+
+FAST = {"eval_profile": "tiny", "lbfgs_iterations": 1, "prior_training": "tiny"}
+SMALL = {**FAST, "eval_signs": 2, "eval_frames": 3}  # 2 signs (1 one-handed) x 3 frames
+
+
+def _finite_rows(table: dict, methods, regions):
+    assert set(methods) <= set(table), (sorted(table), methods)
+    for m in methods:
+        for r in regions:
+            v = table[m][r]
+            assert v is not None and math.isfinite(v) and 0 < v < 1000, (m, r, v)
+
+
+def _metrics(root, name):
+    return json.loads((root / name / "metrics.json").read_text())
+
+
+def test_tables_notebooks_06_to_09(tmp_path, open_model_path, monkeypatch):
+    monkeypatch.setenv("DEXAVATAR_RESULTS", str(tmp_path))  # checkpoints and fits go to tmp too
+
+    rec = run_notebook("06_main_table", results_root=tmp_path, progress=False, overrides=SMALL)
+    assert rec.ok, rec.error
+    m = _metrics(tmp_path, "06_main_table")
+    assert "embedded synthetic" in m["data"] and m["size"]["signs"] == 2 and m["size"]["frames"] == 6
+    labels = ["init-only", "SMPLify-X", "EVA*-like", "DexAvatar"]
+    assert m["methods"] == labels
+    _finite_rows(m["table1"], labels, ["FBody", "UBody", "UBody(-H)", "UBody(-F)", "LHand", "RHand", "MPVPE"])
+    assert m["decision"]["one_handed_signs"] == 1 and m["decision"]["released_rule"] is not None
+    out = tmp_path / "06_main_table"
+    csv = (out / "tables" / "table1.csv").read_text().splitlines()
+    assert csv[0].startswith("method,source,UBody(-F)") and len(csv) == 1 + 9 + 4  # 9 paper rows + 4 kit rows
+    assert sum(",paper," in line for line in csv) == 9
+    assert (out / "tables" / "table1.md").exists() and (out / "tables" / "table1_kit_all_regions.csv").exists()
+    for fig in ("table1_bars", "overlays"):
+        assert (out / "figures" / f"{fig}.png").stat().st_size > 2000, fig
+
+    rec = run_notebook("07_ablation_body_prior", results_root=tmp_path, progress=False, overrides=SMALL)
+    assert rec.ok, rec.error
+    m = _metrics(tmp_path, "07_ablation_body_prior")
+    rows = ["BP_u", "BP_f", "BP_f+bio", "DexAvatar, no biomech in fitting"]
+    _finite_rows(m["table2"], rows, ["FBody", "UBody", "UBody(-H)", "UBody(-F)"])
+    assert m["reused"]["BP_f+bio"] is True  # the same settings as DexAvatar, fitted by 06
+    assert m["table2"]["BP_f+bio"]["UBody(-F)"] == pytest.approx(_metrics(tmp_path, "06_main_table")["table1"]["DexAvatar"]["UBody(-F)"])
+
+    rec = run_notebook("08_ablation_hand_prior", results_root=tmp_path, progress=False, overrides=SMALL)
+    assert rec.ok, rec.error
+    m = _metrics(tmp_path, "08_ablation_hand_prior")
+    _finite_rows(m["table3"], ["HP_u", "HP_f", "HP_f+bio"], ["UBody(-F)", "LHand", "RHand"])
+    _finite_rows(m["tableS3"], ["HP_u (VPoser)", "HP_f (VPoser)", "HP_f+bio (VPoser)"], ["UBody(-F)", "LHand", "RHand"])
+    assert m["reused"]["HP_f+bio"] is True
+    s3 = (tmp_path / "08_ablation_hand_prior" / "tables" / "tableS3.csv").read_text()
+    assert "HP_f+bio,kit (embedded synthetic data)" in s3  # kit rows named as the paper's
+
+    rec = run_notebook("09_robustness", results_root=tmp_path, progress=False,
+                       overrides={**FAST, "robust_signs": 2, "robust_frames": 3, "levels": [0, 1]})
+    assert rec.ok, rec.error
+    m = _metrics(tmp_path, "09_robustness")
+    assert m["signs"] == 2 and m["frames_per_sign"] == [3, 3]
+    rows = m["robustness"]
+    assert len(rows) == 3 * 2 * 3  # kinds x levels x methods
+    assert {(r["kind"], r["level"]) for r in rows} == {(k, lv) for k in ("blur", "occlusion", "noise") for lv in (0, 1)}
+    for r in rows:
+        assert r["UBody(-F)"] is not None and math.isfinite(r["UBody(-F)"]), r
+    level0 = {(r["method"], r["UBody(-F)"]) for r in rows if r["level"] == 0}
+    assert len(level0) == 3  # level 0 is the same set for every kind
+    t1 = _metrics(tmp_path, "06_main_table")["table1"]
+    for method, v in level0:  # and the same set as 06's (same profile and sizes): its fits were reused
+        assert v == pytest.approx(t1[method]["UBody(-F)"]), method
+    out = tmp_path / "09_robustness"
+    for fig in ("robustness", "panel_blur", "panel_occlusion", "panel_noise"):
+        assert (out / "figures" / f"{fig}.png").exists(), fig
+
+    text = build_report(tmp_path, profile="tiny").read_text()
+    for name in ("06_main_table", "07_ablation_body_prior", "08_ablation_hand_prior", "09_robustness"):
+        assert f"## {name}" in text
+    section = text[text.index("## Which of the paper's orderings hold here"):text.index("## 06_main_table")]
+    assert section.count("**holds**") + section.count("**does not hold**") == 4  # every claim decided
+    assert "undecided" not in section
