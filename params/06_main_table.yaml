@@ -4,12 +4,12 @@ body_model_path: ""
 source: ""            # real data: an SGNify-layout folder with detector outputs and gt_meshes per sign
 eval_profile: quick
 eval_signs: 0          # 0: the profile number (quick: 8 signs, 2 one-handed)
-eval_frames: 0         # 0: the profile number (quick: 10 frames per sign)
+eval_frames: 0         # 0: the profile number (quick: 8 frames per sign)
 methods: [init_only, smplifyx, eva_like, dexavatar]
 overlay_sign: 0
 reuse: true
 lbfgs_iterations: 0   # 0 = the presets' own
-prior_training: quick # budget for a prior checkpoint that 03/04 have not written
+prior_training: fit # budget for a prior checkpoint that 03/04 have not written
 profiles:
-  quick: {eval_profile: quick, prior_training: quick}
+  quick: {eval_profile: quick, prior_training: fit}
   full: {eval_profile: full, prior_training: full}

@@ -5,11 +5,11 @@ body_model_path: ""
 source: ""
 eval_profile: quick
 eval_signs: 0          # 0: the profile number (quick: 8 signs, 2 one-handed)
-eval_frames: 0         # 0: the profile number (quick: 10 frames per sign)
+eval_frames: 0         # 0: the profile number (quick: 8 frames per sign)
 methods: [dexavatar_bp_u, dexavatar_bp_f, dexavatar_bp_f_bio, dexavatar_no_biomech]
 reuse: true
 lbfgs_iterations: 0
-prior_training: quick
+prior_training: fit
 profiles:
-  quick: {eval_profile: quick, prior_training: quick}
+  quick: {eval_profile: quick, prior_training: fit}
   full: {eval_profile: full, prior_training: full}

@@ -9,12 +9,12 @@ methods: [smplifyx, eva_like, dexavatar]
 kinds: [blur, occlusion, noise]
 levels: [0, 2]
 robust_signs: 4
-robust_frames: 6
+robust_frames: 5
 region: UBody(-F)
 panel_sign: 0
 reuse: true
 lbfgs_iterations: 0
-prior_training: quick
+prior_training: fit
 profiles:
-  quick: {eval_profile: quick, levels: [0, 2], robust_signs: 4, robust_frames: 6, prior_training: quick}
+  quick: {eval_profile: quick, levels: [0, 2], robust_signs: 4, robust_frames: 5, prior_training: fit}
   full: {eval_profile: full, levels: [0, 1, 2, 3], robust_signs: 15, robust_frames: 30, prior_training: full}

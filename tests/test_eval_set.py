@@ -108,7 +108,10 @@ def test_regressor_bias_pulls_toward_the_mean(body_model):
     es = generate_eval_set(EvalSetConfig.tiny(num_signs=1, one_handed=0, regressor_bias=0.5, param_noise=0.0),
                            body_model)
     a = es.sign(0)
-    np.testing.assert_allclose(a["init_body_pose"], 0.5 * a["body_pose"], atol=1e-5)
+    from dexavatar.body_model.poses import demo_pose
+
+    mean = demo_pose("arms_down", body_model)["body_pose"][0].numpy()  # the regressor's average pose
+    np.testing.assert_allclose(a["init_body_pose"], 0.5 * a["body_pose"] + 0.5 * mean, atol=1e-5)
 
 
 def test_saved_files(body_model, tmp_path):

@@ -2,7 +2,9 @@
 
 Not signing-specific: each subject (10 betas ~ N(0, 0.8^2)) performs sequences that chain
 activities -- standing, reaching (one or both arms, with a lean), sitting-like, crouching /
-bending, a broad "general" pose drawn across the everyday range of every joint, and walking
+bending, a broad "general" pose drawn across the everyday range of every joint, conversational
+gesturing (hands in front of the torso, elbows bent: AMASS's CMU / BMLrub subsets hold such talking
+and gesturing takes; without them a generic prior cannot express a signer's arms at all), and walking
 (a gait cycle of hips, knees, ankles with counter-swinging arms, a little trunk rotation and
 forward translation) -- with minimum-jerk transitions between key poses. All 21 body joints move.
 Key poses are drawn per joint as intrinsic XYZ Euler angles in the T-pose frame (DESIGN §3/§4.2;
@@ -25,7 +27,7 @@ from dexavatar.data.corpora import CorpusResult, assign_signer_splits, minimum_j
 
 __all__ = ["ACTIVITIES", "EVERYDAY_RANGE", "GenericCorpusConfig", "generate_generic_corpus", "sample_key_pose"]
 
-ACTIVITIES = ("stand", "reach", "sit", "crouch", "general", "walk")
+ACTIVITIES = ("stand", "reach", "sit", "crouch", "general", "walk", "gesture")
 LABELS = ACTIVITIES + ("transition",)
 
 # Left-side / central joints, (min, max) per Euler axis in degrees, T-pose frame. body_pose index
@@ -92,12 +94,16 @@ def sample_key_pose(rng: np.random.Generator, activity: str) -> np.ndarray:
         pose = mid + (rng.uniform(-0.5, 0.5, (21, 3)) * 0.85) * (hi - lo)
     else:
         reaching = {"left": False, "right": False}
+        gesturing = {"left": False, "right": False}
         if activity == "reach":
             arms = str(rng.choice(["left", "right", "both"], p=[0.4, 0.4, 0.2]))
             reaching = {"left": arms in ("left", "both"), "right": arms in ("right", "both")}
+        elif activity == "gesture":
+            arms = str(rng.choice(["left", "right", "both"], p=[0.3, 0.3, 0.4]))
+            gesturing = {"left": arms in ("left", "both"), "right": arms in ("right", "both")}
         for side, sg in (("left", 1.0), ("right", -1.0)):
             j = lambda n: _IDX[f"{side}_{n}"]  # noqa: E731
-            if activity in ("stand", "reach", "walk"):
+            if activity in ("stand", "reach", "walk", "gesture"):
                 pose[j("hip")] += (u(-12, 6), u(-8, 8), sg * u(-3, 8))
                 pose[j("knee")] += (u(0, 15), 0, 0)
             elif activity == "sit":
@@ -109,7 +115,10 @@ def sample_key_pose(rng: np.random.Generator, activity: str) -> np.ndarray:
                 pose[j("knee")] += (min(130.0, -hip * u(0.9, 1.3)), 0, 0)
                 pose[j("ankle")] += (u(5, 25), 0, 0)
             # arms
-            if reaching[side]:
+            if gesturing[side]:  # hand in front of the torso: upper arm forward and lowered, elbow bent
+                sh = (u(-35, 35), sg * u(-60, 0), sg * u(-75, -30))
+                el = (u(-50, 50), sg * u(-135, -50), 0)
+            elif reaching[side]:
                 sh = (u(-40, 40), sg * u(-100, 20), sg * u(-30, 70))
                 el = (u(-40, 40), sg * u(-60, 0), 0)
             elif activity == "sit":
@@ -167,7 +176,7 @@ class GenericCorpusConfig:
     seed: int = 0
     fps: float = 30.0
     betas_std: float = 0.8
-    activity_weights: tuple[float, ...] = (1.0, 1.5, 1.0, 1.0, 1.5, 1.0)
+    activity_weights: tuple[float, ...] = (1.0, 1.5, 1.0, 1.0, 1.5, 1.0, 1.5)
 
     @classmethod
     def quick(cls, **kw) -> "GenericCorpusConfig":

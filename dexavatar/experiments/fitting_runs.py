@@ -27,7 +27,7 @@ __all__ = ["EvalSource", "synthetic_source", "real_source", "run_method", "compa
 #: evaluation-set sizes of the profiles (the synthetic stand-in for the SGNify set)
 EVAL_PROFILES = {
     "tiny": dict(num_signs=3, one_handed=1, frames_per_sign=4, occlusion=False),
-    "quick": dict(num_signs=8, one_handed=2, frames_per_sign=10),
+    "quick": dict(num_signs=8, one_handed=2, frames_per_sign=8),
     "full": dict(),
 }
 
@@ -151,7 +151,7 @@ def evaluate_results(results, source: EvalSource, model):
 
 
 def run_method(method, source: EvalSource, model, reuse: bool = True, progress: bool = True, priors=None,
-               train_if_missing: str | None = "quick", **overrides) -> MethodRun:
+               train_if_missing: str | None = "fit", **overrides) -> MethodRun:
     """Fit ``method`` (a preset name or Method) on ``source``, score it, cache the fits.
 
     The cache key ignores the preset's name, label and description: two presets with the same
@@ -163,10 +163,11 @@ def run_method(method, source: EvalSource, model, reuse: bool = True, progress: 
 
     m = method if isinstance(method, Method) else load_method(method, **overrides)
     spec = {k: v for k, v in m.to_dict().items() if k not in ("name", "source", "label", "description")}
-    if priors is None and train_if_missing and any(t is None for _, t in _prior_files(m)):
+    if priors is None and m.kind != "init_only" and (train_if_missing or _prior_files(m)):
         from dexavatar.fitting.fit import load_priors
 
-        priors = load_priors(m, model, train_if_missing)  # trains and saves them first: the key sees them
+        # loads them, or trains missing / weaker ones and saves them first: the key sees the result
+        priors = load_priors(m, model, train_if_missing)
     key = _hash({"method": spec, "source": source.key, "priors": _prior_files(m)})
     fits = paths.results_root() / "fits"
     folder = fits / f"{m.name}__{source.name}__{key}"
@@ -194,7 +195,7 @@ def run_method(method, source: EvalSource, model, reuse: bool = True, progress: 
 
 
 def compare_methods(methods, source: EvalSource, model, reuse: bool = True, progress: bool = True,
-                    train_if_missing: str | None = "quick", **overrides) -> tuple[pd.DataFrame, dict]:
+                    train_if_missing: str | None = "fit", **overrides) -> tuple[pd.DataFrame, dict]:
     """Run each preset of ``methods`` (``overrides`` passed to every preset, e.g.
     ``lbfgs={"iterations": 5}``); the table (one row per method, TR-V2V per region in mm,
     MPVPE, seconds per frame) and the runs by preset name."""

@@ -527,6 +527,14 @@ def reproduce(
         f"# Reproduce summary\n\nprofile: `{profile}`, started {started}\n\n{summary}", encoding="utf-8"
     )
     print(f"\n{summary}", end="", file=stream)
+    if names is None or len(records) > 1:
+        from .report import build_report
+
+        try:
+            report = build_report(root, profile)
+            print(f"report: {report}", file=stream)
+        except Exception as exc:  # the notebooks' outputs stay; only the report is missing
+            print(f"report: not written ({type(exc).__name__}: {exc})", file=stream)
     stream.flush() if hasattr(stream, "flush") else None
     return records
 

@@ -68,7 +68,7 @@ def source_size(src) -> dict:
             "frames": src.num_frames, "frames_per_sign": [o.num_frames for o in src.observations]}
 
 
-def fit_options(lbfgs_iterations: int = 0, prior_training: str = "quick") -> dict:
+def fit_options(lbfgs_iterations: int = 0, prior_training: str = "fit") -> dict:
     """Keyword arguments of ``run_method`` / ``compare_methods``: LBFGS iterations per stage
     (0 = the preset's) and the training budget of a missing prior checkpoint ("" = error)."""
     out = {"train_if_missing": prior_training or None}
@@ -77,7 +77,7 @@ def fit_options(lbfgs_iterations: int = 0, prior_training: str = "quick") -> dic
     return out
 
 
-def method_table(presets, src, model, reuse: bool = True, lbfgs_iterations: int = 0, prior_training: str = "quick",
+def method_table(presets, src, model, reuse: bool = True, lbfgs_iterations: int = 0, prior_training: str = "fit",
                  progress: bool = True) -> tuple[pd.DataFrame, dict]:
     """Fit (or reuse) every preset on ``src``: the table indexed by method label (TR-V2V per
     region in mm, MPVPE, seconds per frame, and whether the fits were reused) and the runs."""
@@ -137,7 +137,7 @@ def method_overlays(runs: dict, src, model, sign: int = 0, frames=None, n_frames
 
 def robustness_study(presets, model, kinds=("blur", "occlusion", "noise"), levels=(0, 2), eval_profile: str = "quick",
                      num_signs: int = 4, frames_per_sign: int = 6, reuse: bool = True, lbfgs_iterations: int = 0,
-                     prior_training: str = "quick", progress: bool = True, source: str = "") -> tuple[pd.DataFrame, dict, dict]:
+                     prior_training: str = "fit", progress: bool = True, source: str = "") -> tuple[pd.DataFrame, dict, dict]:
     """Fit ``presets`` on the synthetic set (``num_signs`` x ``frames_per_sign``; 0 = the
     profile's) at each corruption ``(kind, level)``. Returns the long table (columns kind, level,
     method, the regions, MPVPE), the runs and the sources, both keyed by ``(kind, level)``. Level 0

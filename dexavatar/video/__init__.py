@@ -9,6 +9,9 @@
 - :mod:`~dexavatar.video.initialise`: :func:`camera_from_torso`, a camera and per-frame body
   translation from the detected torso, without learned regressors.
 - :mod:`~dexavatar.video.overlay`: :func:`overlay_video` and :func:`side_by_side_video`.
+- :mod:`~dexavatar.video.fit_video`: :func:`fit_video` (the whole pipeline: input, detection,
+  regressor-free initialisation, DexAvatar fit, outputs; ``dexavatar fit-video``) and
+  :func:`demo_clip` (a clip rendered from the open model signing).
 
 Exports of fitted meshes (OBJ sequences, animated glTF) live in :mod:`dexavatar.export`.
 Nothing here imports mediapipe or pose-format until it is used.
@@ -20,10 +23,11 @@ from dexavatar.video.detect import DetectorUnavailable, detect_holistic, holisti
 from dexavatar.video.pose_file import load_pose_file
 from dexavatar.video.initialise import camera_from_torso, default_focal, video_camera
 from dexavatar.video.overlay import overlay_video, side_by_side_video
+from dexavatar.video.fit_video import VideoFit, demo_clip, fit_video
 
 __all__ = [
     "VideoInputError", "read_frames", "write_video",
     "DetectorUnavailable", "detect_holistic", "holistic_landmarks", "holistic_to_coco",
     "load_pose_file", "camera_from_torso", "default_focal", "video_camera",
-    "overlay_video", "side_by_side_video",
+    "overlay_video", "side_by_side_video", "VideoFit", "demo_clip", "fit_video",
 ]

@@ -1,0 +1,101 @@
+"""``dexavatar fit-video VIDEO --out DIR``: fit the DexAvatar pipeline to your own clip on a CPU.
+
+Added to the main command line by :func:`add_parser`; :func:`run` executes it (see
+:func:`dexavatar.video.fit_video.fit_video` for the steps and the files written). Input
+problems (missing or corrupt file, no person in any frame, mediapipe missing) raise
+``ValueError`` / ``FileNotFoundError``, which the main CLI prints as one ``error:`` line
+(exit code 2); nothing is written to ``--out`` then.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["add_parser", "run", "parse_image_size"]
+
+
+def parse_image_size(text: str | None):
+    """``"640x480"`` -> ``(640, 480)``; None stays None."""
+    if text is None:
+        return None
+    parts = str(text).lower().replace(",", "x").split("x")
+    try:
+        w, h = (int(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"--image-size expects WIDTHxHEIGHT in pixels, e.g. 640x480, got {text!r}") from None
+    if w < 1 or h < 1:
+        raise ValueError(f"--image-size expects positive sizes, got {text!r}")
+    return w, h
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    """Add the ``fit-video`` subcommand to the argparse subparsers object ``sub``."""
+    p = sub.add_parser("fit-video", help="fit SMPL-X to your own video on a CPU (MediaPipe keypoints, DexAvatar fit)",
+                       description="Read a video (or a folder of frames, a .pose file, a folder of keypoint JSON), "
+                                   "detect 2D keypoints with MediaPipe Holistic, initialise without regressors, fit "
+                                   "the DexAvatar method, and write parameters, meshes, a .glb, overlay videos and "
+                                   "report.json into --out.")
+    p.add_argument("video", metavar="VIDEO",
+                   help="video file (.mp4, .mov, ...), folder of frames, .pose file, MMPose .json, or a folder of "
+                        "Sapiens / OpenPose keypoint JSON files")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (written only when the fit succeeded)")
+    p.add_argument("--method", default="dexavatar", help="preset in params/methods or a YAML path (default: dexavatar)")
+    p.add_argument("--max-frames", type=int, metavar="N", help="fit at most N frames (after --stride)")
+    p.add_argument("--stride", type=int, default=1, metavar="K", help="keep every K-th frame (default 1)")
+    p.add_argument("--one-handed", action="store_true",
+                   help="a one-handed sign: the Hand Decision Maker picks the dominant hand (default: two-handed)")
+    p.add_argument("--iterations", type=int, metavar="N", help="LBFGS iterations per stage (default: the preset's, 30)")
+    p.add_argument("--image-size", metavar="WxH", help="image size for keypoint-only inputs that do not record it")
+    p.add_argument("--model", metavar="NPZ", help="SMPL-X model file (default: $DEXAVATAR_SMPLX_MODEL, else the open model)")
+    p.add_argument("--prior-budget", default="quick", choices=["tiny", "quick", "fit", "full"],
+                   help="training budget of a prior checkpoint that is missing or was trained with a smaller "
+                        "budget (default: quick)")
+    p.add_argument("--no-videos", action="store_true", help="skip overlay.mp4 and side_by_side.mp4")
+    p.add_argument("--no-export", action="store_true", help="skip meshes/ (OBJ) and avatar.glb")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    return p
+
+
+def _fmt(x, unit=""):
+    return "n/a" if x is None else f"{x:.1f}{unit}"
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``fit-video``; prints a short summary; returns the exit code (0)."""
+    from dexavatar.video.fit_video import fit_video
+
+    if args.max_frames is not None and args.max_frames < 1:
+        raise ValueError(f"--max-frames expects a positive number, got {args.max_frames}")
+    if args.stride < 1:
+        raise ValueError(f"--stride expects a positive number, got {args.stride}")
+    overrides = None
+    if args.iterations is not None:
+        if args.iterations < 1:
+            raise ValueError(f"--iterations expects a positive number, got {args.iterations}")
+        overrides = {"lbfgs": {"iterations": int(args.iterations)}}
+    model = None
+    if args.model:
+        from dexavatar.body_model import load_body_model
+
+        if not Path(args.model).expanduser().is_file():
+            raise FileNotFoundError(f"--model {args.model}: no such file")
+        model = load_body_model(args.model)
+    fit = fit_video(args.video, out=args.out, method=args.method, body_model=model, max_frames=args.max_frames,
+                    stride=args.stride, one_handed=True if args.one_handed else None,
+                    progress=not args.no_progress, export=not args.no_export, videos=not args.no_videos,
+                    image_size=parse_image_size(args.image_size), method_overrides=overrides,
+                    train_if_missing=args.prior_budget)
+    r = fit.report
+    spf, rep = r["seconds_per_frame"], r["reprojection_px"]
+    print(f"{fit.name}: {r['frames']} frames ({r['image_size'][0]}x{r['image_size'][1]}, {r['fps']:.1f} fps), "
+          f"detection {spf['detection']:.2f} s/frame, fit {spf['fit']:.2f} s/frame (+ init {spf['init']:.2f})")
+    print(f"reprojection (conf > {r['reprojection_min_conf']}): all {_fmt(rep['all'], ' px')}, "
+          f"body {_fmt(rep['body'], ' px')}, hands {_fmt(rep['hands'], ' px')}")
+    flagged = r["flagged_frames"]
+    if flagged:
+        counts = ", ".join(f"{k} {v}" for k, v in sorted(r["flag_counts"].items()))
+        print(f"flagged frames: {len(flagged)} of {r['frames']} ({counts})")
+    if r["decision"].get("used"):
+        print(f"one-handed: dominant hand {r['decision']['used']} ({r['decision'].get('rule')})")
+    print(f"outputs: {fit.out} ({', '.join(r.get('files', []))})")
+    return 0

@@ -1,0 +1,680 @@
+"""Fit your own video on a CPU: one call from a clip (or its keypoints) to fitted SMPL-X meshes.
+
+:func:`fit_video` chains the pieces of :mod:`dexavatar.video` with the DexAvatar fit
+(DESIGN §4.6), replacing the learned regressors (SMPLer-X, HaMeR) the paper starts from by
+what a CPU can do without them:
+
+1. **Input** (:func:`load_video_input`): a video file or a folder of frames (read with
+   :func:`~dexavatar.video.io.read_frames`, then MediaPipe Holistic,
+   :func:`~dexavatar.video.detect.detect_holistic`), or keypoints only: a pose-format ``.pose``
+   file, an MMPose COCO-WholeBody predictions ``.json``, or a folder of Sapiens (COCO-WholeBody)
+   or OpenPose ``*_keypoints.json`` files. Keypoint-only inputs have no frames: the overlays are
+   drawn over a white background of the image size, which the file must record or
+   ``image_size`` must give. Frames without a person keep confidence 0 (never dropped) and are
+   flagged by the fit (``no_keypoints``); a clip where no frame has a person is an error.
+2. **Initialisation without regressors** (:func:`initialise`):
+
+   - camera and per-frame translation from the torso (:func:`~dexavatar.video.initialise.camera_from_torso`:
+     the fixed video camera at the origin, depth from the shoulder width by similar triangles);
+   - body: the body prior's mean pose (``prior.decode(z = 0)``) refined on the 2D torso and arm
+     keypoints by one short LBFGS stage, the DexAvatar preset with the overrides of
+     :data:`BODY_INIT_OVERRIDES`: only the data term (body joints: shoulders, elbows, wrists;
+     face points: nose, eyes, ears; hands and lower body off) and the body latent prior,
+     free = body latent + global orientation + translation, frames independent;
+   - hands: the hand prior's mean pose (``prior.decode_hand(z = 0, side)``), which is also the
+     hand "regressor" target of the init supervision (the ``hands`` of the observations).
+
+3. **Fit**: :func:`~dexavatar.fitting.fit.fit_signs` with the DexAvatar preset (or another
+   ``method``): three LBFGS stages over the body and hand latents, frame after frame with the
+   temporal term. ``one_handed=True`` lets the Hand Decision Maker (released rule) pick the
+   dominant hand from the wrists' motion; ``None`` / ``False`` fits both hands.
+4. **Outputs** in ``out/``, written only after the fit succeeded (built in a temporary folder
+   next to ``out`` and moved into place):
+
+   ====================  =====================================================================
+   ``params.npz``        per-frame SMPL-X parameters, latents, camera (:func:`~dexavatar.fitting.outputs.save_fit`)
+   ``fit.json``          method, Hand Decision Maker verdict, per-frame flags
+   ``losses.csv``        per-term loss history
+   ``keypoints.npz``     the 2D keypoints fitted to (``xy`` (T, 133, 2), ``conf``, ``image_size``, ``fps``)
+   ``init.npz``          the regressor-free initialisation (``body_pose``, hands, ``global_orient``, ``transl``)
+   ``meshes/``           ``frame_000000.obj`` ... (:func:`~dexavatar.export.export_obj_sequence`; ``export``)
+   ``avatar.glb``        the animated mesh sequence (:func:`~dexavatar.export.export_gltf`; ``export``)
+   ``overlay.mp4``       the fit over the input, detected keypoints drawn (``videos``)
+   ``side_by_side.mp4``  the overlay beside a turning 3D view (``videos``)
+   ``report.json``       see :func:`fit_video`
+   ====================  =====================================================================
+
+:func:`demo_clip` renders a short clip of the open model signing (both hands up, fingers
+spread, the arms moving), so that everything runs on a fresh machine with nothing downloaded.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+__all__ = ["VideoFit", "fit_video", "load_video_input", "initialise", "demo_clip", "per_frame_reprojection",
+           "BODY_INIT_OVERRIDES", "KEYPOINT_SUFFIXES", "overlay_strip", "plot_reprojection", "plot_losses"]
+
+#: Overrides of the DexAvatar preset for the body initialisation (one stage: data on the torso /
+#: arm / face points + the body latent prior; body latent, global orientation, translation free).
+BODY_INIT_OVERRIDES = {
+    "label": "body init",
+    "free": ["body", "global_orient", "transl"],
+    "temporal": False,
+    "warm_start": False,
+    "latent_init": "zero",
+    "one_handed": "off",
+    "hand_target": "regressor",
+    "batch_size": 256,
+    "lbfgs": {"iterations": 40},
+    "weights": {"data": [1.0], "init_body_core": [0.0], "init_body_rest": [0.0], "init_lhand": [0.0],
+                "init_rhand": [0.0], "body_prior": [4.78], "hand_prior": [0.0], "body_joints": [1.0],
+                "hand_joints": [0.0], "face_joints": [1.0], "collision": [0.0], "shape": [0.0],
+                "temporal": [0.0], "body_biomech": [0.0], "hand_biomech": [0.0]},
+}
+KEYPOINT_SUFFIXES = (".pose", ".json")
+_MIN_CONF = 0.3
+
+
+@dataclass
+class VideoFit:
+    """What :func:`fit_video` returns.
+
+    ``result`` (:class:`~dexavatar.fitting.fit.FitResult`), ``observations`` (the
+    :class:`~dexavatar.fitting.observations.SignObservations` fitted), ``keypoints``
+    (:class:`~dexavatar.data.detections.Keypoints2D`, COCO-WholeBody), ``frames``
+    ((T, H, W, 3) uint8, or None for keypoint-only inputs), ``fps``, ``vertices`` (T, V, 3),
+    ``faces``, ``report`` (the dict of ``report.json``), ``files`` (name -> path, empty when
+    ``out`` was None), ``overlay_frames`` ((T, H, W, 3) uint8 when rendered, else None).
+    """
+
+    name: str
+    source: str
+    result: object
+    observations: object
+    keypoints: object
+    frames: np.ndarray | None
+    fps: float
+    vertices: np.ndarray
+    faces: np.ndarray
+    report: dict
+    init: dict = field(default_factory=dict)
+    files: dict = field(default_factory=dict)
+    overlay_frames: np.ndarray | None = None
+    out: Path | None = None
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.vertices.shape[0])
+
+    def metrics(self) -> dict:
+        """Flat summary for ``record_metrics``: frames, seconds per frame (detection, init, fit),
+        mean reprojection error (px; all, body, hands), flagged frames, the dominant hand used."""
+        r = self.report
+        return {"frames": r["frames"], "input": r["input"],
+                "detection_s_per_frame": r["seconds_per_frame"]["detection"],
+                "init_s_per_frame": r["seconds_per_frame"]["init"],
+                "fit_s_per_frame": r["seconds_per_frame"]["fit"],
+                "reprojection_px": r["reprojection_px"],
+                "reprojection_px_all": r["reprojection_px"]["all"],
+                "frames_flagged": len(r["flagged_frames"]), "flag_counts": r["flag_counts"],
+                "frames_without_person": len(r["frames_without_person"]),
+                "dominant_hand": r["decision"].get("used")}
+
+    def background(self) -> np.ndarray:
+        """The input frames, or white frames of the image size for keypoint-only inputs."""
+        if self.frames is not None:
+            return self.frames
+        W, H = self.keypoints.image_size
+        return np.full((self.num_frames, H, W, 3), 255, np.uint8)
+
+
+# ------------------------------------------------------------------------------- the demo clip
+def _signing_pose(body_model, T: int) -> dict:
+    """T frames of a two-handed signing motion: both hands in front of the chest, palms to the
+    camera, fingers spread, the forearms swinging in and out in opposite phase."""
+    from dexavatar.anatomy import hand_angles_to_pose, hand_frames
+    from dexavatar.body_model.poses import _rotvec
+    from dexavatar.body_model.skeleton import joint_index
+
+    body = torch.zeros(T, 21, 3)
+    for t in range(T):
+        phase = np.sin(2 * np.pi * t / max(T, 1))
+        for joint, rot in (("left_shoulder", (("z", 25.0 + 10 * phase),)),
+                           ("left_elbow", (("z", 80.0 - 15 * phase),)),
+                           ("left_wrist", (("x", -90.0),)),
+                           ("right_shoulder", (("z", -25.0 + 10 * phase),)),
+                           ("right_elbow", (("z", -80.0 - 15 * phase),)),
+                           ("right_wrist", (("x", -90.0),))):
+            body[t, joint_index(joint) - 1] = torch.as_tensor(_rotvec(*rot), dtype=torch.float32)
+    splay = {"index": -12.0, "middle": 0.0, "pinky": 20.0, "ring": 10.0, "thumb": -20.0}
+    angles = np.zeros((15, 3))
+    for i, finger in enumerate(("index", "middle", "pinky", "ring", "thumb")):
+        angles[3 * i, 1] = splay[finger]
+    frames = hand_frames(body_model)
+    hands = {s: hand_angles_to_pose(torch.as_tensor(angles), s, frames).float()[None].expand(T, 15, 3)
+             for s in ("left", "right")}
+    return {"body_pose": body, "left_hand_pose": hands["left"], "right_hand_pose": hands["right"]}
+
+
+def demo_clip(path, body_model=None, frames: int = 8, size=(384, 288), fps: float = 10.0,
+              background=(70, 90, 110), return_truth: bool = False):
+    """Render a short clip of the body model signing and write it as a video (.mp4 / .gif).
+
+    The model faces the camera, both hands raised in front of the chest (palms to the camera,
+    fingers spread), the forearms swinging in opposite phase and the body swaying a little.
+    Needs off-screen rendering (OSMesa); nothing is downloaded.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output video.
+    body_model : BodyModel, optional
+        Default: :func:`dexavatar.body_model.load_body_model` (the open model).
+    frames : int
+        Number of frames.
+    size : (W, H)
+        Image size in pixels.
+    fps : float
+    background : RGB
+    return_truth : bool
+        Also return ``{"camera", "vertices" (T, V, 3), "keypoints" (T, 76, 3), "uv" (T, 76, 2),
+        "params"}``.
+
+    Returns
+    -------
+    Path, or ``(Path, truth)``.
+    """
+    from dexavatar.camera import front_camera, project
+    from dexavatar.render import render_mesh, save_video
+
+    if body_model is None:
+        from dexavatar.body_model import load_body_model
+
+        body_model = load_body_model()
+    T = int(frames)
+    if T < 1:
+        raise ValueError(f"demo_clip: frames must be >= 1, got {frames!r}")
+    W, H = int(size[0]), int(size[1])
+    camera = front_camera(W, H, target=(0.0, 0.3, 0.0), extent=1.3)
+    pose = _signing_pose(body_model, T)
+    transl = torch.tensor([[0.03 * np.sin(2 * np.pi * t / max(T, 1)), 0.0, 0.0] for t in range(T)],
+                          dtype=torch.float32)
+    with torch.no_grad():
+        out = body_model(**pose, transl=transl)
+    vertices = out.vertices.numpy()
+    images = np.stack([render_mesh(v, body_model.faces_np, camera, background=background)[..., :3] for v in vertices])
+    path = Path(path)
+    save_video(images, path, fps=fps)
+    if not return_truth:
+        return path
+    kp = out.keypoints.numpy()
+    return path, {"camera": camera, "vertices": vertices, "keypoints": kp, "uv": project(kp, camera),
+                  "params": {k: v.numpy() for k, v in pose.items()} | {"transl": transl.numpy()}}
+
+
+# ------------------------------------------------------------------------------------- input
+def _keypoints_only(path: Path) -> bool:
+    if path.is_file():
+        return path.suffix.lower() in KEYPOINT_SUFFIXES
+    if path.is_dir():
+        from dexavatar.video.io import IMAGE_SUFFIXES
+
+        has_json = any(p.suffix.lower() == ".json" for p in path.iterdir() if p.is_file())
+        has_images = any(p.suffix.lower() in IMAGE_SUFFIXES for p in path.iterdir() if p.is_file())
+        return has_json and not has_images
+    return False
+
+
+def _load_keypoint_file(path: Path, image_size):
+    from dexavatar.data.detections import (Keypoints2D, load_mmpose_wholebody, load_openpose_folder,
+                                           load_sapiens_json)
+    from dexavatar.fitting.observations import openpose_to_coco_wholebody
+
+    if path.suffix.lower() == ".pose":
+        from dexavatar.video.pose_file import load_pose_file
+
+        kp = load_pose_file(path, image_size=image_size)
+        fps = None
+        try:
+            from dexavatar.video.pose_file import _read
+
+            fps = float(_read(path).body.fps) or None
+        except Exception:
+            pass
+        return kp, fps
+    if path.is_dir() and any(path.glob("*_keypoints.json")):
+        op = load_openpose_folder(path, image_size=image_size)
+        xy, conf = openpose_to_coco_wholebody(op)
+        return Keypoints2D(xy, conf, "coco_wholebody", op.image_size, str(path), op.frame_ids), None
+    if path.is_file():
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+            raise ValueError(f"{path}: not a readable JSON file ({type(e).__name__}: {e})") from None
+        if isinstance(data, list) or (isinstance(data, dict) and "instance_info" in data and
+                                      isinstance(data["instance_info"], list) and data["instance_info"]
+                                      and "frame_id" in data["instance_info"][0]):
+            return load_mmpose_wholebody(path, image_size=image_size), None
+    return load_sapiens_json(path, image_size=image_size), None
+
+
+def load_video_input(source, max_frames: int | None = None, stride: int = 1, image_size=None,
+                     fps: float | None = None, progress: bool = True) -> dict:
+    """Read ``source`` and detect (or load) its COCO-WholeBody keypoints.
+
+    Returns ``{"frames": (T, H, W, 3) uint8 or None, "keypoints": Keypoints2D (image_size set),
+    "fps", "kind": "video" | "frames" | "keypoints", "seconds_read", "seconds_detect"}``.
+    Raises ValueError / FileNotFoundError with a one-line message for every input problem
+    (missing path, corrupt file, no image size for keypoints, mediapipe missing).
+    """
+    from dexavatar.data.detections import Keypoints2D
+    from dexavatar.video.io import _check_args, read_frames
+
+    _check_args(max_frames, stride)
+    path = Path(source).expanduser()
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such file or folder; pass a video file (.mp4, .mov, ...), a folder "
+                                f"of frames, a .pose file or a folder of keypoint JSON files")
+    if image_size is not None:
+        image_size = (int(image_size[0]), int(image_size[1]))
+    t0 = time.perf_counter()
+    if _keypoints_only(path):
+        kp, file_fps = _load_keypoint_file(path, image_size)
+        if image_size is not None:
+            kp.image_size = image_size
+        if kp.image_size is None:
+            raise ValueError(f"{path}: the keypoint file does not record the image size; give it "
+                             f"(fit_video(..., image_size=(W, H)) or --image-size WxH)")
+        keep = np.arange(kp.num_frames)[::stride]
+        if max_frames is not None:
+            keep = keep[:max_frames]
+        kp = Keypoints2D(kp.xy[keep], kp.conf[keep], kp.layout, kp.image_size, kp.source,
+                         [kp.frame_ids[i] for i in keep])
+        rate = float(fps or file_fps or 25.0) / (1 if fps else stride)
+        return {"frames": None, "keypoints": kp, "fps": rate, "kind": "keypoints",
+                "seconds_read": time.perf_counter() - t0, "seconds_detect": 0.0}
+    frames, rate = read_frames(path, max_frames=max_frames, stride=stride, progress=progress)
+    t1 = time.perf_counter()
+    from dexavatar.video.detect import DetectorUnavailable, detect_holistic
+
+    try:
+        kp = detect_holistic(frames, progress=progress)
+    except DetectorUnavailable as e:
+        raise ValueError(str(e)) from None
+    kp.source = str(path)
+    return {"frames": frames, "keypoints": kp, "fps": float(fps or rate), "kind": "frames" if path.is_dir() else "video",
+            "seconds_read": t1 - t0, "seconds_detect": time.perf_counter() - t1}
+
+
+# ------------------------------------------------------------------------------ initialisation
+def initialise(keypoints, body_model, priors: dict, method=None, progress: bool = False) -> tuple[dict, object, dict]:
+    """The regressor-free initialisation (module doc, step 2).
+
+    Returns ``(init, camera, info)``: ``init`` the SignObservations ``init`` dict (``betas``
+    zeros, ``global_orient``, ``transl``, ``body_pose`` from the refined body fit, hands = the
+    hand prior's mean), ``camera`` the video camera, ``info`` with the torso-only translation,
+    the mean poses and the body fit's seconds.
+    """
+    from dexavatar.fitting.fit import fit_signs
+    from dexavatar.fitting.methods import load_method
+    from dexavatar.fitting.observations import SignObservations
+    from dexavatar.video.initialise import camera_from_torso
+
+    T = keypoints.num_frames
+    camera, transl = camera_from_torso(keypoints, body_model=body_model, min_conf=_MIN_CONF)
+    body_prior, hand_prior = priors.get("body"), priors.get("hand")
+    with torch.no_grad():
+        if body_prior is not None:
+            body_mean = body_prior.decode(torch.zeros(1, body_prior.latent_dim))["pose"][0].float().numpy()
+        else:
+            body_mean = np.zeros((21, 3), np.float32)
+        hand_mean = {}
+        for side in ("left", "right"):
+            if hand_prior is not None:
+                hand_mean[side] = hand_prior.decode_hand(torch.zeros(1, hand_prior.latent_dim), side)["pose"][0].float().numpy()
+            else:
+                hand_mean[side] = np.zeros((15, 3), np.float32)
+    hands = {s: np.broadcast_to(hand_mean[s], (T, 15, 3)).copy() for s in ("left", "right")}
+    init = {"betas": np.zeros(10, np.float32), "global_orient": np.zeros((T, 3), np.float32), "transl": transl,
+            "body_pose": np.broadcast_to(body_mean, (T, 21, 3)).copy(),
+            "left_hand_pose": hands["left"], "right_hand_pose": hands["right"]}
+    base = method if method is not None else "dexavatar"
+    if not isinstance(base, str):
+        base = base.source or base.name
+    body_method = load_method(base, **BODY_INIT_OVERRIDES)
+    obs = SignObservations("body_init", keypoints.xy, keypoints.conf, camera, init)
+    t0 = time.perf_counter()
+    res = fit_signs([obs], body_method, body_model, priors=priors, progress=progress)[0]
+    seconds = time.perf_counter() - t0
+    refined = dict(init)
+    for k in ("global_orient", "transl", "body_pose"):
+        refined[k] = np.asarray(res.params[k], np.float32)
+    info = {"torso_transl": transl, "body_mean": body_mean, "hand_mean": hand_mean, "seconds": seconds,
+            "hands": hands}
+    return refined, camera, info
+
+
+# ------------------------------------------------------------------------------------ metrics
+@torch.no_grad()
+def per_frame_reprojection(result, observations, body_model, min_conf: float = _MIN_CONF) -> dict:
+    """Per-frame mean pixel error between the fit's projected keypoints and the detections with
+    confidence > ``min_conf``: ``{"all", "body", "hands"}`` -> (T,) arrays (NaN: no such point),
+    plus the means over every point of the clip (``mean_all``, ``mean_body``, ``mean_hands``,
+    as :func:`~dexavatar.fitting.fit.reprojection_error`)."""
+    from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
+    from dexavatar.camera import project
+    from dexavatar.fitting.fit import fit_vertices
+
+    _, kp = fit_vertices(result, body_model, keypoints=True)
+    uv, valid = select(project(kp.astype(np.float64), observations.camera), COCO_WHOLEBODY)
+    err = np.linalg.norm(uv - observations.kp2d, axis=-1)
+    ok = (observations.conf > min_conf) & valid[None]
+    out = {}
+    for name, sl in (("all", slice(0, 133)), ("body", slice(0, 23)), ("hands", slice(91, 133))):
+        e, m = err[:, sl], ok[:, sl]
+        n = m.sum(1)
+        out[name] = np.where(n > 0, (e * m).sum(1) / np.maximum(n, 1), np.nan)
+        out[f"mean_{name}"] = float(e[m].mean()) if m.any() else float("nan")
+    return out
+
+
+def _nan_none(x):
+    x = float(x)
+    return round(x, 3) if np.isfinite(x) else None
+
+
+# ------------------------------------------------------------------------------------ outputs
+def _check_out(out) -> Path | None:
+    if out is None:
+        return None
+    out = Path(out).expanduser()
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: exists and is not a folder; pass a folder for the outputs")
+    return out
+
+
+def _staging(out: Path) -> Path:
+    parent = out.parent if out.parent.is_dir() else None
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.fit-video-", dir=parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    staging.chmod(0o777 & ~umask)  # mkdtemp makes it private; the output folder should not be
+    return staging
+
+
+def _publish(staging: Path, out: Path) -> None:
+    """Move the staged outputs into ``out`` (created; files of the same names replaced)."""
+    if not out.exists():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(staging), str(out))
+        return
+    for item in staging.iterdir():
+        target = out / item.name
+        if target.is_dir() and not target.is_symlink():
+            shutil.rmtree(target)
+        elif target.exists() or target.is_symlink():
+            target.unlink()
+        shutil.move(str(item), str(target))
+    shutil.rmtree(staging, ignore_errors=True)
+
+
+def _write_outputs(fit: VideoFit, folder: Path, body_model, export: bool, videos: bool, progress: bool) -> dict:
+    from dexavatar.fitting.outputs import save_fit
+    from dexavatar.video.overlay import overlay_frames, side_by_side_video
+    from dexavatar.render import save_video
+
+    files = {}
+    res = fit.result
+    sign_dir = save_fit(res, folder, body_model)  # folder/<name>/params.npz, fit.json, losses.csv
+    for item in list(sign_dir.iterdir()):
+        os.replace(item, folder / item.name)
+    sign_dir.rmdir()
+    files.update({k: folder / f for k, f in (("params", "params.npz"), ("fit", "fit.json"), ("losses", "losses.csv"))})
+    kp = fit.keypoints
+    np.savez_compressed(folder / "keypoints.npz", xy=kp.xy, conf=kp.conf, image_size=np.array(kp.image_size),
+                        fps=np.array(fit.fps), frame_ids=np.array(kp.frame_ids))
+    files["keypoints"] = folder / "keypoints.npz"
+    np.savez_compressed(folder / "init.npz", **{k: np.asarray(v) for k, v in fit.init.items()})
+    files["init"] = folder / "init.npz"
+    if export:
+        from dexavatar.export import export_gltf, export_obj_sequence
+
+        export_obj_sequence(fit.vertices, fit.faces, folder / "meshes", progress=progress)
+        files["meshes"] = folder / "meshes"
+        files["glb"] = export_gltf(fit.vertices, fit.faces, folder / "avatar.glb", fps=fit.fps)
+    if videos:
+        camera = fit.observations.camera
+        fit.overlay_frames = overlay_frames(fit.background(), fit.vertices, fit.faces, camera, keypoints=kp,
+                                            progress=progress)
+        files["overlay"] = save_video(fit.overlay_frames, folder / "overlay.mp4", fps=fit.fps)
+        files["side_by_side"] = side_by_side_video(fit.background(), fit.vertices, fit.faces, camera,
+                                                   folder / "side_by_side.mp4", fps=fit.fps, keypoints=kp,
+                                                   progress=progress)
+    return files
+
+
+# ----------------------------------------------------------------------------------- the call
+def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames: int | None = None, stride: int = 1,
+              one_handed: bool | None = None, progress: bool = True, export: bool = True, videos: bool = True,
+              image_size=None, fps: float | None = None, priors: dict | None = None,
+              train_if_missing: str | None = "quick", name: str | None = None,
+              method_overrides: dict | None = None) -> VideoFit:
+    """Fit SMPL-X to a video (or its keypoints) on a CPU; see the module doc for the steps.
+
+    Parameters
+    ----------
+    source : str or Path
+        A video file, a folder of frames, a ``.pose`` file, an MMPose ``.json``, or a folder of
+        Sapiens / OpenPose keypoint JSON files.
+    out : str or Path, optional
+        Output folder (module doc); None: nothing is written.
+    method : str or Method
+        Fitting preset (``params/methods``), default ``dexavatar``.
+    body_model : BodyModel, optional
+        Default: the open model (or ``$DEXAVATAR_SMPLX_MODEL``).
+    max_frames, stride : int
+        Keep every ``stride``-th frame, at most ``max_frames`` of them.
+    one_handed : bool, optional
+        True: a one-handed sign, the Hand Decision Maker picks the dominant hand (the other
+        arm and hand get no data term). None / False: two-handed.
+    progress : bool
+        Progress bars (reading, detection, fit, rendering).
+    export : bool
+        Write ``meshes/`` (OBJ per frame) and ``avatar.glb``.
+    videos : bool
+        Render ``overlay.mp4`` and ``side_by_side.mp4`` (needs OSMesa).
+    image_size : (W, H), optional
+        Image size for keypoint-only inputs whose files do not record it.
+    fps : float, optional
+        Frame rate for the outputs (default: the video's / the ``.pose`` header's / 25).
+    priors : dict, optional
+        ``{"body": prior, "hand": prior}`` already loaded (default: :func:`~dexavatar.fitting.fit.load_priors`).
+    train_if_missing : str or None
+        Budget to train a prior checkpoint that is missing or was trained with a smaller budget
+        (``tiny`` < ``quick`` < ``fit`` < ``full``; :func:`~dexavatar.fitting.fit.load_priors`),
+        or None for an error when missing.
+    name : str, optional
+        Name of the fit (default: the source's stem).
+    method_overrides : dict, optional
+        Merged over the preset (:func:`~dexavatar.fitting.methods.load_method`), e.g.
+        ``{"lbfgs": {"iterations": 10}}`` for a faster, rougher fit.
+
+    Returns
+    -------
+    VideoFit
+        Its ``report`` (also ``out/report.json``) holds ``frames``, ``fps``, ``image_size``,
+        ``seconds`` (read, detect, init, fit, outputs), ``seconds_per_frame`` (``detection``,
+        ``init``, ``fit``), ``reprojection_px`` (``all`` / ``body`` / ``hands``, confidence >
+        0.3), ``per_frame_reprojection_px``, ``frames_without_person``, ``flagged_frames``
+        (frame -> flags), ``decision`` (Hand Decision Maker) and ``files``.
+
+    Raises
+    ------
+    FileNotFoundError, ValueError
+        Missing or unreadable input, no person in any frame, mediapipe not installed,
+        rendering unavailable with ``videos=True``, an unknown method; nothing is written then.
+    """
+    from dexavatar.fitting.fit import fit_signs, fit_vertices, load_priors
+    from dexavatar.fitting.methods import load_method
+    from dexavatar.fitting.observations import SignObservations
+
+    out = _check_out(out)
+    if videos and out is not None:
+        from dexavatar.render import rendering_available
+
+        if not rendering_available():
+            raise ValueError("rendering the overlay videos needs off-screen OpenGL (OSMesa), which is not "
+                             "available here; install the render extra, or pass videos=False (--no-videos)")
+    if isinstance(method, (str, Path)):
+        method = load_method(method, **(method_overrides or {}))
+    elif method_overrides:
+        method = load_method(method.source or method.name, **method_overrides)
+    t_start = time.perf_counter()
+    inp = load_video_input(source, max_frames=max_frames, stride=stride, image_size=image_size, fps=fps,
+                           progress=progress)
+    kp, T = inp["keypoints"], inp["keypoints"].num_frames
+    person = (kp.conf > _MIN_CONF).any(axis=1)
+    if not person.any():
+        raise ValueError(f"{source}: no person found in any of the {T} frames (no keypoint with confidence > "
+                         f"{_MIN_CONF}); check that the signer is visible (upper body and hands in the image)")
+    shoulders = (kp.conf[:, [5, 6]] >= _MIN_CONF).any(axis=1)
+    if not shoulders.any():
+        raise ValueError(f"{source}: no frame of {T} shows a shoulder confidently (confidence >= {_MIN_CONF}); "
+                         f"the camera is placed from the torso, so the upper body must be in the image")
+    if body_model is None:
+        from dexavatar.body_model import load_body_model
+
+        body_model = load_body_model()
+    if priors is None:
+        priors = load_priors(method, body_model, train_if_missing=train_if_missing, progress=progress)
+    t_init = time.perf_counter()
+    init, camera, info = initialise(kp, body_model, priors, method=method, progress=progress)
+    name = name or Path(str(source)).stem or "video"
+    obs = SignObservations(name, kp.xy, kp.conf, camera, init, one_handed=one_handed,
+                           hands=info["hands"], frame_ids=np.asarray(kp.frame_ids))
+    t_fit = time.perf_counter()
+    result = fit_signs([obs], method, body_model, priors=priors, progress=progress)[0]
+    seconds_fit = time.perf_counter() - t_fit
+    vertices = fit_vertices(result, body_model)
+    rep = per_frame_reprojection(result, obs, body_model)
+    flagged = {int(t): f for t, f in result.flagged_frames().items()}
+    counts: dict[str, int] = {}
+    for f in flagged.values():
+        for x in f:
+            counts[x] = counts.get(x, 0) + 1
+    report = {
+        "source": str(source), "input": inp["kind"], "method": method.name, "frames": T, "fps": inp["fps"],
+        "image_size": list(kp.image_size), "one_handed": one_handed,
+        "seconds": {"read": round(inp["seconds_read"], 3), "detect": round(inp["seconds_detect"], 3),
+                    "init": round(t_fit - t_init, 3), "fit": round(seconds_fit, 3)},
+        "seconds_per_frame": {"detection": round(inp["seconds_detect"] / T, 4),
+                              "init": round((t_fit - t_init) / T, 4), "fit": round(seconds_fit / T, 4)},
+        "reprojection_px": {k: _nan_none(rep[f"mean_{k}"]) for k in ("all", "body", "hands")},
+        "reprojection_min_conf": _MIN_CONF,
+        "per_frame_reprojection_px": {k: [_nan_none(x) for x in rep[k]] for k in ("all", "body", "hands")},
+        "frames_without_person": [int(t) for t in np.flatnonzero(~person)],
+        "flagged_frames": flagged, "flag_counts": counts,
+        "decision": result.decision,
+    }
+    fit = VideoFit(name, str(source), result, obs, kp, inp["frames"], float(inp["fps"]), vertices,
+                   np.asarray(body_model.faces_np), report, init=init)
+    if out is None:
+        if videos:
+            from dexavatar.video.overlay import overlay_frames
+
+            fit.overlay_frames = overlay_frames(fit.background(), vertices, fit.faces, camera, keypoints=kp,
+                                                progress=progress)
+        report["seconds"]["total"] = round(time.perf_counter() - t_start, 3)
+        return fit
+    staging = _staging(out)
+    try:
+        t_out = time.perf_counter()
+        files = _write_outputs(fit, staging, body_model, export, videos, progress)
+        report["seconds"]["outputs"] = round(time.perf_counter() - t_out, 3)
+        report["seconds"]["total"] = round(time.perf_counter() - t_start, 3)
+        report["files"] = sorted([p.name for p in files.values()] + ["report.json"])
+        from dexavatar.experiments.record import to_jsonable
+
+        (staging / "report.json").write_text(json.dumps(to_jsonable(report), indent=1) + "\n", encoding="utf-8")
+        _publish(staging, out)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    fit.out = out
+    fit.files = {k: out / Path(p).name for k, p in files.items()} | {"report": out / "report.json"}
+    return fit
+
+
+# ---------------------------------------------------------------------------- notebook views
+def overlay_strip(fit: VideoFit, n: int = 6, height: int | None = None) -> np.ndarray:
+    """``n`` evenly spaced overlay frames side by side (titled with the frame number), uint8."""
+    from dexavatar.render import side_by_side
+
+    images = fit.overlay_frames
+    if images is None:
+        from dexavatar.video.overlay import overlay_frames
+
+        images = fit.overlay_frames = overlay_frames(fit.background(), fit.vertices, fit.faces,
+                                                     fit.observations.camera, keypoints=fit.keypoints,
+                                                     progress=False)
+    idx = np.unique(np.linspace(0, len(images) - 1, max(1, min(n, len(images)))).round().astype(int))
+    picks = [images[i] for i in idx]
+    if height is not None and picks[0].shape[0] != height:
+        from PIL import Image
+
+        w = int(round(picks[0].shape[1] * height / picks[0].shape[0]))
+        picks = [np.asarray(Image.fromarray(p).resize((w, height))) for p in picks]
+    return side_by_side(picks, titles=[f"frame {i}" for i in idx])
+
+
+def plot_reprojection(fit: VideoFit):
+    """Per-frame mean reprojection error (px; body, hands, all) with the flagged frames marked."""
+    import matplotlib.pyplot as plt
+
+    rep = fit.report["per_frame_reprojection_px"]
+    fig, ax = plt.subplots(figsize=(7, 3))
+    t = np.arange(fit.num_frames)
+    for key, style in (("all", "-k"), ("body", "-r"), ("hands", "-b")):
+        ax.plot(t, [np.nan if v is None else v for v in rep[key]], style, marker=".", label=key)
+    for f in fit.report["frames_without_person"]:
+        ax.axvspan(f - 0.5, f + 0.5, color="0.85", lw=0)
+    ax.set_xlabel("frame")
+    ax.set_ylabel("reprojection error (px)")
+    ax.set_title("mean distance to the detected keypoints (conf > 0.3); grey: no person")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_losses(fit: VideoFit, terms=("total", "data", "init", "body_prior", "hand_prior", "temporal", "collision")):
+    """Loss curves of the fit: each term over the LBFGS evaluations, summed over frames per
+    (stage, step), log scale."""
+    import matplotlib.pyplot as plt
+
+    h = fit.result.history
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    if h is None or h.empty:
+        ax.text(0.5, 0.5, "no loss history", ha="center")
+        return fig
+    g = h.groupby(["stage", "step"], sort=True)[[c for c in terms if c in h.columns]].mean().reset_index()
+    x = np.arange(len(g))
+    for term in terms:
+        if term in g and (g[term] > 0).any():
+            ax.plot(x, g[term].clip(lower=1e-6), label=term)
+    for s in g["stage"].unique()[1:]:
+        ax.axvline(int(np.flatnonzero(g["stage"].to_numpy() == s)[0]), color="0.7", ls="--", lw=0.8)
+    ax.set_yscale("log")
+    ax.set_xlabel("LBFGS evaluation (stages split by dashes; mean over frames)")
+    ax.set_ylabel("weighted loss")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,15 @@
+# 11_fit_your_video: fit the DexAvatar pipeline to a video on a CPU (MediaPipe keypoints,
+# regressor-free initialisation, DexAvatar fit, overlays). Put your own clip in `video`.
+video: ""             # empty: a short clip rendered from the open model
+body_model_path: ""
+method: dexavatar
+max_frames: 8         # 0: every frame
+stride: 1
+one_handed: false
+iterations: 10
+demo_frames: 8
+train_if_missing: tiny
+n_strip: 6
+profiles:
+  quick: {max_frames: 8, iterations: 10, demo_frames: 8}
+  full: {max_frames: 0, iterations: 30, demo_frames: 16}

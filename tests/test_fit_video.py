@@ -1,0 +1,142 @@
+"""``fit_video`` / ``dexavatar fit-video`` / notebook 11 on a clip rendered from the open model.
+
+The priors are tiny ones trained once here into a temporary results folder (``DEXAVATAR_RESULTS``
+points there for the whole module, so the CLI and the notebook's kernel find them too); the fits
+use few LBFGS iterations to stay fast. Nothing from ../shared is read.
+"""
+from __future__ import annotations
+
+import importlib.util
+import json
+
+import numpy as np
+import pytest
+
+from dexavatar.render import rendering_available
+
+pytestmark = [
+    pytest.mark.skipif(not rendering_available(), reason="off-screen rendering (OSMesa) unavailable"),
+    pytest.mark.skipif(importlib.util.find_spec("mediapipe") is None,
+                       reason="mediapipe not installed (optional extra: `make detect`)"),
+]
+T = 6
+#: a fast fit: 3 LBFGS iterations a stage, latents started at the encoder's mean of the targets
+ITER = {"lbfgs": {"iterations": 3}, "latent_init": "encode"}
+#: measured on the 6-frame demo clip with the tiny priors, 5 iterations: all 25.5, body 22.4, hands 26.3 px
+#: (tiny priors bound the accuracy: 10 iterations give the same; the released 30 iterations with
+#: the quick priors of results/checkpoints: all 4.5, body 10.2, hands 3.0 px on 8 frames)
+MAX_REPROJ = {"all": 35.0, "body": 30.0, "hands": 35.0}
+
+
+@pytest.fixture(scope="module")
+def env(tmp_path_factory, body_model):
+    from dexavatar.fitting.fit import load_priors
+    from dexavatar.fitting.methods import load_method
+
+    root = tmp_path_factory.mktemp("results")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("DEXAVATAR_RESULTS", str(root))
+        priors = load_priors(load_method("dexavatar"), body_model, train_if_missing="tiny")
+        yield {"root": root, "priors": priors}
+
+
+@pytest.fixture(scope="module")
+def clip(env, body_model, tmp_path_factory):
+    from dexavatar.video.fit_video import demo_clip
+
+    return demo_clip(tmp_path_factory.mktemp("clip") / "signer.mp4", body_model, frames=T, return_truth=True)
+
+
+@pytest.fixture(scope="module")
+def fitted(env, clip, body_model, tmp_path_factory):
+    from dexavatar.video.fit_video import fit_video
+
+    out = tmp_path_factory.mktemp("fit") / "out"
+    return fit_video(clip[0], out=out, body_model=body_model, priors=env["priors"], progress=False,
+                     method_overrides=ITER)
+
+
+def test_fit_video_on_rendered_clip(fitted, clip, body_model):
+    fit, (_, truth) = fitted, clip
+    kp = fit.keypoints
+    assert kp.num_frames == T and fit.vertices.shape[0] == T
+    assert (kp.conf[:, [5, 6, 7, 8, 9, 10]] > 0.5).all(), "body (shoulders, elbows, wrists) not found"
+    assert (kp.conf[:, 91] > 0).sum() >= T - 1 and (kp.conf[:, 112] > 0).sum() >= T - 1, "hands not found"
+    rep = fit.report["reprojection_px"]
+    for part, bound in MAX_REPROJ.items():
+        assert rep[part] < bound, f"reprojection {part}: {rep[part]:.2f} px (bound {bound})"
+    # the fitted wrists land where the rendered model's wrists are
+    from dexavatar.camera import project
+    from dexavatar.fitting.fit import fit_vertices
+
+    _, k3 = fit_vertices(fit.result, body_model, keypoints=True)
+    uv = project(k3.astype(np.float64), fit.observations.camera)
+    err = np.linalg.norm(uv[:, [20, 21]] - truth["uv"][:, [20, 21]], axis=-1)
+    assert err.max() < 30, f"fitted wrists vs rendered wrists: {err.round(1)} px"
+    assert not fit.report["frames_without_person"]
+    assert fit.report["decision"]["used"] is None  # two-handed by default
+    files = {p.name for p in fit.out.iterdir()}
+    assert {"params.npz", "fit.json", "losses.csv", "meshes", "avatar.glb", "overlay.mp4", "side_by_side.mp4",
+            "report.json", "keypoints.npz"} <= files
+    assert len(list((fit.out / "meshes").glob("*.obj"))) == T
+    report = json.loads((fit.out / "report.json").read_text())
+    assert report["frames"] == T and report["seconds_per_frame"]["fit"] > 0
+    assert report["seconds_per_frame"]["detection"] > 0
+    assert len(report["per_frame_reprojection_px"]["all"]) == T
+    from dexavatar.video.io import read_frames
+
+    frames, _ = read_frames(fit.out / "overlay.mp4", progress=False)
+    assert frames.shape[0] == T and frames.shape[1:3] == fit.frames.shape[1:3]
+
+
+def test_no_person_and_corrupt_video(env, body_model, tmp_path):
+    from dexavatar.video.fit_video import fit_video
+    from dexavatar.video.io import write_video
+
+    empty = tmp_path / "empty.mp4"
+    write_video(np.full((4, 120, 160, 3), 128, np.uint8), empty, fps=10)
+    out = tmp_path / "out"
+    with pytest.raises(ValueError, match="no person found in any of the 4 frames"):
+        fit_video(empty, out=out, body_model=body_model, priors=env["priors"], progress=False)
+    assert not out.exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")], "staging folder left behind"
+    existing = tmp_path / "existing"
+    existing.mkdir()
+    with pytest.raises(ValueError, match="no person"):
+        fit_video(empty, out=existing, body_model=body_model, priors=env["priors"], progress=False)
+    assert not list(existing.iterdir())
+    bad = tmp_path / "corrupt.mp4"
+    bad.write_bytes(b"\x00\x00\x00\x18ftypmp42 this is not a video" * 10)
+    with pytest.raises(ValueError, match="corrupt.mp4"):
+        fit_video(bad, out=out, body_model=body_model, priors=env["priors"], progress=False)
+    assert not out.exists()
+    with pytest.raises(FileNotFoundError, match="no such file"):
+        fit_video(tmp_path / "missing.mp4", out=out, body_model=body_model, progress=False)
+
+
+def test_cli_fit_video(env, clip, tmp_path, capsys):
+    from dexavatar.cli import main
+
+    out = tmp_path / "cli_out"
+    code = main(["fit-video", str(clip[0]), "--out", str(out), "--max-frames", "2", "--iterations", "2",
+                 "--no-videos", "--no-progress", "--prior-budget", "tiny"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert "2 frames" in captured.out and "reprojection" in captured.out and str(out) in captured.out
+    assert (out / "params.npz").is_file() and (out / "avatar.glb").is_file() and not (out / "overlay.mp4").exists()
+    code = main(["fit-video", str(tmp_path / "nope.mp4"), "--out", str(tmp_path / "o2")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith("error:") and "nope.mp4" in err[0]
+    assert not (tmp_path / "o2").exists()
+
+
+def test_notebook_runs(env, tmp_path):
+    from dexavatar.experiments.runner import run_notebook
+
+    rec = run_notebook("11_fit_your_video", results_root=tmp_path, progress=False,
+                       overrides={"demo_frames": 3, "max_frames": 3, "iterations": 2, "n_strip": 3})
+    assert rec.ok, rec.error_line
+    metrics = json.loads((rec.results_dir / "metrics.json").read_text())
+    assert metrics["frames"] == 3 and metrics["reprojection_px"]["all"] is not None
+    assert metrics["reprojection_px"]["all"] < 30
+    assert (rec.results_dir / "figures" / "overlay_strip.png").is_file()
