@@ -111,13 +111,10 @@ class Method:
 
 
 def _merge(base: dict, override: dict) -> dict:
-    out = copy.deepcopy(base)
-    for k, v in override.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
-        else:
-            out[k] = copy.deepcopy(v)
-    return out
+    """``base`` updated by ``override``, nested mappings key by key (the parameter files' rule)."""
+    from dexavatar.experiments.params import merge_params
+
+    return merge_params(base, override)
 
 
 def _read(path: Path) -> dict:
