@@ -35,7 +35,7 @@ from dexavatar.fitting.methods import Method, load_method
 from dexavatar.fitting.observations import SignObservations
 
 __all__ = ["FitResult", "fit_signs", "fit_sign", "load_priors", "fit_vertices", "TERMS", "FIT_FLAGS",
-           "reprojection_error"]
+           "reprojection_error", "reprojection_errors"]
 
 #: loss terms recorded in the histories (weighted, per element)
 TERMS = ("total", "data", "init", "body_prior", "hand_prior", "temporal", "collision", "body_biomech",
@@ -519,9 +519,11 @@ def fit_vertices(result: FitResult, body_model, batch: int = 64, keypoints: bool
 
 
 @torch.no_grad()
-def reprojection_error(result: FitResult, observations: SignObservations, body_model, min_conf: float = 0.3) -> dict:
-    """Mean pixel distance between the fit's projected keypoints and the detections with
-    confidence > ``min_conf`` (COCO-WholeBody points the model provides), overall, body and hands."""
+def reprojection_errors(result: FitResult, observations: SignObservations, body_model, min_conf: float = 0.3) -> dict:
+    """Pixel distance between the fit's projected keypoints and the detections with confidence
+    > ``min_conf`` (COCO-WholeBody points the model provides), for ``all``, ``body`` and ``hands``:
+    per frame (``(T,)`` arrays, NaN where a frame has no such point) and ``mean_<group>`` over
+    every point of the sign."""
     from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
     from dexavatar.camera import project
 
@@ -531,6 +533,14 @@ def reprojection_error(result: FitResult, observations: SignObservations, body_m
     ok = (observations.conf > min_conf) & valid[None]
     out = {}
     for name, sl in (("all", slice(0, 133)), ("body", slice(0, 23)), ("hands", slice(91, 133))):
-        e = err[:, sl][ok[:, sl]]
-        out[name] = float(e.mean()) if e.size else float("nan")
+        e, m = err[:, sl], ok[:, sl]
+        n = m.sum(1)
+        out[name] = np.where(n > 0, (e * m).sum(1) / np.maximum(n, 1), np.nan)
+        out[f"mean_{name}"] = float(e[m].mean()) if m.any() else float("nan")
     return out
+
+
+def reprojection_error(result: FitResult, observations: SignObservations, body_model, min_conf: float = 0.3) -> dict:
+    """The sign's mean pixel errors ``{"all", "body", "hands"}`` (:func:`reprojection_errors`)."""
+    e = reprojection_errors(result, observations, body_model, min_conf)
+    return {k: e[f"mean_{k}"] for k in ("all", "body", "hands")}

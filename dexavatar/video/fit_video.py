@@ -364,27 +364,12 @@ def initialise(keypoints, body_model, priors: dict, method=None, progress: bool 
 
 
 # ------------------------------------------------------------------------------------ metrics
-@torch.no_grad()
 def per_frame_reprojection(result, observations, body_model, min_conf: float = _MIN_CONF) -> dict:
-    """Per-frame mean pixel error between the fit's projected keypoints and the detections with
-    confidence > ``min_conf``: ``{"all", "body", "hands"}`` -> (T,) arrays (NaN: no such point),
-    plus the means over every point of the clip (``mean_all``, ``mean_body``, ``mean_hands``,
-    as :func:`~dexavatar.fitting.fit.reprojection_error`)."""
-    from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
-    from dexavatar.camera import project
-    from dexavatar.fitting.fit import fit_vertices
+    """Per-frame and clip-mean pixel errors to the detections with confidence > ``min_conf``
+    (:func:`~dexavatar.fitting.fit.reprojection_errors`)."""
+    from dexavatar.fitting.fit import reprojection_errors
 
-    _, kp = fit_vertices(result, body_model, keypoints=True)
-    uv, valid = select(project(kp.astype(np.float64), observations.camera), COCO_WHOLEBODY)
-    err = np.linalg.norm(uv - observations.kp2d, axis=-1)
-    ok = (observations.conf > min_conf) & valid[None]
-    out = {}
-    for name, sl in (("all", slice(0, 133)), ("body", slice(0, 23)), ("hands", slice(91, 133))):
-        e, m = err[:, sl], ok[:, sl]
-        n = m.sum(1)
-        out[name] = np.where(n > 0, (e * m).sum(1) / np.maximum(n, 1), np.nan)
-        out[f"mean_{name}"] = float(e[m].mean()) if m.any() else float("nan")
-    return out
+    return reprojection_errors(result, observations, body_model, min_conf)
 
 
 def _nan_none(x):
