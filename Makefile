@@ -1,20 +1,23 @@
 # DexAvatar kit: the README's two commands.
 #   make reproduce   every notebook on the embedded default (open model + synthetic world) -> results/
 #   make test        the test suite
-# Both create .venv/ from environment.txt on first use, install libosmesa6 for off-screen
-# rendering when it is missing (as root; otherwise they print the command), and build or reuse
-# the cached open body model.
+# Both create .venv/ from environment.txt on first use (everything the notebooks need, the video
+# detection of notebook 11 included), install libosmesa6 for off-screen rendering when it is
+# missing (as root; otherwise they print the command), and build or reuse the cached open body
+# model.
+#   make reproduce CHECK=1   also compare the fresh tables with the committed ones (cells that differ)
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 PROFILE ?= quick
+CHECK ?=
 STAMP := $(VENV)/.installed
 
 .PHONY: reproduce test setup osmesa model detect benchmarks clean-results
 
 reproduce: setup osmesa model
-	$(PY) -m dexavatar reproduce --profile $(PROFILE)
+	$(PY) -m dexavatar reproduce --profile $(PROFILE)$(if $(CHECK), --check)
 
 test: setup osmesa model
 	$(PY) -m pytest -q
@@ -38,9 +41,9 @@ osmesa:
 		echo "      (without it renders are skipped in tests and fail in notebooks; everything else works)"; \
 	fi
 
-# optional detection extra (MediaPipe Holistic offline, pose-format .pose files)
+# the video detection (MediaPipe Holistic, pose-format) is part of environment.txt now; kept as
+# an alias for older instructions
 detect: setup
-	$(PY) -m pip install --quiet --no-deps -r environment-detect.txt
 
 model: setup
 	$(PY) -m dexavatar build-model

@@ -97,6 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--stop-on-error", action="store_true", help="skip the remaining notebooks after a failure")
     rep.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     rep.add_argument("--timeout", type=float, metavar="SECONDS", help="per-cell time limit")
+    rep.add_argument("--check", action="store_true",
+                     help="compare the fresh tables and metrics with the committed ones and print every cell "
+                          "that differs (timing columns aside); exit code 1 if any does")
 
     build = sub.add_parser("build-model", help="build the open SMPL-X-format body model into the cache")
     build.add_argument("--force", action="store_true", help="rebuild even if a built model exists")
@@ -232,8 +235,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from .experiments.runner import reproduce
+    from .experiments.check import compare_results, format_differences, reference_results
+    from .experiments.runner import resolve_notebook, reproduce
 
+    reference = None
+    if args.check:  # read the committed numbers before the run overwrites them
+        only = [resolve_notebook(n)[0] for n in args.only] if args.only else None
+        reference = reference_results(paths.results_root(), only)
+        if not reference:
+            _error(f"--check: no committed tables or metrics under {_show(paths.results_root())} to compare with")
+            return EXIT_USAGE
     records = reproduce(
         names=args.only,
         profile=args.profile,
@@ -242,7 +253,14 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         timeout=args.timeout,
     )
     print(f"summary: {_show(paths.results_root() / 'reproduce_summary.md')}")
-    return EXIT_OK if all(r.ok for r in records) else EXIT_FAILED
+    ok = all(r.ok for r in records)
+    if reference is not None:
+        diffs = compare_results(reference, paths.results_root())
+        text = format_differences(diffs, len(reference))
+        (paths.results_root() / "reproduce_check.txt").write_text(text, encoding="utf-8")
+        print(text, end="")
+        ok = ok and not diffs
+    return EXIT_OK if ok else EXIT_FAILED
 
 
 def _cmd_build_model(args: argparse.Namespace) -> int:

@@ -20,6 +20,8 @@ import tempfile
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from dexavatar import paths
+
 __all__ = [
     "METRICS_FILE",
     "to_jsonable",
@@ -82,6 +84,33 @@ def to_jsonable(obj: Any) -> Any:
     return str(obj)
 
 
+def portable(value: Any) -> Any:
+    """``value`` with absolute paths made machine-independent, for what is committed and compared
+    across machines (metrics, tables): a path inside the repository becomes relative to its root
+    (``results/checkpoints/x.pt``), one inside the home folder ``~/...``; mappings, lists and
+    pandas objects are converted element by element; everything else is returned unchanged."""
+    if isinstance(value, os.PathLike):
+        value = os.fspath(value)
+    if isinstance(value, str):
+        if not os.path.isabs(value):
+            return value
+        p = Path(value)
+        for root, prefix in ((paths.REPO_ROOT, ""), (Path.home(), "~/")):
+            for r in (root, root.resolve()):
+                if p.is_relative_to(r):
+                    rel = p.relative_to(r).as_posix()
+                    return prefix + rel if rel != "." else (prefix.rstrip("/") or ".")
+        return value
+    if isinstance(value, Mapping):
+        return {k: portable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(portable(v) for v in value) if isinstance(value, list) else tuple(portable(v) for v in value)
+    module = type(value).__module__ or ""
+    if module.startswith("pandas") and hasattr(value, "map"):  # DataFrame / Series
+        return value.map(portable)
+    return value
+
+
 def write_json(path: str | Path, data: Any) -> Path:
     """Write ``data`` (made JSON-safe) to ``path`` atomically, pretty-printed."""
     path = Path(path)
@@ -124,7 +153,7 @@ def record_metrics(results_dir: str | Path, metrics: Mapping[str, Any] | None = 
     new.update(kw)
     results_dir = Path(results_dir)
     data = load_metrics(results_dir)
-    data.update(to_jsonable(new))
+    data.update(portable(to_jsonable(new)))
     write_json(results_dir / METRICS_FILE, data)
     return data
 
@@ -211,6 +240,7 @@ def save_table(df: Any, results_dir: str | Path, name: str, index: bool = False,
     folder = Path(results_dir) / "tables"
     folder.mkdir(parents=True, exist_ok=True)
     csv_path, md_path = folder / f"{stem}.csv", folder / f"{stem}.md"
+    df = portable(df)
     df.to_csv(csv_path, index=index)
     frame = df.reset_index() if index else df
     rows = [[_native(v) for v in row] for row in frame.itertuples(index=False, name=None)]

@@ -19,6 +19,7 @@ from pathlib import Path
 import pandas as pd
 
 from .. import paths
+from .record import portable
 
 __all__ = ["build_report", "check_orderings", "read_kit_table", "ORDERING_CLAIMS", "REPORT_FILE", "notebook_entries"]
 
@@ -219,8 +220,8 @@ def build_report(results_root=None, profile: str | None = "quick") -> Path:
     commit = git.get("commit", "unknown")
     dirty = git.get("dirty")
     lines += [f"- date: {_dt.datetime.now().astimezone().isoformat(timespec='seconds')}",
-              f"- commit: `{commit}`" + (" (working tree dirty: uncommitted changes)" if dirty is True else
-                                          " (clean)" if dirty is False else " (dirty: unknown)"),
+              f"- commit: `{commit}`" + (" (code, parameters or notebooks changed after this commit: dirty)" if dirty is True else
+                                          " (clean: no change to code, parameters or notebooks)" if dirty is False else " (dirty: unknown)"),
               f"- branch: {git.get('branch', 'unknown')}",
               f"- profile: `{profile}`" + (f" (the last reproduce ran profile `{summary['profile']}`)"
                                             if summary.get("profile") and summary.get("profile") != profile else "")]
@@ -229,7 +230,7 @@ def build_report(results_root=None, profile: str | None = "quick") -> Path:
         lines.append(f"- profiles the notebooks ran with (provenance): {', '.join(sorted(map(str, profiles)))}")
     models = sorted({v["model"] for v in info.values() if v["model"]})
     lines.append(f"- body model: {', '.join(models) if models else 'the open model (default; no SMPL-X path given)'}")
-    lines.append(f"- results: `{root}`")
+    lines.append(f"- results: `{portable(root)}`")
     lines.append("")
     kinds = {n: _data_kind(v["data"]) for n, v in info.items()}
     if any(k == "embedded synthetic" for k in kinds.values()):

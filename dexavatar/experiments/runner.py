@@ -225,11 +225,15 @@ def _git(*args: str) -> str | None:
 
 
 def git_info() -> dict:
-    """``{"commit", "dirty", "branch"}`` of the repository; "unknown" for what git cannot tell."""
+    """``{"commit", "dirty", "branch"}`` of the repository; "unknown" for what git cannot tell.
+
+    ``dirty`` is about the code, parameters and notebooks: changes under ``results/`` (what the
+    runs themselves write) do not count, so a reproduce run at a clean commit says so in every
+    notebook it runs."""
     inside = _git("rev-parse", "--is-inside-work-tree") == "true"
     if not inside:
         return {"commit": "unknown", "dirty": "unknown", "branch": "unknown"}
-    status = _git("status", "--porcelain")
+    status = _git("status", "--porcelain", "--", ".", ":(exclude)results")
     return {
         "commit": _git("rev-parse", "HEAD") or "unknown",  # unknown also before the first commit
         "dirty": bool(status) if status is not None else "unknown",
