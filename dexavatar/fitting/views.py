@@ -129,3 +129,36 @@ def plot_robustness(df: pd.DataFrame, region: str = "UBody(-F)"):
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def plot_stage_trace(trace: pd.DataFrame, regions=("UBody(-F)", "LHand", "RHand"),
+                     orient: str = "orient_median_deg"):
+    """TR-V2V per region and the global-orientation error after each stage, one line per method.
+
+    ``trace``: one row per (method, stage), in stage order within a method (``stage`` names such
+    as ``start``, ``camera``, ``stage 1`` ...), with the region columns (mm) and ``orient``
+    (degrees), as :func:`dexavatar.experiments.fitting_runs.stage_trace` returns it. Methods
+    without stages (init-only) appear as a dashed level line."""
+    import matplotlib.pyplot as plt
+
+    cols = [r for r in regions if r in trace] + ([orient] if orient in trace else [])
+    order: list = []  # stage names in the order they occur, aligned across methods by name
+    for _, d in trace.groupby("method", sort=False):
+        if len(d) > 1:
+            for i, name in enumerate(d["stage"]):
+                if name not in order:
+                    later = [n for n in d["stage"].iloc[i + 1:] if n in order]
+                    order.insert(order.index(later[0]) if later else len(order), name)
+    fig, axes = plt.subplots(1, len(cols), figsize=(3.9 * len(cols), 3.2), squeeze=False)
+    for ax, c in zip(axes[0], cols):
+        for m, d in trace.groupby("method", sort=False):
+            if len(d) == 1:
+                ax.axhline(float(d[c].iloc[0]), ls="--", lw=1, color="0.5", label=m)
+            else:
+                ax.plot([order.index(n) for n in d["stage"]], d[c], "o-", ms=4, label=m)
+        ax.set_title("global orientation error (median, deg)" if c == orient else f"TR-V2V {c} (mm)", fontsize=10)
+        ax.set_xticks(range(len(order)))
+        ax.set_xticklabels([str(n) for n in order], rotation=45, ha="right", fontsize=8)
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    return fig
