@@ -251,3 +251,78 @@ def test_rectifier_with_splay_scaling(hf):
     assert np.abs(result.excess_after).max() < 1e-6
     with pytest.raises(ValueError, match="NaN"):
         rectify_hands(torch.full((1, 15, 3), float("nan")), "right", hf, limits)
+
+
+# ---------------------------------------------------------------------------------------------
+# hand frames for MANO-convention poses (hand_frames(convention="mano"))
+# ---------------------------------------------------------------------------------------------
+def _axis_rotation(axis, deg):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    a = np.radians(deg)
+    return np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * K @ K
+
+
+@pytest.fixture(scope="module")
+def other_hand(hf):
+    """A stand-in for MANO's hand: the model's frames turned per joint about the palm normal
+    (another finger direction in the palm plane) and about the bone (a tilted flexion axis), by up
+    to 20 degrees; its relaxed mean hand is a pure flexion about those frames' bend axes."""
+    from dexavatar.anatomy import HandFrames
+
+    rng = np.random.default_rng(3)
+    F = hf.rotations.numpy().copy()
+    for s in range(2):
+        for j in range(15):
+            t, n = F[s, j, :, 0], F[s, j, :, 1]
+            R = _axis_rotation(n, rng.uniform(-20, 20)) @ _axis_rotation(t, rng.uniform(-20, 20))
+            F[s, j] = R @ F[s, j]
+    frames = HandFrames(torch.as_tensor(F))
+    bends = torch.as_tensor(rng.uniform(10, 45, 15))
+    relaxed_angles = torch.zeros(15, 3, dtype=torch.float64)
+    relaxed_angles[:, 2] = bends
+    relaxed = {side: hand_angles_to_pose(relaxed_angles, side, frames) for side in ("left", "right")}
+    return frames, relaxed
+
+
+def test_mano_frames_recover_the_flexion_axes_of_another_hand(body_model64, hf, other_hand):
+    frames, relaxed = other_hand
+    mano = hand_frames(body_model64, "mano", relaxed=relaxed)
+    # the flexion (bend) axes are the other hand's; the frames stay rotations
+    assert_close(mano.rotations[..., 2], frames.rotations[..., 2], atol=1e-6)
+    R = mano.rotations
+    assert_close(R.transpose(-1, -2) @ R, torch.eye(3, dtype=R.dtype).expand_as(R), atol=1e-9)
+    assert_close(torch.linalg.det(R), torch.ones(2, 15, dtype=R.dtype), atol=1e-9)
+    # read in the model's own frames, the other hand's relaxed pose looks twisted / splayed
+    limits = load_hand_limits()
+    seen = sum(int((violations(hand_pose_to_angles(relaxed[s], s, hf), limits).abs().sum(-1) > 0).sum())
+               for s in ("left", "right"))
+    assert seen > 0
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_flat_relaxed_and_fist_pass_the_hand_table_in_mano_frames(body_model64, other_hand, side):
+    frames, relaxed = other_hand
+    mano = hand_frames(body_model64, "mano", relaxed=relaxed)
+    limits = load_hand_limits()
+    flat = torch.zeros(1, 15, 3, dtype=torch.float64)
+    fist = hand_angles_to_pose(torch.as_tensor(handshape_angles("fist"))[None], side, frames)
+    for name, pose in (("flat", flat), ("relaxed", relaxed[side][None]), ("fist", fist)):
+        angles = hand_pose_to_angles(pose, side, mano)
+        excess = violations(angles, limits, tolerance=1e-6)
+        assert torch.all(excess == 0), f"{side} {name}: {[HAND_JOINTS[i] for i in torch.nonzero(excess.abs().sum(-1)[0]).flatten()]}"
+    # the relaxed hand is pure flexion there, and a fist still bends (flexion > 0) at every finger MCP
+    r = hand_pose_to_angles(relaxed[side], side, mano)
+    assert_close(r[:, :2], torch.zeros(15, 2, dtype=r.dtype), atol=1e-6)
+    assert torch.all(r[:, 2] > 0)
+    f = hand_pose_to_angles(fist[0], side, mano)
+    assert torch.all(f[[0, 3, 6, 9], 2] > 45)
+
+
+def test_mano_frames_need_a_relaxed_hand(body_model64):
+    with pytest.raises(ValueError, match="relaxed"):
+        hand_frames(body_model64, "mano")  # the open model's hands_mean is zero
+    with pytest.raises(ValueError, match="convention"):
+        hand_frames(body_model64, "smplx")
+    with pytest.raises(ValueError, match=r"\(15, 3\)"):
+        hand_frames(body_model64, "mano", relaxed=np.zeros((4, 3)))

@@ -20,12 +20,34 @@ twist and splay are mirrored into the right hand's convention, as the published 
 - splay > 0: towards the little-finger (ulnar) side;
 - twist > 0: right-handed about the distal bone direction of a right hand.
 
+Two conventions for the hand frames (:func:`hand_frames` ``convention``):
+
+- ``"model"`` (default): t from the model's own rest finger directions, as above. Right for poses
+  made on that model: the synthetic world's hands (built from anatomical angles with these frames)
+  and their renders on the open model.
+- ``"mano"``: for real MANO-convention poses (AMASS / SMPL-H / SMPL-X mocap, regressor outputs),
+  whose axis-angles refer to MANO's rest hand, not the open model's. MANO's own finger directions
+  differ from the open model's (the pinky and thumb most), so reading a real pose in the open
+  model's frames shows twist and splay that are not there (the relaxed MANO hand was flagged on 6
+  joints per hand by the kit table: pinky1/3 twist, thumb2 twist, middle3/ring3/thumb3 splay).
+  Derivation from two published facts: (1) MANO's relaxed mean hand (``hands_mean`` of MANO /
+  SMPL-H / SMPL-X) is the natural rest posture, in which every joint is flexed about its own
+  flexion axis, so each joint's bend axis b is the axis of its relaxed rotation (the sign chosen so
+  that b agrees with the model frame's b: bend > 0 stays flexion); (2) the SMPL-X T-pose
+  convention (DESIGN §3: right fingers -x, left +x, palms -y) fixes the rest of the frame: t = the
+  model's bone direction made orthogonal to b, n = b x t. A joint whose relaxed rotation is below
+  ``min_relaxed_deg`` keeps the model frame. By construction the relaxed mean hand reads as pure
+  bend (twist = splay = 0); what the frames add is that every other pose is decomposed about
+  MANO's flexion axes. The relaxed mean comes from the licensed model when it has one (its
+  ``hands_meanl`` / ``hands_meanr``; the open model's are zero) or is passed as ``relaxed``.
+
 Shapes: ``(..., 21, 3)`` body_pose / ``(..., 15, 3)`` hand pose in axis-angle; angles ``(..., 6, 3)``
 body and ``(..., 15, 3)`` hand, degrees.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import roma
@@ -110,8 +132,86 @@ def body_frames(model, mode: str = "geometric") -> BodyFrames:
     return BodyFrames(torch.as_tensor(np.stack(rots), dtype=dtype), mode)
 
 
-def hand_frames(model) -> HandFrames:
-    """Anatomical frames of the 2 x 15 hand joints from the rest geometry (see the module doc)."""
+def hand_frames(model, convention: str = "model", relaxed=None, min_relaxed_deg: float = 3.0) -> HandFrames:
+    """Anatomical frames of the 2 x 15 hand joints (see the module doc).
+
+    ``convention``: ``"model"`` (the model's rest geometry) or ``"mano"`` (MANO's flexion axes
+    from the relaxed mean hand, for real MANO-convention poses). ``relaxed`` (``"mano"`` only):
+    the relaxed mean hand as ``{"left": (15, 3), "right": (15, 3)}`` axis-angle, a ``(2, 15, 3)``
+    array (left, right), a right hand ``(15, 3)`` / ``(45,)`` (the left is its mirror,
+    :func:`mirror_hand_pose`), or a path to an SMPL-X / SMPL-H model ``.npz`` with ``hands_meanl``
+    / ``hands_meanr``; default: the model's own means (a licensed model's)."""
+    if convention not in ("model", "mano"):
+        raise ValueError(f"convention must be 'model' or 'mano', got {convention!r}")
+    frames = _model_hand_frames(model)
+    if convention == "mano":
+        frames = _mano_frames(frames, _relaxed_hands(model, relaxed), min_relaxed_deg)
+    return HandFrames(torch.as_tensor(frames, dtype=model.v_template.dtype))
+
+
+def _relaxed_hands(model, relaxed) -> np.ndarray:
+    """(2, 15, 3) relaxed mean hand (left, right) for :func:`hand_frames` ``convention="mano"``."""
+    if relaxed is None:
+        from dexavatar.data.motion import smplx_hands_mean
+
+        path = getattr(model, "path", None)
+        means = None
+        if path is not None and str(path).endswith(".npz"):
+            try:
+                means = smplx_hands_mean(path)
+            except (ValueError, OSError):
+                means = None
+        if means is None or not np.any(means[1]):
+            raise ValueError(
+                "hand_frames(convention='mano') needs MANO's relaxed mean hand: this model has none "
+                f"(model file {path}; the open model's hands_mean is zero). Pass relaxed= the licensed "
+                "SMPL-X / SMPL-H model .npz (its hands_meanl / hands_meanr) or the (15, 3) right-hand mean")
+        relaxed = {"left": means[0], "right": means[1]}
+    elif isinstance(relaxed, (str, Path)):
+        from dexavatar.data.motion import smplx_hands_mean
+
+        l, r = smplx_hands_mean(relaxed)
+        relaxed = {"left": l, "right": r}
+    if isinstance(relaxed, dict):
+        missing = {"left", "right"} - set(relaxed)
+        if missing:
+            raise ValueError(f"relaxed needs 'left' and 'right' hands, missing {sorted(missing)}")
+        out = np.stack([np.asarray(relaxed[s], np.float64).reshape(15, 3) for s in SIDES])
+    else:
+        a = np.asarray(relaxed, np.float64)
+        if a.size == 45:
+            r = a.reshape(15, 3)
+            out = np.stack([mirror_hand_pose(torch.as_tensor(r)).numpy(), r])
+        elif a.shape == (2, 15, 3):
+            out = a
+        else:
+            raise ValueError(f"relaxed must be (15, 3) / (45,) (right hand), (2, 15, 3) (left, right) or a dict; "
+                             f"got shape {a.shape}")
+    if not np.isfinite(out).all():
+        raise ValueError("relaxed mean hand has non-finite values")
+    return out
+
+
+def _mano_frames(model_frames: np.ndarray, relaxed: np.ndarray, min_deg: float) -> np.ndarray:
+    """Frames (2, 15, 3, 3) whose b columns are the relaxed rotations' axes (module doc)."""
+    out = model_frames.copy()
+    for s in range(2):
+        for j in range(15):
+            rv = relaxed[s, j]
+            if np.degrees(np.linalg.norm(rv)) < min_deg:
+                continue
+            t0, b0 = model_frames[s, j, :, 0], model_frames[s, j, :, 2]
+            b = _unit(rv)
+            b = b if np.dot(b, b0) >= 0 else -b
+            t = t0 - np.dot(t0, b) * b
+            if np.linalg.norm(t) < 1e-6:
+                continue
+            t = _unit(t)
+            out[s, j] = np.stack([t, np.cross(b, t), b], axis=-1)
+    return out
+
+
+def _model_hand_frames(model) -> np.ndarray:
     J, V, lm = _rest_points(model)
     frames = np.zeros((2, 15, 3, 3))
     for s, side in enumerate(SIDES):
@@ -126,7 +226,7 @@ def hand_frames(model) -> HandFrames:
                 t = _unit(nxt - joint)
                 n = _unit(palmar - np.dot(palmar, t) * t)
                 frames[s, 3 * f + k - 1] = np.stack([t, n, np.cross(t, n)], axis=-1)
-    return HandFrames(torch.as_tensor(frames, dtype=model.v_template.dtype))
+    return frames
 
 
 # ------------------------------------------------------------------------------------------
