@@ -30,6 +30,21 @@ Per sign (``EvalSet.sign(i)``, and ``folder/signs/<name>.npz`` when ``folder`` i
                            translation + noise)
 ``camera_K`` (3, 3), ``camera_R``, ``camera_t``  the camera (OpenCV convention)
 ``frame_ids`` (T,)         indices of the kept frames in the generated sequence
+``track_kp2d`` (N, 133, 2), ``track_conf`` (N, 133)
+                           one-handed signs only (the signs the Hand Decision Maker decides;
+                           rendering the depth of every frame costs ~0.05-0.2 s a frame on 2
+                           cores, so two-handed signs skip it):
+                           the whole detected track of the sign: Sapiens-like detections of
+                           every frame of the generated sequence (N >= the kept frames: rest,
+                           approach, the sign, retreat, rest), as a real SGNify folder holds the
+                           whole keypoint sequence of a sign beside its central segment. Frames
+                           ``frame_ids`` carry exactly ``kp2d`` / ``kp_conf``; the other frames
+                           get the same detector model (occlusion from the rendered depth of
+                           every 3rd of them)
+                           from a random stream of their own, so the kept frames' arrays are
+                           unchanged by the track. The Hand Decision Maker reads it
+                           (:class:`~dexavatar.fitting.observations.SignObservations`
+                           ``decision_track``); the fits never do.
 =========================  ====================================================================
 
 Labels (``EvalSet.signs``): name, one_handed, dominant, frames, signer betas.
@@ -330,6 +345,50 @@ def occluded_points(vertices, faces, points, camera, tolerance=_DEPTH_TOL) -> np
     return np.stack(out)
 
 
+_TRACK_STRIDE = 3  # frames of the track outside the kept ones: occlusion from every 3rd frame's depth
+
+
+def _track_detections(cfg: EvalSetConfig, i: int, model, seq: dict, betas, keep, camera, valid, occluded_keep,
+                      xy_keep, conf_keep):
+    """The whole detected track of sign ``i`` (module doc, ``track_kp2d`` / ``track_conf``):
+    ``(xy (N, 133, 2), conf (N, 133))`` over the N frames of the generated sequence ``seq``.
+
+    The kept frames ``keep`` (T,) take ``xy_keep`` (T, 133, 2) / ``conf_keep`` (T, 133) as they
+    are; the other frames are posed, projected with ``camera``, tested for occlusion (when the
+    config has it; the depth is rendered on every ``_TRACK_STRIDE``-th of them, 1/10 s apart at
+    30 fps, and each frame takes the nearest rendered frame's occlusion) and detected with :func:`_detections` drawing from the stream
+    ``[seed, _STREAM, 2, i]``, which no other array of the set uses."""
+    from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
+    from dexavatar.camera import project
+
+    N = len(seq["body_pose"])
+    dtype = model.v_template.dtype
+    with torch.no_grad():
+        res = model(betas=torch.as_tensor(np.tile(betas, (N, 1)), dtype=dtype),
+                    **{k: torch.as_tensor(seq[k], dtype=dtype) for k in ("body_pose", "left_hand_pose",
+                                                                          "right_hand_pose")})
+    coco3d, _ = select(res.keypoints.double().numpy(), COCO_WHOLEBODY)
+    gt_uv = np.where(valid[:, None], project(coco3d, camera), 0.0)
+    kept = np.zeros(N, bool)
+    kept[keep] = True
+    occluded = np.zeros((N, 133), bool)
+    occluded[keep] = occluded_keep
+    rest = np.flatnonzero(~kept)
+    if cfg.occlusion and len(rest):  # depth rendered every _TRACK_STRIDE-th frame, held to its neighbours
+        probe = rest[::_TRACK_STRIDE]
+        verts = res.vertices.double().numpy()[probe]
+        occ = occluded_points(verts, model.faces_np, coco3d[probe], camera,
+                              _DEPTH_TOL * cfg.occlusion_tol_scale) & valid[None]
+        nearest = np.abs(rest[:, None] - probe[None]).argmin(1)
+        occluded[rest] = occ[nearest]
+    rng = np.random.default_rng([cfg.seed, _STREAM, 2, i])
+    xy, conf, _ = _detections(cfg, rng, gt_uv, valid, occluded)
+    inside = in_frame(gt_uv, cfg.width, cfg.height) & valid[None]
+    conf = np.where(inside, conf, conf * 0.1).astype(np.float32)
+    xy[keep], conf[keep] = xy_keep, conf_keep
+    return xy.astype(np.float32), conf.astype(np.float32)
+
+
 def generate_eval_set(config: EvalSetConfig | None = None, model=None, folder: str | Path | None = None,
                       progress: bool = False) -> EvalSet:
     """Generate the evaluation set (see the module doc); write it to ``folder`` when given."""
@@ -389,12 +448,16 @@ def generate_eval_set(config: EvalSetConfig | None = None, model=None, folder: s
         xy, conf, swapped = _detections(cfg, rng, gt_uv, valid, occluded)
         inside = in_frame(gt_uv, cfg.width, cfg.height) & valid[None]
         conf = np.where(inside, conf, conf * 0.1).astype(np.float32)  # detectors barely see out-of-frame points
+        track = {}
+        if one:  # the Hand Decision Maker's input; it only decides one-handed signs (module doc)
+            track_xy, track_conf = _track_detections(cfg, i, model, out, betas, keep, camera, valid, occluded, xy, conf)
+            track = {"track_kp2d": track_xy, "track_conf": track_conf}
         a = {"betas": betas.astype(np.float32), "global_orient": np.zeros((T, 3), np.float32),
              "transl": np.zeros((T, 3), np.float32),
              **{k: v.astype(np.float32) for k, v in gt.items()},
              "joints3d": kp3d.astype(np.float32), "gt_kp2d": gt_uv.astype(np.float32), "kp_valid": valid,
              "kp2d": xy, "kp_conf": conf, "occluded": occluded, "in_frame": inside, "swapped": swapped,
-             "frame_ids": keep.astype(np.int32),
+             "frame_ids": keep.astype(np.int32), **track,
              "camera_K": camera.K.astype(np.float64), "camera_R": np.asarray(camera.R, np.float64),
              "camera_t": np.asarray(camera.t, np.float64)}
         for side, idx in (("left", OPENPOSE_LHAND), ("right", OPENPOSE_RHAND)):

@@ -148,7 +148,13 @@ def _coco_groups():
 
 
 def _decide(obs: SignObservations, method: Method) -> dict:
-    from dexavatar.fitting.hand_decision import released_rule, resolve
+    """The Hand Decision Maker's verdict for one sign under the preset's ``one_handed`` /
+    ``decision`` keys: ``used`` ("left" / "right", or None for two-handed signs and ``off``),
+    ``rule`` (the decider's label), ``decider`` (the preset's ``decision``), ``by`` (which step of
+    the track rule decided), ``frames`` (how many frames the decider saw) and ``scores``.
+    ``decision: released`` sees the fitted frames (``kp2d``, as the released code); ``track``
+    sees the sign's whole detected track (:meth:`SignObservations.decision_input`)."""
+    from dexavatar.fitting.hand_decision import decide_hand, resolve
 
     out = {"one_handed": bool(obs.one_handed), "truth": obs.dominant, "used": None, "rule": None}
     if not obs.one_handed or method.one_handed == "off":
@@ -158,8 +164,11 @@ def _decide(obs: SignObservations, method: Method) -> dict:
             raise ValueError(f"{obs.name}: the preset asks for the true dominant hand, which these observations lack")
         out["used"] = obs.dominant
         return out
-    d = released_rule(obs.kp2d, obs.conf)
-    out.update(used=resolve(d), rule=d.label, scores={k: float(v) for k, v in d.scores.items()})
+    rule = method.decision
+    xy, conf = (obs.kp2d, obs.conf) if rule == "released" else obs.decision_input()
+    d = decide_hand(xy, conf, rule)
+    out.update(used=resolve(d), rule=d.label, decider=rule, by=d.scores.get("by", "motion"), frames=int(len(xy)),
+               scores={k: float(v) for k, v in d.scores.items() if k != "by"})
     return out
 
 

@@ -13,6 +13,16 @@ Two deciders:
   :func:`resolve` reproduces what the released code does with it: ambiguous goes to the LEFT-hand
   branch. A wrist with no confident pair has no score (NaN); if exactly one wrist has a positive
   score it is dominant, if neither has, the sign is ambiguous.
+- :func:`track_rule`, the kit's rule (the default of the presets that use the decider, ``decision:
+  track``; the released rule stays available as ``decision: released``). It is meant for the
+  sign's whole detected track (:meth:`~dexavatar.fitting.observations.SignObservations.decision_input`),
+  not only the frames being fitted, and it does not send an undecided sign to the left hand:
+  (1) the released motion rule on the track; if that is ambiguous, (2) the *higher* wrist: the
+  one whose raised height (the 10th percentile of its image y over the frames where its
+  confidence exceeds ``height_conf``, smaller y = higher) is above the other's by more than
+  ``height_margin`` x the median shoulder width (px), since in a one-handed sign the other arm
+  rests low; otherwise (3) the *more confident* wrist (mean confidence over the track).
+  Only a track where neither wrist is ever seen stays ``"ambiguous"``.
 - :class:`HandClassifier`, in the spirit of SGNify's classifier: a depth-2 decision tree on
   :func:`hand_features` (v1, v3, v5, see there) found by exhaustive threshold search (fewest
   training errors, deterministic tie-breaks), deciding ``"one"`` vs ``"two"``; for a one-handed
@@ -92,6 +102,69 @@ def released_rule(xy, conf, ratio: float = 1.2, min_conf: float = 0.3) -> Decisi
     sr, nr = wrist_motion(xy, conf, R_WRIST, min_conf)
     label, r = _label_from_scores(sl, sr, ratio)
     return Decision(label, {"left": sl, "right": sr, "n_left": nl, "n_right": nr, "ratio": r})
+
+
+#: the dominant-hand rules a preset's ``decision`` key can name (:func:`decide_hand`)
+DECISION_RULES = ("released", "track")
+
+
+def _height_margin_px(xy, conf, min_conf: float) -> float:
+    ok = _ok(xy, conf, [L_SHOULDER, R_SHOULDER], min_conf)
+    if not ok.any():
+        return 0.0
+    return float(np.median(np.linalg.norm(xy[ok, L_SHOULDER] - xy[ok, R_SHOULDER], axis=-1)))
+
+
+def wrist_height(xy, conf, wrist: int, min_conf: float = 0.1, q: float = 10.0) -> tuple[float, int]:
+    """How high a wrist gets: the ``q``-th percentile of its image y (pixels, y down, so smaller
+    is higher) over the frames where it is finite and its confidence exceeds ``min_conf``;
+    ``(NaN, 0)`` when there is no such frame. Also the number of frames used."""
+    xy, conf = _check(xy, conf)
+    ok = _ok(xy, conf, wrist, min_conf)
+    if not ok.any():
+        return float("nan"), 0
+    return float(np.percentile(xy[ok, wrist, 1], q)), int(ok.sum())
+
+
+def track_rule(xy, conf, ratio: float = 1.2, min_conf: float = 0.3, height_conf: float = 0.1,
+               height_margin: float = 0.1) -> Decision:
+    """The kit's dominant-hand rule (module doc): motion, then the higher wrist, then the more
+    confident one.
+
+    ``xy`` (N, 133, 2) pixels and ``conf`` (N, 133): best the sign's whole detected track. The
+    :class:`Decision` has ``label`` "left" / "right" ("ambiguous" only when neither wrist is ever
+    finite with confidence > 0), ``scores`` as :func:`released_rule`'s plus ``height_left`` /
+    ``height_right`` (:func:`wrist_height`, px), ``margin_px`` (the height margin in pixels),
+    ``conf_left`` / ``conf_right`` (mean confidence) and ``by``: which step decided
+    ("motion", "height", "confidence" or "none")."""
+    xy, conf = _check(xy, conf)
+    d = released_rule(xy, conf, ratio=ratio, min_conf=min_conf)
+    hl, _ = wrist_height(xy, conf, L_WRIST, height_conf)
+    hr, _ = wrist_height(xy, conf, R_WRIST, height_conf)
+    margin = height_margin * _height_margin_px(xy, conf, min_conf)
+    cl, cr = (float(np.where(np.isfinite(xy[:, w]).all(-1), conf[:, w], 0.0).mean()) for w in (L_WRIST, R_WRIST))
+    scores = {**d.scores, "height_left": hl, "height_right": hr, "margin_px": margin, "conf_left": cl,
+              "conf_right": cr}
+    if d.label != "ambiguous":
+        return Decision(d.label, {**scores, "by": "motion"})
+    if np.isfinite(hl) and np.isfinite(hr) and abs(hl - hr) > margin:
+        return Decision("left" if hl < hr else "right", {**scores, "by": "height"})
+    if np.isfinite(hl) != np.isfinite(hr):  # only one wrist is ever seen well enough to place
+        return Decision("left" if np.isfinite(hl) else "right", {**scores, "by": "height"})
+    if cl != cr and max(cl, cr) > 0:
+        return Decision("left" if cl > cr else "right", {**scores, "by": "confidence"})
+    return Decision("ambiguous", {**scores, "by": "none"})
+
+
+def decide_hand(xy, conf, rule: str = "track") -> Decision:
+    """The dominant hand of a one-handed sign by ``rule`` (:data:`DECISION_RULES`):
+    ``"released"`` (:func:`released_rule`) or ``"track"`` (:func:`track_rule`)."""
+    if rule == "released":
+        return released_rule(xy, conf)
+    if rule == "track":
+        return track_rule(xy, conf)
+    raise ValueError(f"unknown hand decision rule {rule!r}; choose one of {DECISION_RULES} "
+                     f"(the preset key 'decision')")
 
 
 def resolve(decision) -> str:

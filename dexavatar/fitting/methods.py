@@ -19,7 +19,10 @@ Keys (defaults in :data:`DEFAULTS`):
 ``warm_start``      sequential fits start each frame from the previous frame's solution
 ``latent_init``     ``zero`` (released code) or ``encode`` (the regressor pose's posterior mean)
 ``one_handed``      ``decision`` (Hand Decision Maker), ``truth`` (oracle, for ablations), ``off``
-``decision``        ``released`` (wrist-motion ratio rule)
+``decision``        ``released`` (the released code's wrist-motion ratio rule on the fitted frames,
+                    ambiguous -> left) or ``track`` (the kit's rule on the sign's whole detected
+                    track: motion, then the higher, then the more confident wrist;
+                    :func:`~dexavatar.fitting.hand_decision.track_rule`)
 ``hand_target``     init-supervision target of the hands: ``hamer`` (hand regressor) or
                     ``regressor`` (the body regressor's hands)
 ``sigma_px``        Geman-McClure scale of the keypoint term (pixels, paper: 100)
@@ -159,7 +162,7 @@ def load_method(name_or_path, **overrides) -> Method:
     if w_unknown:
         raise ValueError(f"method preset {path}: unknown weights {w_unknown}; known: {list(WEIGHT_KEYS)}")
     for key, allowed in (("kind", ("fit", "init_only")), ("latent_init", ("zero", "encode")),
-                         ("one_handed", ("decision", "truth", "off")), ("decision", ("released",)),
+                         ("one_handed", ("decision", "truth", "off")), ("decision", ("released", "track")),
                          ("hand_target", ("hamer", "regressor")), ("biomech_mode", ("linear_mean", "squared"))):
         if opts[key] not in allowed:
             raise ValueError(f"method preset {path}: {key} must be one of {allowed}, got {opts[key]!r}")

@@ -19,6 +19,12 @@ Sapiens / OpenPose keypoints, SMPLer-X and HaMeR files; the layout is described 
 ``dominant``                   the TRUE dominant hand when known (evaluation only; the fit
                                never reads it, the Hand Decision Maker decides)
 ``gt``                         optional ground-truth parameters (evaluation only)
+``decision_track``             optional: the whole detected 2D track of the sign, for the Hand
+                               Decision Maker only (the fit never reads it): ``{"kp2d": (N, 133,
+                               2), "conf": (N, 133), "frame_ids": (N,)}``, N >= T frames (the
+                               SGNify folder's whole keypoint sequence, of which ``kp2d`` is the
+                               central segment; the synthetic set's ``track_kp2d``). None: the
+                               decider sees only ``kp2d`` / ``conf``
 =============================  ===================================================================
 
 A per-sign camera with per-frame regressor camera translations is folded into the body
@@ -57,6 +63,7 @@ class SignObservations:
     hands: dict | None = None
     gt: dict | None = None
     frame_ids: np.ndarray | None = None
+    decision_track: dict | None = field(default=None, repr=False)
     nonfinite: np.ndarray = field(default=None, repr=False)
 
     def __post_init__(self):
@@ -94,6 +101,15 @@ class SignObservations:
         if self.dominant not in (None, "left", "right"):
             raise ValueError(f"{self.name}: dominant must be None, 'left' or 'right', got {self.dominant!r}")
         self.frame_ids = np.arange(T) if self.frame_ids is None else np.asarray(self.frame_ids)
+        if self.decision_track is not None:
+            self.decision_track = _check_track(self.name, self.decision_track)
+
+    def decision_input(self) -> tuple[np.ndarray, np.ndarray]:
+        """What the Hand Decision Maker may see: ``(xy (N, 133, 2), conf (N, 133))``, the whole
+        :attr:`decision_track` when there is one, else this sign's ``kp2d`` / ``conf``."""
+        if self.decision_track is not None:
+            return self.decision_track["kp2d"], self.decision_track["conf"]
+        return self.kp2d, self.conf
 
     @property
     def num_frames(self) -> int:
@@ -133,7 +149,28 @@ class SignObservations:
         conf = self.conf[idx].copy()
         kp[self.nonfinite[idx]] = np.nan  # keep the flag
         return SignObservations(self.name, kp, conf, self.camera, init, self.one_handed, self.dominant, hands,
-                                gt, self.frame_ids[idx])
+                                gt, self.frame_ids[idx], decision_track=self.decision_track)
+
+
+def _check_track(name: str, track) -> dict:
+    """A ``decision_track`` mapping checked and cleaned like the keypoints (non-finite -> conf 0)."""
+    if not isinstance(track, dict) or not {"kp2d", "conf"} <= set(track):
+        raise ValueError(f"{name}: decision_track must be a dict with 'kp2d' (N, 133, 2) and 'conf' (N, 133) "
+                         f"(and optionally 'frame_ids' (N,)), got {type(track).__name__}"
+                         + (f" with keys {sorted(track)}" if isinstance(track, dict) else ""))
+    kp = np.asarray(track["kp2d"], np.float64)
+    conf = np.asarray(track["conf"], np.float64)
+    if kp.ndim != 3 or kp.shape[1:] != (133, 2) or kp.shape[0] < 1:
+        raise ValueError(f"{name}: decision_track['kp2d'] must be (N, 133, 2) COCO-WholeBody pixels with N >= 1, "
+                         f"got {kp.shape}")
+    if conf.shape != kp.shape[:2]:
+        raise ValueError(f"{name}: decision_track['conf'] must be {kp.shape[:2]}, got {conf.shape}")
+    ids = np.arange(len(kp)) if track.get("frame_ids") is None else np.asarray(track["frame_ids"])
+    if ids.shape != (len(kp),):
+        raise ValueError(f"{name}: decision_track['frame_ids'] must be ({len(kp)},), got {ids.shape}")
+    bad = ~np.isfinite(kp).all(-1) | ~np.isfinite(conf)
+    return {"kp2d": np.where(bad[..., None], 0.0, kp).astype(np.float32),
+            "conf": np.where(bad, 0.0, np.clip(conf, 0.0, 1.0)).astype(np.float32), "frame_ids": ids}
 
 
 def from_eval_set(eval_set, i: int, hands_from: str = "hamer") -> SignObservations:
@@ -163,8 +200,12 @@ def from_eval_set(eval_set, i: int, hands_from: str = "hamer") -> SignObservatio
     elif hands_from != "none":
         raise ValueError(f"hands_from must be 'hamer' or 'none', got {hands_from!r}")
     gt = {k: a[k] for k in ("betas", "global_orient", "transl", "body_pose", "left_hand_pose", "right_hand_pose")}
+    track = None
+    if "track_kp2d" in a:
+        track = {"kp2d": a["track_kp2d"], "conf": a["track_conf"], "frame_ids": np.arange(len(a["track_kp2d"]))}
     return SignObservations(s["name"], a["kp2d"], a["kp_conf"], camera, init, one_handed=bool(s["one_handed"]),
-                            dominant=s["dominant"], hands=hands, gt=gt, frame_ids=a.get("frame_ids"))
+                            dominant=s["dominant"], hands=hands, gt=gt, frame_ids=a.get("frame_ids"),
+                            decision_track=track)
 
 
 def eval_set_observations(eval_set, hands_from: str = "hamer") -> list[SignObservations]:
@@ -302,6 +343,8 @@ def load_sign_folder(sign_dir, name: str | None = None, one_handed: bool | None 
     source with another number of frames is an error). The camera comes from the SMPLer-X
     files (median focal length and principal point; per-frame translations folded into the body
     translation as the module doc says). ``dominant`` is evaluation-only (``labels.json``).
+    Every frame of ``keypoints/`` (not only ``frames``) becomes the ``decision_track``: the Hand
+    Decision Maker decides on the sign's whole detected sequence.
     """
     import warnings
 
@@ -315,6 +358,7 @@ def load_sign_folder(sign_dir, name: str | None = None, one_handed: bool | None 
         raise ObservationFormatError(f"sign {name!r}: no smplerx/ folder in {sign_dir} (the camera and the "
                                      f"initial parameters come from SMPLer-X)")
     xy, conf, kp_ids, _ = load_keypoints_folder(sign_dir / "keypoints")
+    track = {"kp2d": xy, "conf": conf, "frame_ids": np.asarray(kp_ids)}  # the whole sequence on disk
     if frames is None:
         want = list(kp_ids)
         smpl = load_smplerx_folder(sign_dir / "smplerx", image_size=image_size)
@@ -358,7 +402,7 @@ def load_sign_folder(sign_dir, name: str | None = None, one_handed: bool | None 
         one_handed = dict(read_signs(sign_dir.parent / "signs.txt")).get(name)
     try:
         return SignObservations(name, xy, conf, smpl.camera, init, one_handed=one_handed, dominant=dominant,
-                                hands=hands, frame_ids=np.asarray(want))
+                                hands=hands, frame_ids=np.asarray(want), decision_track=track)
     except ValueError as e:
         raise ObservationFormatError(f"sign {name!r} ({sign_dir}): {e}") from None
 
