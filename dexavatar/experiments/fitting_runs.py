@@ -22,7 +22,7 @@ import pandas as pd
 from dexavatar import paths
 
 __all__ = ["EvalSource", "synthetic_source", "real_source", "run_method", "compare_methods", "MethodRun",
-           "decision_report", "EVAL_PROFILES", "sign_frames", "sign_overlays", "sign_errors", "evaluate_results"]
+           "decision_report", "hand_decision_metrics", "EVAL_PROFILES", "sign_frames", "sign_overlays", "sign_errors", "evaluate_results"]
 
 #: evaluation-set sizes of the profiles (the synthetic stand-in for the SGNify set)
 EVAL_PROFILES = {
@@ -208,18 +208,27 @@ def compare_methods(methods, source: EvalSource, model, reuse: bool = True, prog
 
 
 def decision_report(source: EvalSource) -> dict:
-    """The Hand Decision Maker on ``source``: the released rule's dominant-hand accuracy on the
-    one-handed signs, and the SGNify-style classifier's one- vs two-handed accuracy over all
-    signs (leave-one-out, when there are at least 4 signs of which some of each class)."""
-    from dexavatar.fitting.hand_decision import HandClassifier, decision_accuracy, hand_features, released_rule, resolve
+    """The Hand Decision Maker on ``source``: dominant-hand accuracy on the one-handed signs of
+    the released rule (on the fitted frames, as the released code; ``released_rule``) and of the
+    kit's track rule (on each sign's whole detected track where the source has one;
+    ``track_rule``, with ``track_rule_by``: which step decided each sign, and ``track_frames``),
+    and the SGNify-style classifier's one- vs two-handed accuracy over all signs (leave-one-out,
+    when there are at least 4 signs of which some of each class)."""
+    from dexavatar.fitting.hand_decision import (HandClassifier, decision_accuracy, hand_features, released_rule,
+                                                 resolve, track_rule)
 
     pairs = list(zip(source.observations, source.signs))
     one = [(o, s) for o, s in pairs if s["one_handed"]]
     truth = [s["dominant"] for _, s in one]
     labels = [released_rule(o.kp2d, o.conf).label for o, _ in one]
+    tracks = [track_rule(*o.decision_input()) for o, _ in one]
     out = {"one_handed_signs": len(one), "signs": len(pairs),
            "released_rule": decision_accuracy([resolve(lab) for lab in labels], truth) if one else None,
            "released_rule_labels": {s["name"]: lab for (_, s), lab in zip(one, labels)},
+           "track_rule": decision_accuracy([resolve(d) for d in tracks], truth) if one else None,
+           "track_rule_labels": {s["name"]: d.label for (_, s), d in zip(one, tracks)},
+           "track_rule_by": {s["name"]: d.scores["by"] for (_, s), d in zip(one, tracks)},
+           "track_frames": {s["name"]: int(len(o.decision_input()[0])) for o, s in one},
            "truth": {s["name"]: d for (_, s), d in zip(one, truth)}}
     classes = ["one" if s["one_handed"] else "two" for _, s in pairs]
     if len(pairs) >= 4 and len(set(classes)) == 2:
@@ -230,6 +239,33 @@ def decision_report(source: EvalSource) -> dict:
             preds.append(clf.predict(feats[i]))
         out["classifier_one_vs_two_loo"] = decision_accuracy(preds, classes)
     return out
+
+
+def hand_decision_metrics(source: EvalSource, method="dexavatar") -> dict:
+    """What a table notebook records about the Hand Decision Maker on ``source``'s one-handed
+    signs, for the decider the preset ``method`` (name or Method) uses (its ``decision`` key):
+    ``hand_decision_accuracy`` (fraction right; NaN without one-handed signs or ground truth),
+    ``hand_decision_correct`` / ``hand_decision_n`` (counts), ``hand_decision_rule`` (the rule),
+    ``hand_decision_wrong`` (names of the signs it got wrong) and, for comparison,
+    ``hand_decision_released_accuracy`` (the released rule on the fitted frames).
+    :func:`~dexavatar.experiments.report.build_report` fails a check below 90 %."""
+    from dexavatar.fitting.hand_decision import decide_hand, released_rule, resolve
+    from dexavatar.fitting.methods import Method, load_method
+
+    m = method if isinstance(method, Method) else load_method(method)
+    rule = m.decision
+    one = [(o, s) for o, s in zip(source.observations, source.signs) if s["one_handed"] and s.get("dominant")]
+    picks = [resolve(decide_hand(*((o.kp2d, o.conf) if rule == "released" else o.decision_input()), rule))
+             for o, _ in one]
+    released = [resolve(released_rule(o.kp2d, o.conf)) for o, _ in one]
+    right = [p == s["dominant"] for p, (_, s) in zip(picks, one)]
+    n = len(one)
+    return {"hand_decision_accuracy": float(np.mean(right)) if n else float("nan"),
+            "hand_decision_correct": int(sum(right)), "hand_decision_n": n, "hand_decision_rule": rule,
+            "hand_decision_method": m.name,
+            "hand_decision_wrong": [s["name"] for ok, (_, s) in zip(right, one) if not ok],
+            "hand_decision_released_accuracy": (float(np.mean([p == s["dominant"] for p, (_, s) in
+                                                               zip(released, one)])) if n else float("nan"))}
 
 
 def sign_frames(source: EvalSource, i: int, model, corruption=None):

@@ -20,7 +20,7 @@ import pandas as pd
 
 from .. import paths
 
-__all__ = ["build_report", "check_orderings", "read_kit_table", "ORDERING_CLAIMS", "REPORT_FILE", "notebook_entries"]
+__all__ = ["build_report", "check_orderings", "check_hand_decision", "HAND_DECISION_MIN_ACCURACY", "read_kit_table", "ORDERING_CLAIMS", "REPORT_FILE", "notebook_entries"]
 
 REPORT_FILE = "REPORT.md"
 MAX_FIGURE_BYTES = 1_500_000  # larger images are listed, not shown
@@ -123,6 +123,43 @@ def check_orderings(tables: dict) -> list[dict]:
                 results.append(x < y)
                 details.append(f"{row}: SignBPoser {_fmt(x)} vs VPoser {_fmt(y)}")
             add(cid, text, all(results) if results else None, details or ["no matching rows"])
+    return out
+
+
+#: the Hand Decision Maker must pick the right hand on at least this share of one-handed signs
+HAND_DECISION_MIN_ACCURACY = 0.90
+
+
+def check_hand_decision(metrics_by_notebook: dict, minimum: float = HAND_DECISION_MIN_ACCURACY) -> list[dict]:
+    """The Hand Decision Maker's accuracy on the evaluation set, per notebook whose metrics carry
+    ``hand_decision_accuracy`` (:func:`~dexavatar.experiments.fitting_runs.hand_decision_metrics`).
+    Returns ``[{"notebook", "passed": True / False / None, "line"}]``: ``passed`` is False below
+    ``minimum`` (the report prints a **FAIL** line), None when the notebook's set has no one-handed
+    sign with a known dominant hand."""
+    out = []
+    for name, m in metrics_by_notebook.items():
+        if not isinstance(m, dict) or "hand_decision_accuracy" not in m:
+            continue
+        acc, n = m.get("hand_decision_accuracy"), int(m.get("hand_decision_n") or 0)
+        correct, rule = m.get("hand_decision_correct"), m.get("hand_decision_rule", "?")
+        rel = m.get("hand_decision_released_accuracy")
+        try:
+            acc = float(acc)
+        except (TypeError, ValueError):
+            acc = float("nan")
+        if n == 0 or not math.isfinite(acc):
+            out.append({"notebook": name, "passed": None,
+                        "line": f"- n/a: {name}: Hand Decision Maker not scored (no one-handed sign with a known "
+                                f"dominant hand)"})
+            continue
+        passed = acc >= minimum
+        wrong = m.get("hand_decision_wrong") or []
+        detail = (f"{name}: Hand Decision Maker ({rule} rule) right on {correct}/{n} one-handed signs "
+                  f"({100 * acc:.0f} %, needs {100 * minimum:.0f} %)"
+                  + (f"; the released rule: {100 * float(rel):.0f} %" if rel is not None and math.isfinite(float(rel))
+                     else "")
+                  + (f"; wrong: {', '.join(map(str, wrong))}" if wrong else ""))
+        out.append({"notebook": name, "passed": passed, "line": ("- PASS: " if passed else "- **FAIL**: ") + detail})
     return out
 
 
@@ -265,6 +302,11 @@ def build_report(results_root=None, profile: str | None = "quick") -> Path:
         verdict = {True: "**holds**", False: "**does not hold**", None: "undecided"}[c["holds"]]
         lines.append(f"- {c['claim']}: {verdict} ({c['detail']})")
     lines.append("")
+
+    # checks that must pass for the tables to be trusted
+    decision = check_hand_decision({n: v["metrics"] for n, v in info.items()})
+    if decision:
+        lines += ["## Checks", ""] + [c["line"] for c in decision] + [""]
 
     # per notebook
     for name, has in entries:
