@@ -14,7 +14,11 @@ temporal: true
 warm_start: true
 latent_init: encode
 one_handed: decision
-decision: released
+decision: track      # kit change (issue 11): the released rule (decision: released) scores the wrists'
+                     # motion on the fitted frames only and sends ties to the left hand; 'track' decides
+                     # on the sign's whole detected track, then the higher, then the more confident wrist.
+                     # Right on the one-handed signs: quick set released 0/2, track 2/2; full set
+                     # (50 frames) released 15/15, track 15/15; full set at 8 frames: see below.
 hand_target: hamer
 sigma_px: 100
 biomech_mode: linear_mean

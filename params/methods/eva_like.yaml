@@ -7,6 +7,8 @@ description: SMPLify-X + init supervision (SMPLer-X body, HaMeR hands) + one-han
 free: [body, hands]
 latent_init: encode   # starts from the regressors' poses, as DexAvatar does
 one_handed: decision
+decision: track      # as dexavatar.yaml (its comment has the measured accuracies): the whole-track rule
+                     # instead of the released code's fitted-frames motion rule with ambiguous -> left
 hand_target: hamer
 weights:
   init_body_core: 1200
