@@ -17,8 +17,11 @@ one_handed: decision
 decision: track      # kit change (issue 11): the released rule (decision: released) scores the wrists'
                      # motion on the fitted frames only and sends ties to the left hand; 'track' decides
                      # on the sign's whole detected track, then the higher, then the more confident wrist.
-                     # Right on the one-handed signs: quick set released 0/2, track 2/2; full set
-                     # (50 frames) released 15/15, track 15/15; full set at 8 frames: see below.
+                     # Right on the one-handed signs (fitting_runs.decision_report): quick set (8 frames)
+                     # released 0/2, track 2/2; quick grown to 16 signs / 4 one-handed: released 1/4,
+                     # track 4/4; full set at 8 frames: released 9/15, track 15/15; full set at 50
+                     # frames: both 15/15. All track verdicts came from the motion step (the fallbacks
+                     # did not fire on these sets; the track rule on the 8-frame window alone: 0/2 quick).
 hand_target: hamer
 sigma_px: 100
 biomech_mode: linear_mean
