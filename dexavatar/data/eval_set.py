@@ -31,20 +31,18 @@ Per sign (``EvalSet.sign(i)``, and ``folder/signs/<name>.npz`` when ``folder`` i
 ``camera_K`` (3, 3), ``camera_R``, ``camera_t``  the camera (OpenCV convention)
 ``frame_ids`` (T,)         indices of the kept frames in the generated sequence
 ``track_kp2d`` (N, 133, 2), ``track_conf`` (N, 133)
-                           one-handed signs only (the signs the Hand Decision Maker decides;
-                           rendering the depth of every frame costs ~0.05-0.2 s a frame on 2
-                           cores, so two-handed signs skip it):
-                           the whole detected track of the sign: Sapiens-like detections of
-                           every frame of the generated sequence (N >= the kept frames: rest,
+                           the whole detected track of a one-handed sign: Sapiens-like
+                           detections of every frame of the generated sequence (N >= T: rest,
                            approach, the sign, retreat, rest), as a real SGNify folder holds the
                            whole keypoint sequence of a sign beside its central segment. Frames
                            ``frame_ids`` carry exactly ``kp2d`` / ``kp_conf``; the other frames
                            get the same detector model (occlusion from the rendered depth of
-                           every 3rd of them)
-                           from a random stream of their own, so the kept frames' arrays are
-                           unchanged by the track. The Hand Decision Maker reads it
-                           (:class:`~dexavatar.fitting.observations.SignObservations`
-                           ``decision_track``); the fits never do.
+                           every 3rd of them) from a random stream of their own, so the kept
+                           frames' arrays are unchanged by the track. The Hand Decision Maker
+                           reads it (:class:`~dexavatar.fitting.observations.SignObservations`
+                           ``decision_track``); the fits never do. Two-handed signs have none
+                           (the decider only decides one-handed signs, and the depth renders
+                           cost ~0.05-0.2 s a frame on 2 cores)
 =========================  ====================================================================
 
 Labels (``EvalSet.signs``): name, one_handed, dominant, frames, signer betas.
@@ -356,8 +354,9 @@ def _track_detections(cfg: EvalSetConfig, i: int, model, seq: dict, betas, keep,
     The kept frames ``keep`` (T,) take ``xy_keep`` (T, 133, 2) / ``conf_keep`` (T, 133) as they
     are; the other frames are posed, projected with ``camera``, tested for occlusion (when the
     config has it; the depth is rendered on every ``_TRACK_STRIDE``-th of them, 1/10 s apart at
-    30 fps, and each frame takes the nearest rendered frame's occlusion) and detected with :func:`_detections` drawing from the stream
-    ``[seed, _STREAM, 2, i]``, which no other array of the set uses."""
+    30 fps, and each frame takes the nearest rendered frame's occlusion) and detected with
+    :func:`_detections` drawing from the stream ``[seed, _STREAM, 2, i]``, which no other array of
+    the set uses."""
     from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
     from dexavatar.camera import project
 
