@@ -196,3 +196,63 @@ def test_init_only_returns_the_regressor_output(body_model):
     res = fit_signs([obs], "init_only", body_model, progress=False)[0]
     np.testing.assert_array_equal(res.params["body_pose"], obs.init["body_pose"])
     assert res.history is None
+
+
+def test_camera_init_recovers_a_known_orientation_and_translation(body_model):
+    """Torso keypoints of a body turned 25 degrees and 30 cm further away: the camera
+    initialisation (similar triangles, then orientation / translation) recovers both."""
+    from scipy.spatial.transform import Rotation
+
+    camera = _camera(body_model)
+    gt, init = _perturbed(body_model, T=2, scale=0.0)
+    true_orient = Rotation.from_euler("y", [[25.0], [-20.0]], degrees=True).as_rotvec().astype(np.float32)
+    away = camera.R.T @ np.array([0.0, 0.0, 0.3])  # 30 cm along the optical axis, world frame
+    gt["global_orient"], gt["transl"] = true_orient, np.tile(away.astype(np.float32), (2, 1))
+    init = {**init, "global_orient": np.zeros((2, 3), np.float32), "transl": np.zeros((2, 3), np.float32)}
+    obs = _observations(body_model, gt, camera, init)
+    method = load_method("smplifyx", **{**DATA_ONLY, "free": ["body", "hands"], "lbfgs": {"iterations": 1},
+                                        "camera_init": {"enabled": True, "iterations": 60}})
+    res = fit_signs([obs], method, body_model, priors={"body": None, "hand": None}, progress=False)[0]
+    assert res.stage_names[:2] == ["start", "camera"] and len(res.stage_params) == 2 + method.num_stages
+    cam = res.stage_params[1]
+    err = Rotation.from_rotvec(cam["global_orient"]).inv() * Rotation.from_rotvec(true_orient)
+    start = Rotation.from_rotvec(res.stage_params[0]["global_orient"]).inv() * Rotation.from_rotvec(true_orient)
+    assert np.degrees(start.magnitude()).min() > 19.0
+    assert np.degrees(err.magnitude()).max() < 3.0, np.degrees(err.magnitude())
+    assert np.abs(cam["transl"] - gt["transl"]).max() < 0.02, cam["transl"] - gt["transl"]
+    assert (res.history["stage"] == -1).any()  # the camera stage's evaluations are in the history
+
+
+def test_camera_init_preset_keys_are_checked(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("base: smplifyx\ncamera_init: {enabled: true, points: [5]}\n")
+    with pytest.raises(ValueError, match="camera_init.points"):
+        load_method(bad)
+    bad.write_text("base: smplifyx\ncamera_init: {enabeld: true}\n")
+    with pytest.raises(ValueError, match="camera_init"):
+        load_method(bad)
+
+
+def test_head_points_are_weighted_in_stage_one(body_model):
+    """SMPLify-X's face weights (0 in stages 1-4) scale the face contour only: a detection of the
+    nose, eyes and ears alone still gives a data term in stage 1."""
+    from dexavatar.fitting import fit as fit_module
+
+    camera = _camera(body_model)
+    gt, init = _perturbed(body_model, T=1)
+    obs = _observations(body_model, gt, camera, init)
+    conf = np.zeros_like(obs.conf)
+    conf[:, 0:5] = 1.0
+    kp = obs.kp2d.copy()
+    kp[:, 0:5] += 15.0  # the head points are off by 15 px
+    head_only = SignObservations("head", kp, conf, camera, init)
+    method = load_method("smplifyx", **{"body_prior": "", "hand_prior": ""})
+    assert method.stages[0]["face_joints"] == 0.0
+    fitter = fit_module._Fitter(method, body_model, {"body": None, "hand": None}, False)
+    d = fit_module._decide(head_only, method)
+    b = fit_module._Batch([(0, 0)], [head_only], [d], method, fitter.relaxed, fitter.dtype)
+    v = fitter.init_vars(b, None)
+    T, _ = fitter.terms(v, b, method.stages[0])
+    assert float(T["data"][0].detach()) > 0.0
+    body, hands, face = fit_module._coco_groups()
+    assert body[0:5].all() and not face[0:5].any() and face[23:91].all()

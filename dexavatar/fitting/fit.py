@@ -20,7 +20,12 @@ Guards: a batch element whose loss or gradient turns non-finite gets a zero grad
 poison the others through the shared line search), and after each stage an element whose
 variables are non-finite is reset to its values before the stage and flagged. Frames without
 keypoints still finish (priors and init supervision decide them) and are flagged. Per-term loss
-histories are kept for every evaluation.
+histories are kept for every evaluation (``stage`` -1: the camera initialisation).
+
+Camera / orientation initialisation (preset key ``camera_init``, SMPLify-X's first step): before
+the pose stages, global orientation and translation are fitted to the torso keypoints (depth by
+similar triangles, then LBFGS), see :meth:`_Fitter.camera_init`. The parameters at the start,
+after that initialisation and after every stage are kept in ``FitResult.stage_params``.
 """
 from __future__ import annotations
 
@@ -56,6 +61,10 @@ class FitResult:
     ``body``/``left``/``right`` ``(T, L)`` where a prior was used; ``flags``: per frame, a list of
     input / fit flags; ``history``: one row per loss evaluation (frame, stage, step, :data:`TERMS`);
     ``decision``: the Hand Decision Maker's verdict; ``seconds``: this sign's share of the time.
+    ``stage_params``: the parameters (each dict like ``params``, ``(T, ...)`` arrays) at the start
+    (index 0, before any stage) and at the end of every stage, named by ``stage_names``
+    (``"start"``, ``"camera"`` for the camera / orientation initialisation, ``"stage 1"``, ...);
+    empty for init-only fits and for fits read back from an older cache.
     """
 
     name: str
@@ -67,6 +76,8 @@ class FitResult:
     decision: dict = field(default_factory=dict)
     seconds: float = 0.0
     camera: object = None
+    stage_params: list = field(default_factory=list)
+    stage_names: list = field(default_factory=list)
 
     @property
     def num_frames(self) -> int:
@@ -138,10 +149,12 @@ def _relaxed_hands(body_model) -> dict:
 def _coco_groups():
     from dexavatar.fitting.objective import COCO_LEFT_HAND, COCO_RIGHT_HAND
 
+    # SMPLify-X's code weights every OpenPose keypoint 1 and its face weights scale only the face
+    # contour (COCO 23-90): nose, eyes and ears (COCO 0-4) are body points there, so they are here.
     face = np.zeros(133, bool)
-    face[0:5] = True  # nose, eyes, ears: the face points the model provides
+    face[23:91] = True
     body = np.zeros(133, bool)
-    body[5:23] = True
+    body[0:23] = True
     hands = np.zeros(133, bool)
     hands[list(COCO_LEFT_HAND + COCO_RIGHT_HAND)] = True
     return body, hands, face
@@ -205,6 +218,9 @@ class _Batch:
                 tgt[side] = g(lambda o, t, key=key: o.init[key][t])
         self.hand_target = tgt
         self.relaxed = {s: relaxed[s].to(dtype).expand(B, 15, 3) for s in relaxed}
+        # hand_free "dominant": in one-handed signs the other hand's variables stay at their start
+        self.hand_frozen = {side: torch.as_tensor([method.hand_free == "dominant" and decisions[s]["used"] not in (None, side)
+                                                   for s, _ in rows]) for side in ("left", "right")}
         self.temporal_ref = None
 
 
@@ -317,9 +333,132 @@ class _Fitter:
         T["total"] = sum(T[k] for k in TERMS if k != "total")
         return T, p
 
+    # -- camera / orientation initialisation ------------------------------------------------
+    def _torso_keypoints(self, v: dict, pts: torch.Tensor):
+        """Model keypoints ``(B, P, 3)`` (world) of the COCO points ``pts`` for the variables ``v``."""
+        from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
+
+        p = self.decode(v)
+        out = self.model(global_orient=p["global_orient"], body_pose=p["body_pose"], left_hand_pose=p["left_hand_pose"],
+                         right_hand_pose=p["right_hand_pose"], betas=p["betas"], transl=p["transl"])
+        kp, valid = select(out.keypoints, COCO_WHOLEBODY)
+        if not bool(np.all(valid[pts.numpy()])):
+            raise ValueError(f"camera_init.points {pts.tolist()}: the model provides no keypoint for "
+                             f"{pts[~torch.as_tensor(valid[pts.numpy()])].tolist()}; use body points (COCO 0-22)")
+        return kp[:, pts]
+
+    def camera_init(self, b: _Batch, v: dict, history: list, flags: list) -> None:
+        """SMPLify-X's camera initialisation, for a fixed camera: global orientation and
+        translation of the body fitted to the torso keypoints (``camera_init.points``, default
+        shoulders and hips; points below ``min_conf`` are dropped, so upper-body footage uses the
+        shoulders) before the pose stages, the pose held at its start.
+
+        1. Depth by similar triangles: for every pair of usable torso points, ``z = f L / l``
+           (``L`` the model segment's length in the camera's image plane, ``l`` the detected
+           one, pixels); the median over pairs. The body is then moved so that the torso centre
+           sits at that depth on the ray through the detected torso centre.
+        2. LBFGS over ``global_orient`` and ``transl`` on the torso points (Geman-McClure, the
+           detections' confidences) plus ``depth_weight`` x (depth change)² (SMPLify-X's depth
+           term, metres). Elements with fewer than 2 usable points keep the regressor's values.
+        """
+        from dexavatar.fitting.objective import gmof
+
+        ci = self.m.camera_init
+        pts = torch.as_tensor([int(i) for i in ci["points"]], dtype=torch.long)
+        # confidences alone: the torso is seen whatever the fit's masks (lower body off, the
+        # non-dominant arm of one-handed signs) do to the pose stages
+        conf = b.conf[:, pts].clone()
+        conf[~(conf > float(ci["min_conf"]))] = 0.0
+        kp2 = b.kp[:, pts]
+        conf[~torch.isfinite(kp2).all(-1)] = 0.0
+        kp2 = torch.nan_to_num(kp2)
+        ok = (conf > 0).sum(-1) >= 2  # (B,)
+        if not bool(ok.any()):
+            return
+        orient, transl = v["global_orient"], v["transl"]
+        f = b.f.mean(-1)  # (B,)
+        with torch.no_grad():
+            X = torch.einsum("bij,bpj->bpi", b.R, self._torso_keypoints(v, pts)) + b.t[:, None]  # camera coords
+            P = len(pts)
+            ii, jj = torch.triu_indices(P, P, 1)
+            L = (X[:, ii, :2] - X[:, jj, :2]).norm(dim=-1)                    # (B, E) metres
+            l = (kp2[:, ii] - kp2[:, jj]).norm(dim=-1)                         # (B, E) pixels
+            use = (conf[:, ii] > 0) & (conf[:, jj] > 0) & (l > 1.0)
+            z = torch.where(use, f[:, None] * L / l.clamp(min=1e-6), torch.full_like(L, float("nan")))
+            z = torch.nanmedian(z, dim=-1).values                             # (B,)
+            good = ok & torch.isfinite(z) & (z > 0)
+            wsum = conf.sum(-1, keepdim=True).clamp(min=1e-9)
+            c2 = (conf[..., None] * kp2).sum(1) / wsum                         # detected torso centre, pixels
+            c3 = (conf[..., None] * X).sum(1) / wsum                           # model torso centre, camera coords
+            ray = torch.cat([(c2 - b.c) / b.f, torch.ones_like(z)[:, None]], -1)
+            target = ray * torch.where(good, z, c3[:, 2])[:, None]
+            shift = torch.einsum("bji,bj->bi", b.R, target - c3)              # R^T (target - c3): world
+            transl[good] += shift[good]
+            guess = transl.detach().clone()
+        orient.requires_grad_(True)
+        transl.requires_grad_(True)
+        opt = torch.optim.LBFGS([orient, transl], lr=self.m.lbfgs["lr"], max_iter=int(ci["iterations"]),
+                                tolerance_grad=self.m.lbfgs["tolerance_grad"],
+                                tolerance_change=self.m.lbfgs["tolerance_change"],
+                                history_size=int(self.m.lbfgs["history_size"]), line_search_fn="strong_wolfe")
+        gate = good.to(self.dtype)
+        scale = 1000.0 / b.H
+        state = {"evals": 0}
+        zeros = torch.zeros(len(b.rows), len(TERMS), dtype=self.dtype)
+
+        def closure():
+            opt.zero_grad()
+            X = torch.einsum("bij,bpj->bpi", b.R, self._torso_keypoints(v, pts)) + b.t[:, None]
+            uv = X[..., :2] / X[..., 2:3].clamp(min=1e-3) * b.f[:, None] + b.c[:, None]
+            data = scale ** 2 * (conf ** 2 * gmof(uv - kp2, self.m.sigma_px).sum(-1)).sum(-1)
+            depth = float(ci["depth_weight"]) * torch.einsum("bij,bj->bi", b.R, transl - guess)[:, 2].square()
+            total = gate * (data + depth)
+            loss = total.sum()
+            loss.backward()
+            for x in (orient, transl):
+                if x.grad is not None:
+                    x.grad.copy_(torch.nan_to_num(x.grad, nan=0.0, posinf=0.0, neginf=0.0))
+            rec = zeros.clone()
+            rec[:, TERMS.index("total")] = total.detach()
+            rec[:, TERMS.index("data")] = (gate * data).detach()
+            history.append((-1, state["evals"], rec.numpy()))
+            state["evals"] += 1
+            return loss
+
+        snapshot = {k: v[k].detach().clone() for k in ("global_orient", "transl")}
+        try:
+            opt.step(closure)
+        except (RuntimeError, ValueError):
+            with torch.no_grad():
+                for k in snapshot:
+                    v[k].copy_(snapshot[k])
+            for i in range(len(b.rows)):
+                flags[i].add("optimizer_error")
+        free = set(self.m.free)
+        with torch.no_grad():
+            for i in range(len(b.rows)):
+                if not (torch.isfinite(orient[i]).all() and torch.isfinite(transl[i]).all()):
+                    orient[i], transl[i] = snapshot["global_orient"][i], snapshot["transl"][i]
+                    flags[i].add("reset_nonfinite")
+        orient.requires_grad_("global_orient" in free)
+        transl.requires_grad_("transl" in free)
+
+    def _snap(self, v: dict) -> dict:
+        with torch.no_grad():
+            p = self.decode(v)
+        return {k: p[k].detach().clone() for k in (*_PARAM_KEYS, "betas")}
+
     # -- one batch through every stage -----------------------------------------------------
-    def run(self, b: _Batch, v: dict, history: list, flags: list, bar=None) -> dict:
+    def run(self, b: _Batch, v: dict, history: list, flags: list, bar=None, snaps: list | None = None) -> dict:
+        """Every stage on one batch; ``snaps`` (a list) receives ``(name, decoded params)`` at the
+        start, after the camera initialisation (when the preset has one) and after every stage."""
         m = self.m
+        if snaps is not None:
+            snaps.append(("start", self._snap(v)))
+        if m.camera_init["enabled"]:
+            self.camera_init(b, v, history, flags)
+            if snaps is not None:
+                snaps.append(("camera", self._snap(v)))
         params = [x for x in v.values() if x.requires_grad]
         B = len(b.rows)
         for si, w in enumerate(m.stages):
@@ -348,6 +487,10 @@ class _Fitter:
                 if loss.requires_grad:
                     loss.backward()
                 bad = ~finite
+                for side in ("left", "right"):
+                    x = v[side]
+                    if x.grad is not None and bool(b.hand_frozen[side].any()):
+                        x.grad[b.hand_frozen[side]] = 0.0
                 for x in params:
                     if x.grad is not None:
                         g = torch.nan_to_num(x.grad, nan=0.0, posinf=0.0, neginf=0.0)
@@ -377,6 +520,8 @@ class _Fitter:
                         flags[i].add("reset_nonfinite")
             if bar is not None:
                 bar.set_postfix(stage=si + 1, refresh=False)
+            if snaps is not None:
+                snaps.append((f"stage {si + 1}", self._snap(v)))
         return v
 
     def _local_pairs(self, pairs: list) -> tuple | None:
@@ -428,6 +573,8 @@ def fit_signs(observations, method, body_model, priors: dict | None = None, prog
     fit_flags = [[set() for _ in range(n)] for n in n_frames]
     hist_rows = [[] for _ in obs_list]
     seconds = np.zeros(len(obs_list))
+    stage_params = [[] for _ in obs_list]
+    stage_names = [[] for _ in obs_list]
 
     def batches():
         if method.temporal:
@@ -457,7 +604,8 @@ def fit_signs(observations, method, body_model, priors: dict | None = None, prog
         v = fitter.init_vars(b, previous)
         history: list = []
         flags = [set() for _ in rows]
-        v = fitter.run(b, v, history, flags, bar)
+        snaps: list = []
+        v = fitter.run(b, v, history, flags, bar, snaps)
         with torch.no_grad():
             p = fitter.decode(v)
         for i, (s, t) in enumerate(rows):
@@ -468,6 +616,12 @@ def fit_signs(observations, method, body_model, priors: dict | None = None, prog
                 if k in v and fitter.priors.get("body" if k == "body" else "hand") is not None:
                     out_latents[s].setdefault(k, np.zeros((n_frames[s], v[k].shape[-1]), np.float32))[t] = v[k][i].detach().numpy()
             fit_flags[s][t] |= flags[i]
+            if not stage_params[s]:
+                stage_names[s] = [n for n, _ in snaps]
+                stage_params[s] = [{k: np.zeros_like(out_params[s][k]) for k in out_params[s]} for _ in snaps]
+            for j, (_, sp) in enumerate(snaps[:len(stage_params[s])]):
+                for k in stage_params[s][j]:
+                    stage_params[s][j][k][t] = sp[k][i].numpy()
             prev_vars[s] = {k: x[i].detach() for k, x in v.items()}
             prev_pose[s] = p["body_pose"][i].detach().numpy()
         for si, step, vals in history:
@@ -483,8 +637,12 @@ def fit_signs(observations, method, body_model, priors: dict | None = None, prog
             params["betas"] = o.init["betas"].copy()
         flags = [sorted(set(fi) | set(ff)) for fi, ff in zip(o.input_flags(), fit_flags[s])]
         hist = pd.DataFrame(hist_rows[s], columns=["frame", "stage", "step", *TERMS])
+        sp = stage_params[s]
+        if "betas" not in method.free:
+            for d in sp:
+                d["betas"] = o.init["betas"].copy()
         results.append(FitResult(o.name, method.name, params, out_latents[s], flags, hist, decisions[s],
-                                 float(seconds[s]), o.camera))
+                                 float(seconds[s]), o.camera, sp, stage_names[s]))
     return results
 
 

@@ -20,12 +20,22 @@ Keys (defaults in :data:`DEFAULTS`):
 ``latent_init``     ``zero`` (released code) or ``encode`` (the regressor pose's posterior mean)
 ``one_handed``      ``decision`` (Hand Decision Maker), ``truth`` (oracle, for ablations), ``off``
 ``decision``        ``released`` (wrist-motion ratio rule)
+``hand_free``       ``both`` (both hands' variables optimised) or ``dominant`` (released code: in a
+                    one-handed sign only the dominant hand's latent / pose is free, the other
+                    stays at its start)
 ``hand_target``     init-supervision target of the hands: ``hamer`` (hand regressor) or
                     ``regressor`` (the body regressor's hands)
 ``sigma_px``        Geman-McClure scale of the keypoint term (pixels, paper: 100)
 ``biomech_mode``    ``linear_mean`` (released code) or ``squared`` (paper eq. 8)
 ``penetration``     ``refresh`` (re-detect colliding pairs every N evaluations), ``max_pairs``,
                     ``unit_m`` (intrusion depths are measured in this unit, default 0.01 = cm)
+``camera_init``     SMPLify-X's camera / orientation initialisation before the pose stages:
+                    ``enabled`` (default false), ``points`` (COCO torso points, default
+                    shoulders 5, 6 and hips 11, 12; each used where its confidence exceeds
+                    ``min_conf``), ``iterations`` (LBFGS), ``depth_weight`` (w (Δz)², metres:
+                    SMPLify-X's depth term). Depth by similar triangles, then global orientation
+                    and translation fitted to those points; they stay free afterwards only if
+                    ``free`` names them
 ``lbfgs``           ``lr``, ``iterations`` (per stage), ``tolerance_grad``, ``tolerance_change``,
                     ``history_size``
 ``batch_size``      elements (signs x frames) optimised together
@@ -68,10 +78,13 @@ DEFAULTS = {
     "latent_init": "zero",
     "one_handed": "off",
     "decision": "released",
+    "hand_free": "both",
     "hand_target": "regressor",
     "sigma_px": 100.0,
     "biomech_mode": "linear_mean",
     "penetration": {"refresh": 10, "max_pairs": 4000, "unit_m": 0.01},
+    "camera_init": {"enabled": False, "points": [5, 6, 11, 12], "min_conf": 0.3, "iterations": 30,
+                    "depth_weight": 100.0},
     "lbfgs": {"lr": 0.5, "iterations": 30, "tolerance_grad": 1e-9, "tolerance_change": 1e-9, "history_size": 100},
     "batch_size": 64,
     "weights": {k: 0.0 for k in WEIGHT_KEYS},
@@ -160,9 +173,22 @@ def load_method(name_or_path, **overrides) -> Method:
         raise ValueError(f"method preset {path}: unknown weights {w_unknown}; known: {list(WEIGHT_KEYS)}")
     for key, allowed in (("kind", ("fit", "init_only")), ("latent_init", ("zero", "encode")),
                          ("one_handed", ("decision", "truth", "off")), ("decision", ("released",)),
+                         ("hand_free", ("both", "dominant")),
                          ("hand_target", ("hamer", "regressor")), ("biomech_mode", ("linear_mean", "squared"))):
         if opts[key] not in allowed:
             raise ValueError(f"method preset {path}: {key} must be one of {allowed}, got {opts[key]!r}")
+    ci = opts["camera_init"]
+    if not isinstance(ci, dict) or sorted(set(ci) - set(DEFAULTS["camera_init"])):
+        raise ValueError(f"method preset {path}: camera_init must be a mapping with keys "
+                         f"{sorted(DEFAULTS['camera_init'])}, got {ci!r}")
+    pts = ci["points"]
+    if (not isinstance(pts, (list, tuple)) or len(pts) < 2
+            or not all(isinstance(i, int) and 0 <= i <= 22 for i in pts)):
+        raise ValueError(f"method preset {path}: camera_init.points must list at least 2 COCO body points "
+                         f"(0-22, e.g. [5, 6, 11, 12] shoulders and hips), got {pts!r}")
+    if int(ci["iterations"]) < 1 or float(ci["depth_weight"]) < 0 or not 0 <= float(ci["min_conf"]) < 1:
+        raise ValueError(f"method preset {path}: camera_init needs iterations >= 1, depth_weight >= 0 and "
+                         f"0 <= min_conf < 1, got {ci!r}")
     bad_free = sorted(set(opts["free"]) - set(FREE_KEYS))
     if bad_free:
         raise ValueError(f"method preset {path}: free may hold {FREE_KEYS}, got {bad_free}")
