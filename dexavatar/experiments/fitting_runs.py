@@ -22,7 +22,8 @@ import pandas as pd
 from dexavatar import paths
 
 __all__ = ["EvalSource", "synthetic_source", "real_source", "run_method", "compare_methods", "MethodRun",
-           "decision_report", "EVAL_PROFILES", "sign_frames", "sign_overlays", "sign_errors", "evaluate_results"]
+           "decision_report", "EVAL_PROFILES", "sign_frames", "sign_overlays", "sign_errors", "evaluate_results",
+           "stage_trace", "orientation_errors"]
 
 #: evaluation-set sizes of the profiles (the synthetic stand-in for the SGNify set)
 EVAL_PROFILES = {
@@ -262,3 +263,59 @@ def sign_errors(runs: dict, source: EvalSource, i: int, model) -> pd.DataFrame:
     s = source.signs[i]
     verts = {r.label: fit_vertices(r.results[i], model) for r in runs.values()}
     return per_frame_errors(verts, source.gt(i), vertex_regions(model), s["one_handed"], s["dominant"])
+
+
+def orientation_errors(pred_orient, gt_orient) -> np.ndarray:
+    """Angle (degrees) between predicted and true global orientations: ``(T, 3)`` axis-angle
+    each -> ``(T,)``, the geodesic distance of the two rotations (roma)."""
+    import roma
+    import torch
+
+    a = torch.as_tensor(np.asarray(pred_orient, np.float64)).reshape(-1, 3)
+    b = torch.as_tensor(np.asarray(gt_orient, np.float64)).reshape(-1, 3)
+    if a.shape != b.shape:
+        raise ValueError(f"orientation_errors: predicted {tuple(a.shape)} and true {tuple(b.shape)} orientations differ "
+                         f"in shape; pass one (T, 3) axis-angle row per frame for both")
+    d = roma.rotmat_geodesic_distance(roma.rotvec_to_rotmat(a), roma.rotvec_to_rotmat(b))
+    return np.degrees(d.numpy())
+
+
+def stage_trace(results, source: EvalSource, model=None, within_deg: float = 30.0) -> pd.DataFrame:
+    """Stage-by-stage trace of fits: one row per (method, stage).
+
+    ``results``: a :class:`MethodRun`, a list of :class:`~dexavatar.fitting.fit.FitResult` (one per
+    sign of ``source``, in order), or a dict / list of either (several methods). For every stage
+    the fits recorded (``FitResult.stage_params``: ``start``, ``camera``, ``stage 1``, ...; fits
+    without them, e.g. init-only or read from an older cache, give one row ``final``), the
+    columns are ``method``, ``stage``, TR-V2V ``UBody(-F)``, ``LHand``, ``RHand`` (mm, the
+    evaluation protocol's one-handed rule, :func:`evaluate_results`) and the global-orientation
+    error to the ground truth: ``orient_median_deg`` and ``orient_within_<within_deg>``
+    (share of frames; NaN for a source without true parameters). ``model``: the body model."""
+    from dexavatar.fitting.fit import FitResult
+
+    if model is None:
+        raise ValueError("stage_trace needs the body model (pass model=...)")
+    if isinstance(results, MethodRun) or (isinstance(results, list) and results and isinstance(results[0], FitResult)):
+        results = [results]
+    groups = list(results.values()) if isinstance(results, dict) else list(results)
+    rows = []
+    for g in groups:
+        label = g.label if isinstance(g, MethodRun) else (g[0].method if g else "")
+        fits = g.results if isinstance(g, MethodRun) else list(g)
+        if len(fits) != len(source.observations):
+            raise ValueError(f"stage_trace: {label}: {len(fits)} fits for {len(source.observations)} signs of "
+                             f"{source.name}; pass one fit per sign, in the source's order")
+        names = fits[0].stage_names if all(f.stage_params and f.stage_names == fits[0].stage_names for f in fits) else []
+        stages = [(n, [f.stage_params[j] for f in fits]) for j, n in enumerate(names)] or [("final", [f.params for f in fits])]
+        for stage, params in stages:
+            sub = [FitResult(f.name, f.method, p, camera=f.camera) for f, p in zip(fits, params)]
+            table = evaluate_results(sub, source, model).table.iloc[0]
+            err = np.concatenate([orientation_errors(p["global_orient"], o.gt["global_orient"])
+                                  if o.gt is not None and "global_orient" in o.gt else np.full(o.num_frames, np.nan)
+                                  for p, o in zip(params, source.observations)])  # real data: no true orientation
+            rows.append({"method": label, "stage": stage, "UBody(-F)": float(table["UBody(-F)"]),
+                         "LHand": float(table["LHand"]), "RHand": float(table["RHand"]),
+                         "orient_median_deg": float(np.nanmedian(err)) if np.isfinite(err).any() else float("nan"),
+                         f"orient_within_{within_deg:g}": (float(np.mean(err[np.isfinite(err)] <= within_deg))
+                                                           if np.isfinite(err).any() else float("nan"))})
+    return pd.DataFrame(rows)
