@@ -395,3 +395,63 @@ def test_evaluation(body_model):
     assert {"dev_mpjpe_mm", "dev_mpvpe_mm", "test_mpjpe_mm", "test_mpvpe_mm", "sample_violation_rate"} <= set(ev)
     assert ev["dev_frames"] == 12 and ev["test_frames"] == 10
     assert reconstruction_errors(body, torch.zeros(0, 21, 3), "body", body_model)["frames"] == 0
+
+
+# ------------------------------------------------------------------------------------------
+# latent calibration (what SMPLify-X's prior weights assume)
+# ------------------------------------------------------------------------------------------
+class _LinearGaussian(torch.nn.Module):
+    """A stand-in prior with known posterior means: mu = pose.flatten() @ A, decode(z) = c."""
+
+    def __init__(self, A, centre):
+        super().__init__()
+        self.A = torch.nn.Parameter(A, requires_grad=False)
+        self.centre = centre
+        self.latent_dim = A.shape[1]
+
+    def encode(self, pose):
+        mu = pose.flatten(1) @ self.A
+        return torch.distributions.Normal(mu, torch.ones_like(mu))
+
+    def decode(self, z):
+        return {"pose": self.centre.expand(len(z), *self.centre.shape)}
+
+
+def test_latent_sq_norm_and_decode_zero_distance():
+    from dexavatar.priors.evaluation import decode_zero_distance, latent_calibration, latent_sq_norm, mean_pose
+
+    torch.manual_seed(0)
+    poses = canonical_rotvec(torch.randn(500, 21, 3) * 0.05 + torch.tensor([0.0, 0.0, 0.8]))
+    A = torch.zeros(63, 4)
+    A[:4] = 10.0 * torch.eye(4)  # mu = 10 x the first 4 components
+    prior = _LinearGaussian(A, mean_pose(poses))
+    expected = float((poses.flatten(1)[:, :4] * 10.0).square().sum(-1).mean())
+    assert math.isclose(latent_sq_norm(prior, poses, batch_size=64), expected, rel_tol=1e-5)
+    # the mean pose of poses scattered around 0.8 rad about z is 0.8 rad about z
+    assert_close(mean_pose(poses)[:, 2], torch.full((21,), 0.8), atol=0.01, what="mean pose")
+    assert decode_zero_distance(prior, poses) < 1e-3
+    rest = _LinearGaussian(A, torch.zeros(21, 3))  # decodes the T-pose: 0.8 rad = 45.8 degrees off
+    assert math.isclose(decode_zero_distance(rest, poses, joints=(15, 16)), math.degrees(0.8), abs_tol=0.7)
+    cal = latent_calibration(prior, {"train": poses, "dev": poses[:50]})
+    assert set(cal) == {"latent_dim", "mu_sq_train", "mu_sq_dev", "decode0_deg", "decode0_shoulders_deg"}
+    with pytest.raises(ValueError, match="poses must be"):
+        latent_sq_norm(prior, torch.zeros(5, 63))
+
+
+def test_trained_checkpoint_records_its_latent_calibration(body_model, tmp_path, monkeypatch):
+    """load_or_train_prior writes |mu|^2 (train, dev) and the decode(0) distance into the
+    checkpoint's metadata (a tiny generic prior)."""
+    from dexavatar import paths
+    from dexavatar.priors.explore import load_or_train_prior
+
+    monkeypatch.setattr(paths, "checkpoint_path", lambda name: tmp_path / f"{name}.pt")
+    cfg = PriorConfig("generic", "u", latent_dim=8, width=32, mesh_vertices=50)
+    _, info = load_or_train_prior(cfg, body_model, training="tiny")
+    assert info["trained_here"]
+    _, _, meta = load_checkpoint(tmp_path / f"{cfg.name}.pt")
+    cal = meta["extra"]["latent_calibration"]
+    assert cal["latent_dim"] == 8 and cal["mu_sq_train"] > 0 and cal["mu_sq_dev"] > 0 and 0 <= cal["decode0_deg"] < 180
+    # a checkpoint of another configuration under the same name is retrained, not reused
+    other = PriorConfig("generic", "u", latent_dim=8, width=32, mesh_vertices=50, c1=0.5)
+    _, info = load_or_train_prior(other, body_model, training="tiny")
+    assert info["trained_here"]

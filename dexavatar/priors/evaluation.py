@@ -26,7 +26,8 @@ from dexavatar.anatomy import (
 from dexavatar.priors.losses import pose_key
 
 __all__ = ["BODY_EVAL_JOINTS", "HAND_EVAL_JOINTS", "eval_vertex_ids", "skin_targets", "reconstruction_errors",
-           "sample_violation_rate", "evaluate_prior", "eval_targets"]
+           "sample_violation_rate", "evaluate_prior", "eval_targets", "latent_sq_norm", "mean_pose",
+           "decode_zero_distance", "latent_calibration"]
 
 BODY_EVAL_JOINTS = tuple(range(22))
 HAND_EVAL_JOINTS = tuple(range(40, 55))
@@ -168,4 +169,71 @@ def evaluate_for_report(model, kind: str, data: dict, body_model, profile: str =
 
         sign = prior_dataset("body", "f", body_model, profile=profile, corpus_path=corpus_path, **(data_profile or {}))
         out |= {f"sign_{k}": v for k, v in evaluate_prior(model, sign, "generic", body_model, seed=seed).items()}
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# latent calibration (what the fitting weights assume, DESIGN §4.6)
+# ------------------------------------------------------------------------------------------
+@torch.no_grad()
+def latent_sq_norm(model, poses, batch_size: int = 1024) -> float:
+    """Mean squared norm ``E |μ|²`` of the posterior means of ``poses (N, J, 3)`` (axis-angle).
+
+    SMPLify-X's latent-prior weights (404² in its first stage) assume a latent ~N(0, I), whose
+    posterior means have ``E |μ|²`` at most about the latent size ``L`` (``E|μ|² + E Σσ² = L`` when
+    the aggregate posterior is N(0, I)). Far above ``L``, ``w² |z|²`` swamps the data term."""
+    poses = torch.as_tensor(np.asarray(poses), dtype=next(model.parameters()).dtype)
+    if poses.ndim != 3 or poses.shape[-1] != 3 or len(poses) == 0:
+        raise ValueError(f"latent_sq_norm: poses must be (N, J, 3) axis-angle with N >= 1, got {tuple(poses.shape)}")
+    was = model.training
+    model.eval()
+    total = 0.0
+    for a in range(0, len(poses), batch_size):
+        total += float(model.encode(poses[a:a + batch_size]).mean.square().sum())
+    model.train(was)
+    return total / len(poses)
+
+
+def mean_pose(poses) -> torch.Tensor:
+    """The rotation mean per joint of ``poses (N, J, 3)`` (axis-angle): the mean rotation matrix
+    projected onto SO(3) (chordal L2 mean, roma.special_procrustes) -> ``(J, 3)`` axis-angle."""
+    import roma
+
+    poses = torch.as_tensor(np.asarray(poses), dtype=torch.float64)
+    if poses.ndim != 3 or poses.shape[-1] != 3 or len(poses) == 0:
+        raise ValueError(f"mean_pose: poses must be (N, J, 3) axis-angle with N >= 1, got {tuple(poses.shape)}")
+    R = roma.rotvec_to_rotmat(poses).mean(0)
+    return roma.rotmat_to_rotvec(roma.special_procrustes(R)).float()
+
+
+@torch.no_grad()
+def decode_zero_distance(model, poses, joints=None) -> float:
+    """Mean geodesic angle (degrees) between ``decode(0)`` and :func:`mean_pose` of ``poses (N, J, 3)``,
+    over ``joints`` (body_pose indices; default all). A latent centred on the data decodes its
+    origin near the data's mean pose."""
+    import roma
+
+    ref = mean_pose(poses).double()
+    was = model.training
+    model.eval()
+    z0 = torch.zeros(1, model.latent_dim, dtype=next(model.parameters()).dtype)
+    dec = model.decode(z0)["pose"][0].double()
+    model.train(was)
+    d = torch.rad2deg(roma.rotmat_geodesic_distance(roma.rotvec_to_rotmat(dec), roma.rotvec_to_rotmat(ref)))
+    idx = list(range(d.shape[0])) if joints is None else list(joints)
+    return float(d[idx].mean())
+
+
+def latent_calibration(model, data: dict, splits=("train", "dev")) -> dict:
+    """``mu_sq_<split>`` (:func:`latent_sq_norm`) for each split of ``data`` present,
+    ``latent_dim``, and ``decode0_deg`` / ``decode0_shoulders_deg`` (:func:`decode_zero_distance`
+    to the TRAIN mean pose; shoulders = body_pose 15, 16) for body-pose priors."""
+    out = {"latent_dim": int(model.latent_dim)}
+    for s in splits:
+        if data.get(s) is not None and len(data[s]):
+            out[f"mu_sq_{s}"] = latent_sq_norm(model, data[s])
+    train = data.get("train")
+    if train is not None and len(train) and np.asarray(train).shape[1] == 21:
+        out["decode0_deg"] = decode_zero_distance(model, train)
+        out["decode0_shoulders_deg"] = decode_zero_distance(model, train, joints=(15, 16))
     return out

@@ -29,8 +29,12 @@ def load_or_train_prior(config: PriorConfig, body_model, training: str = "tiny",
     fitting notebooks; without ``at_least`` also ``results/checkpoints/sweeps``, notebook 04), or,
     when that checkpoint does not exist yet (or, with ``at_least``, was trained with a weaker
     budget than ``at_least``), one trained now with the ``training`` budget on the embedded corpus
-    (tiny for the tiny budget, else quick) and saved. Returns ``(prior, info)``."""
+    (tiny for the tiny budget, else quick) and saved. A checkpoint whose stored configuration differs
+    from ``config`` is retrained too. The metadata's ``extra["latent_calibration"]`` records
+    :func:`~dexavatar.priors.evaluation.latent_calibration` (``E|mu|²`` on TRAIN / DEV, the
+    ``decode(0)`` distance to the TRAIN mean pose). Returns ``(prior, info)``."""
     from dexavatar.priors import DATA_PROFILES, data_hash, load_checkpoint, prior_dataset, save_checkpoint, train_config, train_prior
+    from dexavatar.priors.evaluation import latent_calibration
 
     path = paths.checkpoint_path(config.name)
     sweep = paths.checkpoint_path(f"sweeps/{config.name}")
@@ -40,12 +44,17 @@ def load_or_train_prior(config: PriorConfig, body_model, training: str = "tiny",
               and BUDGET_RANK.get(checkpoint_budget(path) or "tiny", 0) < BUDGET_RANK[at_least])
     if path.exists() and not weaker:
         prior, cfg, meta = load_checkpoint(path)
-        return prior, {"name": cfg.name, "checkpoint": str(path), "trained_here": False,
-                       "train_profile": (meta.get("train_config").profile if meta.get("train_config") else None)}
+        if cfg == config:
+            return prior, {"name": cfg.name, "checkpoint": str(path), "trained_here": False,
+                           "train_profile": (meta.get("train_config").profile if meta.get("train_config") else None)}
+        # same name, other configuration (e.g. a generic prior trained with an older KL weight): retrain
+        path = paths.checkpoint_path(config.name)
     corpus = "tiny" if training == "tiny" else "quick"
     data = prior_dataset(config.kind, config.variant, body_model, profile=corpus, **DATA_PROFILES[training])
     result = train_prior(config, train_config(training), data, body_model, progress=progress)
-    save_checkpoint(path, result.model, result.prior_config, result.train_config, data_hash(data), result.history)
+    extra = {"latent_calibration": latent_calibration(result.model, data)}
+    save_checkpoint(path, result.model, result.prior_config, result.train_config, data_hash(data), result.history,
+                    extra=extra)
     return result.model, {"name": config.name, "checkpoint": str(path), "trained_here": True, "train_profile": training}
 
 

@@ -251,12 +251,16 @@ KINDS = ("body", "hand", "generic")
 VARIANTS = ("u", "f", "f+bio")
 #: Paper defaults (DESIGN §4.5): latent size and loss weights (c1 KL, c2 recon, c3 mesh, c4 orth,
 #: c5 weight L2, c6 biomech). The generic prior is trained with the body weights and no biomech
-#: term (the paper trains no generic prior; using the body loss isolates the data's effect).
+#: term (the paper trains no generic prior), except the KL weight c1 = 1.0: SMPLify-X's prior
+#: weights (404² in its first stage) assume a latent ~N(0, I), i.e. posterior means with E|μ|² at
+#: most about the latent size. Measured on the quick generic corpus (quick budget, latent 32):
+#: c1 0.001 -> E|μ|² 304 train / 247 dev (DEV MPJPE 47.9 mm); 0.01 -> 245 / 199 (47.7);
+#: 0.2 -> 64 / 53 (47.6); 1.0 -> 30.7 / 25.8 (50.2 mm).
 DEFAULT_LATENT = {"body": 33, "hand": 23, "generic": 32}
 DEFAULT_WEIGHTS = {
     "body": (0.001, 0.999, 0.999, 0.01, 0.0001, 1.5),
     "hand": (0.0001, 0.999, 0.999, 0.01, 0.0001, 1.5),
-    "generic": (0.001, 0.999, 0.999, 0.01, 0.0001, 0.0),
+    "generic": (1.0, 0.999, 0.999, 0.01, 0.0001, 0.0),
 }
 PAPER_SWEEPS = {"body": {"latent_dim": (31, 32, 33)}, "hand": {"latent_dim": (22, 23, 24)},
                 "biomech_constant": (0.5, 1.5, 2.5), "variant": VARIANTS}
