@@ -68,6 +68,9 @@ def test_every_preset_loads_and_names_its_stages():
     sx = load_method("smplifyx")
     assert sx.num_stages == 5 and [s["collision"] for s in sx.stages] == [0, 0, 0, 0.01, 1.0]
     assert not sx.temporal and sx.body_prior.startswith("vposer_like")
+    # camera / orientation from the torso first, then fixed (the measurement in smplifyx.yaml)
+    assert sx.camera_init["enabled"] and not {"global_orient", "transl"} & set(sx.free)
+    assert not dex.camera_init["enabled"] and dex.hand_free == "both"
     eva = load_method("eva_like")  # base: smplifyx, overrides merged key by key
     assert eva.num_stages == 5 and eva.stages[0]["init_body_core"] == 1200 and eva.stages[0]["body_prior"] == 404
 

@@ -1,13 +1,36 @@
 # SMPLify-X baseline (Pavlakos et al. 2019) as DESIGN §4.6 gives its schedule: the generic
 # VPoser-like body prior, 5 stages, no sign-language priors, no temporal term, no biomechanics,
-# no init supervision. Hands: no MANO PCA / GMM in the open world, so the hand pose is optimised
-# directly with an L2 pull to the mean (w² ‖θ − mean‖², the hand-prior weights). Shape, global
-# orientation and translation are free (SMPLify-X estimates them); they start from the regressor.
+# no init supervision.
+#
+# Kept from SMPLify-X's code:
+# - every keypoint at weight 1, the head points (nose, eyes, ears) included in every stage: its
+#   face weights [0, 0, 0, 0, 2] scale only the face contour (COCO 23-90, which the open model
+#   does not provide), never nose / eyes / ears (fitting.fit._coco_groups);
+# - the camera initialisation before the pose stages (camera_init): depth by similar triangles
+#   on the torso (shoulders, and hips where confident: upper-body footage has none), then global
+#   orientation and translation fitted to those points with its depth term;
+# - the 5-stage weights, a VPoser-like latent ~N(0, I) (the generic prior is trained for it:
+#   E|mu|^2 20.8 train / 18.7 dev at latent 32, results/checkpoints/vposer_like_u_z32.pt metadata),
+#   latents started at zero, shape free.
+# Changed:
+# - hands: no MANO PCA / GMM in the open world, so the hand pose is optimised directly with an
+#   L2 pull to the mean (w² ‖θ − mean‖², the hand-prior weights);
+# - global orientation and translation are NOT free in the pose stages (SMPLify-X's code keeps
+#   them free). Measured on quick signs E000-E003 (32 frames, camera init on, TR-V2V UBody(-F) /
+#   LHand / RHand mm, orientation within 30 degrees of the truth):
+#     free after the camera init:  275.1 / 54.4 / 57.0, 0 % of frames within 30 deg (median 68 deg)
+#     fixed after the camera init:  62.1 / 32.7 / 28.6, 100 % within 30 deg (median 8.9 deg)
+#   With six arm points and the head constraining the body, turning the body is the cheapest way
+#   to bring the prior's mean arms onto wrists in front of the chest (issue 11).
+#   (results/exp/measure.py sx_cam_free / sx_cam_fixed; start of stage 1: 342.1 mm.)
 label: SMPLify-X
-description: VPoser-like body prior, 5 stages, no sign priors, no temporal, no biomech
+description: VPoser-like body prior, camera init on the torso, 5 stages, no sign priors, no temporal, no biomech
 body_prior: vposer_like_u_z32
 hand_prior: ""
-free: [body, hands, betas, global_orient, transl]
+free: [body, hands, betas]
+camera_init:
+  enabled: true
+  points: [5, 6, 11, 12]     # shoulders, hips (OpenPose 2, 5, 9, 12 in SMPLify-X's code)
 temporal: false
 one_handed: "off"
 weights:
