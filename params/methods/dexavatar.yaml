@@ -5,6 +5,14 @@
 # the released code runs up to 30 x 30 LBFGS iterations a stage on a GPU, the kit's CPU budget is
 # 30 a stage, from which a zero start does not reach the regressor's neighbourhood (measured on the
 # synthetic set: UBody(-F) 45.9 mm from zero vs 29.2 mm encoded, 6 signs x 6 frames).
+# Head points (nose, eyes, ears, COCO 0-4) follow body_joints [0.5, 1.0, 1.5] like every
+# OpenPose body keypoint in SMPLify-X's code (which the released code is built on); before, the
+# kit gave them the face weights [1, 1, 2]. Not yet re-measured on the quick set (the fitting
+# priors were still training on the shared machine when this changed).
+# Left as the kit had them, not yet measured against the released choice: camera_init off (the
+# released code keeps orientation / translation from the regressor); hand_free both (the released
+# code frees only the dominant hand of one-handed signs: hand_free: dominant); the init term is
+# L1 on all parts (the released hand init term is robustified, GMoF); 30 LBFGS iterations a stage.
 label: DexAvatar
 description: SignBPoser + SignHPoser (f+bio), temporal, L_pen, body + hand biomech, Hand Decision Maker
 body_prior: signbposer_f+bio_z33_b1.5
