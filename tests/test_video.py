@@ -292,6 +292,70 @@ def test_camera_from_torso_recovers_depth_and_position(body_model):
         camera_from_torso(uv, np.zeros_like(conf), size, body_model)
 
 
+def test_body_tilt_and_orientation_prior():
+    from dexavatar.video.upright import body_tilt, orientation_prior
+
+    r = np.radians
+    go = np.array([[0, 0, 0], [0, 0, r(15)], [r(15), 0, 0], [0, r(30), 0], [0, 0, 0]], np.float32)
+    bp = np.zeros((5, 21, 3), np.float32)
+    bp[4, [2, 5, 8], 0] = r(10)  # the spine bent forward 3 x 10 degrees, the pelvis upright
+    t = body_tilt(go, bp)
+    assert np.allclose(t["tilt_deg"], [0, 15, 15, 0, 30], atol=1e-3), t["tilt_deg"]
+    assert np.allclose(t["roll_deg"], [0, 15, 0, 0, 0], atol=1e-3) and np.allclose(t["pitch_deg"], [0, 0, 15, 0, 30], atol=1e-3)
+    assert np.allclose(t["yaw_deg"], [0, 0, 0, 30, 0], atol=1e-3)
+    assert np.allclose(t["orient_tilt_deg"], [0, 15, 15, 0, 0], atol=1e-3)  # orientation alone misses the spine
+    # the prior: zero upright, one unit at one standard deviation, per camera axis
+    g = torch.as_tensor(go[:4], dtype=torch.float64)
+    p = orientation_prior(g, {"pitch": 15.0, "yaw": 30.0, "roll": 7.5})
+    assert torch.allclose(p, torch.tensor([0.0, 4.0, 1.0, 1.0], dtype=torch.float64), atol=1e-6), p
+    with pytest.raises(ValueError, match="positive pitch, yaw and roll"):
+        orientation_prior(g, {"pitch": 0.0, "yaw": 1.0, "roll": 1.0})
+
+
+def test_fit_orientation_recovers_a_lean_from_the_torso(body_model):
+    """Keypoints of a body leaning 15 degrees sideways, arms in a pose unlike the held one: the
+    torso stage recovers the lean; the arms (which it never uses) cannot turn it; a frame with
+    no torso point stays upright."""
+    from dexavatar.body_model.joint_maps import to_coco_wholebody
+    from dexavatar.video.initialise import camera_from_torso, video_camera
+    from dexavatar.video.upright import body_tilt, fit_orientation
+
+    size = (384, 288)
+    camera = video_camera(size)
+    T_ = 4
+    go = torch.zeros(T_, 3)
+    go[:, 2] = float(np.radians(15.0))
+    go[1, 2] = float(np.radians(-10.0))
+    bp = torch.zeros(T_, 21, 3)
+    bp[:, 16 - 1] = torch.tensor([0.0, 0.0, -1.1])  # left arm lowered
+    bp[:, 19 - 1] = torch.tensor([0.0, -1.5, 0.0])  # right elbow bent
+    transl = torch.tensor([0.05, -0.1, -2.2]).expand(T_, 3)
+    with torch.no_grad():
+        out = body_model(global_orient=go, body_pose=bp, transl=transl)
+    coco, valid = to_coco_wholebody(out.keypoints.numpy())
+    uv = project(coco, camera)
+    conf = np.tile(valid.astype(np.float32), (T_, 1))
+    conf[:, 11:] = 0.0
+    conf[:, 91:] = 1.0  # hands seen
+    conf[3, :7] = 0.0  # frame 3: no torso point, only the arms and hands
+    conf[3, 5] = 1.0  # (one shoulder, so that the camera still places it)
+    _, t0 = camera_from_torso(uv, conf, size, body_model, window=1)
+    res = fit_orientation(uv, conf, camera, body_model, t0)  # held pose: zeros (arms in the T-pose)
+    tilt = body_tilt(res["global_orient"])
+    assert abs(tilt["roll_deg"][0] - 15.0) < 5.0 and abs(tilt["roll_deg"][2] - 15.0) < 5.0, tilt["roll_deg"]
+    assert abs(tilt["roll_deg"][1] + 10.0) < 5.0, tilt["roll_deg"]
+    assert np.abs(tilt["pitch_deg"][:3]).max() < 5.0 and np.abs(tilt["yaw_deg"][:3]).max() < 10.0, tilt
+    assert tilt["tilt_deg"][3] < 5.0, tilt["tilt_deg"]  # one shoulder alone: the prior keeps it upright
+    assert res["used"][:, 7:11].sum() == 0 and not res["hips_used"].any()
+    # confident hips are used, doubtful ones are not
+    conf2 = conf.copy()
+    conf2[:, [11, 12]] = [0.9, 0.4]
+    res2 = fit_orientation(uv, conf2, camera, body_model, t0)
+    assert res2["used"][:, 11].all() and not res2["used"][:, 12].any() and res2["hips_used"].all()
+    with pytest.raises(ValueError, match="expected keypoints"):
+        fit_orientation(uv[:, :20], conf, camera, body_model, t0)
+
+
 # ------------------------------------------------------------------------------------ export
 def test_export_obj_and_gltf(body_model, tmp_path):
     import trimesh
