@@ -89,6 +89,56 @@ def test_fit_video_on_rendered_clip(fitted, clip, body_model):
     assert frames.shape[0] == T and frames.shape[1:3] == fit.frames.shape[1:3]
 
 
+def test_demo_clip_fit_stays_upright(fitted, clip):
+    """The rendered signer is upright and faces the camera (orientation 0): so must the fit be,
+    in every frame (the old initialisation, orientation free, pitched it over by ~80 degrees)."""
+    from dexavatar.video.upright import body_tilt
+
+    truth = body_tilt(clip[1]["params"]["global_orient"], clip[1]["params"]["body_pose"])
+    assert np.allclose(truth["tilt_deg"], 0.0, atol=1e-4)
+    o = fitted.report["orientation"]
+    assert len(o["tilt_deg"]) == T and len(o["yaw_deg"]) == T and len(o["hips_used"]) == T
+    assert max(o["tilt_deg"]) < 20.0, f"tilt from upright per frame: {o['tilt_deg']}"
+    assert max(abs(y) for y in o["yaw_deg"]) < 20.0, f"turn away from the camera per frame: {o['yaw_deg']}"
+    assert o["tilt_max_deg"] == max(o["tilt_deg"]) and o["held"] is True
+    report = json.loads((fitted.out / "report.json").read_text())
+    assert report["orientation"]["tilt_deg"] == o["tilt_deg"] and "tilt_median_deg" in report["orientation"]
+    assert fitted.metrics()["tilt_max_deg"] == o["tilt_max_deg"]
+
+
+@pytest.fixture(scope="module")
+def tilted(env, body_model, tmp_path_factory):
+    """A 4-frame clip of the signer leaning 15 degrees sideways (to the image left), fitted."""
+    from dexavatar.video.fit_video import demo_clip, fit_video
+
+    path, truth = demo_clip(tmp_path_factory.mktemp("tilted") / "tilted.mp4", body_model, frames=4,
+                            tilt_deg=15.0, return_truth=True)
+    fit = fit_video(path, out=None, body_model=body_model, priors=env["priors"], progress=False, videos=False,
+                    method_overrides=ITER)
+    return fit, truth
+
+
+def test_tilted_clip_tilt_recovered(tilted):
+    """The 15-degree lean is recovered (within 10 degrees, in the right direction), not forced to 0."""
+    from dexavatar.video.upright import body_tilt, trunk_rotation
+
+    fit, truth = tilted
+    p = fit.result.params
+    true_tilt = body_tilt(truth["params"]["global_orient"], truth["params"]["body_pose"])
+    assert np.allclose(true_tilt["tilt_deg"], 15.0, atol=1e-3) and np.allclose(true_tilt["roll_deg"], 15.0, atol=1e-3)
+    o = fit.report["orientation"]
+    err = np.abs(np.asarray(o["tilt_deg"]) - 15.0)
+    assert err.max() < 10.0, f"fitted tilt per frame {o['tilt_deg']} (true 15)"
+    up_fit = trunk_rotation(p["global_orient"], p["body_pose"])[:, :, 1]
+    up_true = trunk_rotation(truth["params"]["global_orient"], truth["params"]["body_pose"])[:, :, 1]
+    angle = np.degrees(np.arccos(np.clip((up_fit * up_true).sum(-1), -1, 1)))
+    assert angle.max() < 10.0, f"fitted vs true up axis: {angle.round(1)} degrees"
+    assert min(o["roll_deg"]) > 5.0, f"the lean's direction: roll {o['roll_deg']} (true +15)"
+    rep = fit.report["reprojection_px"]
+    for part, bound in MAX_REPROJ.items():
+        assert rep[part] < bound, f"reprojection {part}: {rep[part]:.2f} px (bound {bound})"
+
+
 def test_no_person_and_corrupt_video(env, body_model, tmp_path):
     from dexavatar.video.fit_video import fit_video
     from dexavatar.video.io import write_video

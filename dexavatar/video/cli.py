@@ -50,6 +50,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--prior-budget", default="quick", choices=["tiny", "quick", "fit", "full"],
                    help="training budget of a prior checkpoint that is missing or was trained with a smaller "
                         "budget (default: quick)")
+    p.add_argument("--free-orientation", action="store_true",
+                   help="let the method preset free the global orientation in the fit (default: held where the "
+                        "torso stage of the initialisation put it, upright unless the torso shows a lean)")
     p.add_argument("--no-videos", action="store_true", help="skip overlay.mp4 and side_by_side.mp4")
     p.add_argument("--no-export", action="store_true", help="skip meshes/ (OBJ) and avatar.glb")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
@@ -84,13 +87,17 @@ def run(args: argparse.Namespace) -> int:
                     stride=args.stride, one_handed=True if args.one_handed else None,
                     progress=not args.no_progress, export=not args.no_export, videos=not args.no_videos,
                     image_size=parse_image_size(args.image_size), method_overrides=overrides,
-                    train_if_missing=args.prior_budget)
+                    train_if_missing=args.prior_budget, free_orientation=bool(getattr(args, "free_orientation", False)))
     r = fit.report
     spf, rep = r["seconds_per_frame"], r["reprojection_px"]
     print(f"{fit.name}: {r['frames']} frames ({r['image_size'][0]}x{r['image_size'][1]}, {r['fps']:.1f} fps), "
           f"detection {spf['detection']:.2f} s/frame, fit {spf['fit']:.2f} s/frame (+ init {spf['init']:.2f})")
     print(f"reprojection (conf > {r['reprojection_min_conf']}): all {_fmt(rep['all'], ' px')}, "
           f"body {_fmt(rep['body'], ' px')}, hands {_fmt(rep['hands'], ' px')}")
+    o = r["orientation"]
+    print(f"tilt from upright: median {o['tilt_median_deg']:.1f}, max {o['tilt_max_deg']:.1f} degrees; "
+          f"turn from the camera: median {o['yaw_abs_median_deg']:.1f} degrees "
+          f"(orientation {'held from the torso stage' if o['held'] else 'free in the fit'})")
     flagged = r["flagged_frames"]
     if flagged:
         counts = ", ".join(f"{k} {v}" for k, v in sorted(r["flag_counts"].items()))

@@ -16,17 +16,25 @@ what a CPU can do without them:
 
    - camera and per-frame translation from the torso (:func:`~dexavatar.video.initialise.camera_from_torso`:
      the fixed video camera at the origin, depth from the shoulder width by similar triangles);
+   - orientation: upright and facing the camera, refined per frame on the torso alone (nose,
+     eyes, ears, shoulders, and the hips where the detector is confident) under an orientation
+     prior, the body at the prior's mean pose (:func:`~dexavatar.video.upright.fit_orientation`;
+     weak where the torso shows the orientation, as a sideways lean, strong where it does not,
+     as a pitch toward the camera), then a running median over 5 frames;
    - body: the body prior's mean pose (``prior.decode(z = 0)``) refined on the 2D torso and arm
      keypoints by one short LBFGS stage, the DexAvatar preset with the overrides of
      :data:`BODY_INIT_OVERRIDES`: only the data term (body joints: shoulders, elbows, wrists;
      face points: nose, eyes, ears; hands and lower body off) and the body latent prior,
-     free = body latent + global orientation + translation, frames independent;
+     free = body latent + translation (the orientation held), frames independent;
    - hands: the hand prior's mean pose (``prior.decode_hand(z = 0, side)``), which is also the
      hand "regressor" target of the init supervision (the ``hands`` of the observations).
 
 3. **Fit**: :func:`~dexavatar.fitting.fit.fit_signs` with the DexAvatar preset (or another
    ``method``): three LBFGS stages over the body and hand latents, frame after frame with the
-   temporal term. ``one_handed=True`` lets the Hand Decision Maker (released rule) pick the
+   temporal term. The global orientation stays where the initialisation put it, also for a
+   preset that frees it (``free_orientation=True`` lets the preset decide); ``report.json``
+   records how far the fitted trunk leans from the image's vertical in every frame
+   (``orientation``, :func:`~dexavatar.video.upright.body_tilt`). ``one_handed=True`` lets the Hand Decision Maker (released rule) pick the
    dominant hand from the wrists' motion; ``None`` / ``False`` fits both hands.
 4. **Outputs** in ``out/``, written only after the fit succeeded (built in a temporary folder
    next to ``out`` and moved into place):
@@ -49,6 +57,7 @@ spread, the arms moving), so that everything runs on a fresh machine with nothin
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -60,14 +69,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from dexavatar.video.upright import body_tilt, tilt_summary
+
 __all__ = ["VideoFit", "fit_video", "load_video_input", "initialise", "demo_clip", "per_frame_reprojection",
            "BODY_INIT_OVERRIDES", "KEYPOINT_SUFFIXES", "overlay_strip", "plot_reprojection", "plot_losses"]
 
 #: Overrides of the DexAvatar preset for the body initialisation (one stage: data on the torso /
-#: arm / face points + the body latent prior; body latent, global orientation, translation free).
+#: arm / face points + the body latent prior; body latent and translation free, the global
+#: orientation held where the torso stage (:func:`~dexavatar.video.upright.fit_orientation`) put
+#: it: freeing it here let the arm points turn the whole body, -81 degrees on the demo clip).
 BODY_INIT_OVERRIDES = {
     "label": "body init",
-    "free": ["body", "global_orient", "transl"],
+    "free": ["body", "transl"],
     "temporal": False,
     "warm_start": False,
     "latent_init": "zero",
@@ -117,7 +130,8 @@ class VideoFit:
 
     def metrics(self) -> dict:
         """Flat summary for ``record_metrics``: frames, seconds per frame (detection, init, fit),
-        mean reprojection error (px; all, body, hands), flagged frames, the dominant hand used."""
+        mean reprojection error (px; all, body, hands), flagged frames, the dominant hand used,
+        the body's tilt from upright (median and max over frames, degrees)."""
         r = self.report
         return {"frames": r["frames"], "input": r["input"],
                 "detection_s_per_frame": r["seconds_per_frame"]["detection"],
@@ -127,7 +141,9 @@ class VideoFit:
                 "reprojection_px_all": r["reprojection_px"]["all"],
                 "frames_flagged": len(r["flagged_frames"]), "flag_counts": r["flag_counts"],
                 "frames_without_person": len(r["frames_without_person"]),
-                "dominant_hand": r["decision"].get("used")}
+                "dominant_hand": r["decision"].get("used"),
+                "tilt_median_deg": r["orientation"]["tilt_median_deg"],
+                "tilt_max_deg": r["orientation"]["tilt_max_deg"]}
 
     def background(self) -> np.ndarray:
         """The input frames, or white frames of the image size for keypoint-only inputs."""
@@ -166,11 +182,15 @@ def _signing_pose(body_model, T: int) -> dict:
 
 
 def demo_clip(path, body_model=None, frames: int = 8, size=(384, 288), fps: float = 10.0,
-              background=(70, 90, 110), return_truth: bool = False):
+              background=(70, 90, 110), return_truth: bool = False, tilt_deg: float = 0.0,
+              tilt_axis=(0.0, 0.0, 1.0)):
     """Render a short clip of the body model signing and write it as a video (.mp4 / .gif).
 
     The model faces the camera, both hands raised in front of the chest (palms to the camera,
     fingers spread), the forearms swinging in opposite phase and the body swaying a little.
+    ``tilt_deg`` leans the whole body (global orientation, about the pelvis) by that angle about
+    ``tilt_axis`` (world; the default, the camera's viewing axis, leans it sideways in the image,
+    a positive angle to the image left; ``(1, 0, 0)`` pitches it toward the camera).
     Needs off-screen rendering (OSMesa); nothing is downloaded.
 
     Parameters
@@ -187,7 +207,11 @@ def demo_clip(path, body_model=None, frames: int = 8, size=(384, 288), fps: floa
     background : RGB
     return_truth : bool
         Also return ``{"camera", "vertices" (T, V, 3), "keypoints" (T, 76, 3), "uv" (T, 76, 2),
-        "params"}``.
+        "params"}`` (``params`` holds ``global_orient`` (T, 3) too).
+    tilt_deg : float
+        Lean of the whole body from upright, degrees (0: upright, facing the camera).
+    tilt_axis : (3,) array-like
+        World axis of the lean (normalised here).
 
     Returns
     -------
@@ -208,8 +232,13 @@ def demo_clip(path, body_model=None, frames: int = 8, size=(384, 288), fps: floa
     pose = _signing_pose(body_model, T)
     transl = torch.tensor([[0.03 * np.sin(2 * np.pi * t / max(T, 1)), 0.0, 0.0] for t in range(T)],
                           dtype=torch.float32)
+    axis = np.asarray(tilt_axis, np.float64).reshape(3)
+    if not np.isfinite(axis).all() or np.linalg.norm(axis) < 1e-9 or not np.isfinite(float(tilt_deg)):
+        raise ValueError(f"demo_clip: tilt_axis must be a non-zero 3-vector and tilt_deg finite, got {tilt_axis!r}, {tilt_deg!r}")
+    orient = torch.as_tensor(np.radians(float(tilt_deg)) * axis / np.linalg.norm(axis), dtype=torch.float32)
+    global_orient = orient[None].expand(T, 3).contiguous()
     with torch.no_grad():
-        out = body_model(**pose, transl=transl)
+        out = body_model(**pose, global_orient=global_orient, transl=transl)
     vertices = out.vertices.numpy()
     images = np.stack([render_mesh(v, body_model.faces_np, camera, background=background)[..., :3] for v in vertices])
     path = Path(path)
@@ -218,7 +247,8 @@ def demo_clip(path, body_model=None, frames: int = 8, size=(384, 288), fps: floa
         return path
     kp = out.keypoints.numpy()
     return path, {"camera": camera, "vertices": vertices, "keypoints": kp, "uv": project(kp, camera),
-                  "params": {k: v.numpy() for k, v in pose.items()} | {"transl": transl.numpy()}}
+                  "params": {k: v.numpy() for k, v in pose.items()} | {"transl": transl.numpy(),
+                                                                        "global_orient": global_orient.numpy()}}
 
 
 # ------------------------------------------------------------------------------------- input
@@ -316,18 +346,30 @@ def load_video_input(source, max_frames: int | None = None, stride: int = 1, ima
 
 
 # ------------------------------------------------------------------------------ initialisation
-def initialise(keypoints, body_model, priors: dict, method=None, progress: bool = False) -> tuple[dict, object, dict]:
+def initialise(keypoints, body_model, priors: dict, method=None, progress: bool = False,
+               orientation_sigma_deg: dict | None = None, hip_conf: float = 0.6,
+               orientation_window: int = 5) -> tuple[dict, object, dict]:
     """The regressor-free initialisation (module doc, step 2).
 
+    1. camera and translation from the shoulders (:func:`~dexavatar.video.initialise.camera_from_torso`);
+    2. orientation and translation from the torso alone, the body at the prior's mean pose
+       (:func:`~dexavatar.video.upright.fit_orientation`: nose, eyes, ears, shoulders, hips
+       where their confidence is >= ``hip_conf``, under the orientation prior
+       ``orientation_sigma_deg``), then a running median over ``orientation_window`` frames;
+    3. the body pose (and translation) refined on the torso / arm / face points with the
+       orientation held (:data:`BODY_INIT_OVERRIDES`).
+
     Returns ``(init, camera, info)``: ``init`` the SignObservations ``init`` dict (``betas``
-    zeros, ``global_orient``, ``transl``, ``body_pose`` from the refined body fit, hands = the
-    hand prior's mean), ``camera`` the video camera, ``info`` with the torso-only translation,
-    the mean poses and the body fit's seconds.
+    zeros, ``global_orient`` (T, 3) from step 2, ``transl`` (T, 3), ``body_pose`` (T, 21, 3)
+    from step 3, hands = the hand prior's mean), ``camera`` the video camera, ``info`` with the
+    torso-only translation, the mean poses, ``hips_used`` (T,) bool, ``orientation_sigma_deg``
+    and the body fit's seconds.
     """
     from dexavatar.fitting.fit import fit_signs
     from dexavatar.fitting.methods import load_method
     from dexavatar.fitting.observations import SignObservations
-    from dexavatar.video.initialise import camera_from_torso
+    from dexavatar.video.initialise import _running_median, camera_from_torso
+    from dexavatar.video.upright import ORIENT_SIGMA_DEG, fit_orientation
 
     T = keypoints.num_frames
     camera, transl = camera_from_torso(keypoints, body_model=body_model, min_conf=_MIN_CONF)
@@ -344,9 +386,15 @@ def initialise(keypoints, body_model, priors: dict, method=None, progress: bool 
             else:
                 hand_mean[side] = np.zeros((15, 3), np.float32)
     hands = {s: np.broadcast_to(hand_mean[s], (T, 15, 3)).copy() for s in ("left", "right")}
-    init = {"betas": np.zeros(10, np.float32), "global_orient": np.zeros((T, 3), np.float32), "transl": transl,
-            "body_pose": np.broadcast_to(body_mean, (T, 21, 3)).copy(),
-            "left_hand_pose": hands["left"], "right_hand_pose": hands["right"]}
+    body_init = np.broadcast_to(body_mean, (T, 21, 3)).copy()
+    sigma = dict(ORIENT_SIGMA_DEG if orientation_sigma_deg is None else orientation_sigma_deg)
+    t0 = time.perf_counter()
+    orient = fit_orientation(keypoints.xy, keypoints.conf, camera, body_model, transl, body_pose=body_init,
+                             min_conf=_MIN_CONF, hip_conf=hip_conf, sigma_deg=sigma)
+    global_orient = _running_median(orient["global_orient"].astype(np.float64), int(orientation_window)).astype(np.float32)
+    seconds_orient = time.perf_counter() - t0
+    init = {"betas": np.zeros(10, np.float32), "global_orient": global_orient, "transl": orient["transl"],
+            "body_pose": body_init, "left_hand_pose": hands["left"], "right_hand_pose": hands["right"]}
     base = method if method is not None else "dexavatar"
     if not isinstance(base, str):
         base = base.source or base.name
@@ -359,7 +407,8 @@ def initialise(keypoints, body_model, priors: dict, method=None, progress: bool 
     for k in ("global_orient", "transl", "body_pose"):
         refined[k] = np.asarray(res.params[k], np.float32)
     info = {"torso_transl": transl, "body_mean": body_mean, "hand_mean": hand_mean, "seconds": seconds,
-            "hands": hands}
+            "seconds_orientation": seconds_orient, "hands": hands, "hips_used": orient["hips_used"],
+            "orientation_sigma_deg": sigma, "hip_conf": float(hip_conf)}
     return refined, camera, info
 
 
@@ -452,7 +501,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
               one_handed: bool | None = None, progress: bool = True, export: bool = True, videos: bool = True,
               image_size=None, fps: float | None = None, priors: dict | None = None,
               train_if_missing: str | None = "quick", name: str | None = None,
-              method_overrides: dict | None = None) -> VideoFit:
+              method_overrides: dict | None = None, free_orientation: bool = False,
+              orientation_sigma_deg: dict | None = None, hip_conf: float = 0.6) -> VideoFit:
     """Fit SMPL-X to a video (or its keypoints) on a CPU; see the module doc for the steps.
 
     Parameters
@@ -492,6 +542,17 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     method_overrides : dict, optional
         Merged over the preset (:func:`~dexavatar.fitting.methods.load_method`), e.g.
         ``{"lbfgs": {"iterations": 10}}`` for a faster, rougher fit.
+    free_orientation : bool
+        False (default): the fit holds the global orientation where the initialisation's torso
+        stage put it, even for a preset that frees it (SMPLify-X, ``dexavatar_free_global``;
+        the DexAvatar preset never frees it): 2D arm and head points cannot pin the
+        orientation, and a free one turns the body over. True: the preset decides.
+    orientation_sigma_deg : dict, optional
+        ``{"pitch", "yaw", "roll"}`` standard deviations (degrees) of the orientation prior of
+        the torso stage (default :data:`dexavatar.video.upright.ORIENT_SIGMA_DEG`).
+    hip_conf : float
+        Confidence a detected hip needs for the torso stage to use it (cropped videos: the
+        detector guesses hips out of the image at low confidence).
 
     Returns
     -------
@@ -500,7 +561,12 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         ``seconds`` (read, detect, init, fit, outputs), ``seconds_per_frame`` (``detection``,
         ``init``, ``fit``), ``reprojection_px`` (``all`` / ``body`` / ``hands``, confidence >
         0.3), ``per_frame_reprojection_px``, ``frames_without_person``, ``flagged_frames``
-        (frame -> flags), ``decision`` (Hand Decision Maker) and ``files``.
+        (frame -> flags), ``decision`` (Hand Decision Maker), ``files`` and ``orientation``:
+        how the fitted body leans (:func:`~dexavatar.video.upright.body_tilt`; per frame
+        ``tilt_deg``, the trunk's angle to the image's vertical, with ``roll_deg``,
+        ``pitch_deg``, ``yaw_deg``, ``orient_tilt_deg``; ``tilt_median_deg``, ``tilt_max_deg``,
+        ``yaw_abs_median_deg``, ``yaw_abs_max_deg``; ``hips_used`` per frame; ``held`` whether the
+        fit held the torso stage's orientation; the prior's ``sigma_deg``).
 
     Raises
     ------
@@ -523,6 +589,10 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         method = load_method(method, **(method_overrides or {}))
     elif method_overrides:
         method = load_method(method.source or method.name, **method_overrides)
+    held = not free_orientation
+    if held and "global_orient" in method.free:
+        method = dataclasses.replace(method, options={**method.options,
+                                                      "free": [k for k in method.free if k != "global_orient"]})
     t_start = time.perf_counter()
     inp = load_video_input(source, max_frames=max_frames, stride=stride, image_size=image_size, fps=fps,
                            progress=progress)
@@ -542,7 +612,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     if priors is None:
         priors = load_priors(method, body_model, train_if_missing=train_if_missing, progress=progress)
     t_init = time.perf_counter()
-    init, camera, info = initialise(kp, body_model, priors, method=method, progress=progress)
+    init, camera, info = initialise(kp, body_model, priors, method=method, progress=progress,
+                                    orientation_sigma_deg=orientation_sigma_deg, hip_conf=hip_conf)
     name = name or Path(str(source)).stem or "video"
     obs = SignObservations(name, kp.xy, kp.conf, camera, init, one_handed=one_handed,
                            hands=info["hands"], frame_ids=np.asarray(kp.frame_ids))
@@ -551,6 +622,9 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     seconds_fit = time.perf_counter() - t_fit
     vertices = fit_vertices(result, body_model)
     rep = per_frame_reprojection(result, obs, body_model)
+    tilt = tilt_summary(body_tilt(result.params["global_orient"], result.params["body_pose"], camera))
+    tilt.update(hips_used=[bool(x) for x in info["hips_used"]], held=held, hip_conf=info["hip_conf"],
+                sigma_deg=info["orientation_sigma_deg"])
     flagged = {int(t): f for t, f in result.flagged_frames().items()}
     counts: dict[str, int] = {}
     for f in flagged.values():
@@ -569,6 +643,7 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         "frames_without_person": [int(t) for t in np.flatnonzero(~person)],
         "flagged_frames": flagged, "flag_counts": counts,
         "decision": result.decision,
+        "orientation": tilt,
     }
     fit = VideoFit(name, str(source), result, obs, kp, inp["frames"], float(inp["fps"]), vertices,
                    np.asarray(body_model.faces_np), report, init=init)
