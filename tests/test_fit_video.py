@@ -22,10 +22,16 @@ pytestmark = [
 T = 6
 #: a fast fit: 3 LBFGS iterations a stage, latents started at the encoder's mean of the targets
 ITER = {"lbfgs": {"iterations": 3}, "latent_init": "encode"}
-#: measured on the 6-frame demo clip with the tiny priors, 5 iterations: all 25.5, body 22.4, hands 26.3 px
-#: (tiny priors bound the accuracy: 10 iterations give the same; the released 30 iterations with
-#: the quick priors of results/checkpoints: all 4.5, body 10.2, hands 3.0 px on 8 frames)
-MAX_REPROJ = {"all": 35.0, "body": 30.0, "hands": 35.0}
+#: Bounds for the tiny priors trained here. With the orientation free (before issue 11) the fit
+#: reached all 25.5 / body 22.4 / hands 26.3 px on the 6-frame demo clip, but only by pitching the
+#: body ~80 degrees over: the tiny body prior cannot raise the forearms of an upright body. Upright
+#: (orientation from the torso), the tiny priors give all 94 px, body ~30, hands ~111 (measured,
+#: 3 iterations); the fit-budget priors of results/checkpoints give all 4.5, body 6.4, hands 4.0 px
+#: upright (4 frames, 10 iterations, tiny hand prior). The bounds guard against a broken fit, not
+#: the accuracy, which the tiny priors do not have.
+MAX_REPROJ = {"all": 120.0, "body": 45.0, "hands": 140.0}
+#: fitted vs rendered wrists (px), same caveat
+MAX_WRIST_PX = 150.0
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +78,7 @@ def test_fit_video_on_rendered_clip(fitted, clip, body_model):
     _, k3 = fit_vertices(fit.result, body_model, keypoints=True)
     uv = project(k3.astype(np.float64), fit.observations.camera)
     err = np.linalg.norm(uv[:, [20, 21]] - truth["uv"][:, [20, 21]], axis=-1)
-    assert err.max() < 30, f"fitted wrists vs rendered wrists: {err.round(1)} px"
+    assert err.max() < MAX_WRIST_PX, f"fitted wrists vs rendered wrists: {err.round(1)} px"
     assert not fit.report["frames_without_person"]
     assert fit.report["decision"]["used"] is None  # two-handed by default
     files = {p.name for p in fit.out.iterdir()}
@@ -188,5 +194,6 @@ def test_notebook_runs(env, tmp_path):
     assert rec.ok, rec.error_line
     metrics = json.loads((rec.results_dir / "metrics.json").read_text())
     assert metrics["frames"] == 3 and metrics["reprojection_px"]["all"] is not None
-    assert metrics["reprojection_px"]["all"] < 30
+    assert metrics["reprojection_px"]["all"] < MAX_REPROJ["all"]
+    assert metrics["tilt_max_deg"] < 20.0, metrics["tilt_max_deg"]
     assert (rec.results_dir / "figures" / "overlay_strip.png").is_file()
