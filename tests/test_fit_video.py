@@ -22,10 +22,16 @@ pytestmark = [
 T = 6
 #: a fast fit: 3 LBFGS iterations a stage, latents started at the encoder's mean of the targets
 ITER = {"lbfgs": {"iterations": 3}, "latent_init": "encode"}
-#: measured on the 6-frame demo clip with the tiny priors, 5 iterations: all 25.5, body 22.4, hands 26.3 px
-#: (tiny priors bound the accuracy: 10 iterations give the same; the released 30 iterations with
-#: the quick priors of results/checkpoints: all 4.5, body 10.2, hands 3.0 px on 8 frames)
-MAX_REPROJ = {"all": 35.0, "body": 30.0, "hands": 35.0}
+#: Bounds for the tiny priors trained here. With the orientation free (before issue 11) the fit
+#: reached all 25.5 / body 22.4 / hands 26.3 px on the 6-frame demo clip, but only by pitching the
+#: body ~80 degrees over: the tiny body prior cannot raise the forearms of an upright body. Upright
+#: (orientation from the torso), the tiny priors give all 94 px, body ~30, hands ~111 (measured,
+#: 3 iterations); the fit-budget priors of results/checkpoints give all 4.5, body 6.4, hands 4.0 px
+#: upright (4 frames, 10 iterations, tiny hand prior). The bounds guard against a broken fit, not
+#: the accuracy, which the tiny priors do not have.
+MAX_REPROJ = {"all": 120.0, "body": 45.0, "hands": 140.0}
+#: fitted vs rendered wrists (px), same caveat
+MAX_WRIST_PX = 150.0
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +78,7 @@ def test_fit_video_on_rendered_clip(fitted, clip, body_model):
     _, k3 = fit_vertices(fit.result, body_model, keypoints=True)
     uv = project(k3.astype(np.float64), fit.observations.camera)
     err = np.linalg.norm(uv[:, [20, 21]] - truth["uv"][:, [20, 21]], axis=-1)
-    assert err.max() < 30, f"fitted wrists vs rendered wrists: {err.round(1)} px"
+    assert err.max() < MAX_WRIST_PX, f"fitted wrists vs rendered wrists: {err.round(1)} px"
     assert not fit.report["frames_without_person"]
     assert fit.report["decision"]["used"] is None  # two-handed by default
     files = {p.name for p in fit.out.iterdir()}
@@ -87,6 +93,56 @@ def test_fit_video_on_rendered_clip(fitted, clip, body_model):
 
     frames, _ = read_frames(fit.out / "overlay.mp4", progress=False)
     assert frames.shape[0] == T and frames.shape[1:3] == fit.frames.shape[1:3]
+
+
+def test_demo_clip_fit_stays_upright(fitted, clip):
+    """The rendered signer is upright and faces the camera (orientation 0): so must the fit be,
+    in every frame (the old initialisation, orientation free, pitched it over by ~80 degrees)."""
+    from dexavatar.video.upright import body_tilt
+
+    truth = body_tilt(clip[1]["params"]["global_orient"], clip[1]["params"]["body_pose"])
+    assert np.allclose(truth["tilt_deg"], 0.0, atol=1e-4)
+    o = fitted.report["orientation"]
+    assert len(o["tilt_deg"]) == T and len(o["yaw_deg"]) == T and len(o["hips_used"]) == T
+    assert max(o["tilt_deg"]) < 20.0, f"tilt from upright per frame: {o['tilt_deg']}"
+    assert max(abs(y) for y in o["yaw_deg"]) < 20.0, f"turn away from the camera per frame: {o['yaw_deg']}"
+    assert o["tilt_max_deg"] == max(o["tilt_deg"]) and o["held"] is True
+    report = json.loads((fitted.out / "report.json").read_text())
+    assert report["orientation"]["tilt_deg"] == o["tilt_deg"] and "tilt_median_deg" in report["orientation"]
+    assert fitted.metrics()["tilt_max_deg"] == o["tilt_max_deg"]
+
+
+@pytest.fixture(scope="module")
+def tilted(env, body_model, tmp_path_factory):
+    """A 4-frame clip of the signer leaning 15 degrees sideways (to the image left), fitted."""
+    from dexavatar.video.fit_video import demo_clip, fit_video
+
+    path, truth = demo_clip(tmp_path_factory.mktemp("tilted") / "tilted.mp4", body_model, frames=4,
+                            tilt_deg=15.0, return_truth=True)
+    fit = fit_video(path, out=None, body_model=body_model, priors=env["priors"], progress=False, videos=False,
+                    method_overrides=ITER)
+    return fit, truth
+
+
+def test_tilted_clip_tilt_recovered(tilted):
+    """The 15-degree lean is recovered (within 10 degrees, in the right direction), not forced to 0."""
+    from dexavatar.video.upright import body_tilt, trunk_rotation
+
+    fit, truth = tilted
+    p = fit.result.params
+    true_tilt = body_tilt(truth["params"]["global_orient"], truth["params"]["body_pose"])
+    assert np.allclose(true_tilt["tilt_deg"], 15.0, atol=1e-3) and np.allclose(true_tilt["roll_deg"], 15.0, atol=1e-3)
+    o = fit.report["orientation"]
+    err = np.abs(np.asarray(o["tilt_deg"]) - 15.0)
+    assert err.max() < 10.0, f"fitted tilt per frame {o['tilt_deg']} (true 15)"
+    up_fit = trunk_rotation(p["global_orient"], p["body_pose"])[:, :, 1]
+    up_true = trunk_rotation(truth["params"]["global_orient"], truth["params"]["body_pose"])[:, :, 1]
+    angle = np.degrees(np.arccos(np.clip((up_fit * up_true).sum(-1), -1, 1)))
+    assert angle.max() < 10.0, f"fitted vs true up axis: {angle.round(1)} degrees"
+    assert min(o["roll_deg"]) > 5.0, f"the lean's direction: roll {o['roll_deg']} (true +15)"
+    rep = fit.report["reprojection_px"]
+    for part, bound in MAX_REPROJ.items():
+        assert rep[part] < bound, f"reprojection {part}: {rep[part]:.2f} px (bound {bound})"
 
 
 def test_no_person_and_corrupt_video(env, body_model, tmp_path):
@@ -138,5 +194,6 @@ def test_notebook_runs(env, tmp_path):
     assert rec.ok, rec.error_line
     metrics = json.loads((rec.results_dir / "metrics.json").read_text())
     assert metrics["frames"] == 3 and metrics["reprojection_px"]["all"] is not None
-    assert metrics["reprojection_px"]["all"] < 30
+    assert metrics["reprojection_px"]["all"] < MAX_REPROJ["all"]
+    assert metrics["tilt_max_deg"] < 20.0, metrics["tilt_max_deg"]
     assert (rec.results_dir / "figures" / "overlay_strip.png").is_file()
