@@ -281,9 +281,22 @@ def save_checkpoint(path, model, prior_config: PriorConfig, train_config: TrainC
     payload = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
                "meta_json": json.dumps(meta, default=_json_default),
                "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}}
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    tmp.replace(path)
+    # a unique temporary name per save (two trainings of one prior never write the same file),
+    # then an atomic rename: a reader sees the old checkpoint or the new one, never a torn file
+    import os
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            torch.save(payload, fh)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
     return path
 
 
