@@ -84,8 +84,9 @@ def _is_open_sidecar(meta: Path) -> bool:
 def read_model_file(path: str | Path | None = None) -> ModelArrays:
     """Read and validate a model file (see :func:`resolve_model_path` for ``None``).
 
-    Raises FileNotFoundError / ValueError naming the file, what was expected and where the
-    file comes from.
+    Every array is checked for its shape (against the vertex count and the 55 joints) and every
+    float array for NaN / inf. Raises FileNotFoundError / ValueError naming the file, the key,
+    what was expected and where the file comes from.
     """
     resolved, kind = resolve_model_path(path)
     stat = resolved.stat() if resolved.exists() else None
@@ -117,27 +118,47 @@ def _read_cached(path_str: str, kind: str, _mtime: int) -> ModelArrays:
             f"{path} is not an SMPL-X model: keys {missing} are missing (found {sorted(arrays)}); "
             f"expected {SMPLX_SOURCE}."
         )
-    v = np.asarray(arrays["v_template"], dtype=np.float64)
+    arr_v = arrays["v_template"]
+    if arr_v.ndim != 2 or arr_v.shape[1:] != (3,) or arr_v.shape[0] < 1:
+        raise ValueError(f"{path}: v_template has shape {arr_v.shape}, expected (N, 3) for an SMPL-X model.")
+    v = np.asarray(arr_v, dtype=np.float64)
     nV = v.shape[0]
 
-    def check(key, shape):
+    def check(key, shape, integer=False):
         a = arrays[key]
         ok = a.ndim == len(shape) and all(s is None or s == d for s, d in zip(shape, a.shape))
         if not ok:
             want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
-            raise ValueError(f"{path}: {key} has shape {a.shape}, expected {want} for an SMPL-X model.")
-        if np.issubdtype(a.dtype, np.floating) and not np.all(np.isfinite(a)):
-            raise ValueError(f"{path}: {key} contains NaN or infinite values.")
+            raise ValueError(f"{path}: {key} has shape {a.shape}, expected {want} for an SMPL-X model "
+                             f"with {nV} vertices.")
+        if integer and not np.issubdtype(a.dtype, np.integer):
+            raise ValueError(f"{path}: {key} has dtype {a.dtype}, expected integers.")
+        if not (np.issubdtype(a.dtype, np.number) or a.dtype == bool):
+            raise ValueError(f"{path}: {key} has dtype {a.dtype}, expected numbers.")
 
     check("v_template", (None, 3))
-    check("f", (None, 3))
+    check("f", (None, 3), integer=True)
     check("shapedirs", (nV, 3, None))
     check("J_regressor", (NUM_JOINTS, nV))
     check("weights", (nV, NUM_JOINTS))
+    check("kintree_table", (2, NUM_JOINTS), integer=True)
+    n_pose = 9 * (NUM_JOINTS - 1)
+    if "posedirs" in arrays:
+        check("posedirs", (nV, 3, n_pose))
+    optional = {"hands_componentsl": (None, 45), "hands_componentsr": (None, 45), "hands_meanl": (45,),
+                "hands_meanr": (45,), "lmk_bary_coords": (None, 3)}
+    for key, shape in optional.items():
+        if key in arrays:
+            check(key, shape)
+    for key, a in arrays.items():  # every float array of the file, used or not, must be finite
+        if np.issubdtype(a.dtype, np.floating) and not np.all(np.isfinite(a)):
+            bad = int(a.size - np.count_nonzero(np.isfinite(a)))
+            raise ValueError(f"{path}: {key} contains NaN or infinite values ({bad} of {a.size}); the file is "
+                             f"damaged: download or build it again.")
     parents = np.asarray(arrays["kintree_table"][0]).astype(np.int64)
     parents[0] = -1  # the official file stores 2**32 - 1 for the root
     if parents.tolist() != PARENTS:
-        raise ValueError(f"{path}: the kinematic tree differs from SMPL-X's 55-joint tree.")
+        raise ValueError(f"{path}: the kinematic tree (kintree_table) differs from SMPL-X's 55-joint tree.")
     faces = np.asarray(arrays["f"]).astype(np.int64)
     if faces.min() < 0 or faces.max() >= nV:
         raise ValueError(f"{path}: face indices outside [0, {nV}).")
@@ -149,7 +170,7 @@ def _read_cached(path_str: str, kind: str, _mtime: int) -> ModelArrays:
     shapedirs = shapedirs[..., :n_shape]
     posedirs = arrays.get("posedirs")
     if posedirs is not None:
-        posedirs = np.asarray(posedirs, dtype=np.float64).reshape(nV, 3, -1)
+        posedirs = np.asarray(posedirs, dtype=np.float64)
         if not np.any(posedirs):
             posedirs = None
 
