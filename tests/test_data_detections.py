@@ -48,16 +48,17 @@ def test_mmpose_gaps_empty_frames_nan_and_best_instance(tmp_path):
     p = tmp_path / "pred.json"
     p.write_text(json.dumps(frames))               # json writes NaN literals
     kp = load_mmpose_wholebody(p)
-    assert kp.layout == "coco_wholebody" and kp.frame_ids == [2, 3, 4, 5]
-    assert kp.xy.shape == (4, K, 2) and kp.conf.shape == (4, K)
+    # sparse: one row per listed frame (frame 4 is not in the file, so it has no row)
+    assert kp.layout == "coco_wholebody" and kp.frame_ids == [2, 3, 5]
+    assert kp.xy.shape == (3, K, 2) and kp.conf.shape == (3, K)
     assert kp.xy.dtype == np.float32 and kp.conf.dtype == np.float32
     np.testing.assert_allclose(kp.xy[0], np.asarray(high["keypoints"], np.float32))
     np.testing.assert_allclose(kp.conf[0], 0.9, rtol=1e-6)
-    assert not kp.conf[1].any() and not kp.conf[2].any() and not kp.xy[2].any()
-    assert kp.conf[3, 5] == 0 and (kp.xy[3, 5] == 0).all()
-    assert kp.conf[3, 6] == 0 and kp.conf[3, 7] == pytest.approx(0.7)
+    assert not kp.conf[1].any() and not kp.xy[1].any()
+    assert kp.conf[2, 5] == 0 and (kp.xy[2, 5] == 0).all()
+    assert kp.conf[2, 6] == 0 and kp.conf[2, 7] == pytest.approx(0.7)
     assert np.isfinite(kp.xy).all() and np.isfinite(kp.conf).all()
-    assert kp.with_conf().shape == (4, K, 3)
+    assert kp.with_conf().shape == (3, K, 3)
     assert kp.source == str(p) and kp.image_size is None
 
 

@@ -31,7 +31,8 @@ Formats:
 
 - :func:`load_mmpose_wholebody`: MMPose ``--save-predictions`` JSON, a list of
   ``{frame_id, instances: [{keypoints (133, 2), keypoint_scores (133,), bbox, ...}]}``.
-  Frames missing from the list but inside [min frame_id, max frame_id] get conf 0.
+  One row per listed frame id, in frame order (stored sparsely: frames absent from the list
+  have no row, so memory follows the file, not the id range; select frames by ``frame_ids``).
 - :func:`load_coco_wholebody`: COCO-WholeBody annotations (``keypoints`` 17 body,
   ``foot_kpts`` 6, ``face_kpts`` 68, ``lefthand_kpts`` 21, ``righthand_kpts`` 21, each as flat
   x, y, v triples) -> one row per annotation; conf = 1 where v > 0 (labelled, visible or not),
@@ -44,7 +45,15 @@ Formats:
 - :func:`load_openpose_folder`: OpenPose ``--write_json`` output, one ``*_keypoints.json`` per
   frame (sorted by file name) with ``people: [{pose_keypoints_2d (75), hand_left_keypoints_2d
   (63), hand_right_keypoints_2d (63), face_keypoints_2d}]`` as x, y, c triples. The frame id
-  is the last integer in the file name before ``_keypoints`` (else the sorted position).
+  is the last integer in the file name before ``_keypoints``.
+
+Folders of per-frame files (OpenPose, Sapiens; and the image folders of
+:mod:`dexavatar.video.io`) are ordered by the frame number parsed from each name
+(:func:`order_by_frame_number`: ``frame_2`` before ``frame_10``), never by the name's text; a
+name without a number, or two files with one number, is an error naming them.
+
+:func:`check_keypoint_range` rejects keypoints far outside the image (a generous band of four
+image size on every side), naming the frame, or drops them to confidence 0 on request.
 """
 from __future__ import annotations
 
@@ -59,7 +68,8 @@ import numpy as np
 __all__ = [
     "Keypoints2D", "DetectionFormatError", "LAYOUTS", "NUM_COCO_WHOLEBODY", "NUM_OPENPOSE",
     "COCO_WHOLEBODY_PARTS", "load_mmpose_wholebody", "load_coco_wholebody", "load_sapiens_json",
-    "load_openpose_folder",
+    "load_openpose_folder", "frame_number", "order_by_frame_number", "check_keypoint_range",
+    "OFFIMAGE_BAND",
 ]
 
 NUM_COCO_WHOLEBODY = 133
@@ -192,8 +202,8 @@ def load_mmpose_wholebody(path, image_size=None) -> Keypoints2D:
     """MMPose COCO-WholeBody predictions JSON -> :class:`Keypoints2D` (``coco_wholebody``).
 
     The file is a list of ``{frame_id, instances: [...]}`` (MMPose inferencer /
-    ``demo/topdown_demo_with_mmdet.py --save-predictions``). Rows cover every frame id from the
-    smallest to the largest present; frames with no instance or absent from the list get conf 0.
+    ``demo/topdown_demo_with_mmdet.py --save-predictions``). One row per listed frame id, sorted
+    by frame id (sparse: an id gap costs nothing); a listed frame with no instance gets conf 0.
     With several instances the one with the highest mean ``keypoint_scores`` is kept. A dict
     with ``instance_info`` (the MMPose demo's ``{meta_info, instance_info}`` wrapper) is also
     accepted.
@@ -216,13 +226,11 @@ def load_mmpose_wholebody(path, image_size=None) -> Keypoints2D:
         if fid in frames:
             raise _fail(path, f"frame_id {fid} appears twice")
         frames[fid] = _best_instance(entry["instances"], path, f"frame_id {fid}", k)
-    if not frames:
-        return Keypoints2D(np.zeros((0, k, 2)), np.zeros((0, k)), "coco_wholebody", image_size, str(path), [])
-    ids = list(range(min(frames), max(frames) + 1))
+    ids = sorted(frames)  # listed frames only: memory follows the file, not the id range
     xy = np.zeros((len(ids), k, 2))
     conf = np.zeros((len(ids), k))
     for t, fid in enumerate(ids):
-        got = frames.get(fid)
+        got = frames[fid]
         if got is not None:
             xy[t], conf[t] = got
     return Keypoints2D(xy, conf, "coco_wholebody", image_size, str(path), ids)
@@ -277,31 +285,93 @@ def load_coco_wholebody(path, image_id=None) -> Keypoints2D:
     return Keypoints2D(xy, conf, "coco_wholebody", size, str(path), ids)
 
 
-def _frame_number(name: str, default: int) -> int:
+def frame_number(name: str) -> int | None:
+    """The frame number of a file name: the last integer in it (``clip_000012`` -> 12), or None."""
     nums = re.findall(r"\d+", name)
-    return int(nums[-1]) if nums else default
+    return int(nums[-1]) if nums else None
+
+
+def order_by_frame_number(files, folder, strip: str = "", what: str = "frame files") -> tuple[list, list[int]]:
+    """``files`` sorted by their parsed frame number (:func:`frame_number` of the name less the
+    suffix ``strip``, or of the stem) -> ``(files, frame numbers)``. Raises
+    :class:`DetectionFormatError` naming the folder and the files when a name has no number or
+    two files have the same number."""
+    numbered, nameless = [], []
+    for f in files:
+        stem = f.name[: -len(strip)] if strip and f.name.endswith(strip) else Path(f.name).stem
+        n = frame_number(stem)
+        (nameless.append(f.name) if n is None else numbered.append((n, f.name, f)))
+    if nameless:
+        raise _fail(folder, f"{what} without a frame number in the name: {', '.join(sorted(nameless)[:5])}"
+                            f"{' ...' if len(nameless) > 5 else ''}; name them by frame (e.g. frame_000001) so "
+                            "the order is known")
+    numbered.sort()
+    dup = [(a[1], b[1]) for a, b in zip(numbered, numbered[1:]) if a[0] == b[0]]
+    if dup:
+        raise _fail(folder, f"{what} {dup[0][0]} and {dup[0][1]} have the same frame number; keep one file per "
+                            "frame")
+    return [f for _n, _name, f in numbered], [n for n, _name, _f in numbered]
+
+
+#: keypoints farther than this many image sizes outside the image are an input error (generous:
+#: detectors place occluded or cropped-off joints, e.g. the feet below a cropped frame, well outside)
+OFFIMAGE_BAND = 4.0
+
+
+def check_keypoint_range(xy, conf, image_size, frame_ids=None, source: str = "keypoints", drop: bool = False,
+                         band: float = OFFIMAGE_BAND):
+    """Check that confident keypoints ``xy (T, K, 2)`` (``conf (T, K)`` > 0) lie within the image
+    ``image_size = (W, H)`` widened by ``band`` image sizes on every side (a point may be a little
+    outside the frame; one at 10^6 px is a broken file or the wrong units).
+
+    Returns ``(conf, dropped)``: with ``drop=False`` (default) ``conf`` unchanged and no rows, or
+    a :class:`DetectionFormatError` naming the source, the frame(s), one offending point and what
+    to do; with ``drop=True`` a copy of ``conf`` with those points at 0 and the list of row
+    indices that had any (to flag). ``frame_ids`` name the rows in the message.
+    """
+    xy = np.asarray(xy, np.float64)
+    conf = np.asarray(conf)
+    W, H = float(image_size[0]), float(image_size[1])
+    x, y = xy[..., 0], xy[..., 1]
+    with np.errstate(invalid="ignore"):
+        out = (conf > 0) & ((x < -band * W) | (x > (1 + band) * W) | (y < -band * H) | (y > (1 + band) * H))
+    rows = [int(t) for t in np.flatnonzero(out.any(axis=1))]
+    if not rows:
+        return conf, []
+    if drop:
+        return np.where(out, 0, conf).astype(conf.dtype), rows
+    ids = list(frame_ids) if frame_ids is not None else list(range(len(xy)))
+    t = rows[0]
+    k = int(np.flatnonzero(out[t])[0])
+    shown = ", ".join(str(int(ids[r])) for r in rows[:5]) + (" ..." if len(rows) > 5 else "")
+    raise DetectionFormatError(
+        f"{source}: keypoints far outside the {int(W)}x{int(H)} image in {len(rows)} frame(s) (frame {shown}; "
+        f"e.g. frame {int(ids[t])} point {k} at ({xy[t, k, 0]:.4g}, {xy[t, k, 1]:.4g}) px); check that the file "
+        "holds pixel coordinates of this image size, or drop such points (drop=True, "
+        "--offimage-keypoints drop)")
 
 
 def load_sapiens_json(path_or_folder, image_size=None) -> Keypoints2D:
     """Sapiens 133-keypoint output: one JSON file, or a folder of per-image ``*.json``.
 
-    Files are sorted by name; the frame id is the last integer in the file stem (else the
-    sorted position; ids must then be unique). Highest-mean-score instance per image; an empty
-    ``instance_info`` gives conf 0. Rows follow the sorted files (no gap filling).
+    The frame id is the last integer in the file stem; rows are in frame-number order
+    (:func:`order_by_frame_number`; a name without a number is an error in a folder, a single
+    file without one gets id 0). Highest-mean-score instance per image; an empty
+    ``instance_info`` gives conf 0. No gap filling.
     """
     p = Path(path_or_folder)
     if p.is_dir():
-        files = sorted(f for f in p.glob("*.json") if f.is_file())
+        files = [f for f in p.glob("*.json") if f.is_file()]
         if not files:
             raise _fail(p, "no *.json files in folder")
+        files, ids = order_by_frame_number(files, p, what="Sapiens files")
     elif p.is_file():
-        files = [p]
+        files, ids = [p], [frame_number(p.stem) or 0]
     else:
         raise _fail(p, "no such file or folder")
     k = NUM_COCO_WHOLEBODY
     xy = np.zeros((len(files), k, 2))
     conf = np.zeros((len(files), k))
-    ids = []
     for t, f in enumerate(files):
         data = _read_json(f)
         if not isinstance(data, dict) or "instance_info" not in data:
@@ -309,9 +379,6 @@ def load_sapiens_json(path_or_folder, image_size=None) -> Keypoints2D:
         got = _best_instance(data["instance_info"], f, "instance_info", k)
         if got is not None:
             xy[t], conf[t] = got
-        ids.append(_frame_number(f.stem, t))
-    if len(set(ids)) != len(ids):
-        ids = list(range(len(files)))
     return Keypoints2D(xy, conf, "coco_wholebody", image_size, str(p), ids)
 
 
@@ -322,19 +389,19 @@ _OPENPOSE_PARTS = [("pose_keypoints_2d", 25), ("hand_left_keypoints_2d", 21),
 def load_openpose_folder(folder, image_size=None) -> Keypoints2D:
     """OpenPose ``*_keypoints.json`` folder -> :class:`Keypoints2D` (``openpose``, 67 points).
 
-    Frames sorted by file name; with several people the one with the highest mean confidence
+    Frames in frame-number order (:func:`order_by_frame_number`); with several people the one with the highest mean confidence
     over the 67 points is kept; no person (or a missing hand array) -> conf 0 for those points.
     """
     folder = Path(folder)
     if not folder.is_dir():
         raise _fail(folder, "not a folder")
-    files = sorted(f for f in folder.glob("*_keypoints.json") if f.is_file())
+    files = [f for f in folder.glob("*_keypoints.json") if f.is_file()]
     if not files:
         raise _fail(folder, "no *_keypoints.json files in folder")
+    files, ids = order_by_frame_number(files, folder, strip="_keypoints.json", what="OpenPose files")
     k = NUM_OPENPOSE
     xy = np.zeros((len(files), k, 2))
     conf = np.zeros((len(files), k))
-    ids = []
     for t, f in enumerate(files):
         data = _read_json(f)
         if not isinstance(data, dict) or not isinstance(data.get("people"), list):
@@ -355,7 +422,4 @@ def load_openpose_folder(folder, image_size=None) -> Keypoints2D:
                 best, best_mean = trip, c.mean()
         if best is not None:
             xy[t], conf[t] = best[:, :2], best[:, 2]
-        ids.append(_frame_number(f.name[: -len("_keypoints.json")], t))
-    if len(set(ids)) != len(ids):
-        ids = list(range(len(files)))
     return Keypoints2D(xy, conf, "openpose", image_size, str(folder), ids)

@@ -4,8 +4,10 @@
 
 - a video file (anything ffmpeg reads: .mp4, .mov, .avi, .mkv, .webm, ...), decoded through
   imageio-ffmpeg (in the kit's main environment);
-- a folder of images (.png, .jpg, .jpeg, .bmp, .tif, .tiff, .webp), read in natural sort order
-  (``frame_2`` before ``frame_10``); all must have the same size; its fps is ``folder_fps``;
+- a folder of images (.png, .jpg, .jpeg, .bmp, .tif, .tiff, .webp), read in the order of the
+  frame number in each name (the last integer: ``frame_2`` before ``frame_10``, whatever the
+  prefix; a name without a number or two images of one number is an error); all must have the
+  same size; its fps is ``folder_fps``;
 - a single image file (one frame).
 
 Every problem with the input (missing path, empty folder, corrupt or unsupported file, images
@@ -26,10 +28,6 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 
 class VideoInputError(ValueError):
     """A video or frame folder that cannot be read; the message names it and says what to do."""
-
-
-def _natural_key(path: Path):
-    return [int(s) if s.isdigit() else s.lower() for s in re.split(r"(\d+)", path.name)]
 
 
 def _as_rgb(image: np.ndarray, where) -> np.ndarray:
@@ -75,8 +73,14 @@ def _read_image(path: Path) -> np.ndarray:
 
 
 def _read_folder(folder: Path, max_frames, stride, progress, folder_fps):
-    files = sorted((p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES),
-                   key=_natural_key)
+    from dexavatar.data.detections import DetectionFormatError, order_by_frame_number
+
+    files = [p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES]
+    if files:
+        try:
+            files, _numbers = order_by_frame_number(files, folder, what="images")
+        except DetectionFormatError as e:
+            raise VideoInputError(str(e)) from None
     if not files:
         others = sorted(p.name for p in folder.iterdir())[:5]
         hint = f" (it holds {', '.join(others)}{', ...' if len(others) == 5 else ''})" if others else " (it is empty)"
