@@ -248,9 +248,10 @@ def test_reproduce_continues_after_failure(tmp_path: Path, nb_dir: Path):
     assert [(r.name, r.status) for r in records] == [("00_bad", "failed"), ("01_good", "ok")]
     bad, good = records
     assert bad.error == "ValueError: boom: x was 7" and bad.failed_cell == 3  # In [1] parameters, [2] injected, [3] the raise
-    assert bad.executed_notebook == results / "00_bad" / "00_bad.ipynb" and bad.executed_notebook.is_file()
-    assert (results / "00_bad" / "00_bad.html").is_file()
-    prov = json.loads((results / "00_bad" / "provenance.json").read_text())
+    # a failed run's outputs go to NAME.failed/ (NAME/ keeps the last good run, here none)
+    assert bad.executed_notebook == results / "00_bad.failed" / "00_bad.ipynb" and bad.executed_notebook.is_file()
+    assert (results / "00_bad.failed" / "00_bad.html").is_file() and not (results / "00_bad").exists()
+    prov = json.loads((results / "00_bad.failed" / "provenance.json").read_text())
     assert prov["status"] == "failed" and "boom" in prov["error"]
     assert good.metrics["value"] == 4
 

@@ -11,7 +11,9 @@ variants whose entries override the base keys::
       full: {}
 
 Every key must be a parameter of the notebook's ``parameters`` cell (:func:`check_params`);
-a typo is an error, never silently ignored.
+a typo is an error, never silently ignored. Every value must match the parameter's annotation
+in that cell (``int``, ``float``, ``bool``, ``str``, ``list``, ``dict``; :func:`check_param_types`),
+checked before a kernel starts.
 
 The YAML loader used here reads ``1e-3`` as a float (plain PyYAML reads it as the string
 ``"1e-3"`` because YAML 1.1 demands a dot in the mantissa).
@@ -36,6 +38,7 @@ __all__ = [
     "expand_dotted",
     "notebook_parameters",
     "check_params",
+    "check_param_types",
 ]
 
 #: Profiles the kit's parameter files use; ``profile=`` may name any profile a file defines.
@@ -208,3 +211,46 @@ def check_params(
             f"unknown parameter{plural} {names}{where} for notebook {Path(notebook_path).name}; "
             f"valid parameters: {', '.join(valid) or '(none: the notebook has no parameters cell)'}"
         )
+
+
+#: annotation -> (accepted Python types, words for the message)
+_TYPES = {
+    "int": ((int,), "an integer"),
+    "float": ((int, float), "a number"),
+    "bool": ((bool,), "true or false"),
+    "str": ((str,), "a string"),
+    "list": ((list, tuple), "a list such as [1, 2]"),
+    "dict": ((dict,), "a mapping such as {a: 1}"),
+}
+
+
+def check_param_types(
+    params: Mapping[str, Any],
+    notebook_params: Mapping[str, NotebookParameter],
+    source: str | None = None,
+    notebook_name: str = "the notebook",
+) -> None:
+    """Raise ValueError naming the first value of ``params`` that does not match its parameter's
+    annotation (:data:`_TYPES`; ``bool`` is not accepted as a number, ``None`` only where the
+    default is ``None``; unannotated parameters are not checked). ``source`` is named in the message."""
+    for key, value in params.items():
+        spec = notebook_params.get(key)
+        if spec is None or spec.type not in _TYPES:
+            continue
+        if value is None and spec.default is None:
+            continue
+        accepted, words = _TYPES[spec.type]
+        ok = isinstance(value, accepted) and not (spec.type in ("int", "float") and isinstance(value, bool))
+        if not ok:
+            where = f" (from {source})" if source else ""
+            raise ValueError(
+                f"parameter {key!r}{where} must be {words} ({notebook_name} declares {key}: {spec.type}), "
+                f"got {value!r} ({type(value).__name__}); e.g. --set {key}={_example(spec)}")
+
+
+def _example(spec: NotebookParameter) -> str:
+    if spec.type in ("list", "dict") or isinstance(spec.default, (list, dict)):
+        return yaml.safe_dump(spec.default, default_flow_style=True).strip() if spec.default is not None else "..."
+    if isinstance(spec.default, bool):
+        return str(spec.default).lower()
+    return str(spec.default) if spec.default is not None else "..."

@@ -3,15 +3,23 @@
 ``run_notebook("00_body_model")`` executes ``notebooks/00_body_model.ipynb`` with papermill and
 leaves in ``results/00_body_model/``:
 
-- ``00_body_model.ipynb``: the executed notebook (kept on failure, with papermill's error banner),
+- ``00_body_model.ipynb``: the executed notebook,
 - ``00_body_model.html``: the same exported to HTML,
 - ``provenance.json``: commit, parameters, environment, timing, status,
 - whatever the notebook writes through :mod:`dexavatar.experiments.record` (``metrics.json``,
   ``figures/``, ``tables/``).
 
+The folder belongs to exactly one run: the notebook runs into a staging folder beside it
+(:func:`dexavatar.staging.staged_output`) that replaces ``results/NAME/`` whole only when the run
+succeeded, with ``run.json`` listing every file with its SHA-256. A failed or interrupted run
+leaves the previous ``results/NAME/`` intact and its own outputs (the executed notebook with
+papermill's error banner, provenance) in ``results/NAME.failed/``. A second run into the same
+folder while one runs is refused (a lock per folder). Parameter values are checked against the
+parameters cell's annotations before a kernel starts.
+
 The notebook receives the parameter file's values (``params/NAME.yaml`` by default, with the
-selected profile applied), then the overrides, then ``results_dir`` (absolute path of its results
-folder, always injected). It runs in a kernel on the current interpreter with the repository
+selected profile applied), then the overrides, then ``results_dir`` (absolute path of the folder
+it writes to, always injected: the staging folder, swapped in as ``results/NAME`` on success). It runs in a kernel on the current interpreter with the repository
 root as working directory.
 """
 from __future__ import annotations
@@ -23,6 +31,7 @@ import importlib.metadata
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -36,7 +45,8 @@ from typing import Any, Iterable, Mapping, Sequence
 from jupyter_client.manager import AsyncKernelManager
 
 from .. import paths
-from .params import check_params, expand_dotted, load_params, merge_params, notebook_parameters
+from .params import check_param_types, check_params, expand_dotted, load_params, merge_params, notebook_parameters
+from ..staging import staged_output
 from .record import load_metrics, markdown_table, to_jsonable, write_json
 
 __all__ = [
@@ -191,7 +201,8 @@ def prepare_params(
 
     Override keys may be dotted (``"optimizer.lr"``) to set one entry of a mapping parameter; the
     rest of that mapping comes from the file or else from the notebook's default. Raises
-    ValueError/FileNotFoundError on a bad file or a key the notebook does not declare.
+    ValueError/FileNotFoundError on a bad file, a key the notebook does not declare, or a value
+    that does not match the parameter's annotation (before any kernel starts).
     """
     notebook = Path(notebook)
     valid = notebook_parameters(notebook)
@@ -200,9 +211,12 @@ def prepare_params(
         params = load_params(params_file, profile=profile)
         params.pop(RESULTS_PARAM, None)  # always injected by the runner
         check_params(params, notebook, source=str(params_file), notebook_params=valid)
+        check_param_types(params, valid, source=str(params_file), notebook_name=notebook.name)
     if overrides:
         expanded = expand_dotted(overrides)
         check_params(expanded, notebook, source="overrides", notebook_params=valid)
+        check_param_types({k: v for k, v in expanded.items() if k in overrides}, valid, source="--set",
+                          notebook_name=notebook.name)
         for key, value in expanded.items():
             if isinstance(value, Mapping) and key not in params and isinstance(valid[key].default, dict):
                 params[key] = valid[key].default
@@ -296,9 +310,6 @@ def run_notebook(
     FileNotFoundError) before anything runs. A notebook that fails while running gives a record
     with ``status="failed"`` and the cell's error; it raises only with ``raise_on_error=True``.
     """
-    import papermill
-    from papermill.exceptions import PapermillExecutionError
-
     if notebook is not None:
         nb_path = Path(notebook).expanduser().resolve()
         if not nb_path.is_file():
@@ -316,12 +327,74 @@ def run_notebook(
 
     out_dir = (Path(results_root) / name if results_root is not None else paths.results_dir(name)).expanduser()
     out_dir = out_dir.resolve()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    executed, html_path, prov_path = out_dir / f"{name}.ipynb", out_dir / f"{name}.html", out_dir / PROVENANCE_FILE
-    for stale in (executed, html_path, prov_path, out_dir / "metrics.json"):  # outputs of an earlier run
-        stale.unlink(missing_ok=True)
-    params[RESULTS_PARAM] = str(out_dir)
+    failed_dir = out_dir.with_name(out_dir.name + FAILED_SUFFIX)
     kernel = kernel_name or DEFAULT_KERNEL
+    outcome: dict[str, Any] = {}
+    try:
+        # the run is built in a staging folder beside results/NAME and swapped in only when it
+        # succeeded; a failed or interrupted run leaves results/NAME as it was (its own outputs
+        # go to results/NAME.failed/); a lock refuses a second run into the same folder
+        with staged_output(out_dir, overwrite=True, what="results folder", kind="run", keep_failed=True,
+                           recognise=_RUN_OUTPUT) as stage:
+            _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, profile, overrides, kernel,
+                     progress, timeout, start_timeout, outcome)
+            if outcome["status"] != "ok":
+                raise _RunFailed()
+    except _RunFailed:
+        pass
+    if outcome["status"] == "ok" and failed_dir.is_dir():  # an earlier failure's outputs: superseded
+        shutil.rmtree(failed_dir, ignore_errors=True)
+    params = {**params, RESULTS_PARAM: str(out_dir)}
+    final = out_dir if outcome["status"] == "ok" else failed_dir
+    executed, html = final / f"{name}.ipynb", final / f"{name}.html"
+    record = RunRecord(
+        name=name,
+        status=outcome["status"],
+        duration_s=outcome["duration"],
+        results_dir=final,
+        error=outcome["error"],
+        metrics=outcome["metrics"],
+        executed_notebook=executed if executed.is_file() else None,
+        html=html if html.is_file() else None,
+        failed_cell=outcome["failed_cell"],
+        parameters=params,
+    )
+    if outcome["exc"] is not None and raise_on_error:
+        raise outcome["exc"]
+    return record
+
+
+def _relocate(executed: Path, stage: Path, final_dir: Path) -> None:
+    """Name the folder the run ends in, not the staging folder, in the executed notebook (the
+    injected ``results_dir`` and any printed path)."""
+    text = executed.read_text(encoding="utf-8")
+    if str(stage) in text:
+        executed.write_text(text.replace(str(stage), str(final_dir)), encoding="utf-8")
+
+
+#: the folder a failed (or interrupted) run's own outputs go to: ``results/NAME.failed/``
+FAILED_SUFFIX = ".failed"
+#: what marks a results folder as the kit's (older runs have no run.json)
+_RUN_OUTPUT = ("run.json", PROVENANCE_FILE, "*.ipynb", "metrics.json")
+
+
+class _RunFailed(Exception):
+    """The notebook failed: leave the staging folder as results/NAME.failed, keep results/NAME."""
+
+
+def _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, profile, overrides, kernel,
+             progress, timeout, start_timeout, outcome) -> None:
+    """Run the notebook into the staging folder ``stage``; fills ``outcome`` (status, error, ...).
+    Paths in provenance.json name where the folder ends: ``out_dir``, or ``failed_dir`` on failure."""
+    import papermill
+    from papermill.exceptions import PapermillExecutionError
+
+    executed, html_path, prov_path = stage / f"{name}.ipynb", stage / f"{name}.html", stage / PROVENANCE_FILE
+    params = dict(params)
+    params[RESULTS_PARAM] = str(stage)
+
+    def final(path, ok=True):
+        return str((out_dir if ok else failed_dir) / Path(path).name)
 
     provenance: dict[str, Any] = {
         "name": name,
@@ -329,10 +402,11 @@ def run_notebook(
         "error": None,
         "failed_cell": None,
         "notebook": str(nb_path),
-        "executed_notebook": str(executed),
-        "html": str(html_path),
+        "executed_notebook": final(executed),
+        "html": final(html_path),
         "results_dir": str(out_dir),
-        "parameters": params,
+        "staged_in": str(stage),
+        "parameters": {**params, RESULTS_PARAM: str(out_dir)},
         "params_file": str(params_file) if params_file else None,
         "profile": profile,
         "overrides": dict(overrides or {}),
@@ -375,6 +449,7 @@ def run_notebook(
         error = f"{exc.ename}: {exc.evalue}" if exc.evalue else str(exc.ename)
     except KeyboardInterrupt:
         provenance.update(status="interrupted", error="KeyboardInterrupt", end_time=_now(),
+                          results_dir=str(failed_dir), executed_notebook=final(executed, False), html=None,
                           duration_s=round(time.perf_counter() - start, 3))  # fmt: skip
         write_json(prov_path, provenance)
         raise
@@ -384,41 +459,30 @@ def run_notebook(
         provenance["traceback"] = _traceback.format_exc()
     duration = time.perf_counter() - start
 
+    ok = status == "ok"
     html_out: Path | None = None
     if executed.is_file():
+        _relocate(executed, stage, out_dir if ok else failed_dir)
         try:
             _export_html(executed, html_path)
             html_out = html_path
         except Exception as exc:  # the HTML is a convenience; never lose the run over it
             provenance["html_error"] = f"{type(exc).__name__}: {exc}"
-    metrics = load_metrics(out_dir)
+    metrics = load_metrics(stage)
     provenance.update(
         status=status,
         error=error,
         failed_cell=failed_cell,
-        html=str(html_out) if html_out else None,
-        executed_notebook=str(executed) if executed.is_file() else None,
+        results_dir=str(out_dir if ok else failed_dir),
+        html=final(html_out, ok) if html_out else None,
+        executed_notebook=final(executed, ok) if executed.is_file() else None,
         end_time=_now(),
         duration_s=round(duration, 3),
         metrics=metrics,
     )
     write_json(prov_path, provenance)
-
-    record = RunRecord(
-        name=name,
-        status=status,
-        duration_s=round(duration, 3),
-        results_dir=out_dir,
-        error=error,
-        metrics=metrics,
-        executed_notebook=executed if executed.is_file() else None,
-        html=html_out,
-        failed_cell=failed_cell,
-        parameters=params,
-    )
-    if exc_to_raise is not None and raise_on_error:
-        raise exc_to_raise
-    return record
+    outcome.update(status=status, error=error, failed_cell=failed_cell, exc=exc_to_raise,
+                   duration=round(duration, 3), metrics=metrics)
 
 
 # -- reproduce ---------------------------------------------------------------------------------
