@@ -140,3 +140,30 @@ def test_notebook_runs(env, tmp_path):
     assert metrics["frames"] == 3 and metrics["reprojection_px"]["all"] is not None
     assert metrics["reprojection_px"]["all"] < 30
     assert (rec.results_dir / "figures" / "overlay_strip.png").is_file()
+
+
+def test_two_runs_into_one_folder_leave_only_the_second(env, clip, body_model, tmp_path):
+    """Issue 16, defect 2: a 1-frame run after a 4-frame run into the same --out left the first
+    run's meshes/, avatar.glb and videos beside the new params.npz."""
+    from dexavatar.staging import sha256_file
+    from dexavatar.video.fit_video import fit_video
+
+    out = tmp_path / "out"
+    kw = dict(body_model=body_model, priors=env["priors"], progress=False, method_overrides={"lbfgs": {"iterations": 1}})
+    fit_video(clip[0], out=out, max_frames=4, videos=False, **kw)
+    assert len(list((out / "meshes").glob("*.obj"))) == 4 and (out / "avatar.glb").is_file()
+    second = fit_video(clip[0], out=out, max_frames=1, export=False, videos=False, **kw)
+    assert not (out / "meshes").exists() and not (out / "avatar.glb").exists()
+    with np.load(out / "params.npz") as z:
+        assert z["body_pose"].shape[0] == 1
+    report = json.loads((out / "report.json").read_text())
+    on_disk = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()} - {"report.json", "run.json"}
+    assert set(report["file_hashes"]) == on_disk
+    assert all(sha256_file(out / f) == h for f, h in report["file_hashes"].items())
+    assert second.files["report"] == out / "report.json"
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep")
+    with pytest.raises(ValueError, match="not a DexAvatar run"):  # a folder of other files: refused, untouched
+        fit_video(clip[0], out=mine, max_frames=1, export=False, videos=False, **kw)
+    assert (mine / "notes.txt").read_text() == "keep"

@@ -378,38 +378,20 @@ def _nan_none(x):
 
 
 # ------------------------------------------------------------------------------------ outputs
+#: what marks a folder as an earlier fit-video output (replaced whole by the next run)
+_VIDEO_OUTPUT = ("run.json", "report.json")
+
+
 def _check_out(out) -> Path | None:
+    """``out`` as a Path (None stays None), refused early when it is a file or a folder holding
+    files that are not an earlier fit-video run (:func:`dexavatar.staging.check_target`)."""
+    from dexavatar.staging import check_target
+
     if out is None:
         return None
     out = Path(out).expanduser()
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out}: exists and is not a folder; pass a folder for the outputs")
+    check_target(out, True, "--out", recognise=_VIDEO_OUTPUT)
     return out
-
-
-def _staging(out: Path) -> Path:
-    parent = out.parent if out.parent.is_dir() else None
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.fit-video-", dir=parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    staging.chmod(0o777 & ~umask)  # mkdtemp makes it private; the output folder should not be
-    return staging
-
-
-def _publish(staging: Path, out: Path) -> None:
-    """Move the staged outputs into ``out`` (created; files of the same names replaced)."""
-    if not out.exists():
-        out.parent.mkdir(parents=True, exist_ok=True)
-        shutil.move(str(staging), str(out))
-        return
-    for item in staging.iterdir():
-        target = out / item.name
-        if target.is_dir() and not target.is_symlink():
-            shutil.rmtree(target)
-        elif target.exists() or target.is_symlink():
-            target.unlink()
-        shutil.move(str(item), str(target))
-    shutil.rmtree(staging, ignore_errors=True)
 
 
 def _write_outputs(fit: VideoFit, folder: Path, body_model, export: bool, videos: bool, progress: bool) -> dict:
@@ -580,20 +562,19 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
                                                 progress=progress)
         report["seconds"]["total"] = round(time.perf_counter() - t_start, 3)
         return fit
-    staging = _staging(out)
-    try:
+    from dexavatar.experiments.record import to_jsonable
+    from dexavatar.staging import file_hashes, staged_output
+
+    # built in a staging folder beside out, swapped in whole on success (an earlier run's files
+    # never survive beside the new ones); out is untouched when anything fails
+    with staged_output(out, overwrite=True, what="--out", kind="fit-video", recognise=_VIDEO_OUTPUT) as staging:
         t_out = time.perf_counter()
         files = _write_outputs(fit, staging, body_model, export, videos, progress)
         report["seconds"]["outputs"] = round(time.perf_counter() - t_out, 3)
         report["seconds"]["total"] = round(time.perf_counter() - t_start, 3)
         report["files"] = sorted([p.name for p in files.values()] + ["report.json"])
-        from dexavatar.experiments.record import to_jsonable
-
+        report["file_hashes"] = file_hashes(staging)  # every file of the run (run.json aside) with its SHA-256
         (staging / "report.json").write_text(json.dumps(to_jsonable(report), indent=1) + "\n", encoding="utf-8")
-        _publish(staging, out)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
     fit.out = out
     fit.files = {k: out / Path(p).name for k, p in files.items()} | {"report": out / "report.json"}
     return fit
