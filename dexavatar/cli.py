@@ -5,7 +5,7 @@
     dexavatar run NAME [--params FILE] [--profile quick|full] [--set key=value ...]
     dexavatar reproduce [--profile quick|full] [--only NAME ...]
     dexavatar build-model [--force]
-    dexavatar fit INPUT --out DIR [--method dexavatar] [--meshes] [--overlays]
+    dexavatar fit INPUT --out DIR [--method dexavatar] [--meshes] [--overlays] [--overwrite] [--prior-budget B]
     dexavatar evaluate PRED_DIR GT_DIR [--out DIR]
     dexavatar fit-video VIDEO --out DIR
     dexavatar info
@@ -112,6 +112,14 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--overlays", action="store_true", help="render the fit over each frame (PNG)")
     fit.add_argument("--signs", nargs="+", metavar="SIGN", help="fit only these signs")
     fit.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    fit.add_argument("--overwrite", action="store_true",
+                     help="replace an earlier fit in --out whole (without it a used --out is refused)")
+    fit.add_argument("--prior-budget", default="fit", choices=["tiny", "quick", "fit", "full"],
+                     help="training budget of a prior checkpoint that is missing or was trained with a smaller "
+                          "budget (default: fit, minutes per prior on a CPU)")
+    fit.add_argument("--offimage-keypoints", default="error", choices=["error", "drop"],
+                     help="keypoints far outside the image: fail naming the frame (default), or give them "
+                          "confidence 0 and flag the frame 'offimage_keypoints'")
 
     ev = sub.add_parser("evaluate", help="TR-V2V of predicted meshes against SGNify-layout ground truth")
     ev.add_argument("pred_dir", metavar="PRED_DIR", help="<sign>/<frame:06d>.obj or <sign>/meshes/<frame:06d>.obj")
@@ -132,13 +140,37 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _cmd_fit(args: argparse.Namespace) -> int:
-    import numpy as np
+def _announce_prior_training(method, budget: str | None) -> None:
+    """Say, before it starts, which priors ``fit`` must train (missing, or trained with a smaller
+    budget than ``budget``), with what budget, and how to avoid it."""
+    from .priors.explore import BUDGET_RANK, checkpoint_budget
 
+    if not budget:
+        return
+    for part in ("body", "hand"):
+        name = getattr(method, f"{part}_prior", None)
+        if not name:
+            continue
+        path = paths.checkpoint_path(name)
+        if path.exists():
+            have = checkpoint_budget(path) or "tiny"
+            if BUDGET_RANK.get(have, 0) >= BUDGET_RANK[budget]:
+                continue
+            why = f"{_show(path)} was trained with the {have!r} budget"
+        else:
+            why = f"{_show(path)} does not exist"
+        print(f"training the {part} prior {name} with the {budget!r} budget first ({why}); this takes minutes "
+              f"on a CPU (the fitting budget 'fit' the longest). To skip it, copy a trained checkpoint to "
+              f"{_show(path)} or pass a smaller --prior-budget (tiny, quick)", file=sys.stderr, flush=True)
+
+
+def _cmd_fit(args: argparse.Namespace) -> int:
     from .body_model import load_body_model
-    from .fitting.fit import fit_signs, reprojection_error
+    from .data.detections import check_keypoint_range
+    from .fitting.fit import fit_signs, load_priors, reprojection_error
     from .fitting.methods import load_method
     from .fitting.outputs import save_fit
+    from .staging import check_target, new_run_id, staged_output
 
     method = load_method(args.method)
     model = load_body_model(args.model)
@@ -163,17 +195,36 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         if missing:
             raise UsageError(f"unknown sign(s) {missing}; the input has {[o.name for o in obs][:10]}")
         obs = [o for o in obs if o.name in args.signs]
-    results = fit_signs(obs, method, model, progress=not args.no_progress)
     out = Path(args.out).expanduser()
-    for r, o in zip(results, obs):
-        save_fit(r, out, model, meshes=args.meshes, overlays=args.overlays, frames=frames.get(o.name), observations=o)
-        rep = reprojection_error(r, o, model)
-        flagged = r.flagged_frames()
-        print(f"{r.name}: {r.num_frames} frames, {r.seconds / max(r.num_frames, 1):.2f} s/frame, reprojection "
-              f"{rep['all']:.1f} px" + (f", {len(flagged)} flagged frames" if flagged else "")
-              + (f", dominant hand {r.decision['used']}" if r.decision.get("used") else ""))
+    check_target(out, args.overwrite, "--out", recognise=_FIT_OUTPUT)  # before minutes of fitting
+    dropped = {}
+    for o in obs:  # keypoints far outside the image: an error, or confidence 0 with --offimage-keypoints drop
+        o.conf, dropped[o.name] = check_keypoint_range(o.kp2d, o.conf, o.image_size, frame_ids=o.frame_ids,
+                                                       source=f"sign {o.name!r}", drop=args.offimage_keypoints == "drop")
+    _announce_prior_training(method, args.prior_budget)
+    priors = load_priors(method, model, train_if_missing=args.prior_budget, progress=not args.no_progress)
+    run_id = new_run_id()
+    with staged_output(out, overwrite=args.overwrite, what="--out", kind="fit", run_id=run_id,
+                       recognise=_FIT_OUTPUT) as stage:
+        results = fit_signs(obs, method, model, priors=priors, progress=not args.no_progress)
+        lines = []
+        for r, o in zip(results, obs):
+            for t in dropped[o.name]:
+                r.flags[t] = sorted(set(r.flags[t]) | {"offimage_keypoints"})
+            save_fit(r, stage, model, meshes=args.meshes, overlays=args.overlays, frames=frames.get(o.name),
+                     observations=o, run_id=run_id)
+            rep = reprojection_error(r, o, model)
+            flagged = r.flagged_frames()
+            lines.append(f"{r.name}: {r.num_frames} frames, {r.seconds / max(r.num_frames, 1):.2f} s/frame, "
+                         f"reprojection {rep['all']:.1f} px" + (f", {len(flagged)} flagged frames" if flagged else "")
+                         + (f", dominant hand {r.decision['used']}" if r.decision.get("used") else ""))
+    print("\n".join(lines))
     print(f"fits: {_show(out)}")
     return EXIT_OK
+
+
+#: what marks a folder as an earlier ``dexavatar fit`` output (run.json, or sign folders with fit.json)
+_FIT_OUTPUT = ("run.json", "*/fit.json")
 
 
 def _read_sign_frames(sign_dir: Path, obs):
@@ -212,14 +263,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
         params_file = Path(args.params).expanduser()
         if not params_file.is_file():
             raise UsageError(f"parameter file {args.params} not found")
-    rec = run_notebook(
-        args.name,
-        params_file=params_file,
-        overrides=overrides,
-        profile=args.profile,
-        progress=not args.no_progress,
-        timeout=args.timeout,
-    )
+    try:
+        rec = run_notebook(
+            args.name,
+            params_file=params_file,
+            overrides=overrides,
+            profile=args.profile,
+            progress=not args.no_progress,
+            timeout=args.timeout,
+        )
+    except KeyboardInterrupt:
+        from .experiments.runner import resolve_notebook
+
+        try:
+            name = resolve_notebook(args.name)[0]
+        except ValueError:
+            name = args.name
+        where = paths.results_dir(name)
+        _error(f"interrupted: {_show(where)} is kept as it was; this run's partial outputs are in "
+               f"{_show(where.with_name(where.name + '.failed'))}")
+        return EXIT_INTERRUPTED
     target = rec.executed_notebook or rec.results_dir
     if not rec.ok:
         where = f" at In [{rec.failed_cell}]" if rec.failed_cell is not None else ""
@@ -339,7 +402,16 @@ COMMANDS["fit-video"] = _video_command
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
+    """Run the command line with ``argv`` (default ``sys.argv[1:]``); returns the exit code.
+    Ctrl-C at any point (even while the libraries load) ends with one line and exit code 130."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        _error("interrupted")
+        return EXIT_INTERRUPTED
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -92,8 +92,9 @@ def test_run_failing_notebook_exit_1(kit: Path, capsys: pytest.CaptureFixture):
     assert cli.main(["run", "01_bad", "--no-progress"]) == 1
     line = _one_error_line(capsys.readouterr().err)
     assert "RuntimeError: cell exploded" in line and "at In [3]" in line  # [1] parameters, [2] injected, [3] raise
-    assert str(Path("results") / "01_bad" / "01_bad.ipynb") in line
-    assert (kit / "results" / "01_bad" / "01_bad.ipynb").is_file()
+    # the failed run's notebook is kept beside results/01_bad (which keeps the last good run)
+    assert str(Path("results") / "01_bad.failed" / "01_bad.ipynb") in line
+    assert (kit / "results" / "01_bad.failed" / "01_bad.ipynb").is_file()
 
 
 def test_build_model_prints_path_last(kit: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture):

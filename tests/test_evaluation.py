@@ -329,3 +329,32 @@ def test_problem_listing_is_capped(tmp_path):
     msg = str(e.value)
     assert "12 problem(s)" in msg and "Long/000009.obj" in msg and "Long/000010.obj" not in msg
     assert "... and 2 more" in msg
+
+
+def test_evaluate_refuses_meshes_of_another_run(sgnify_gt, tmp_path, body_model):
+    """Issue 16, defect 1: a fit without --meshes into a folder that held another run's meshes
+    was scored on those stale meshes. fit.json lists its run's files with SHA-256 and the run id."""
+    from dexavatar.staging import file_hashes
+
+    pred = _copy_predictions(sgnify_gt, tmp_path / "pred")
+    shutil.move(str(pred / "Hallo"), str(tmp_path / "hallo_meshes"))
+    (pred / "Hallo").mkdir()
+    shutil.move(str(tmp_path / "hallo_meshes"), str(pred / "Hallo" / "meshes"))
+    for sign in ("Hallo", "Danke"):  # what `dexavatar fit --meshes` records
+        (pred / sign / "fit.json").write_text(json.dumps({"run_id": "run1", "files": file_hashes(pred / sign)}))
+    (pred / "run.json").write_text(json.dumps({"run_id": "run1"}))
+    assert evaluate_folders(pred, sgnify_gt, model=body_model, progress=False).table.loc["all", "frames"] == 3
+
+    # a later fit of Hallo without meshes (fit.json lists no meshes) beside the old run's meshes
+    (pred / "Hallo" / "fit.json").write_text(json.dumps({"run_id": "run1", "files": {"params.npz": "0" * 64}}))
+    with pytest.raises(EvaluationInputError, match=r"Hallo/meshes/000003.obj: not written by the fit"):
+        evaluate_folders(pred, sgnify_gt, model=body_model, progress=False)
+    # a mesh changed after the fit, and a sign from another run
+    (pred / "Hallo" / "fit.json").write_text(json.dumps({"run_id": "run1", "files": file_hashes(pred / "Hallo")}))
+    with open(pred / "Danke" / "meshes" / "000000.obj", "a") as fh:
+        fh.write("# edited\n")
+    with pytest.raises(EvaluationInputError, match=r"Danke/meshes/000000.obj: changed since"):
+        evaluate_folders(pred, sgnify_gt, model=body_model, progress=False)
+    (pred / "Danke" / "fit.json").write_text(json.dumps({"run_id": "run2", "files": file_hashes(pred / "Danke")}))
+    with pytest.raises(EvaluationInputError, match=r"Danke/: fit of run run2, but run.json names run run1"):
+        evaluate_folders(pred, sgnify_gt, model=body_model, progress=False)

@@ -14,6 +14,11 @@ it holds any ``.obj``)::
 
 Frame numbers are the video frame numbers of ``segment.json`` (not 0-based per clip). Every
 mesh must have the vertex order and count of the body model whose regions are used.
+
+A sign folder written by ``dexavatar fit`` has a ``fit.json`` that lists every file of its run
+with a SHA-256 (and the run id, which ``pred_dir/run.json`` shares): every mesh scored must be
+one of those files, unchanged, and every sign's fit must come from the same run, so meshes left
+over from another run are never credited to this one (:func:`check_run_files`).
 """
 from __future__ import annotations
 
@@ -28,7 +33,7 @@ import numpy as np
 from .metrics import Evaluation, evaluate_sequences
 
 __all__ = ["evaluate_folders", "evaluate_command", "main", "read_obj_vertices", "prediction_folder",
-           "EvaluationInputError"]
+           "EvaluationInputError", "check_run_files"]
 
 _SHOW = 10
 
@@ -61,6 +66,46 @@ def prediction_folder(pred_dir, sign: str) -> Path | None:
     if sub.is_dir() and any(sub.glob("*.obj")):
         return sub
     return base
+
+
+def check_run_files(pred_dir, plan: dict) -> list[str]:
+    """Problems with the provenance of the meshes in ``plan`` (``{sign: [(frame, mesh, gt), ...]}``):
+    a mesh not listed in its sign's ``fit.json`` ``files``, or changed since (SHA-256), and a
+    sign whose ``run_id`` differs from ``pred_dir/run.json``'s. Folders without ``fit.json``
+    (meshes from elsewhere) and ``fit.json`` files without a ``files`` list are not checked."""
+    from dexavatar.staging import sha256_file
+
+    pred_dir = Path(pred_dir)
+    problems = []
+    run_id = None
+    if (pred_dir / "run.json").is_file():
+        try:
+            run_id = json.loads((pred_dir / "run.json").read_text(encoding="utf-8")).get("run_id")
+        except (json.JSONDecodeError, AttributeError):
+            problems.append("run.json: not valid JSON")
+    for sign, rows in plan.items():
+        fit_json = pred_dir / sign / "fit.json"
+        if not fit_json.is_file():
+            continue
+        try:
+            meta = json.loads(fit_json.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as e:
+            problems.append(f"{sign}/fit.json: not valid JSON ({e})")
+            continue
+        listed = meta.get("files") if isinstance(meta, dict) else None
+        if not isinstance(listed, dict):
+            continue
+        if run_id is not None and meta.get("run_id") != run_id:
+            problems.append(f"{sign}/: fit of run {meta.get('run_id')}, but run.json names run {run_id} "
+                            "(signs from different fits mixed in one folder)")
+        for _f, mesh, _g in rows:
+            rel = Path(mesh).relative_to(pred_dir / sign).as_posix()
+            if rel not in listed:
+                problems.append(f"{sign}/{rel}: not written by the fit that {sign}/fit.json records (run "
+                                f"{meta.get('run_id')}); a stale mesh of another run")
+            elif sha256_file(mesh) != listed[rel]:
+                problems.append(f"{sign}/{rel}: changed since the fit recorded in {sign}/fit.json wrote it")
+    return problems
 
 
 def _listing(problems: list[str]) -> str:
@@ -173,6 +218,11 @@ def evaluate_folders(pred_dir, gt_dir, model=None, dominant: str = "right", allo
             "(allow_missing=True / --allow-missing skips missing frames and ignores extra ones):\n" + _listing(problems))
     if not plan:
         raise EvaluationInputError(f"predictions {pred_dir}: no predicted frame to evaluate for any sign")
+    foreign = check_run_files(pred_dir, plan)
+    if foreign:
+        raise EvaluationInputError(
+            f"predictions {pred_dir}: {len(foreign)} mesh(es) do not belong to the run the folder's fit.json "
+            "names; refit into a new folder (dexavatar fit --meshes --out NEW, or --overwrite):\n" + _listing(foreign))
 
     # ---- read and evaluate, one sign at a time (meshes are not kept)
     model = _resolve_model(model)

@@ -7,7 +7,9 @@
                        ``left_hand_pose``, ``right_hand_pose`` (T, ...), ``betas``), the latents
                        (``latent_body``, ``latent_left``, ``latent_right``) where a prior was used,
                        the camera (``camera_K`` (3, 3), ``camera_R``, ``camera_t``, ``image_size``)
-``fit.json``           method, decision of the Hand Decision Maker, per-frame flags, seconds
+``fit.json``           method, decision of the Hand Decision Maker, per-frame flags, seconds, the
+                       ``run_id`` of the fit and ``files``: every other file of the sign folder with
+                       its SHA-256 (``dexavatar evaluate`` checks the meshes against it)
 ``losses.csv``         the per-term loss history (frame, stage, step, terms)
 ``meshes/``            ``<frame:06d>.obj`` per frame (optional; ~1 MB each for the open model)
 ``overlays/``          ``<frame:06d>.png`` the fit drawn over the input frame (optional)
@@ -16,6 +18,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -73,24 +76,32 @@ def render_overlays(vertices, faces, camera, frames=None, keypoints=None, conf=N
 
 
 def save_fit(result: FitResult, folder, body_model=None, meshes: bool = False, overlays: bool = False,
-             frames=None, observations=None) -> Path:
+             frames=None, observations=None, run_id: str | None = None) -> Path:
     """Write one sign's fit to ``folder/<sign>/`` (module doc). ``meshes`` / ``overlays`` need
     ``body_model``; overlays use ``frames`` (T, H, W, 3) when given and draw
-    ``observations``' keypoints."""
+    ``observations``' keypoints. ``run_id``: the run the fit belongs to (default: a new id).
+
+    The sign folder ends holding this fit only: outputs of an earlier fit there (``meshes/``,
+    ``overlays/``, ``losses.csv``) are removed first, and ``fit.json`` (written last) lists every
+    file with its SHA-256."""
+    from dexavatar.staging import file_hashes, new_run_id
+
+    if (meshes or overlays) and body_model is None:
+        raise ValueError("save_fit: meshes / overlays need the body model")
     out = Path(folder) / result.name
     out.mkdir(parents=True, exist_ok=True)
+    for stale in ("meshes", "overlays"):
+        if (out / stale).is_dir():
+            shutil.rmtree(out / stale)
+    for stale in ("losses.csv", "fit.json"):
+        (out / stale).unlink(missing_ok=True)
     arrays = {k: np.asarray(result.params[k]) for k in _PARAMS}
     arrays.update({f"latent_{k}": v for k, v in result.latents.items()})
     arrays.update(_camera_arrays(result.camera))
     np.savez_compressed(out / "params.npz", **arrays)
-    meta = {"sign": result.name, "method": result.method, "frames": result.num_frames, "seconds": round(result.seconds, 4),
-            "decision": result.decision, "flags": result.flags}
-    (out / "fit.json").write_text(json.dumps(meta, indent=1, default=_json_default))
     if result.history is not None:
         result.history.to_csv(out / "losses.csv", index=False, float_format="%.6g")
     if meshes or overlays:
-        if body_model is None:
-            raise ValueError("save_fit: meshes / overlays need the body model")
         verts = fit_vertices(result, body_model)
         if meshes:
             write_meshes(verts, body_model.faces_np, out / "meshes")
@@ -103,6 +114,10 @@ def save_fit(result: FitResult, folder, body_model=None, meshes: bool = False, o
             imgs = render_overlays(verts, body_model.faces_np, result.camera, frames, kp, conf)
             for t, img in enumerate(imgs):
                 save_png(img, out / "overlays" / f"{t:06d}.png")
+    meta = {"sign": result.name, "method": result.method, "frames": result.num_frames, "seconds": round(result.seconds, 4),
+            "decision": result.decision, "flags": result.flags, "run_id": run_id or new_run_id(),
+            "files": file_hashes(out, exclude=("fit.json",))}
+    (out / "fit.json").write_text(json.dumps(meta, indent=1, default=_json_default))
     return out
 
 
