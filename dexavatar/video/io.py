@@ -16,7 +16,6 @@ names the file and says what to do; no decoder traceback escapes.
 """
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
