@@ -17,7 +17,7 @@ from dexavatar.render import rendering_available
 pytestmark = [
     pytest.mark.skipif(not rendering_available(), reason="off-screen rendering (OSMesa) unavailable"),
     pytest.mark.skipif(importlib.util.find_spec("mediapipe") is None,
-                       reason="mediapipe not installed (optional extra: `make detect`)"),
+                       reason="mediapipe not installed (in environment.txt: `make setup`)"),
 ]
 T = 6
 #: a fast fit: 3 LBFGS iterations a stage, latents started at the encoder's mean of the targets

@@ -105,7 +105,8 @@ def test_05_fit_sign(tmp_path, open_model_path, monkeypatch):
     preset.write_text("base: dexavatar\nlabel: quickfit\nbody_prior: ''\nhand_prior: ''\nlatent_init: encode\n"
                       "lbfgs: {iterations: 5}\n")
     record = run_notebook("05_fit_sign", results_root=tmp_path, progress=False,
-                          overrides={"eval_profile": "tiny", "methods": ["init_only", str(preset)], "turntable_views": 2})
+                          overrides={"eval_profile": "tiny", "methods": ["init_only", str(preset)],
+                                     "trace_methods": ["init_only", str(preset)], "turntable_views": 2})
     assert record.ok, record.error
     out = tmp_path / "05_fit_sign"
     m = json.loads((out / "metrics.json").read_text())
@@ -116,3 +117,11 @@ def test_05_fit_sign(tmp_path, open_model_path, monkeypatch):
     for name in ("overlays", "loss_curves", "per_frame_error"):
         assert (out / "figures" / f"{name}.png").exists(), name
     assert (out / "tables" / "fit_summary.csv").exists()
+    # the stage trace: the start, each of the preset's three stages, and init-only's single row
+    trace = {(r["method"], r["stage"]): r for r in m["stage_trace"]}
+    assert [s for (meth, s) in trace if meth == "quickfit"] == ["start", "stage 1", "stage 2", "stage 3"]
+    assert ("init-only", "final") in trace
+    start, end = trace[("quickfit", "start")], trace[("quickfit", "stage 3")]
+    assert end["UBody(-F)"] < start["UBody(-F)"] + 5.0  # a 5-iteration fit from the regressor's pose: no blow-up
+    assert 0 <= end["orient_median_deg"] < 30
+    assert (out / "figures" / "stage_trace.png").exists()

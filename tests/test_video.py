@@ -21,9 +21,9 @@ needs_render = pytest.mark.skipif(not rendering_available(), reason="off-screen 
 HAS_MEDIAPIPE = importlib.util.find_spec("mediapipe") is not None
 HAS_POSE_FORMAT = importlib.util.find_spec("pose_format") is not None
 needs_mediapipe = pytest.mark.skipif(
-    not HAS_MEDIAPIPE, reason="mediapipe not installed (optional extra: `make detect`)")
+    not HAS_MEDIAPIPE, reason="mediapipe not installed (in environment.txt: `make setup`)")
 needs_pose_format = pytest.mark.skipif(
-    not HAS_POSE_FORMAT, reason="pose-format not installed (optional extra: `make detect`)")
+    not HAS_POSE_FORMAT, reason="pose-format not installed (in environment.txt: `make setup`)")
 
 W, H, T = 384, 288, 6
 BACKGROUND = (70, 90, 110)
@@ -158,7 +158,7 @@ def test_detect_without_mediapipe_names_the_install(monkeypatch):
         return real_import(name, *args, **kwargs)
 
     monkeypatch.setattr(builtins, "__import__", fake_import)
-    with pytest.raises(detect.DetectorUnavailable, match="make detect"):
+    with pytest.raises(detect.DetectorUnavailable, match="environment.txt"):
         detect.detect_holistic(np.zeros((1, 8, 8, 3), np.uint8), progress=False)
 
 

@@ -280,7 +280,7 @@ def load_keypoints_folder(folder):
     "mmpose", "sapiens" or "openpose", detected from the files. Points that were NaN / inf in
     the files have confidence 0 and xy NaN (SignObservations then flags the frame)."""
     from dexavatar.data.detections import (DetectionFormatError, _read_json, load_mmpose_wholebody,
-                                           load_openpose_folder, load_sapiens_json)
+                                           load_openpose_folder, load_sapiens_json, order_by_frame_number)
 
     folder = Path(folder)
     if not folder.is_dir():
@@ -288,7 +288,8 @@ def load_keypoints_folder(folder):
     if any(folder.glob("*_keypoints.json")):
         kp = load_openpose_folder(folder)
         xy, conf = openpose_to_coco_wholebody(kp)
-        files = sorted(f for f in folder.glob("*_keypoints.json") if f.is_file())
+        files, _ = order_by_frame_number([f for f in folder.glob("*_keypoints.json") if f.is_file()], folder,
+                                         strip="_keypoints.json", what="OpenPose files")  # the loader's row order
         bad = np.array([_has_nonfinite(_read_json(f).get("people")) for f in files])
         return _mark_nonfinite(xy, conf, bad), conf, kp.frame_ids, "openpose"
     files = sorted(f for f in folder.glob("*.json") if f.is_file())
@@ -305,6 +306,7 @@ def load_keypoints_folder(folder):
             bad = np.array([f in bad_ids for f in kp.frame_ids], bool)
             return _mark_nonfinite(kp.xy, kp.conf, bad), kp.conf, kp.frame_ids, "mmpose"
     kp = load_sapiens_json(folder)
+    files, _ = order_by_frame_number(files, folder, what="Sapiens files")  # the loader's row order
     bad = np.array([_has_nonfinite(_read_json(f).get("instance_info")) for f in files], bool)
     return _mark_nonfinite(kp.xy, kp.conf, bad), kp.conf, kp.frame_ids, "sapiens"
 

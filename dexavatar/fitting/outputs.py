@@ -98,6 +98,8 @@ def save_fit(result: FitResult, folder, body_model=None, meshes: bool = False, o
     arrays = {k: np.asarray(result.params[k]) for k in _PARAMS}
     arrays.update({f"latent_{k}": v for k, v in result.latents.items()})
     arrays.update(_camera_arrays(result.camera))
+    for j, stage in enumerate(result.stage_params):  # the parameters after each stage (stage_trace)
+        arrays.update({f"stage{j}__{k}": np.asarray(v) for k, v in stage.items()})
     np.savez_compressed(out / "params.npz", **arrays)
     if result.history is not None:
         result.history.to_csv(out / "losses.csv", index=False, float_format="%.6g")
@@ -115,7 +117,8 @@ def save_fit(result: FitResult, folder, body_model=None, meshes: bool = False, o
             for t, img in enumerate(imgs):
                 save_png(img, out / "overlays" / f"{t:06d}.png")
     meta = {"sign": result.name, "method": result.method, "frames": result.num_frames, "seconds": round(result.seconds, 4),
-            "decision": result.decision, "flags": result.flags, "run_id": run_id or new_run_id(),
+            "decision": result.decision, "flags": result.flags, "stage_names": list(result.stage_names),
+            "run_id": run_id or new_run_id(),
             "files": file_hashes(out, exclude=("fit.json",))}
     (out / "fit.json").write_text(json.dumps(meta, indent=1, default=_json_default))
     return out
@@ -152,6 +155,9 @@ def load_fit(sign_folder) -> FitResult:
         camera = PinholeCamera(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), int(w), int(h),
                                arrays["camera_R"], arrays["camera_t"])
     hist = pd.read_csv(folder / "losses.csv") if (folder / "losses.csv").exists() else None
+    names = list(meta.get("stage_names", []))
+    stages = [{k.split("__", 1)[1]: v for k, v in arrays.items() if k.startswith(f"stage{j}__")} for j in range(len(names))]
     return FitResult(meta.get("sign", folder.name), meta.get("method", ""), {k: arrays[k] for k in _PARAMS},
                      {k[len("latent_"):]: v for k, v in arrays.items() if k.startswith("latent_")},
-                     meta.get("flags", []), hist, meta.get("decision", {}), float(meta.get("seconds", 0.0)), camera)
+                     meta.get("flags", []), hist, meta.get("decision", {}), float(meta.get("seconds", 0.0)), camera,
+                     stage_params=stages if all(stages) else [], stage_names=names if all(stages) else [])

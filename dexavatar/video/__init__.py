@@ -3,7 +3,7 @@
 - :mod:`~dexavatar.video.io`: :func:`read_frames` (a video file or a folder of images) and
   :func:`write_video`; every unreadable input raises :class:`VideoInputError`.
 - :mod:`~dexavatar.video.detect`: :func:`detect_holistic`, offline MediaPipe Holistic
-  (optional extra: ``make detect``) mapped into COCO-WholeBody 133.
+  (in environment.txt) mapped into COCO-WholeBody 133.
 - :mod:`~dexavatar.video.pose_file`: :func:`load_pose_file` for ``.pose`` files of the
   ``pose-format`` package (MediaPipe Holistic or OpenPose layout).
 - :mod:`~dexavatar.video.initialise`: :func:`camera_from_torso`, a camera and per-frame body

@@ -1,6 +1,6 @@
 """``.pose`` files of the ``pose-format`` package -> COCO-WholeBody 133 :class:`Keypoints2D`.
 
-``pose-format`` (sign-language-processing/pose; optional extra, ``make detect``) stores poses as
+``pose-format`` (sign-language-processing/pose; in environment.txt) stores poses as
 a header of named components, each a list of named points, and a body of
 ``data (frames, people, points, dims)`` (a masked array) with ``confidence (frames, people,
 points)``. Two layouts are read, recognised by their component names:
