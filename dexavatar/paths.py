@@ -25,6 +25,7 @@ __all__ = [
     "checkpoint_path",
     "results_root",
     "results_dir",
+    "resolve_results_dir",
     "notebooks_dir",
     "notebook_path",
     "params_dir",
@@ -65,6 +66,23 @@ def results_root() -> Path:
 def results_dir(name: str) -> Path:
     """Output folder of one experiment, e.g. ``results/00_body_model``."""
     return results_root() / name
+
+
+def resolve_results_dir(results_dir: str | os.PathLike) -> Path:
+    """A notebook's ``results_dir`` parameter as an absolute folder, wherever the notebook runs.
+
+    An absolute path (what the runner injects) is kept. A relative one is taken from the
+    repository root, not from the kernel's working directory: a notebook opened by hand in
+    JupyterLab (working directory ``notebooks/``) with its default ``"results/NAME"`` writes into
+    ``<repo>/results/NAME``, the folder ``dexavatar run`` and the report use (below
+    ``$DEXAVATAR_RESULTS`` when that is set)."""
+    path = Path(results_dir).expanduser()
+    if path.is_absolute():
+        return path
+    parts = path.parts
+    if parts and parts[0] == "results":
+        return results_root().joinpath(*parts[1:]) if len(parts) > 1 else results_root()
+    return REPO_ROOT / path
 
 
 def notebooks_dir() -> Path:
