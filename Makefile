@@ -14,15 +14,39 @@ PROFILE ?= quick
 CHECK ?=
 STAMP := $(VENV)/.installed
 
-.PHONY: reproduce test setup osmesa model detect benchmarks clean-results
+.PHONY: reproduce test setup osmesa model detect benchmarks clean-results nbstripout browser
+
+# the output-stripping git filter of notebooks/*.ipynb (.gitattributes): a notebook saved from
+# JupyterLab is committed without outputs, execution counts, widget state or Lab's language_info
+# additions; cell ids are kept (the committed sources' ids stay stable)
+NBSTRIP_KEYS := metadata.widgets metadata.language_info.codemirror_mode metadata.language_info.file_extension \
+	metadata.language_info.mimetype metadata.language_info.nbconvert_exporter \
+	metadata.language_info.pygments_lexer metadata.language_info.version metadata.papermill \
+	cell.metadata.papermill cell.metadata.execution cell.metadata.scrolled cell.metadata.collapsed
+NBSTRIP := '$(abspath $(VENV))/bin/python' -m nbstripout --keep-id --extra-keys '$(NBSTRIP_KEYS)'
 
 reproduce: setup osmesa model
 	$(PY) -m dexavatar reproduce --profile $(PROFILE)$(if $(CHECK), --check)
 
-test: setup osmesa model
+test: setup osmesa browser model
 	$(PY) -m pytest -q
 
-setup: $(STAMP)
+setup: $(STAMP) nbstripout
+
+nbstripout: $(STAMP)
+	@if git rev-parse --is-inside-work-tree >/dev/null 2>&1; then \
+		git config filter.nbstripout.clean "$(NBSTRIP)" && git config filter.nbstripout.smudge cat && \
+		git config diff.ipynb.textconv "$(NBSTRIP) -t"; fi
+
+# the browser test (tests/test_browser.py) drives the system chromium through playwright
+browser:
+	@if command -v chromium >/dev/null || command -v chromium-browser >/dev/null; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		echo "installing chromium (the browser test)"; \
+		apt-get install -y -qq chromium >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq chromium; }; \
+	else \
+		echo "NOTE: the browser test needs chromium (skipped without it). Run:  sudo apt-get install -y chromium"; \
+	fi
 
 $(STAMP): environment.txt pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 10) else "Python >= 3.10 is needed (found " + sys.version.split()[0] + "); set PYTHON=python3.11")'

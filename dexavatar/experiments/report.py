@@ -20,6 +20,7 @@ import pandas as pd
 
 from .. import paths
 from .record import portable
+from .scan import git_ignored
 
 __all__ = ["build_report", "check_orderings", "read_kit_table", "ORDERING_CLAIMS", "REPORT_FILE", "notebook_entries"]
 
@@ -289,8 +290,13 @@ def build_report(results_root=None, profile: str | None = "quick") -> Path:
             rel = f.relative_to(root).as_posix()
             lines += [f"![{name}: {f.stem}]({rel})", ""]
         rest = [f for f in figs if f not in shown]
-        if rest:
-            lines += ["Other figures: " + ", ".join(f"[{f.stem}]({f.relative_to(root).as_posix()})" for f in rest), ""]
+        uncommitted = git_ignored(rest)  # e.g. the multi-MB noise panels: named, not linked
+        kept = [f for f in rest if f.resolve() not in uncommitted]
+        if kept:
+            lines += ["Other figures: " + ", ".join(f"[{f.stem}]({f.relative_to(root).as_posix()})" for f in kept), ""]
+        if uncommitted:
+            lines += ["Not committed (too large; written by the run): "
+                      + ", ".join(f"`{f.relative_to(root).as_posix()}`" for f in rest if f not in kept), ""]
     path = root / REPORT_FILE
     path.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
     return path

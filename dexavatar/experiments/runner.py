@@ -260,14 +260,9 @@ def _now() -> str:
 
 
 def _export_html(executed: Path, html_path: Path) -> None:
-    import nbformat
-    from nbconvert import HTMLExporter
+    from .html import export_html  # images inline with alt text, no machine paths (issue 14)
 
-    nb = nbformat.read(str(executed), as_version=4)
-    quiet = logging.getLogger("dexavatar.html_export")  # nbconvert warns about images without alt text
-    quiet.setLevel(logging.ERROR)
-    body, _ = HTMLExporter(log=quiet).from_notebook_node(nb, resources={"metadata": {"name": executed.stem}})
-    html_path.write_text(body, encoding="utf-8")
+    export_html(executed, html_path)
 
 
 def run_notebook(
@@ -532,11 +527,13 @@ def reproduce(
     )
     print(f"\n{summary}", end="", file=stream)
     if names is None or len(records) > 1:
+        from .html import write_index
         from .report import build_report
 
         try:
             report = build_report(root, profile)
             print(f"report: {report}", file=stream)
+            print(f"index: {write_index(root)}", file=stream)
         except Exception as exc:  # the notebooks' outputs stay; only the report is missing
             print(f"report: not written ({type(exc).__name__}: {exc})", file=stream)
     stream.flush() if hasattr(stream, "flush") else None

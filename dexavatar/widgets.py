@@ -1,0 +1,216 @@
+"""Interactive widgets of the classroom notebooks (00_body_model, 10_explore_priors).
+
+Each function returns an ``ipywidgets`` box that the notebook displays with one call: sliders on
+the left, the body re-rendered off-screen (the kit's renderer, the same pictures as the static
+figures) on the right. :func:`mesh_view` is an inline 3D view (rotate, zoom) built with plotly's
+``Mesh3d``; it is shown with plotly's mime renderer, which JupyterLab draws with the plotly
+extension installed with the package: nothing is fetched from a CDN.
+
+The static PNGs of the notebooks stay what papermill runs and the reports show; these widgets are
+for people working in JupyterLab. Every widget keeps its last rendered picture as PNG bytes in
+``box.view.value`` (an ``ipywidgets.Image``), so a test can move a slider and see the picture
+change.
+"""
+from __future__ import annotations
+
+import io
+from typing import Sequence
+
+import numpy as np
+import torch
+
+__all__ = ["png_bytes", "mesh_figure", "mesh_view", "body_panel", "latent_panel", "interpolation_panel",
+           "prior_warning"]
+
+#: body joints offered by the joint panel of notebook 00 (the arms move the most)
+PANEL_JOINTS = ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist",
+                "spine1", "spine2", "spine3", "neck", "head", "left_collar", "right_collar")
+_SKIN = "#d9b38c"
+
+
+def png_bytes(image: np.ndarray) -> bytes:
+    """An ``(H, W, 3|4) uint8`` image as PNG bytes."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.asarray(image, dtype=np.uint8)).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def _vertices(body_model, params: dict) -> np.ndarray:
+    with torch.no_grad():
+        return body_model(**params).vertices[0].detach().numpy()
+
+
+def mesh_figure(vertices, faces, title: str = "", color: str = _SKIN):
+    """A plotly figure of one mesh (``Mesh3d``, y up as in SMPL-X, equal axes)."""
+    import plotly.graph_objects as go
+
+    v = np.asarray(vertices, dtype=np.float32)
+    f = np.asarray(faces, dtype=np.int32)
+    mesh = go.Mesh3d(x=v[:, 0], y=v[:, 2], z=v[:, 1], i=f[:, 0], j=f[:, 1], k=f[:, 2], color=color,
+                     flatshading=False, lighting={"ambient": 0.45, "diffuse": 0.8, "specular": 0.15},
+                     hoverinfo="skip", name=title or "mesh")
+    fig = go.Figure(mesh)
+    hidden = {"visible": False}
+    fig.update_layout(title=title or None, width=460, height=520, margin={"l": 0, "r": 0, "t": 30 if title else 0, "b": 0},
+                      scene={"aspectmode": "data", "xaxis": hidden, "yaxis": hidden, "zaxis": hidden,
+                             "camera": {"eye": {"x": 0.0, "y": -2.0, "z": 0.3}, "up": {"x": 0, "y": 0, "z": 1}}})
+    return fig
+
+
+def mesh_view(body_model, pose: str | dict = "signer_space", title: str | None = None):
+    """An inline, rotatable 3D view of the body in a named demo pose (or a parameter dict).
+
+    Returns an ``ipywidgets.Output`` holding the plotly figure (mime renderer: JupyterLab draws it
+    offline with the extension plotly installs; the HTML export keeps the static figures)."""
+    import ipywidgets as w
+    from dexavatar.body_model.poses import demo_pose
+
+    params = demo_pose(pose, body_model) if isinstance(pose, str) else pose
+    name = title if title is not None else (pose.replace("_", " ") if isinstance(pose, str) else "")
+    out = w.Output(layout={"width": "480px"})
+    out.add_class("dexavatar-mesh-view")
+    with out:
+        mesh_figure(_vertices(body_model, params), body_model.faces_np, name).show(renderer="plotly_mimetype")
+    return out
+
+
+def _render_body(body_model, params: dict, kind: str = "body") -> bytes:
+    from dexavatar import render, scenes
+
+    v = _vertices(body_model, params)
+    if kind == "hand":
+        camera = scenes.hand_camera(body_model, "right", None, 320, 280)
+    else:
+        camera = scenes.body_camera(320, 520)
+    return png_bytes(render.render_mesh(v, body_model.faces_np, camera, supersample=2))
+
+
+def _panel(sliders: Sequence, view, caption: str):
+    import ipywidgets as w
+
+    box = w.HBox([w.VBox([w.HTML(f"<b>{caption}</b>"), *sliders], layout={"width": "380px"}), view])
+    box.add_class("dexavatar-panel")
+    box.view = view
+    box.sliders = list(sliders)
+    return box
+
+
+def body_panel(body_model, pose: str = "arms_down", joints: Sequence[str] = PANEL_JOINTS, n_betas: int = 3):
+    """Joint and shape sliders that re-render the body: pick a joint, turn it about x / y / z
+    (degrees, added to ``pose``), move the first ``n_betas`` shape coefficients."""
+    import ipywidgets as w
+    from dexavatar.body_model import joint_index
+    from dexavatar.body_model.poses import demo_pose
+
+    base = demo_pose(pose, body_model)
+    n_betas = min(int(n_betas), int(getattr(body_model, "num_betas", n_betas)))
+    angles = {j: np.zeros(3) for j in joints}  # degrees per joint, kept when the dropdown changes
+    joint = w.Dropdown(options=list(joints), value=joints[0], description="joint")
+    axes = [w.FloatSlider(0.0, min=-120, max=120, step=5, description=f"{a} (deg)", continuous_update=False)
+            for a in "xyz"]
+    betas = [w.FloatSlider(0.0, min=-3, max=3, step=0.25, description=f"beta {i}", continuous_update=False)
+             for i in range(n_betas)]
+    view = w.Image(format="png", layout={"width": "320px"})
+    syncing = [False]
+
+    def params() -> dict:
+        p = {k: v.clone() for k, v in base.items()}
+        body = p["body_pose"][0]
+        for name, deg in angles.items():
+            body[joint_index(name) - 1] += torch.as_tensor(np.deg2rad(deg), dtype=body.dtype)
+        if betas:
+            p["betas"] = torch.tensor([[s.value for s in betas]], dtype=torch.float32)
+        return p
+
+    def redraw(*_):
+        if syncing[0]:
+            return
+        angles[joint.value] = np.array([s.value for s in axes])
+        view.value = _render_body(body_model, params())
+
+    def pick(change):
+        syncing[0] = True
+        for s, a in zip(axes, angles[change["new"]]):
+            s.value = float(a)
+        syncing[0] = False
+
+    joint.observe(pick, names="value")
+    for s in (*axes, *betas):
+        s.observe(redraw, names="value")
+    redraw()
+    return _panel([joint, *axes, *betas], view, f"Pose '{pose.replace('_', ' ')}' plus your rotations; body shape")
+
+
+def _decode(prior, z: torch.Tensor) -> torch.Tensor:
+    with torch.no_grad():
+        return prior.decode(z)["pose"]
+
+
+def _params(kind: str, pose: torch.Tensor) -> dict:
+    pose = pose.reshape(1, *pose.shape[-2:]).to(torch.float32)
+    return {"right_hand_pose": pose} if kind == "hand" else {"body_pose": pose}
+
+
+def latent_panel(prior, kind: str, body_model, dims: Sequence[int] = (0, 1, 2), limit: float = 3.0):
+    """Sliders over latent coordinates ``dims`` of a prior (the others stay 0); each move decodes
+    the code and re-renders the pose (``kind``: "body" or "hand", shown as a right hand)."""
+    import ipywidgets as w
+
+    prior.eval()
+    dims = [int(d) for d in dims if 0 <= int(d) < prior.latent_dim]
+    sliders = [w.FloatSlider(0.0, min=-limit, max=limit, step=0.25, description=f"z[{d}]", continuous_update=False)
+               for d in dims]
+    view = w.Image(format="png", layout={"width": "320px"})
+
+    def redraw(*_):
+        z = torch.zeros(1, prior.latent_dim)
+        for d, s in zip(dims, sliders):
+            z[0, d] = s.value
+        view.value = _render_body(body_model, _params(kind, _decode(prior, z)[0]), kind)
+
+    for s in sliders:
+        s.observe(redraw, names="value")
+    redraw()
+    return _panel(sliders, view, f"{kind} prior: latent coordinates (standard deviations)")
+
+
+def interpolation_panel(prior, kind: str, body_model, pose_a: torch.Tensor, pose_b: torch.Tensor):
+    """A slider ``t`` along the straight line between the latent means of two poses."""
+    import ipywidgets as w
+
+    prior.eval()
+    with torch.no_grad():
+        za = prior.encode(pose_a.reshape(1, *pose_a.shape[-2:]).float()).mean
+        zb = prior.encode(pose_b.reshape(1, *pose_b.shape[-2:]).float()).mean
+    t = w.FloatSlider(0.0, min=0.0, max=1.0, step=0.05, description="t", continuous_update=False)
+    view = w.Image(format="png", layout={"width": "320px"})
+
+    def redraw(*_):
+        z = (1 - t.value) * za + t.value * zb
+        view.value = _render_body(body_model, _params(kind, _decode(prior, z)[0]), kind)
+
+    t.observe(redraw, names="value")
+    redraw()
+    return _panel([t], view, f"{kind} prior: from the first pose (t = 0) to the second (t = 1)")
+
+
+def prior_warning(*infos: dict):
+    """A visible warning (HTML) when a prior was trained with the tiny budget (the fallback of
+    :func:`~dexavatar.priors.explore.load_or_train_prior` when no trained checkpoint exists);
+    None when every prior comes from a real training run. ``infos``: the info dicts it returns."""
+    from IPython.display import HTML
+
+    weak = [i for i in infos if (i.get("train_profile") or "tiny") == "tiny"]
+    if not weak:
+        return None
+    names = ", ".join(f"<code>{i.get('name')}</code>" for i in weak)
+    return HTML(
+        '<div class="dexavatar-warning" role="alert" style="border-left:6px solid #d9822b;'
+        'background:#fff4e5;padding:8px 12px;margin:6px 0">'
+        f"<b>Warning: tiny priors.</b> No trained checkpoint was found for {names}, so "
+        f"{'it was' if len(weak) == 1 else 'they were'} trained here with the tiny budget (seconds "
+        "of training). Its samples, traversals and interpolations teach little: expect nearly "
+        "identical, twisted poses. Run <code>make reproduce</code> (or notebooks 03 / 04) first to "
+        "train the priors properly, then rerun this notebook.</div>")
