@@ -14,12 +14,13 @@ change.
 from __future__ import annotations
 
 import io
+import json
 from typing import Sequence
 
 import numpy as np
 import torch
 
-__all__ = ["png_bytes", "mesh_figure", "mesh_view", "body_panel", "latent_panel", "interpolation_panel",
+__all__ = ["png_bytes", "mesh_figure", "MeshView", "mesh_view", "body_panel", "latent_panel", "interpolation_panel",
            "prior_warning"]
 
 #: body joints offered by the joint panel of notebook 00 (the arms move the most)
@@ -59,21 +60,26 @@ def mesh_figure(vertices, faces, title: str = "", color: str = _SKIN):
     return fig
 
 
-def mesh_view(body_model, pose: str | dict = "signer_space", title: str | None = None):
-    """An inline, rotatable 3D view of the body in a named demo pose (or a parameter dict).
+class MeshView:
+    """A plotly figure shown through its mime type only (``application/vnd.plotly.v1+json``):
+    JupyterLab draws it (rotate, zoom) with the plotly extension installed with the package; no
+    plotly.js is written into the notebook and nothing is fetched from a CDN."""
 
-    Returns an ``ipywidgets.Output`` holding the plotly figure (mime renderer: JupyterLab draws it
-    offline with the extension plotly installs; the HTML export keeps the static figures)."""
-    import ipywidgets as w
+    def __init__(self, figure):
+        self.figure = figure
+
+    def _repr_mimebundle_(self, include=None, exclude=None):
+        return {"application/vnd.plotly.v1+json": json.loads(self.figure.to_json()),
+                "text/plain": f"<3D view: {self.figure.layout.title.text or 'mesh'} (open in JupyterLab to rotate)>"}
+
+
+def mesh_view(body_model, pose: str | dict = "signer_space", title: str | None = None) -> MeshView:
+    """An inline, rotatable 3D view of the body in a named demo pose (or a parameter dict)."""
     from dexavatar.body_model.poses import demo_pose
 
     params = demo_pose(pose, body_model) if isinstance(pose, str) else pose
     name = title if title is not None else (pose.replace("_", " ") if isinstance(pose, str) else "")
-    out = w.Output(layout={"width": "480px"})
-    out.add_class("dexavatar-mesh-view")
-    with out:
-        mesh_figure(_vertices(body_model, params), body_model.faces_np, name).show(renderer="plotly_mimetype")
-    return out
+    return MeshView(mesh_figure(_vertices(body_model, params), body_model.faces_np, name))
 
 
 def _render_body(body_model, params: dict, kind: str = "body") -> bytes:

@@ -1,0 +1,169 @@
+"""Classroom and reports (issue 14): results_dir of notebooks opened by hand, the widgets, the
+tiny-prior warning, the HTML exports and the index page."""
+from __future__ import annotations
+
+import base64
+import io
+import json
+
+import nbformat
+import numpy as np
+import pytest
+import torch
+
+from dexavatar import paths
+
+
+def test_resolve_results_dir_is_from_the_repository_root(monkeypatch, tmp_path):
+    monkeypatch.delenv("DEXAVATAR_RESULTS", raising=False)
+    monkeypatch.chdir(tmp_path)  # as JupyterLab runs a notebook: cwd = notebooks/ (anywhere)
+    assert paths.resolve_results_dir("results/00_body_model") == paths.REPO_ROOT / "results" / "00_body_model"
+    assert paths.resolve_results_dir("other/x") == paths.REPO_ROOT / "other" / "x"
+    assert paths.resolve_results_dir(tmp_path / "abs") == tmp_path / "abs"  # what the runner injects
+    monkeypatch.setenv("DEXAVATAR_RESULTS", str(tmp_path / "res"))
+    assert paths.resolve_results_dir("results/10_explore_priors") == tmp_path / "res" / "10_explore_priors"
+
+
+def _code(name):
+    nb = nbformat.read(paths.notebook_path(name), as_version=4)
+    return [c.source for c in nb.cells if c.cell_type == "code"]
+
+
+@pytest.mark.parametrize("name", ["00_body_model", "10_explore_priors"])
+def test_classroom_notebooks_resolve_results_dir_and_show_widgets(name):
+    code = _code(name)
+    assert code[1].startswith("from dexavatar.paths import resolve_results_dir")  # right after the parameters
+    assert any("widgets." in c for c in code)
+    nb = json.loads(paths.notebook_path(name).read_text(encoding="utf-8"))
+    assert nb["metadata"]["kernelspec"] == {"display_name": "Python 3 (ipykernel)", "language": "python", "name": "python3"}
+    assert all(not c.get("outputs") for c in nb["cells"] if c["cell_type"] == "code")
+
+
+def _decoded(png: bytes) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+
+
+@pytest.fixture(scope="module")
+def rendering():
+    from dexavatar import render
+
+    if not render.rendering_available():
+        pytest.skip("off-screen rendering (OSMesa) is not available")
+
+
+def test_body_panel_rerenders_on_slider(body_model, rendering):
+    from dexavatar import widgets
+
+    panel = widgets.body_panel(body_model, "arms_down", joints=("right_shoulder", "left_elbow"), n_betas=2)
+    joint, x, y, z, b0, b1 = panel.sliders
+    before = panel.view.value
+    z.value = 80.0  # raise the right arm
+    raised = panel.view.value
+    assert np.abs(_decoded(raised) - _decoded(before)).mean() > 1.0
+    joint.value = "left_elbow"  # the sliders show the other joint's own angles
+    assert (x.value, y.value, z.value) == (0.0, 0.0, 0.0)
+    joint.value = "right_shoulder"
+    assert z.value == 80.0 and panel.view.value == raised  # kept, and no change
+    b0.value = 3.0
+    assert panel.view.value != raised
+
+
+class _LinearPrior(torch.nn.Module):
+    """A stand-in prior: z -> pose is linear, so each latent coordinate moves the pose."""
+
+    def __init__(self, joints: int, latent: int = 4):
+        super().__init__()
+        self.latent_dim, self.joints = latent, joints
+        g = torch.Generator().manual_seed(0)
+        self.w = torch.randn(latent, joints * 3, generator=g) * 0.4
+
+    def decode(self, z):
+        return {"pose": (z @ self.w).reshape(len(z), self.joints, 3)}
+
+    def encode(self, pose):
+        class _Q:
+            mean = torch.linalg.lstsq(self.w.T, pose.reshape(len(pose), -1).T).solution.T
+        return _Q()
+
+
+@pytest.mark.parametrize("kind,joints", [("body", 21), ("hand", 15)])
+def test_latent_and_interpolation_panels_change_the_view(body_model, rendering, kind, joints):
+    from dexavatar import widgets
+
+    prior = _LinearPrior(joints)
+    panel = widgets.latent_panel(prior, kind, body_model, dims=(0, 1, 9))  # 9 is out of range: dropped
+    assert [s.description for s in panel.sliders] == ["z[0]", "z[1]"]
+    before = panel.view.value
+    panel.sliders[0].value = 3.0
+    assert np.abs(_decoded(panel.view.value) - _decoded(before)).mean() > 0.2
+    a, b = prior.decode(torch.zeros(1, 4))["pose"][0], prior.decode(torch.ones(1, 4) * 2)["pose"][0]
+    interp = widgets.interpolation_panel(prior, kind, body_model, a, b)
+    start = interp.view.value
+    interp.sliders[0].value = 1.0
+    assert np.abs(_decoded(interp.view.value) - _decoded(start)).mean() > 0.2
+
+
+def test_mesh_figure_is_a_plotly_mesh(body_model):
+    from dexavatar import widgets
+
+    fig = widgets.mesh_figure(body_model().vertices[0].detach().numpy(), body_model.faces_np, "t")
+    mesh = fig.data[0]
+    assert mesh.type == "mesh3d" and len(mesh.i) == len(body_model.faces_np)
+    html = fig.to_html(include_plotlyjs=False, full_html=False)
+    assert "cdn" not in html.lower()
+
+
+def test_prior_warning_only_for_tiny_priors():
+    from dexavatar import widgets
+
+    assert widgets.prior_warning({"name": "a", "train_profile": "fit"}, {"name": "b", "train_profile": "quick"}) is None
+    w = widgets.prior_warning({"name": "signbposer_f_z33", "train_profile": "tiny"}, {"name": "b", "train_profile": "fit"})
+    assert "tiny" in w.data and "signbposer_f_z33" in w.data and "make reproduce" in w.data
+    assert widgets.prior_warning({"name": "x", "train_profile": None}) is not None  # unknown budget: warn
+
+
+def _gif() -> str:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.new("RGB", (4, 4), (255, 0, 0)).save(buf, format="GIF")
+    return base64.b64encode(buf.getvalue()).decode()
+
+
+def test_html_export_embeds_gifs_with_alt_text_and_hides_paths(tmp_path):
+    from dexavatar.experiments.html import export_html
+
+    root = str(paths.REPO_ROOT)
+    nb = nbformat.v4.new_notebook()
+    params = nbformat.v4.new_code_cell(f'results_dir = "{root}/results/00_body_model"\ncache = "{paths.cache_dir()}"')
+    params.metadata["tags"] = ["injected-parameters"]
+    turntable = nbformat.v4.new_code_cell("display(Image(filename=gif))")
+    turntable.outputs = [nbformat.v4.new_output("display_data", data={"image/gif": _gif(), "text/plain": "<IPython.core.display.Image object>"})]
+    printed = nbformat.v4.new_code_cell("print(path)")
+    printed.outputs = [nbformat.v4.new_output("stream", name="stdout", text=f"{root}/results/checkpoints/x.pt\n")]
+    nb.cells = [nbformat.v4.new_markdown_cell("## The turntable"), params, turntable, printed]
+    executed = tmp_path / "nb.ipynb"
+    nbformat.write(nb, executed)
+    html = export_html(executed, tmp_path / "nb.html").read_text(encoding="utf-8")
+    assert "IPython.core.display.Image object" not in html
+    assert 'src="data:image/gif;base64,' in html and 'alt="The turntable: figure 1"' in html
+    assert root not in html and str(paths.cache_dir()) not in html
+    assert "results/00_body_model" in html and "results/checkpoints/x.pt" in html
+
+
+def test_index_links_reports_and_report_sections(tmp_path):
+    from dexavatar.experiments.html import write_index
+
+    for name, status in (("00_body_model", "ok"), ("10_explore_priors", "failed")):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / f"{name}.html").write_text("<html></html>")
+        (tmp_path / name / "provenance.json").write_text(json.dumps({"status": status, "duration_s": 12.3}))
+    (tmp_path / "REPORT.md").write_text("# Report\n\n## Table 1 (main)\n\ntext\n\n### Body prior\n\n![a](00_body_model/figures/x.png)\n")
+    index = write_index(tmp_path).read_text(encoding="utf-8")
+    assert 'href="00_body_model/00_body_model.html"' in index and 'href="10_explore_priors/10_explore_priors.html"' in index
+    assert "failed" in index
+    assert 'href="REPORT.html#table-1-main"' in index and 'href="REPORT.html#body-prior"' in index
+    report = (tmp_path / "REPORT.html").read_text(encoding="utf-8")
+    assert 'id="table-1-main"' in report and 'src="00_body_model/figures/x.png"' in report
