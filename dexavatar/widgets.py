@@ -49,14 +49,14 @@ def mesh_figure(vertices, faces, title: str = "", color: str = _SKIN):
 
     v = np.asarray(vertices, dtype=np.float32)
     f = np.asarray(faces, dtype=np.int32)
-    mesh = go.Mesh3d(x=v[:, 0], y=v[:, 2], z=v[:, 1], i=f[:, 0], j=f[:, 1], k=f[:, 2], color=color,
+    mesh = go.Mesh3d(x=-v[:, 0], y=v[:, 2], z=v[:, 1], i=f[:, 0], j=f[:, 1], k=f[:, 2], color=color,
                      flatshading=False, lighting={"ambient": 0.45, "diffuse": 0.8, "specular": 0.15},
                      hoverinfo="skip", name=title or "mesh")
     fig = go.Figure(mesh)
     hidden = {"visible": False}
     fig.update_layout(title=title or None, width=460, height=520, margin={"l": 0, "r": 0, "t": 30 if title else 0, "b": 0},
                       scene={"aspectmode": "data", "xaxis": hidden, "yaxis": hidden, "zaxis": hidden,
-                             "camera": {"eye": {"x": 0.0, "y": -2.0, "z": 0.3}, "up": {"x": 0, "y": 0, "z": 1}}})
+                             "camera": {"eye": {"x": 0.0, "y": 2.0, "z": 0.3}, "up": {"x": 0, "y": 0, "z": 1}}})
     return fig
 
 

@@ -7,7 +7,9 @@ slider in 10 changes the picture. Screenshots go to ``test-artifacts/`` (or
 results are not touched (10 then trains its tiny priors and shows its warning)."""
 from __future__ import annotations
 
+import json
 import os
+import re
 import secrets
 import shutil
 import socket
@@ -37,10 +39,17 @@ def lab(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("lab")
     port, token = _free_port(), secrets.token_hex(16)
     env = dict(os.environ, DEXAVATAR_RESULTS=str(tmp / "results"), JUPYTER_CONFIG_DIR=str(tmp / "config"),
-               JUPYTER_RUNTIME_DIR=str(tmp / "runtime"), JUPYTERLAB_WORKSPACES_DIR=str(tmp / "workspaces"))
+               JUPYTER_RUNTIME_DIR=str(tmp / "runtime"), JUPYTER_DATA_DIR=str(tmp / "data"),
+               JUPYTERLAB_WORKSPACES_DIR=str(tmp / "workspaces"))
     cmd = [sys.executable, "-m", "jupyter", "lab", "--no-browser", f"--port={port}", "--ip=127.0.0.1",
            f"--IdentityProvider.token={token}", f"--ServerApp.root_dir={paths.REPO_ROOT}",
            "--ServerApp.allow_root=True", "--LabApp.news_url=", "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate"]
+    # every cell in the DOM (Lab 4 renders only the visible ones by default), no news pop-up
+    settings = tmp / "config" / "lab" / "user-settings" / "@jupyterlab"
+    for ext, name, value in (("notebook-extension", "tracker", {"windowingMode": "none"}),
+                             ("apputils-extension", "notification", {"fetchNews": "false", "checkForUpdates": False})):
+        (settings / ext).mkdir(parents=True, exist_ok=True)
+        (settings / ext / f"{name}.jupyterlab-settings").write_text(json.dumps(value))
     log = open(tmp / "lab.log", "w")
     proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=paths.REPO_ROOT)
     deadline = time.time() + 120
@@ -88,8 +97,8 @@ def _run_all(browser, lab, name: str, timeout_s: float = 420):
     deadline = time.time() + timeout_s
     while time.time() < deadline:
         prompts = page.locator(".jp-NotebookPanel .jp-CodeCell .jp-InputArea-prompt").all_inner_texts()
-        done = [p for p in prompts if p.strip().startswith("[") and p.strip()[1:-1].strip().isdigit()]
-        if len(done) == n and not any("*" in p for p in prompts):
+        done = [p for p in prompts if re.fullmatch(r"\[\d+\]:", p.strip())]
+        if n and len(done) == n:
             break
         time.sleep(2)
     else:
