@@ -90,10 +90,20 @@ def _run_all(browser, lab, name: str, timeout_s: float = 420):
     page.goto(f"{url}/lab/tree/notebooks/{name}.ipynb?token={token}&reset")
     page.wait_for_selector(".jp-NotebookPanel .jp-Cell", timeout=120_000)
     page.wait_for_selector(".jp-NotebookPanel .jp-Notebook-ExecutionIndicator[data-status='idle']", timeout=120_000)
-    page.locator(".lm-MenuBar-itemLabel", has_text="Run").first.click()
-    page.locator(".lm-Menu-itemLabel", has_text="Run All Cells").first.click()
+    page.wait_for_selector(".jp-StatusBar-TextItem:has-text('Idle')", timeout=120_000)  # kernel ready
+    page.wait_for_timeout(3000)
     code = page.locator(".jp-NotebookPanel .jp-CodeCell")
     n = code.count()
+    for _ in range(3):  # a click that lands before Lab is ready does nothing: retry
+        page.locator(".jp-NotebookPanel .jp-Cell").first.click()
+        page.locator(".lm-MenuBar-itemLabel", has_text="Run").first.click()
+        page.locator(".lm-Menu-itemLabel", has_text="Run All Cells").first.click()
+        started = time.time()
+        while time.time() - started < 20 and not any(
+                re.search(r"\[(\d+|\*)\]", t) for t in page.locator(".jp-NotebookPanel .jp-CodeCell .jp-InputArea-prompt").all_inner_texts()):
+            time.sleep(1)
+        if time.time() - started < 20:
+            break
     deadline = time.time() + timeout_s
     while time.time() < deadline:
         prompts = page.locator(".jp-NotebookPanel .jp-CodeCell .jp-InputArea-prompt").all_inner_texts()

@@ -111,8 +111,11 @@ def test_mesh_figure_is_a_plotly_mesh(body_model):
     fig = widgets.mesh_figure(body_model().vertices[0].detach().numpy(), body_model.faces_np, "t")
     mesh = fig.data[0]
     assert mesh.type == "mesh3d" and len(mesh.i) == len(body_model.faces_np)
-    html = fig.to_html(include_plotlyjs=False, full_html=False)
-    assert "cdn" not in html.lower()
+    # shown through plotly's mime type only: no plotly.js and no script fetched from anywhere
+    bundle = widgets.mesh_view(body_model, "t_pose")._repr_mimebundle_()
+    assert set(bundle) == {"application/vnd.plotly.v1+json", "text/plain"}
+    assert bundle["application/vnd.plotly.v1+json"]["data"][0]["type"] == "mesh3d"
+    assert "<script" not in json.dumps(bundle)
 
 
 def test_prior_warning_only_for_tiny_priors():
