@@ -44,10 +44,12 @@ def lab(tmp_path_factory):
     cmd = [sys.executable, "-m", "jupyter", "lab", "--no-browser", f"--port={port}", "--ip=127.0.0.1",
            f"--IdentityProvider.token={token}", f"--ServerApp.root_dir={paths.REPO_ROOT}",
            "--ServerApp.allow_root=True", "--LabApp.news_url=", "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate"]
-    # every cell in the DOM (Lab 4 renders only the visible ones by default), no news pop-up
+    # every cell in the DOM (Lab 4 renders only the visible ones by default), no news pop-up, no
+    # autosave (the run's outputs must not land in the committed sources)
     settings = tmp / "config" / "lab" / "user-settings" / "@jupyterlab"
     for ext, name, value in (("notebook-extension", "tracker", {"windowingMode": "none"}),
-                             ("apputils-extension", "notification", {"fetchNews": "false", "checkForUpdates": False})):
+                             ("apputils-extension", "notification", {"fetchNews": "false", "checkForUpdates": False}),
+                             ("docmanager-extension", "plugin", {"autosave": False})):  # never write into notebooks/
         (settings / ext).mkdir(parents=True, exist_ok=True)
         (settings / ext / f"{name}.jupyterlab-settings").write_text(json.dumps(value))
     log = open(tmp / "lab.log", "w")
@@ -160,3 +162,12 @@ def test_10_explore_priors_slider_changes_the_view(browser, lab):
         assert img.get_attribute("src") != before, "moving the latent slider did not change the picture"
     finally:
         ctx.close()
+
+
+def test_sources_were_not_modified_by_the_browser_runs():
+    """Lab's autosave is off: the notebooks run in the browser keep their committed (output-free) sources."""
+    import json as _json
+
+    for name in ("00_body_model", "10_explore_priors"):
+        nb = _json.loads(paths.notebook_path(name).read_text(encoding="utf-8"))
+        assert all(not c.get("outputs") for c in nb["cells"] if c["cell_type"] == "code"), name
