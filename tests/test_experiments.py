@@ -12,7 +12,7 @@ import pytest
 
 from dexavatar import paths
 from dexavatar.experiments.params import check_params, load_params, notebook_parameters, parse_value
-from dexavatar.experiments.record import load_metrics, record_metrics, save_figure, save_table, to_jsonable
+from dexavatar.experiments.record import load_metrics, portable, record_metrics, save_figure, save_table, to_jsonable
 from dexavatar.experiments.runner import (
     RunRecord,
     UnknownNotebookError,
@@ -216,7 +216,7 @@ def test_run_notebook_ok(tmp_path: Path, nb_dir: Path, monkeypatch: pytest.Monke
     assert rec.results_dir == out
     # profile (x=10) over the file (x=4), dotted override merged into the notebook's default mapping
     assert rec.metrics == {"value": 20, "scaled": 5.0, "mode": "a", "n": 9,
-                           "exe": sys.executable, "cwd": str(paths.REPO_ROOT)}  # fmt: skip
+                           "exe": portable(sys.executable), "cwd": portable(str(paths.REPO_ROOT))}  # fmt: skip
     assert json.loads((out / "metrics.json").read_text()) == rec.metrics  # stale metrics were dropped
 
     executed = nbformat.read(str(out / "01_good.ipynb"), as_version=4)

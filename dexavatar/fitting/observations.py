@@ -361,6 +361,13 @@ def load_sign_folder(sign_dir, name: str | None = None, one_handed: bool | None 
                                      f"initial parameters come from SMPLer-X)")
     xy, conf, kp_ids, _ = load_keypoints_folder(sign_dir / "keypoints")
     track = {"kp2d": xy, "conf": conf, "frame_ids": np.asarray(kp_ids)}  # the whole sequence on disk
+    if frames is None and len(kp_ids) and max(kp_ids) - min(kp_ids) + 1 > len(kp_ids):
+        # frames absent from a sparse keypoint file (MMPose lists only the frames it has): when the
+        # regressors' outputs cover the whole range, load the range, the absent frames at
+        # confidence 0 (flagged, not dropped)
+        n_smpl = load_smplerx_folder(sign_dir / "smplerx", image_size=image_size).num_frames
+        if n_smpl == max(kp_ids) - min(kp_ids) + 1:
+            frames = list(range(min(kp_ids), max(kp_ids) + 1))
     if frames is None:
         want = list(kp_ids)
         smpl = load_smplerx_folder(sign_dir / "smplerx", image_size=image_size)
