@@ -200,7 +200,9 @@ class Evaluation:
       ``MPVPE`` (mm, centroid-aligned, all vertices) and, when joints were given, ``MPJPE`` (mm,
       pelvis-aligned); plus ``frames`` and ``signs``.
     - ``per_sign``: one row per sign (index = sign name), the same error columns plus
-      ``one_handed``, ``dominant`` and ``frames``; NaN where a region is skipped.
+      ``one_handed``, ``dominant``, ``frames`` and ``n_<region>`` (the sign's vertex-frame samples
+      of each region: pooled = Σ mean·n / Σ n, what :mod:`~dexavatar.evaluation.bootstrap`
+      resamples); NaN (and n 0) where a region is skipped.
     - ``samples``: ``{region: vertex-frame samples pooled}``.
     - ``missing``: ``{sign: [frame, ...]}`` frames skipped (folder evaluation with ``allow_missing``).
     """
@@ -299,15 +301,17 @@ def evaluate_sequences(preds: Mapping[str, np.ndarray], gts: Mapping[str, np.nda
             raise ValueError(f"sign {name!r}: region masks are for {len(s['regions']['FBody'])} vertices, "
                              f"meshes have {p.shape[1]} (use the regions of the model the meshes came from)")
         res = tr_v2v_sums(p, g, regs, what=f"sign {name!r}")
-        row = {}
+        row, ns = {}, {}
         for r in REGIONS:
             if r in res:
                 sm, n = res[r]
                 sums[r] += sm
                 counts[r] += n
                 row[r] = sm / n if n else math.nan
+                ns[f"n_{r}"] = int(n)
             else:
                 row[r] = math.nan
+                ns[f"n_{r}"] = 0
         row["MPVPE"] = mpvpe(p, g)
         v_sum += row["MPVPE"] * p.shape[0] * p.shape[1]
         v_n += p.shape[0] * p.shape[1]
@@ -320,7 +324,7 @@ def evaluate_sequences(preds: Mapping[str, np.ndarray], gts: Mapping[str, np.nda
             row["MPJPE"] = mpjpe(pj, gj)
             j_sum += row["MPJPE"] * pj.shape[0] * pj.shape[1]
             j_n += pj.shape[0] * pj.shape[1]
-        row.update(one_handed=one, dominant=dom, frames=int(p.shape[0]))
+        row.update(one_handed=one, dominant=dom, frames=int(p.shape[0]), **ns)
         rows.append((name, row))
 
     per_sign = pd.DataFrame([r for _, r in rows], index=pd.Index([n for n, _ in rows], name="sign"))
