@@ -102,7 +102,7 @@ import numpy as np
 import pandas as pd
 import torch
 
-__all__ = ["EvalSetConfig", "EvalSet", "generate_eval_set", "occluded_points", "in_frame", "LHAND", "RHAND",
+__all__ = ["EVAL_PROFILES", "EvalSetConfig", "EvalSet", "generate_eval_set", "occluded_points", "in_frame", "LHAND", "RHAND",
            "corrupted_config", "CORRUPTION_LEVELS", "CORRUPTION_KINDS"]
 
 LHAND = slice(91, 112)
@@ -110,12 +110,24 @@ RHAND = slice(112, 133)
 _STREAM = 77  # a stream apart from the corpora's (corpora._STREAMS): held-out signers and signs
 
 
+#: sizes of the evaluation profiles (the synthetic stand-in for the SGNify set), the one table the
+#: notebooks, the fitting runs and :meth:`EvalSetConfig.quick` read. ``quick`` is sized for its
+#: question (issue 12): enough signs for a bootstrap over signs to give intervals narrower than the
+#: differences the paper's tables report between methods, and at least 4 one-handed signs for the
+#: Hand Decision Maker and the one-handed rule; ``full`` is the released set's size.
+EVAL_PROFILES = {
+    "tiny": dict(num_signs=3, one_handed=1, frames_per_sign=4, occlusion=False),
+    "quick": dict(num_signs=16, one_handed=4, frames_per_sign=16),
+    "full": dict(),
+}
+
+
 @dataclass(frozen=True)
 class EvalSetConfig:
     """Sizes and error levels. Defaults: the full-size set (57 signs x 50 frames).
 
     Profiles (2 CPU cores, open model, occlusion on): :meth:`tiny` (3 x 8, occlusion off, for
-    tests, ~0.2 s), :meth:`quick` (12 x 30, ~5 s, 1.4 MB written) and :meth:`full` (57 x 50 =
+    tests, ~0.2 s), :meth:`quick` (:data:`EVAL_PROFILES` ``quick``: 16 x 16) and :meth:`full` (57 x 50 =
     2,850 frames, the real set's 2,872; ~40 s).
     """
 
@@ -155,7 +167,7 @@ class EvalSetConfig:
 
     @classmethod
     def quick(cls, **kw) -> "EvalSetConfig":
-        return cls(**{**dict(num_signs=12, one_handed=3, frames_per_sign=30), **kw})
+        return cls(**{**EVAL_PROFILES["quick"], **kw})
 
     @classmethod
     def full(cls, **kw) -> "EvalSetConfig":

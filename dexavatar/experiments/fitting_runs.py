@@ -25,12 +25,7 @@ __all__ = ["EvalSource", "synthetic_source", "real_source", "run_method", "compa
            "decision_report", "hand_decision_metrics", "EVAL_PROFILES", "sign_frames", "sign_overlays", "sign_errors",
            "evaluate_results", "stage_trace", "orientation_errors"]
 
-#: evaluation-set sizes of the profiles (the synthetic stand-in for the SGNify set)
-EVAL_PROFILES = {
-    "tiny": dict(num_signs=3, one_handed=1, frames_per_sign=4, occlusion=False),
-    "quick": dict(num_signs=8, one_handed=2, frames_per_sign=8),
-    "full": dict(),
-}
+from dexavatar.data.eval_set import EVAL_PROFILES  # noqa: E402  (the one table of evaluation-set sizes)
 
 
 @dataclass

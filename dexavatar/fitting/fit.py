@@ -312,8 +312,8 @@ class _Fitter:
         bp_ = p["body_pose"]
         T["init"] = (w["init_body_core"] * (bp_[:, :_CORE] - b.body_target[:, :_CORE]).abs().flatten(1).sum(-1)
                      + w["init_body_rest"] * (bp_[:, _CORE:] - b.body_target[:, _CORE:]).abs().flatten(1).sum(-1)
-                     + w["init_lhand"] * (p["left_hand_pose"] - b.hand_target["left"]).abs().flatten(1).sum(-1)
-                     + w["init_rhand"] * (p["right_hand_pose"] - b.hand_target["right"]).abs().flatten(1).sum(-1))
+                     + w["init_lhand"] * self._hand_init(p["left_hand_pose"] - b.hand_target["left"])
+                     + w["init_rhand"] * self._hand_init(p["right_hand_pose"] - b.hand_target["right"]))
         if self.priors["body"] is not None:
             T["body_prior"] = w["body_prior"] ** 2 * v["body"].square().sum(-1)
         else:
@@ -341,6 +341,14 @@ class _Fitter:
             T["collision"] = zero
         T["total"] = sum(T[k] for k in TERMS if k != "total")
         return T, p
+
+    def _hand_init(self, r: torch.Tensor) -> torch.Tensor:
+        """Init supervision of one hand: ``(B, 15, 3)`` pose residual -> ``(B,)``; L1, or
+        Geman-McClure per coordinate when the preset's ``hand_init_sigma`` is > 0."""
+        from dexavatar.fitting.objective import gmof
+
+        sigma = float(self.m.hand_init_sigma)
+        return (gmof(r, sigma) if sigma > 0 else r.abs()).flatten(1).sum(-1)
 
     # -- camera / orientation initialisation ------------------------------------------------
     def _torso_keypoints(self, v: dict, pts: torch.Tensor):
@@ -514,7 +522,12 @@ class _Fitter:
                 return loss
 
             try:
-                opt.step(closure)
+                prev = None
+                for _ in range(int(m.lbfgs.get("steps", 1))):  # the released loop: step until the loss stalls
+                    loss = float(opt.step(closure))
+                    if prev is not None and abs(prev - loss) <= m.lbfgs["tolerance_change"] * max(abs(prev), abs(loss), 1.0):
+                        break
+                    prev = loss
             except (RuntimeError, ValueError):
                 for k, x in v.items():
                     with torch.no_grad():

@@ -26,6 +26,9 @@ Keys (defaults in :data:`DEFAULTS`):
 ``hand_free``       ``both`` (both hands' variables optimised) or ``dominant`` (released code: in a
                     one-handed sign only the dominant hand's latent / pose is free, the other
                     stays at its start)
+``hand_init_sigma`` robust scale (rad) of the hands' init-supervision term: 0 (kit default) = L1 on
+                    every pose coordinate, like the body's; > 0 = Geman-McClure with that σ on every
+                    coordinate (the released code robustifies the hand init term, DESIGN §4.6 ρ)
 ``hand_target``     init-supervision target of the hands: ``hamer`` (hand regressor) or
                     ``regressor`` (the body regressor's hands)
 ``sigma_px``        Geman-McClure scale of the keypoint term (pixels, paper: 100)
@@ -39,8 +42,11 @@ Keys (defaults in :data:`DEFAULTS`):
                     SMPLify-X's depth term). Depth by similar triangles, then global orientation
                     and translation fitted to those points; they stay free afterwards only if
                     ``free`` names them
-``lbfgs``           ``lr``, ``iterations`` (per stage), ``tolerance_grad``, ``tolerance_change``,
-                    ``history_size``
+``lbfgs``           ``lr``, ``iterations`` (LBFGS iterations of one ``optimizer.step``),
+                    ``steps`` (``optimizer.step`` calls per stage, default 1; the released code, like
+                    SMPLify-X's, calls step up to 30 times with 30 inner iterations each and stops
+                    early when the loss changes by less than ``tolerance_change`` relative between
+                    steps), ``tolerance_grad``, ``tolerance_change``, ``history_size``
 ``batch_size``      elements (signs x frames) optimised together
 ``weights``         per-stage lists: ``data`` (x 1000 / H, squared), ``init_body_core``,
                     ``init_body_rest``, ``init_lhand``, ``init_rhand`` (L1 on the pose),
@@ -82,13 +88,14 @@ DEFAULTS = {
     "one_handed": "off",
     "decision": "released",
     "hand_free": "both",
+    "hand_init_sigma": 0.0,
     "hand_target": "regressor",
     "sigma_px": 100.0,
     "biomech_mode": "linear_mean",
     "penetration": {"refresh": 10, "max_pairs": 4000, "unit_m": 0.01},
     "camera_init": {"enabled": False, "points": [5, 6, 11, 12], "min_conf": 0.3, "iterations": 30,
                     "depth_weight": 100.0},
-    "lbfgs": {"lr": 0.5, "iterations": 30, "tolerance_grad": 1e-9, "tolerance_change": 1e-9, "history_size": 100},
+    "lbfgs": {"lr": 0.5, "iterations": 30, "steps": 1, "tolerance_grad": 1e-9, "tolerance_change": 1e-9, "history_size": 100},
     "batch_size": 64,
     "weights": {k: 0.0 for k in WEIGHT_KEYS},
 }
@@ -192,6 +199,12 @@ def load_method(name_or_path, **overrides) -> Method:
     if int(ci["iterations"]) < 1 or float(ci["depth_weight"]) < 0 or not 0 <= float(ci["min_conf"]) < 1:
         raise ValueError(f"method preset {path}: camera_init needs iterations >= 1, depth_weight >= 0 and "
                          f"0 <= min_conf < 1, got {ci!r}")
+    if float(opts["hand_init_sigma"]) < 0:
+        raise ValueError(f"method preset {path}: hand_init_sigma must be >= 0 (0: L1), got {opts['hand_init_sigma']!r}")
+    lb = opts["lbfgs"]
+    if sorted(set(lb) - set(DEFAULTS["lbfgs"])) or int(lb["steps"]) < 1 or int(lb["iterations"]) < 1:
+        raise ValueError(f"method preset {path}: lbfgs takes {sorted(DEFAULTS['lbfgs'])} with steps >= 1 and "
+                         f"iterations >= 1, got {lb!r}")
     bad_free = sorted(set(opts["free"]) - set(FREE_KEYS))
     if bad_free:
         raise ValueError(f"method preset {path}: free may hold {FREE_KEYS}, got {bad_free}")
