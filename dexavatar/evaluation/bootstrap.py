@@ -24,11 +24,14 @@ import math
 import numpy as np
 import pandas as pd
 
-__all__ = ["N_BOOT", "LEVEL", "bootstrap_pooled", "paired_difference", "verdict", "region_interval",
+__all__ = ["N_BOOT", "LEVEL", "INTERVAL_METHOD", "bootstrap_pooled", "paired_difference", "verdict", "region_interval",
            "paired_region_difference", "format_interval"]
 
 N_BOOT = 2000      # resamples: the 2.5 / 97.5 % percentiles move by < 0.1 mm between seeds at this size
 LEVEL = 0.95
+#: the intervals in words, as the report and metrics state it
+INTERVAL_METHOD = (f"bootstrap over signs (signs resampled with replacement, pooled TR-V2V recomputed; "
+                   f"{N_BOOT} resamples, {100 * LEVEL:.0f} % percentile interval)")
 
 
 def _arrays(means, counts) -> tuple[np.ndarray, np.ndarray]:

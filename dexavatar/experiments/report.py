@@ -6,7 +6,9 @@ wall time, parameters), ``tables/*.md`` (inlined) and ``figures/*.png`` (linked,
 ``reproduce_summary.json`` when there is one, and writes the report. Nothing is recomputed.
 
 The section "Which of the paper's orderings hold here" is computed from the kit's rows of the
-tables notebooks 06 and 08 wrote (:data:`ORDERING_CLAIMS`, :func:`check_orderings`).
+tables notebooks 06-08 wrote (:data:`ORDERING_CLAIMS`, :func:`check_orderings`): from the paired
+bootstrap over signs of their per-sign tables (``tables/<table>_per_sign.csv``), or from the means
+alone, said so, where an older run wrote none.
 """
 from __future__ import annotations
 
@@ -22,7 +24,9 @@ from .. import paths
 from .record import portable
 from .scan import git_ignored
 
-__all__ = ["build_report", "check_orderings", "check_hand_decision", "HAND_DECISION_MIN_ACCURACY", "read_kit_table", "ORDERING_CLAIMS", "REPORT_FILE", "notebook_entries"]
+__all__ = ["build_report", "check_orderings", "check_hand_decision", "HAND_DECISION_MIN_ACCURACY", "read_kit_table",
+           "read_per_sign", "parse_interval", "ORDERING_CLAIMS", "TABLE_FILES", "VERDICT_WORDS", "REPORT_FILE",
+           "notebook_entries"]
 
 REPORT_FILE = "REPORT.md"
 MAX_FIGURE_BYTES = 1_500_000  # larger images are listed, not shown
@@ -38,14 +42,41 @@ ORDERING_CLAIMS = [
      "with VPoser", ["table3", "tableS3"]),
 ]
 
-#: where the tables of the claims live (notebook, file stem)
+#: where the tables of the claims live (notebook, file stem); the per-sign table is ``<stem>_per_sign.csv``
 TABLE_FILES = {"table1": ("06_main_table", "table1"), "table2": ("07_ablation_body_prior", "table2"),
                "table3": ("08_ablation_hand_prior", "table3"), "tableS3": ("08_ablation_hand_prior", "tableS3")}
+PER_SIGN_SUFFIX = "_per_sign"
+
+#: the report's words for the verdicts (None: the claim could not be checked)
+VERDICT_WORDS = {"holds": "**holds**", "does not hold": "**does not hold**", "within noise": "**within noise**",
+                 None: "undecided"}
+
+_INTERVAL_CELL = re.compile(r"^\s*(-?[0-9.]+(?:e-?\d+)?)\s*\[\s*(-?[0-9.]+(?:e-?\d+)?)\s*,\s*(-?[0-9.]+(?:e-?\d+)?)\s*\]\s*$")
 
 
 # --------------------------------------------------------------------------------- orderings
+def parse_interval(text) -> tuple[float, float, float] | None:
+    """``"mean [lo, hi]"`` (a kit cell of :func:`~dexavatar.experiments.tables.beside_paper`) ->
+    ``(mean, lo, hi)``; None for anything else."""
+    m = _INTERVAL_CELL.match(str(text))
+    return tuple(float(g) for g in m.groups()) if m else None
+
+
+def _cell_mean(v):
+    if isinstance(v, str):
+        got = parse_interval(v)
+        if got is not None:
+            return got[0]
+        try:
+            return float(v)
+        except ValueError:
+            return math.nan if v.strip() in ("", "-", "nan") else v
+    return v
+
+
 def read_kit_table(path) -> pd.DataFrame | None:
-    """The kit's rows of a table CSV (rows whose ``source`` is not ``paper``), indexed by method."""
+    """The kit's rows of a table CSV (rows whose ``source`` is not ``paper``), indexed by method;
+    cells ``"mean [lo, hi]"`` are read as their mean (the intervals come from the per-sign table)."""
     path = Path(path)
     if not path.is_file():
         return None
@@ -54,7 +85,20 @@ def read_kit_table(path) -> pd.DataFrame | None:
         df = df[df["source"].astype(str) != "paper"]
     if "method" in df:
         df = df.set_index("method")
+    for c in df.columns:
+        if c != "source" and df[c].dtype == object:
+            df[c] = df[c].map(_cell_mean)
     return df
+
+
+def read_per_sign(path) -> pd.DataFrame | None:
+    """A per-sign table (:func:`~dexavatar.experiments.tables.per_sign_table`) from its CSV, or
+    None when there is none (results written before the intervals)."""
+    path = Path(path)
+    if not path.is_file():
+        return None
+    df = pd.read_csv(path, dtype={"sign": str, "method": str})
+    return df if {"method", "sign"} <= set(df.columns) else None
 
 
 def _fmt(v) -> str:
@@ -69,62 +113,131 @@ def _value(df, row, col):
     return v if math.isfinite(v) else None
 
 
-def _lowest(df: pd.DataFrame, row: str, col: str) -> tuple[bool | None, str]:
-    if df is None or row not in df.index or col not in df:
-        return None, f"no {row} row or {col} column"
-    vals = {str(i): _value(df, i, col) for i in df.index}
-    mine = vals[row]
-    others = {k: v for k, v in vals.items() if k != row and v is not None}
-    if mine is None or not others:
-        return None, f"{col}: not enough values"
-    best_other = min(others, key=others.get)
-    holds = mine < others[best_other]
-    return holds, f"{col}: {row} {_fmt(mine)} vs best other {best_other} {_fmt(others[best_other])} mm"
+def _method_signs(per_sign: pd.DataFrame, method: str) -> pd.DataFrame | None:
+    d = per_sign[per_sign["method"].astype(str) == str(method)]
+    return d.set_index(d["sign"].astype(str)) if len(d) else None
 
 
-def check_orderings(tables: dict) -> list[dict]:
+def _pooled(d: pd.DataFrame, region: str) -> float | None:
+    if region not in d or f"n_{region}" not in d:
+        return None
+    m, n = d[region].to_numpy(float), d[f"n_{region}"].to_numpy(float)
+    ok = (n > 0) & pd.notna(m)
+    return float((m[ok] * n[ok]).sum() / n[ok].sum()) if n[ok].sum() > 0 else None
+
+
+def _combine(verdicts) -> str | None:
+    """One verdict from several (``a`` lowest of several methods, on every region...): **holds**
+    when all hold, **does not hold** when any does not, else **within noise**; None when none was decided."""
+    got = [v for v in verdicts if v is not None]
+    if not got:
+        return None
+    if all(v == "holds" for v in got):
+        return "holds"
+    if any(v == "does not hold" for v in got):
+        return "does not hold"
+    return "within noise"
+
+
+def _comparisons(cid: str, tables: dict) -> list[tuple]:
+    """The pairwise comparisons of a claim: ``(region, table a, row a, name a, table b, row b,
+    name b)``, each claiming that ``a`` is lower than ``b``."""
+    def rows(key):
+        return [str(i) for i in tables[key].index]
+
+    if cid == "table1_dexavatar_best":
+        me = "DexAvatar"
+        return [("UBody(-F)", "table1", me, me, "table1", o, o) for o in rows("table1") if o != me]
+    if cid == "table2_bpf_better":
+        t = tables["table2"]
+        return [(c, "table2", "BP_f", "BP_f", "table2", "BP_u", "BP_u")
+                for c in ("FBody", "UBody", "UBody(-H)", "UBody(-F)") if c in t]
+    if cid == "table3_hpfbio_best":
+        me, others = "HP_f+bio", [o for o in rows("table3") if o in ("HP_u", "HP_f")]
+        return [(c, "table3", me, me, "table3", o, o) for c in ("UBody(-F)", "LHand") for o in others]
+    if cid == "signbposer_better_than_vposer":
+        both = [r for r in ("HP_u", "HP_f", "HP_f+bio") if r in rows("table3") and r in rows("tableS3")]
+        return [("UBody(-F)", "table3", r, f"{r} SignBPoser", "tableS3", r, "VPoser") for r in both]
+    raise KeyError(cid)
+
+
+def _means_only(comps, tables) -> tuple[list, list]:
+    verdicts, details = [], []
+    for region, ta, ra, na, tb, rb, nb in comps:
+        x, y = _value(tables[ta], ra, region), _value(tables[tb], rb, region)
+        if x is None or y is None:
+            verdicts.append(None)
+            details.append(f"{region}: {na} {_fmt(x)} vs {nb} {_fmt(y)}")
+            continue
+        verdicts.append("holds" if x < y else "does not hold")
+        details.append(f"{region}: {na} {_fmt(x)} vs {nb} {_fmt(y)}")
+    return verdicts, details
+
+
+def _paired(comps, per_sign) -> tuple[list, list, int]:
+    from dexavatar.evaluation.bootstrap import paired_region_difference, verdict
+
+    verdicts, details, signs = [], [], 0
+    for region, ta, ra, na, tb, rb, nb in comps:
+        a, b = _method_signs(per_sign[ta], ra), _method_signs(per_sign[tb], rb)
+        if a is None or b is None:
+            verdicts.append(None)
+            details.append(f"{region}: {na} vs {nb}: no per-sign rows")
+            continue
+        d, lo, hi = paired_region_difference(a, b, region)  # raises on different signs
+        signs = max(signs, len(a))
+        v = verdict(lo, hi, "lower")
+        verdicts.append(v)
+        details.append(f"{region}: {na} {_fmt(_pooled(a, region))} vs {nb} {_fmt(_pooled(b, region))}, "
+                       f"difference {d:+.2f} [{lo:+.2f}, {hi:+.2f}] mm ({v or 'n/a'})")
+    return verdicts, details, signs
+
+
+def check_orderings(tables: dict, per_sign: dict | None = None) -> list[dict]:
     """Each of :data:`ORDERING_CLAIMS` against the kit tables ``{"table1": df, "table2": df,
     "table3": df, "tableS3": df}`` (index = method, region columns in mm; a missing table leaves
-    that claim undecided). Returns ``[{"id", "claim", "holds": True / False / None, "detail"}]``."""
+    that claim undecided).
+
+    Every claim is a set of comparisons "``a`` is lower than ``b``" (``X`` lowest of the methods:
+    ``X`` against each other method; "on every region": one per region). With the per-sign tables
+    of the claim's tables in ``per_sign`` (``{"table1": long df, ...}``,
+    :func:`~dexavatar.experiments.tables.per_sign_table`) each comparison is decided from the
+    paired bootstrap of the difference ``a - b`` over the signs (the same signs under both
+    methods; :func:`~dexavatar.evaluation.bootstrap.paired_region_difference`): **holds** when
+    its 95 % interval lies below 0, **does not hold** when above, **within noise** when it
+    contains 0. The claim holds when all its comparisons hold, does not hold when any does not,
+    and is within noise otherwise. Without per-sign tables (older results) the means alone
+    decide (holds / does not hold) and the detail says "means only, no interval".
+
+    Returns ``[{"id", "claim", "verdict": "holds" / "does not hold" / "within noise" / None,
+    "holds": True / False / None (None also for within noise), "intervals": bool, "detail"}]``."""
+    per_sign = per_sign or {}
     out = []
 
-    def add(cid, text, holds, details):
-        out.append({"id": cid, "claim": text, "holds": holds, "detail": "; ".join(details)})
+    def add(cid, text, v, details, intervals):
+        out.append({"id": cid, "claim": text, "verdict": v, "holds": {"holds": True, "does not hold": False}.get(v),
+                    "intervals": intervals, "detail": "; ".join(details)})
 
     for cid, text, needs in ORDERING_CLAIMS:
         if any(tables.get(n) is None for n in needs):
-            add(cid, text, None, [f"not run: needs {', '.join(needs)}"])
+            add(cid, text, None, [f"not run: needs {', '.join(needs)}"], False)
             continue
-        if cid == "table1_dexavatar_best":
-            h, d = _lowest(tables["table1"], "DexAvatar", "UBody(-F)")
-            add(cid, text, h, [d])
-        elif cid == "table2_bpf_better":
-            t = tables["table2"]
-            cols = [c for c in ("FBody", "UBody", "UBody(-H)", "UBody(-F)") if c in t]
-            results, details = [], []
-            for c in cols:
-                u, f = _value(t, "BP_u", c), _value(t, "BP_f", c)
-                if u is None or f is None:
-                    details.append(f"{c}: n/a")
-                    continue
-                results.append(f < u)
-                details.append(f"{c}: BP_f {_fmt(f)} vs BP_u {_fmt(u)}")
-            add(cid, text, all(results) if results else None, details or ["no BP_u / BP_f values"])
-        elif cid == "table3_hpfbio_best":
-            t = tables["table3"]
-            t = t.loc[[i for i in t.index if str(i) in ("HP_u", "HP_f", "HP_f+bio")]]
-            hs, ds = zip(*[_lowest(t, "HP_f+bio", c) for c in ("UBody(-F)", "LHand")])
-            add(cid, text, None if None in hs else all(hs), list(ds))
-        elif cid == "signbposer_better_than_vposer":
-            a, b = tables["table3"], tables["tableS3"]
-            results, details = [], []
-            for row in ("HP_u", "HP_f", "HP_f+bio"):
-                x, y = _value(a, row, "UBody(-F)"), _value(b, row, "UBody(-F)")
-                if x is None or y is None:
-                    continue
-                results.append(x < y)
-                details.append(f"{row}: SignBPoser {_fmt(x)} vs VPoser {_fmt(y)}")
-            add(cid, text, all(results) if results else None, details or ["no matching rows"])
+        comps = _comparisons(cid, tables)
+        if not comps:
+            add(cid, text, None, ["no matching rows or columns"], False)
+            continue
+        lacking = [n for n in needs if per_sign.get(n) is None]
+        why = f"no per-sign table for {', '.join(lacking)}" if lacking else ""
+        if not lacking:
+            try:
+                verdicts, details, n = _paired(comps, per_sign)
+            except ValueError as exc:
+                why = str(exc)
+            else:
+                add(cid, text, _combine(verdicts), [f"paired over {n} signs, 95 % intervals"] + details, True)
+                continue
+        verdicts, details = _means_only(comps, tables)
+        add(cid, text, _combine(verdicts), [f"means only, no interval ({why})"] + details, False)
     return out
 
 
@@ -292,17 +405,25 @@ def build_report(results_root=None, profile: str | None = "quick") -> Path:
               ""]
 
     # orderings
-    tables = {}
+    from dexavatar.evaluation.bootstrap import INTERVAL_METHOD
+
+    tables, per_sign = {}, {}
     for key, (nb, stem) in TABLE_FILES.items():
         tables[key] = read_kit_table(root / nb / "tables" / f"{stem}.csv")
+        per_sign[key] = read_per_sign(root / nb / "tables" / f"{stem}{PER_SIGN_SUFFIX}.csv")
     lines += ["## Which of the paper's orderings hold here", ""]
     data_note = {k: kinds.get(TABLE_FILES[k][0]) for k in tables if tables[k] is not None}
     if data_note:
         lines += ["Computed from the kit's rows of the tables below (" +
                   ", ".join(f"{k}: {d}" for k, d in data_note.items()) + ").", ""]
-    for c in check_orderings(tables):
-        verdict = {True: "**holds**", False: "**does not hold**", None: "undecided"}[c["holds"]]
-        lines.append(f"- {c['claim']}: {verdict} ({c['detail']})")
+    lines += [f"Intervals (every kit cell `mean [lo, hi]`, the error bars of the figures): {INTERVAL_METHOD}; "
+              "signs are the unit, frames within a sign are not independent. A verdict comes from the interval of "
+              "the paired difference (the same signs under both methods): **holds** when it lies on the claimed "
+              "side of 0, **does not hold** when on the other side, **within noise** when it contains 0; a claim "
+              "over several methods or regions holds when every comparison holds, does not hold when any does not.",
+              ""]
+    for c in check_orderings(tables, per_sign):
+        lines.append(f"- {c['claim']}: {VERDICT_WORDS[c['verdict']]} ({c['detail']})")
     lines.append("")
 
     # checks that must pass for the tables to be trusted
@@ -324,8 +445,14 @@ def build_report(results_root=None, profile: str | None = "quick") -> Path:
         lines.append(f"- data: {kinds[name]}" + (f" ({_md_cell(v['data'])})" if isinstance(v["data"], str) else ""))
         lines.append("")
         folder = root / name
-        for md in sorted((folder / "tables").glob("*.md")):
-            lines += [f"**{md.stem}**", "", md.read_text(encoding="utf-8").rstrip(), ""]
+        mds = sorted((folder / "tables").glob("*.md"))
+        for md in mds:
+            if not md.stem.endswith(PER_SIGN_SUFFIX):
+                lines += [f"**{md.stem}**", "", md.read_text(encoding="utf-8").rstrip(), ""]
+        per_sign_files = sorted((folder / "tables").glob(f"*{PER_SIGN_SUFFIX}.csv"))
+        if per_sign_files:  # long (a row per method and sign): linked, not inlined
+            lines += ["Per-sign errors (what the intervals resample): "
+                      + ", ".join(f"[{f.stem}]({f.relative_to(root).as_posix()})" for f in per_sign_files), ""]
         figs = sorted((folder / "figures").glob("*.png"))
         shown = [f for f in figs if f.stat().st_size <= MAX_FIGURE_BYTES][:MAX_FIGURES]
         for f in shown:

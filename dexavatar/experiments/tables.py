@@ -4,7 +4,11 @@
   SGNify-layout folder, or the embedded synthetic set of a profile with size overrides).
 - :func:`method_table`: fit / reuse the presets on a source (:func:`~dexavatar.experiments.fitting_runs.compare_methods`)
   and return the kit's table (TR-V2V per region, MPVPE, seconds per frame) and the runs.
-- :func:`beside_paper`: the paper's rows of a table, then the kit's (a ``source`` column tells them apart).
+- :func:`beside_paper`: the paper's rows of a table, then the kit's (a ``source`` column tells them
+  apart; the kit's cells read ``mean [lo, hi]``, the 95 % bootstrap interval over signs).
+- :func:`per_sign_table`: every run's per-sign errors and sample counts in one long table, what
+  the report's paired verdicts resample (:func:`~dexavatar.experiments.report.check_orderings`).
+- :func:`interval_metrics`: the intervals of a table as JSON-ready ``{method: {region: ...}}``.
 - :func:`robustness_study`: error against corruption severity per kind, level and method.
 - :func:`method_overlays`, :func:`robustness_panels`: the qualitative images.
 - :func:`table_metrics`: a table as a JSON-ready ``{method: {column: value}}``.
@@ -21,7 +25,7 @@ import pandas as pd
 
 __all__ = ["TABLE1_PRESETS", "TABLE2_PRESETS", "TABLE3_PRESETS", "TABLES3_PRESETS", "ROBUSTNESS_PRESETS",
            "ALL_REGIONS", "PAPER_ROWS", "evaluation_source", "kit_label", "fit_options", "method_table", "beside_paper",
-           "table_metrics", "check_table", "method_overlays", "robustness_study", "robustness_panels",
+           "interval_columns", "run_intervals", "per_sign_table", "interval_metrics", "table_metrics", "check_table", "method_overlays", "robustness_study", "robustness_panels",
            "robustness_summary", "source_size"]
 
 TABLE1_PRESETS = ["init_only", "smplifyx", "eva_like", "dexavatar"]
@@ -32,6 +36,16 @@ ROBUSTNESS_PRESETS = ["smplifyx", "eva_like", "dexavatar"]
 #: kit labels -> the paper's row names, per paper table (the S3 presets say "(VPoser)" in their labels)
 PAPER_ROWS = {"tableS3": {"HP_u (VPoser)": "HP_u", "HP_f (VPoser)": "HP_f", "HP_f+bio (VPoser)": "HP_f+bio"}}
 ALL_REGIONS = ["FBody", "UBody", "UBody(-H)", "UBody(-F)", "LHand", "RHand"]
+
+
+def interval_columns(region: str) -> tuple[str, str]:
+    """The names of the interval columns of ``region`` in :func:`method_table`'s table:
+    ``("<region> lo", "<region> hi")``."""
+    return f"{region} lo", f"{region} hi"
+
+
+def _is_interval_column(name) -> bool:
+    return any(str(name) in interval_columns(r) for r in ALL_REGIONS)
 
 
 def evaluation_source(model, source: str = "", eval_profile: str = "quick", corruption=None, **overrides):
@@ -77,32 +91,104 @@ def fit_options(lbfgs_iterations: int = 0, prior_training: str = "fit") -> dict:
     return out
 
 
+def run_intervals(runs: dict, regions=ALL_REGIONS, **kw) -> pd.DataFrame:
+    """The 95 % bootstrap interval over signs of each region's pooled TR-V2V for every run of
+    ``runs`` (``{name: MethodRun}``): indexed by method label, columns ``<region> lo`` and
+    ``<region> hi`` (:func:`interval_columns`) per region; ``kw`` go to
+    :func:`~dexavatar.evaluation.bootstrap.region_interval` (``n_boot``, ``seed``, ``level``)."""
+    from dexavatar.evaluation.bootstrap import region_interval
+
+    rows = {}
+    for run in runs.values():
+        row = {}
+        for r in regions:
+            _, lo, hi = region_interval(run.evaluation.per_sign, r, **kw)
+            row.update(zip(interval_columns(r), (lo, hi)))
+        rows[run.label] = row
+    out = pd.DataFrame.from_dict(rows, orient="index")
+    out.index.name = "method"
+    return out
+
+
 def method_table(presets, src, model, reuse: bool = True, lbfgs_iterations: int = 0, prior_training: str = "fit",
                  progress: bool = True) -> tuple[pd.DataFrame, dict]:
     """Fit (or reuse) every preset on ``src``: the table indexed by method label (TR-V2V per
-    region in mm, MPVPE, seconds per frame, and whether the fits were reused) and the runs."""
+    region in mm, MPVPE, seconds per frame, whether the fits were reused, then the 95 %
+    bootstrap interval over signs of every region, columns ``<region> lo`` / ``<region> hi``:
+    :func:`run_intervals`) and the runs."""
     from dexavatar.experiments.fitting_runs import compare_methods
 
     table, runs = compare_methods(list(presets), src, model, reuse=reuse, progress=progress,
                                   **fit_options(lbfgs_iterations, prior_training))
     cols = [c for c in ALL_REGIONS if c in table] + [c for c in table if c not in ALL_REGIONS]
-    return table[cols], runs
+    intervals = run_intervals(runs, [c for c in ALL_REGIONS if c in table])
+    return table[cols].join(intervals), runs
 
 
-def beside_paper(table: pd.DataFrame, paper_name: str, src=None, rename: dict | None = None) -> pd.DataFrame:
+def per_sign_table(runs: dict, paper_name: str = "", rename: dict | None = None) -> pd.DataFrame:
+    """Every run's per-sign errors as one long table: a row per (method, sign), columns
+    ``method``, ``sign``, ``one_handed``, ``frames``, the region means (mm) and their vertex-frame
+    sample counts ``n_<region>`` (:attr:`~dexavatar.evaluation.metrics.Evaluation.per_sign`).
+    Methods are named as in :func:`beside_paper` (``rename``, default :data:`PAPER_ROWS` of
+    ``paper_name``), so the report pairs them with the rows of the saved table."""
+    names = PAPER_ROWS.get(paper_name, {}) if rename is None else rename
+    regions = ALL_REGIONS
+    frames = []
+    for run in runs.values():
+        ps = run.evaluation.per_sign
+        cols = [c for c in ("one_handed", "frames") if c in ps] + [c for r in regions for c in (r, f"n_{r}") if c in ps]
+        d = ps[cols].copy()
+        d.insert(0, "sign", [str(i) for i in ps.index])
+        d.insert(0, "method", names.get(run.label, run.label))
+        frames.append(d.reset_index(drop=True))
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["method", "sign"])
+
+
+def beside_paper(table: pd.DataFrame, paper_name: str, src=None, rename: dict | None = None,
+                 digits: int = 2) -> pd.DataFrame:
     """The paper's rows of ``paper_name`` (:data:`~dexavatar.evaluation.paper.PAPER_TABLES`), then
     the kit's rows of ``table`` (its region columns only; ``rename`` maps kit labels to the
-    paper's row names, default :data:`PAPER_ROWS`). Reset index: columns ``method``, ``source``, the regions."""
+    paper's row names, default :data:`PAPER_ROWS`). Reset index: columns ``method``, ``source``, the
+    regions. Where ``table`` has a region's interval columns (:func:`method_table`) the kit's
+    cells read ``"mean [lo, hi]"`` (``digits`` decimals); the paper's stay plain numbers."""
+    from dexavatar.evaluation.bootstrap import format_interval
     from dexavatar.evaluation.paper import side_by_side
 
     kit = table.rename(index=PAPER_ROWS.get(paper_name, {}) if rename is None else rename)
     label = kit_label(src) if src is not None else "kit"
-    return side_by_side(kit, paper_name, label).reset_index()
+    out = side_by_side(kit, paper_name, label)
+    mine = (out["source"] == label).to_numpy()
+    for r in [c for c in out.columns if c != "source"]:
+        lo, hi = interval_columns(r)
+        if lo in kit and hi in kit:
+            col = out[r].astype(object)
+            col[mine] = [format_interval(m, a, b, digits) for m, a, b in
+                         zip(out[r][mine], kit[lo].astype(float), kit[hi].astype(float))]
+            out[r] = col
+    return out.reset_index()
+
+
+def interval_metrics(table: pd.DataFrame, regions=ALL_REGIONS) -> dict:
+    """``{method: {region: {"mean", "lo", "hi"}}}`` of a :func:`method_table` table (the regions
+    that have interval columns), for ``metrics.json``."""
+    from dexavatar.evaluation.bootstrap import INTERVAL_METHOD
+
+    out = {}
+    for i, row in table.iterrows():
+        cells = {}
+        for r in regions:
+            lo, hi = interval_columns(r)
+            if r in table and lo in table and hi in table:
+                cells[r] = {"mean": float(row[r]), "lo": float(row[lo]), "hi": float(row[hi])}
+        out[str(i)] = cells
+    return {"method": INTERVAL_METHOD, "rows": out}
 
 
 def table_metrics(table: pd.DataFrame) -> dict:
-    """``{method: {column: value}}`` (NaN -> None when written)."""
-    return {str(i): {str(c): (v.item() if hasattr(v, "item") else v) for c, v in row.items()}
+    """``{method: {column: value}}`` (NaN -> None when written); the interval columns of
+    :func:`method_table` are left to :func:`interval_metrics`."""
+    return {str(i): {str(c): (v.item() if hasattr(v, "item") else v) for c, v in row.items()
+                     if not _is_interval_column(c)}
             for i, row in table.iterrows()}
 
 

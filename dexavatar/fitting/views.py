@@ -90,22 +90,33 @@ def result_turntable(vertices: np.ndarray, faces, n_views: int = 12):
 
 def plot_method_bars(table: pd.DataFrame, regions=("UBody(-F)", "LHand", "RHand"), paper: pd.DataFrame | None = None,
                      title: str = ""):
-    """Grouped bars of TR-V2V per region and method (kit rows; paper rows hatched when given)."""
+    """Grouped bars of TR-V2V per region and method (kit rows; the best paper value of each region
+    dotted when ``paper`` is given). Where ``table`` has a region's interval columns
+    (``<region> lo`` / ``<region> hi``, as :func:`~dexavatar.experiments.tables.method_table`
+    writes them) the bars carry them as error bars (95 % bootstrap over signs)."""
     import matplotlib.pyplot as plt
 
     regions = [r for r in regions if r in table]
+    with_ci = [r for r in regions if f"{r} lo" in table and f"{r} hi" in table]
     fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(table) * len(regions) / 2, 3.4))
     n = len(table)
     w = 0.8 / max(n, 1)
     x = np.arange(len(regions))
     for i, (name, row) in enumerate(table.iterrows()):
-        ax.bar(x + i * w - 0.4 + w / 2, [row[r] for r in regions], w, label=str(name))
+        means = np.array([float(row[r]) for r in regions])
+        yerr = None
+        if with_ci:
+            lo = np.array([float(row[f"{r} lo"]) if r in with_ci else np.nan for r in regions])
+            hi = np.array([float(row[f"{r} hi"]) if r in with_ci else np.nan for r in regions])
+            yerr = np.nan_to_num(np.stack([means - lo, hi - means]).clip(min=0))
+        ax.bar(x + i * w - 0.4 + w / 2, means, w, label=str(name), yerr=yerr, capsize=3 if yerr is not None else 0,
+               error_kw={"lw": 1, "ecolor": "k"})
     if paper is not None:
         for j, r in enumerate(regions):
             if r in paper:
                 ax.hlines(paper[r].min(), j - 0.4, j + 0.4, colors="k", linestyles=":", lw=1)
     ax.set_xticks(x, regions)
-    ax.set_ylabel("TR-V2V (mm)")
+    ax.set_ylabel("TR-V2V (mm)" + (", 95 % CI over signs" if with_ci else ""))
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
