@@ -103,3 +103,38 @@ def test_cli_check_reports_and_fails_on_a_difference(tmp_path, monkeypatch, caps
     _write(tmp_path)
     assert cli.main(["reproduce", "--check", "--no-progress"]) == 0
     assert "check: 0 differing cells" in capsys.readouterr().out
+
+
+def test_interval_cells_compare_as_one_cell_and_timing_stays_aside(tmp_path):
+    """The kit's ``mean [lo, hi]`` cells (quoted in the CSV: they hold a comma), the numeric
+    interval columns of the all-regions table and the interval metrics are compared like any
+    other cell; the time per frame is not."""
+    import pandas as pd
+
+    from dexavatar.experiments.record import save_table
+    from dexavatar.experiments.tables import beside_paper, interval_metrics
+
+    kit = pd.DataFrame({"UBody(-F)": [48.8, 39.8], "UBody(-F) lo": [45.0, 36.1], "UBody(-F) hi": [52.5, 43.2],
+                        "s_per_frame": [0.01, 0.5]}, index=["init-only", "DexAvatar"])
+    out = tmp_path / "06_main_table"
+
+    def write(k):
+        save_table(beside_paper(k, "table1"), out, "table1")
+        save_table(k, out, "table1_kit_all_regions", index=True)
+        (out / "metrics.json").write_text(json.dumps({"table1_intervals": interval_metrics(k)}))
+
+    write(kit)
+    assert '"39.80 [36.10, 43.20]"' in (out / "tables" / "table1.csv").read_text()
+    ref = reference_results(tmp_path)
+    assert len(ref) == 3 and compare_results(ref, tmp_path) == []
+    write(kit.assign(s_per_frame=[0.02, 0.9]))                       # only the timing moved
+    assert compare_results(ref, tmp_path) == []
+    moved = kit.copy()
+    moved.loc["DexAvatar", "UBody(-F) hi"] = 43.4                      # one interval bound moved
+    write(moved)
+    where = sorted((d.file, d.where) for d in compare_results(ref, tmp_path))
+    assert where == [("06_main_table/metrics.json", "table1_intervals.rows.DexAvatar.UBody(-F).hi"),
+                     ("06_main_table/tables/table1.csv", "row 11 (DexAvatar), column UBody(-F)"),
+                     ("06_main_table/tables/table1_kit_all_regions.csv", "row 2 (DexAvatar), column UBody(-F) hi")], where
+    cell = next(d for d in compare_results(ref, tmp_path) if d.file.endswith("table1.csv"))
+    assert (cell.committed, cell.fresh) == ("39.80 [36.10, 43.20]", "39.80 [36.10, 43.40]")

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -130,3 +131,130 @@ def test_report_uses_the_reproduce_summary_when_provenance_lacks_times(tree):
     text = build_report(tree, profile="quick").read_text()
     assert "| 07_ablation_body_prior | ok | 1 min 01 s |" in text
     assert "the last reproduce ran profile `full`" in text and "whole reproduce run: 6 min 40 s" in text
+
+
+# ------------------------------------------------------------------ verdicts from paired intervals
+REGIONS4 = ("FBody", "UBody", "UBody(-H)", "UBody(-F)", "LHand", "RHand")
+
+
+def _signs(n=12, seed=0):
+    """Per-sign base errors (mm) and vertex-frame counts of ``n`` signs of different difficulty."""
+    rng = np.random.default_rng(seed)
+    return {r: rng.normal(40.0, 6.0, n) for r in REGIONS4}, rng.integers(500, 1500, n)
+
+
+def _long(methods: dict, counts) -> pd.DataFrame:
+    """A per-sign long table (as per_sign_table writes it): ``methods`` = {name: {region: (S,) means}}."""
+    rows = []
+    for name, by_region in methods.items():
+        for i in range(len(counts)):
+            rows.append({"method": name, "sign": f"s{i:02d}",
+                         **{c: v for r, m in by_region.items() for c, v in ((r, m[i]), (f"n_{r}", int(counts[i])))}})
+    return pd.DataFrame(rows)
+
+
+def _kit(per_sign: pd.DataFrame) -> pd.DataFrame:
+    """The kit table of a per-sign table: pooled means and their intervals (method_table's columns)."""
+    from dexavatar.evaluation.bootstrap import region_interval
+    from dexavatar.experiments.tables import interval_columns
+
+    out = {}
+    for name, d in per_sign.groupby("method", sort=False):
+        row = {}
+        for r in REGIONS4:
+            if r in d:
+                mean, lo, hi = region_interval(d.set_index("sign"), r)
+                row.update({r: mean, **dict(zip(interval_columns(r), (lo, hi)))})
+        out[name] = row
+    return pd.DataFrame.from_dict(out, orient="index")
+
+
+def _shift(base, delta):
+    return {r: m + delta for r, m in base.items()}
+
+
+def _claims(per_sign: dict, use_intervals=True):
+    tables = {k: _kit(v) for k, v in per_sign.items()}
+    return _by_id(check_orderings(tables, per_sign if use_intervals else None))
+
+
+def test_identical_methods_are_within_noise_and_clear_gaps_decide():
+    base, n = _signs()
+    # DexAvatar identical to EVA*-like on every sign, far better than SMPLify-X
+    t1 = _long({"SMPLify-X": _shift(base, 10.0), "EVA*-like": base, "DexAvatar": base}, n)
+    got = _claims({"table1": t1})["table1_dexavatar_best"]
+    assert got["verdict"] == "within noise" and got["holds"] is None and got["intervals"] is True
+    assert "paired over 12 signs" in got["detail"] and "DexAvatar" in got["detail"]
+    assert "difference +0.00 [+0.00, +0.00] mm (within noise)" in got["detail"]     # vs EVA*-like
+    assert "(holds)" in got["detail"]                                             # vs SMPLify-X
+    # the means alone would call a tie a failure: the interval is what makes it "within noise"
+    assert _claims({"table1": t1}, use_intervals=False)["table1_dexavatar_best"]["verdict"] == "does not hold"
+    # 3 mm better / worse on every sign: decided, although the signs spread by 6 mm
+    t1 = _long({"SMPLify-X": _shift(base, 10.0), "EVA*-like": base, "DexAvatar": _shift(base, -3.0)}, n)
+    assert _claims({"table1": t1})["table1_dexavatar_best"]["verdict"] == "holds"
+    t1 = _long({"SMPLify-X": _shift(base, 10.0), "EVA*-like": base, "DexAvatar": _shift(base, 3.0)}, n)
+    assert _claims({"table1": t1})["table1_dexavatar_best"]["verdict"] == "does not hold"
+
+
+def test_every_region_and_across_tables():
+    base, n = _signs(seed=1)
+    better = _shift(base, -2.0)
+    t2 = _long({"BP_u": base, "BP_f": better}, n)
+    assert _claims({"table2": t2})["table2_bpf_better"]["verdict"] == "holds"
+    same_ubody = {**better, "UBody": base["UBody"]}                 # a tie on one region
+    got = _claims({"table2": _long({"BP_u": base, "BP_f": same_ubody}, n)})["table2_bpf_better"]
+    assert got["verdict"] == "within noise" and got["detail"].count("(holds)") == 3
+    worse_fbody = {**better, "FBody": base["FBody"] + 2.0}         # worse on one region: the claim fails
+    assert _claims({"table2": _long({"BP_u": base, "BP_f": worse_fbody}, n)})["table2_bpf_better"]["verdict"] \
+        == "does not hold"
+    # Table 3 vs S3: the same signs under both body priors, paired across the two tables
+    t3 = _long({"HP_u": _shift(base, 2.0), "HP_f": _shift(base, 1.0), "HP_f+bio": base}, n)
+    s3 = _long({"HP_u": _shift(base, 7.0), "HP_f": _shift(base, 6.0), "HP_f+bio": _shift(base, 5.0)}, n)
+    got = _claims({"table3": t3, "tableS3": s3})
+    assert got["table3_hpfbio_best"]["verdict"] == "holds"
+    assert got["signbposer_better_than_vposer"]["verdict"] == "holds"
+    got = _claims({"table3": t3, "tableS3": t3.copy()})
+    assert got["signbposer_better_than_vposer"]["verdict"] == "within noise"
+    # per-sign tables of different signs cannot be paired: the means decide, and the detail says so
+    other = s3.assign(sign=s3["sign"] + "x")
+    got = _by_id(check_orderings({"table3": _kit(t3), "tableS3": _kit(other)}, {"table3": t3, "tableS3": other}))
+    c = got["signbposer_better_than_vposer"]
+    assert c["verdict"] == "holds" and c["intervals"] is False and "means only, no interval" in c["detail"]
+
+
+def test_report_prints_verdicts_and_intervals(tmp_path):
+    from dexavatar.evaluation.bootstrap import INTERVAL_METHOD
+    from dexavatar.experiments import scan
+    from dexavatar.experiments.tables import beside_paper
+
+    base, n = _signs(seed=2)
+    ps1 = _long({"SMPLify-X": _shift(base, 10.0), "EVA*-like": _shift(base, 4.0), "DexAvatar": base}, n)
+    ps2 = _long({"BP_u": base, "BP_f": base, "BP_f+bio": _shift(base, -1.0)}, n)   # BP_f = BP_u: within noise
+    synth = "embedded synthetic evaluation set (12 signs x 10 frames, profile quick); not the SGNify set"
+    _notebook(tmp_path, "06_main_table", synth, 10.0,
+              tables=[("table1", beside_paper(_kit(ps1), "table1")), ("table1_per_sign", ps1)])
+    _notebook(tmp_path, "07_ablation_body_prior", synth, 10.0,
+              tables=[("table2", beside_paper(_kit(ps2), "table2")), ("table2_per_sign", ps2)])
+    text = build_report(tmp_path, profile="quick").read_text()
+    section = text[text.index("## Which of the paper's orderings hold here"):text.index("## 00_body_model")]
+    assert INTERVAL_METHOD in section and section.count("2000 resamples") == 1
+    line1 = next(l for l in section.splitlines() if l.startswith("- Table 1"))
+    assert "**holds**" in line1 and "paired over 12 signs" in line1
+    line2 = next(l for l in section.splitlines() if l.startswith("- Table 2"))
+    assert "**within noise**" in line2 and "difference +0.00 [+0.00, +0.00] mm" in line2
+    assert "undecided" in section                                                # Tables 3 / S3 not run
+    # the kit's cells read mean [lo, hi]; the per-sign tables are linked, not inlined
+    t1 = read_kit_table(tmp_path / "06_main_table" / "tables" / "table1.csv")
+    assert t1.loc["DexAvatar", "UBody(-F)"] == pytest.approx(_kit(ps1).loc["DexAvatar", "UBody(-F)"], abs=0.006)
+    md = (tmp_path / "06_main_table" / "tables" / "table1.md").read_text()
+    cell = beside_paper(_kit(ps1), "table1").set_index("method").iloc[-1]["UBody(-F)"]
+    assert isinstance(cell, str) and cell in md and cell in text and "[" in cell
+    assert "**table1_per_sign**" not in text
+    assert "[table1_per_sign](06_main_table/tables/table1_per_sign.csv)" in text
+    assert not scan.absolute_paths(text)
+
+
+def test_report_without_per_sign_tables_says_means_only(tree):
+    text = build_report(tree, profile="quick").read_text()
+    line1 = next(l for l in text.splitlines() if l.startswith("- Table 1"))
+    assert "**holds**" in line1 and "means only, no interval (no per-sign table for table1)" in line1

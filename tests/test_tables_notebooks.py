@@ -8,9 +8,11 @@ from __future__ import annotations
 import json
 import math
 
+import pandas as pd
 import pytest
 
-from dexavatar.experiments.report import build_report
+from dexavatar.experiments import scan
+from dexavatar.experiments.report import build_report, parse_interval, read_kit_table
 from dexavatar.experiments.runner import run_notebook
 
 pytestmark = pytest.mark.slow
@@ -47,6 +49,17 @@ def test_tables_notebooks_06_to_09(tmp_path, open_model_path, monkeypatch):
     assert csv[0].startswith("method,source,UBody(-F)") and len(csv) == 1 + 9 + 4  # 9 paper rows + 4 kit rows
     assert sum(",paper," in line for line in csv) == 9
     assert (out / "tables" / "table1.md").exists() and (out / "tables" / "table1_kit_all_regions.csv").exists()
+    kit = read_kit_table(out / "tables" / "table1.csv")
+    raw = pd.read_csv(out / "tables" / "table1.csv")
+    for cell in raw.loc[raw["source"] != "paper", "UBody(-F)"]:  # the kit rows: mean [lo, hi]
+        mean, lo, hi = parse_interval(cell)
+        assert lo <= mean <= hi, cell
+    ci = m["table1_intervals"]["rows"]
+    for label in labels:
+        assert kit.loc[label, "UBody(-F)"] == pytest.approx(ci[label]["UBody(-F)"]["mean"], abs=0.006)
+        assert ci[label]["UBody(-F)"]["lo"] <= ci[label]["UBody(-F)"]["hi"]
+    per_sign = pd.read_csv(out / "tables" / "table1_per_sign.csv")
+    assert len(per_sign) == 4 * 2 and set(per_sign["method"]) == set(labels)
     for fig in ("table1_bars", "overlays"):
         assert (out / "figures" / f"{fig}.png").stat().st_size > 2000, fig
 
@@ -66,6 +79,10 @@ def test_tables_notebooks_06_to_09(tmp_path, open_model_path, monkeypatch):
     assert m["reused"]["HP_f+bio"] is True
     s3 = (tmp_path / "08_ablation_hand_prior" / "tables" / "tableS3.csv").read_text()
     assert "HP_f+bio,kit (embedded synthetic data)" in s3  # kit rows named as the paper's
+    for t in ("table3", "tableS3"):
+        ps = pd.read_csv(tmp_path / "08_ablation_hand_prior" / "tables" / f"{t}_per_sign.csv")
+        assert set(ps["method"]) == {"HP_u", "HP_f", "HP_f+bio"}, t  # paired by row name across the two tables
+        assert set(m[f"{t}_intervals"]["rows"]) == set(m[t])
 
     rec = run_notebook("09_robustness", results_root=tmp_path, progress=False,
                        overrides={**FAST, "robust_signs": 2, "robust_frames": 3, "levels": [0, 1]})
@@ -90,5 +107,10 @@ def test_tables_notebooks_06_to_09(tmp_path, open_model_path, monkeypatch):
     for name in ("06_main_table", "07_ablation_body_prior", "08_ablation_hand_prior", "09_robustness"):
         assert f"## {name}" in text
     section = text[text.index("## Which of the paper's orderings hold here"):text.index("## 06_main_table")]
-    assert section.count("**holds**") + section.count("**does not hold**") == 4  # every claim decided
-    assert "undecided" not in section
+    claims = [l for l in section.splitlines() if l.startswith("- Table")]
+    assert len(claims) == 4
+    for line in claims:  # every claim decided from the paired intervals of the per-sign tables
+        assert sum(w in line for w in ("**holds**", "**does not hold**", "**within noise**")) == 1, line
+        assert "paired over 2 signs" in line and "means only" not in line, line
+    assert "undecided" not in section and "2000 resamples" in section
+    assert not scan.absolute_paths(text)

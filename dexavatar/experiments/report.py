@@ -86,8 +86,8 @@ def read_kit_table(path) -> pd.DataFrame | None:
     if "method" in df:
         df = df.set_index("method")
     for c in df.columns:
-        if c != "source" and df[c].dtype == object:
-            df[c] = df[c].map(_cell_mean)
+        if c != "source" and not pd.api.types.is_numeric_dtype(df[c]):
+            df[c] = pd.to_numeric(df[c].map(_cell_mean), errors="coerce")
     return df
 
 
@@ -381,7 +381,9 @@ def build_report(results_root=None, profile: str | None = "quick") -> Path:
         lines.append(f"- profiles the notebooks ran with (provenance): {', '.join(sorted(map(str, profiles)))}")
     models = sorted({v["model"] for v in info.values() if v["model"]})
     lines.append(f"- body model: {', '.join(models) if models else 'the open model (default; no SMPL-X path given)'}")
-    lines.append(f"- results: `{portable(root)}`")
+    where = portable(root)  # outside the repository and the home folder: no machine path in the report
+    lines.append(f"- results: `{where}`" if not Path(where).is_absolute() else
+                 f"- results: the folder of this report (`{root.name}`)")
     lines.append("")
     kinds = {n: _data_kind(v["data"]) for n, v in info.items()}
     if any(k == "embedded synthetic" for k in kinds.values()):
