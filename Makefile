@@ -28,8 +28,11 @@ NBSTRIP := '$(abspath $(VENV))/bin/python' -m nbstripout --keep-id --extra-keys 
 reproduce: setup osmesa model
 	$(PY) -m dexavatar reproduce --profile $(PROFILE)$(if $(CHECK), --check)
 
+# as root the browser step installs chromium, so a missing browser fails the browser test there
+# (DEXAVATAR_REQUIRE_BROWSER=1) instead of skipping it; a set CI variable does the same (tests/test_browser.py)
 test: setup osmesa browser model
-	$(PY) -m pytest -q
+	@if [ "$$(id -u)" = 0 ]; then export DEXAVATAR_REQUIRE_BROWSER=$${DEXAVATAR_REQUIRE_BROWSER:-1}; fi; \
+		$(PY) -m pytest -q
 
 setup: $(STAMP) nbstripout
 
@@ -45,7 +48,7 @@ browser:
 		echo "installing chromium (the browser test)"; \
 		apt-get install -y -qq chromium >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq chromium; }; \
 	else \
-		echo "NOTE: the browser test needs chromium (skipped without it). Run:  sudo apt-get install -y chromium"; \
+		echo "NOTE: the browser test needs chromium (skipped without it, failed with CI set). Run:  sudo apt-get install -y chromium"; \
 	fi
 
 $(STAMP): environment.txt pyproject.toml

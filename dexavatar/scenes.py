@@ -16,8 +16,8 @@ from dexavatar.body_model.poses import demo_pose
 from dexavatar.body_model.regions import REGION_NAMES, region_labels, vertex_regions
 
 __all__ = [
-    "model_facts", "body_camera", "upper_body_camera", "hand_camera", "render_regions",
-    "render_joint_map", "render_poses", "render_hands", "render_shapes", "render_turntable",
+    "model_facts", "body_camera", "upper_body_camera", "hand_camera", "framing_camera", "hand_closeups",
+    "render_regions", "render_joint_map", "render_poses", "render_hands", "render_shapes", "render_turntable",
     "render_frames", "render_hand_comparison", "render_rectification_examples",
 ]
 
@@ -80,6 +80,47 @@ def hand_camera(model, side: str = "right", pose=None, width: int = 320, height:
     centre = 0.5 * (wrist + tip)
     eye = centre + np.array([0.0, 0.22, 0.28])
     return cam.look_at(eye, centre, width, height, focal=cam.focal_from_fov(height, 40.0))
+
+
+#: the hand close-ups' viewing direction (from the hand to the camera, world axes): in front of and
+#: below the hand of a T-posed arm, so the camera looks at the palm (palms face down in the T-pose)
+#: and sees the curled fingers and the thumb of a fist; the body is far outside the narrow view
+HAND_CLOSEUP_DIRECTION = (0.0, -0.8, 0.6)
+
+
+def framing_camera(points, direction, width: int = 320, height: int = 260, fill: float = 0.85,
+                   distance: float = 0.6) -> cam.PinholeCamera:
+    """A camera ``distance`` metres from the centre of ``points``' bounding box along ``direction``,
+    looking at it, its focal length set so the projected points span ``fill`` of the image (of its
+    width or of its height, whichever they reach first)."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    centre = 0.5 * (pts.min(0) + pts.max(0))
+    d = np.asarray(direction, dtype=np.float64)
+    eye = centre + distance * d / np.linalg.norm(d)
+    unit = cam.look_at(eye, centre, width, height, focal=1.0)
+    uv = np.asarray(cam.project(pts, unit))
+    reach = max(np.abs(uv[:, 0] - (width - 1) / 2).max() / (width / 2),
+                np.abs(uv[:, 1] - (height - 1) / 2).max() / (height / 2))
+    return cam.look_at(eye, centre, width, height, focal=fill / max(reach, 1e-9))
+
+
+def hand_closeups(model, names=("flat_hand", "fist", "point"), side: str = "right", width: int = 320,
+                  height: int = 260) -> list[tuple]:
+    """What :func:`render_hands` draws: per named pose ``(vertices, faces, camera)``.
+
+    Only the pose's handshapes are kept: the arms stay in the T-pose (the arm poses of ``fist`` /
+    ``point`` put the hand in front of the hips, with the body behind it), so the hand is alone at
+    the end of the outstretched arm; the camera frames that hand's vertices (the evaluation's
+    LHand / RHand region) from in front of and below its palm (:data:`HAND_CLOSEUP_DIRECTION`)."""
+
+    hand = vertex_regions(model)["LHand" if side == "left" else "RHand"]
+    out = []
+    for name in names:
+        params = demo_pose(name, model)
+        params["body_pose"] = torch.zeros_like(params["body_pose"])
+        v, f, _ = _mesh(model, params)
+        out.append((v, f, framing_camera(v[hand], HAND_CLOSEUP_DIRECTION, width, height)))
+    return out
 
 
 def _mesh(model, params=None):
@@ -157,13 +198,10 @@ def render_poses(model, names=("t_pose", "signer_space", "fist", "point"), betas
 
 
 def render_hands(model, names=("flat_hand", "fist", "point"), side: str = "right") -> np.ndarray:
-    """Close-ups of one hand in several poses (flat hand = the rest pose)."""
-    images = []
-    for name in names:
-        params = demo_pose(name, model)
-        v, f, _ = _mesh(model, params)
-        images.append(render.render_mesh(v, f, hand_camera(model, side, params), supersample=2))
-    return render.side_by_side(images, titles=[f"{side} hand: {n.replace('_', ' ')}" for n in names])
+    """Close-ups of one hand in the handshapes of several named poses (flat hand = the rest pose),
+    the hand alone, seen from its palm side (:func:`hand_closeups`)."""
+    images = [render.render_mesh(v, f, camera, supersample=2) for v, f, camera in hand_closeups(model, names, side)]
+    return render.side_by_side(images, titles=[f"{side} hand: {n.replace('_', ' ')} (palm side)" for n in names])
 
 
 def render_shapes(model, betas_list, titles=None, pose: str = "arms_down") -> np.ndarray:

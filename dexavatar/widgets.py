@@ -1,4 +1,5 @@
-"""Interactive widgets of the classroom notebooks (00_body_model, 10_explore_priors).
+"""Interactive widgets of the classroom notebooks (00_body_model, 10_explore_priors) and of the
+fits (05_fit_sign, 11_fit_your_video: a frame slider over the fit).
 
 Each function returns an ``ipywidgets`` box that the notebook displays with one call: sliders on
 the left, the body re-rendered off-screen (the kit's renderer, the same pictures as the static
@@ -9,7 +10,8 @@ extension installed with the package: nothing is fetched from a CDN.
 The static PNGs of the notebooks stay what papermill runs and the reports show; these widgets are
 for people working in JupyterLab. Every widget keeps its last rendered picture as PNG bytes in
 ``box.view.value`` (an ``ipywidgets.Image``), so a test can move a slider and see the picture
-change.
+change. :func:`frame_viewer` also keeps its 3D view's output (the plotly mime bundle) in
+``box.mesh.outputs`` (an ``ipywidgets.Output``).
 """
 from __future__ import annotations
 
@@ -21,7 +23,7 @@ import numpy as np
 import torch
 
 __all__ = ["png_bytes", "mesh_figure", "MeshView", "mesh_view", "body_panel", "latent_panel", "interpolation_panel",
-           "prior_warning"]
+           "prior_warning", "frame_viewer", "fit_viewer"]
 
 #: body joints offered by the joint panel of notebook 00 (the arms move the most)
 PANEL_JOINTS = ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist",
@@ -200,6 +202,84 @@ def interpolation_panel(prior, kind: str, body_model, pose_a: torch.Tensor, pose
     t.observe(redraw, names="value")
     redraw()
     return _panel([t], view, f"{kind} prior: from the first pose (t = 0) to the second (t = 1)")
+
+
+def _mesh_output(vertices, faces, title: str) -> dict:
+    """One display_data output holding the plotly mime bundle of a mesh (what an Output widget shows)."""
+    return {"output_type": "display_data", "metadata": {},
+            "data": MeshView(mesh_figure(vertices, faces, title))._repr_mimebundle_()}
+
+
+def _render_frame(vertices, faces, camera) -> bytes:
+    from dexavatar import render
+
+    return png_bytes(render.render_mesh(vertices, faces, camera, supersample=2))
+
+
+def frame_viewer(vertices, faces, overlays=None, title: str = "fit", frame: int = 0):
+    """A frame slider over a fitted sequence: the frame's overlay image (``overlays[t]``, the fit
+    drawn over the input frame) beside an inline, rotatable 3D view of the frame's mesh.
+
+    ``vertices``: ``(T, V, 3)`` world metres; ``faces``: ``(F, 3)``; ``overlays``: ``(T, H, W, 3)``
+    uint8 images, or None (then the mesh is rendered off-screen from the front, framed on every
+    frame's vertices). The 3D view is plotly's mime bundle in an ``ipywidgets.Output``, drawn by
+    JupyterLab's plotly extension (nothing from a CDN). Under papermill the box is saved in its
+    first state (frame ``frame``); the notebooks keep static PNGs for the reports."""
+    import ipywidgets as w
+
+    v = np.asarray(vertices, dtype=np.float32)
+    f = np.asarray(faces)
+    if v.ndim != 3 or v.shape[-1] != 3 or len(v) == 0:
+        raise ValueError(f"frame_viewer: vertices should be (T, V, 3) with T >= 1, got {v.shape}")
+    T = len(v)
+    if overlays is not None and len(overlays) != T:
+        raise ValueError(f"frame_viewer: {len(overlays)} overlay images for {T} frames of vertices")
+    camera = None
+    if overlays is None:
+        from dexavatar import scenes
+
+        camera = scenes.framing_camera(v.reshape(-1, 3), (0.0, 0.0, 1.0), 320, 400, fill=0.9, distance=3.0)
+    slider = w.IntSlider(value=int(frame) % T, min=0, max=T - 1, step=1, description="frame",
+                         continuous_update=False)
+    view = w.Image(format="png", layout={"width": "360px"})
+    mesh = w.Output(layout={"width": "470px"})
+
+    def redraw(*_):
+        t = int(slider.value)
+        view.value = png_bytes(overlays[t]) if overlays is not None else _render_frame(v[t], f, camera)
+        mesh.outputs = (_mesh_output(v[t], f, f"{title} · frame {t}"),)
+
+    slider.observe(redraw, names="value")
+    redraw()
+    box = w.VBox([w.HTML(f"<b>{title}: move the slider through the {T} frames; drag the 3D view to rotate</b>"),
+                  slider, w.HBox([view, mesh])])
+    box.add_class("dexavatar-panel")
+    box.view, box.mesh, box.slider, box.sliders = view, mesh, slider, [slider]
+    return box
+
+
+def fit_viewer(fit, body_model=None, overlays=None, sign: int = 0):
+    """:func:`frame_viewer` over a fit as the notebooks hold it.
+
+    ``fit``: a :class:`~dexavatar.video.fit_video.VideoFit` (notebook 11: its meshes and overlay
+    frames, rendered here if they were not yet), or a
+    :class:`~dexavatar.experiments.fitting_runs.MethodRun` (notebook 05: sign ``sign``'s meshes,
+    which need ``body_model``; ``overlays`` the ``{label: (T, H, W, 3)}`` of
+    :func:`~dexavatar.experiments.fitting_runs.sign_overlays`, or one array, or None)."""
+    if hasattr(fit, "overlay_frames") and hasattr(fit, "vertices"):  # a VideoFit
+        if fit.overlay_frames is None:
+            from dexavatar.video.overlay import overlay_frames
+
+            fit.overlay_frames = overlay_frames(fit.background(), fit.vertices, fit.faces, fit.observations.camera,
+                                                keypoints=fit.keypoints, progress=False)
+        return frame_viewer(fit.vertices, fit.faces, fit.overlay_frames, title=f"{fit.name} ({fit.report['method']})")
+    if body_model is None:
+        raise ValueError("fit_viewer: a MethodRun's meshes need the body model (fit_viewer(run, model, overlays))")
+    from dexavatar.fitting.fit import fit_vertices
+
+    label = getattr(fit, "label", "fit")
+    images = overlays.get(label) if isinstance(overlays, dict) else overlays
+    return frame_viewer(fit_vertices(fit.results[sign], body_model), body_model.faces_np, images, title=label)
 
 
 def prior_warning(*infos: dict):

@@ -4,7 +4,13 @@ runs all cells through Lab's Run menu and checks that every cell finished withou
 warning box, that the figures, the widgets (and in 00 the 3D view) are there, and that moving a
 slider in 10 changes the picture. Screenshots go to ``test-artifacts/`` (or
 ``$DEXAVATAR_TEST_ARTIFACTS``). Results go to a temporary ``$DEXAVATAR_RESULTS``, so the committed
-results are not touched (10 then trains its tiny priors and shows its warning)."""
+results are not touched (10 then trains its tiny priors and shows its warning).
+
+Skip or fail: without chromium or playwright the browser tests are skipped on a workstation, but
+they **fail** where the browser is required: when ``$CI`` is set (to anything but empty, ``0``,
+``false`` or ``no``), or when ``$DEXAVATAR_REQUIRE_BROWSER`` is ``1``, which ``make test`` sets when
+it runs as root (its ``browser`` step installs chromium then, so a missing browser is a broken
+setup, not a choice). A CI job therefore cannot pass with these tests silently skipped."""
 from __future__ import annotations
 
 import json
@@ -23,8 +29,47 @@ import pytest
 from dexavatar import paths
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (apt-get install -y chromium)")
 ARTIFACTS = Path(os.environ.get("DEXAVATAR_TEST_ARTIFACTS", paths.REPO_ROOT / "test-artifacts"))
+
+
+def browser_required(environ=os.environ) -> bool:
+    """True where a missing browser must fail the tests (the module's docstring): ``$CI`` set, or
+    ``$DEXAVATAR_REQUIRE_BROWSER=1`` (``make test`` as root)."""
+    ci = environ.get("CI", "").strip().lower() not in ("", "0", "false", "no")
+    return ci or environ.get("DEXAVATAR_REQUIRE_BROWSER", "").strip() == "1"
+
+
+def missing_browser(chromium=None, playwright=None) -> str | None:
+    """Why the browser tests cannot run here (chromium or playwright missing), or None."""
+    import importlib.util
+
+    if chromium is None:
+        return "chromium is not installed (apt-get install -y chromium)"
+    if playwright is None and importlib.util.find_spec("playwright") is None:
+        return "playwright is not installed (it is in environment.txt: make setup)"
+    return None
+
+
+def need_browser(chromium=CHROMIUM, environ=os.environ, playwright=None):
+    """Skip, or fail where the browser is required, when the browser tests cannot run."""
+    why = missing_browser(chromium, playwright)
+    if why is None:
+        return
+    if browser_required(environ):
+        pytest.fail(f"{why}; the browser test is required here (CI / make test as root), so this fails instead of skipping",
+                    pytrace=False)
+    pytest.skip(why)
+
+
+def test_a_missing_browser_fails_in_ci_and_skips_elsewhere():
+    with pytest.raises(pytest.fail.Exception):
+        need_browser(None, {"CI": "true"})
+    with pytest.raises(pytest.fail.Exception):
+        need_browser(None, {"DEXAVATAR_REQUIRE_BROWSER": "1"})
+    for env in ({}, {"CI": ""}, {"CI": "false"}, {"DEXAVATAR_REQUIRE_BROWSER": "0"}):
+        with pytest.raises(pytest.skip.Exception):
+            need_browser(None, env)
+    need_browser("/usr/bin/chromium", {"CI": "1"}, playwright=True)  # everything there: runs
 
 
 def _free_port() -> int:
@@ -35,7 +80,7 @@ def _free_port() -> int:
 
 @pytest.fixture(scope="module")
 def lab(tmp_path_factory):
-    pytest.importorskip("playwright.sync_api")
+    need_browser()
     tmp = tmp_path_factory.mktemp("lab")
     port, token = _free_port(), secrets.token_hex(16)
     env = dict(os.environ, DEXAVATAR_RESULTS=str(tmp / "results"), JUPYTER_CONFIG_DIR=str(tmp / "config"),

@@ -29,11 +29,14 @@ def _code(name):
     return [c.source for c in nb.cells if c.cell_type == "code"]
 
 
-@pytest.mark.parametrize("name", ["00_body_model", "10_explore_priors"])
+@pytest.mark.parametrize("name", ["00_body_model", "10_explore_priors", "05_fit_sign", "11_fit_your_video"])
 def test_classroom_notebooks_resolve_results_dir_and_show_widgets(name):
     code = _code(name)
     assert code[1].startswith("from dexavatar.paths import resolve_results_dir")  # right after the parameters
     assert any("widgets." in c for c in code)
+    if name in ("05_fit_sign", "11_fit_your_video"):  # the frame slider over the fit: one library call
+        calls = [c for c in code if "widgets.fit_viewer(" in c]
+        assert len(calls) == 1 and calls[0].count("\n") == 0, calls
     nb = json.loads(paths.notebook_path(name).read_text(encoding="utf-8"))
     assert nb["metadata"]["kernelspec"] == {"display_name": "Python 3 (ipykernel)", "language": "python", "name": "python3"}
     assert all(not c.get("outputs") for c in nb["cells"] if c["cell_type"] == "code")
@@ -170,3 +173,100 @@ def test_index_links_reports_and_report_sections(tmp_path):
     assert 'href="REPORT.html#table-1-main"' in index and 'href="REPORT.html#body-prior"' in index
     report = (tmp_path / "REPORT.html").read_text(encoding="utf-8")
     assert 'id="table-1-main"' in report and 'src="00_body_model/figures/x.png"' in report
+
+
+def _tiny_sequence(T=3, V=40, F=60, H=24, W=32, seed=0):
+    rng = np.random.default_rng(seed)
+    vertices = rng.normal(size=(T, V, 3)).astype(np.float32) * 0.2
+    faces = rng.integers(0, V, size=(F, 3))
+    overlays = rng.integers(0, 256, size=(T, H, W, 3), dtype=np.uint8)
+    return vertices, faces, overlays
+
+
+def _mesh_data(box):
+    (out,) = box.mesh.outputs
+    return out["data"]["application/vnd.plotly.v1+json"]["data"][0]
+
+
+def _plotly_array(x):
+    if isinstance(x, dict):  # plotly's typed-array JSON ({"dtype", "bdata"})
+        return np.frombuffer(base64.b64decode(x["bdata"]), dtype=np.dtype(x["dtype"]))
+    return np.asarray(x)
+
+
+def test_frame_viewer_slider_changes_the_overlay_and_the_mesh():
+    from dexavatar import widgets
+
+    vertices, faces, overlays = _tiny_sequence()
+    box = widgets.frame_viewer(vertices, faces, overlays, title="tiny")
+    assert (box.slider.min, box.slider.max, box.slider.value) == (0, 2, 0)
+    assert np.array_equal(_decoded(box.view.value), overlays[0])
+    first = _mesh_data(box)
+    assert first["type"] == "mesh3d" and len(_plotly_array(first["i"])) == len(faces)
+    # the 3D view shows frame 0's vertices (plotly's x is the model's -x, its z the model's y)
+    assert np.allclose(_plotly_array(first["x"]), -vertices[0, :, 0], atol=1e-6)
+    assert np.allclose(_plotly_array(first["z"]), vertices[0, :, 1], atol=1e-6)
+    box.slider.value = 2
+    assert np.array_equal(_decoded(box.view.value), overlays[2])
+    last = _mesh_data(box)
+    assert np.allclose(_plotly_array(last["x"]), -vertices[2, :, 0], atol=1e-6)
+    assert not np.allclose(_plotly_array(last["x"]), _plotly_array(first["x"]))
+    assert "frame 2" in box.mesh.outputs[0]["data"]["text/plain"]
+    assert "<script" not in json.dumps(box.mesh.outputs[0])  # plotly's mime type only: nothing from a CDN
+    with pytest.raises(ValueError, match="overlay images"):
+        widgets.frame_viewer(vertices, faces, overlays[:2])
+
+
+def test_fit_viewer_of_a_video_fit_uses_its_meshes_and_overlays():
+    from types import SimpleNamespace
+
+    from dexavatar import widgets
+
+    vertices, faces, overlays = _tiny_sequence(T=4, seed=1)
+    fit = SimpleNamespace(vertices=vertices, faces=faces, overlay_frames=overlays, name="clip",
+                          report={"method": "dexavatar"})
+    box = widgets.fit_viewer(fit)
+    assert box.slider.max == 3
+    box.slider.value = 3
+    assert np.array_equal(_decoded(box.view.value), overlays[3])
+    assert np.allclose(_plotly_array(_mesh_data(box)["y"]), vertices[3, :, 2], atol=1e-6)
+
+
+def test_frame_viewer_without_overlays_renders_the_mesh(body_model, rendering):
+    from dexavatar import widgets
+    from dexavatar.body_model.poses import demo_pose
+
+    v = np.stack([body_model(**demo_pose(n, body_model)).vertices[0].detach().numpy() for n in ("t_pose", "arms_down")])
+    box = widgets.frame_viewer(v, body_model.faces_np, None)
+    before = _decoded(box.view.value)
+    assert (before < 250).any(axis=2).mean() > 0.05  # the body is in the picture
+    box.slider.value = 1
+    assert np.abs(_decoded(box.view.value) - before).mean() > 1.0
+
+
+def test_hand_closeups_frame_the_hand_alone(body_model, rendering):
+    """The close-ups of notebook 00 (the report's first figure): the hand's projected box fills a
+    good part of each picture, it is wholly inside it, and the mesh pixels are the hand's (the
+    hand region red, the rest of the body blue): no torso or hips behind it. The earlier framing
+    (the fist / point arm poses, the hand before the groin) gave ~0.2 hand pixels and ~0.2 box."""
+    from dexavatar import camera as cam
+    from dexavatar import render, scenes
+    from dexavatar.body_model.regions import vertex_regions
+
+    hand = vertex_regions(body_model)["RHand"]
+    colors = np.where(hand[:, None], [[1.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]])
+    names = ("flat_hand", "fist", "point")
+    closeups = scenes.hand_closeups(body_model, names)
+    assert len(closeups) == 3
+    for name, (v, f, camera) in zip(names, closeups):
+        img = render.render_mesh(v, f, camera, vertex_colors=colors)
+        covered = img[..., 3] > 0
+        red = covered & (img[..., 0].astype(int) > img[..., 2].astype(int))
+        assert red.sum() / covered.sum() > 0.8, (name, red.sum() / covered.sum())
+        uv = cam.project(v[hand], camera)
+        assert uv[:, 0].min() >= 0 and uv[:, 1].min() >= 0 and uv[:, 0].max() < camera.width and uv[:, 1].max() < camera.height
+        box = np.ptp(uv[:, 0]) * np.ptp(uv[:, 1]) / (camera.width * camera.height)
+        assert box > 0.3, (name, box)
+    # the figure is those pictures side by side, titled
+    figure = scenes.render_hands(body_model, names)
+    assert figure.shape[1] >= 3 * closeups[0][2].width
