@@ -197,6 +197,10 @@ def test_notebook_runs(env, tmp_path):
     assert metrics["reprojection_px"]["all"] < MAX_REPROJ["all"]
     assert metrics["tilt_max_deg"] < 20.0, metrics["tilt_max_deg"]
     assert (rec.results_dir / "figures" / "overlay_strip.png").is_file()
+    # the frame slider over the fit (widgets.fit_viewer) ran under papermill: a widget output, saved in its first state
+    executed = json.loads((rec.results_dir / "11_fit_your_video.ipynb").read_text(encoding="utf-8"))
+    viewer = next(c for c in executed["cells"] if "widgets.fit_viewer(" in "".join(c["source"]))
+    assert any("application/vnd.jupyter.widget-view+json" in o.get("data", {}) for o in viewer["outputs"])
 
 
 def test_two_runs_into_one_folder_leave_only_the_second(env, clip, body_model, tmp_path):

@@ -116,6 +116,9 @@ def test_05_fit_sign(tmp_path, open_model_path, monkeypatch):
     assert m["decision"]["quickfit"]["one_handed"] in (True, False)
     for name in ("overlays", "loss_curves", "per_frame_error"):
         assert (out / "figures" / f"{name}.png").exists(), name
+    executed = json.loads((out / "05_fit_sign.ipynb").read_text(encoding="utf-8"))  # the frame slider ran (widget output)
+    viewer = next(c for c in executed["cells"] if "widgets.fit_viewer(" in "".join(c["source"]))
+    assert any("application/vnd.jupyter.widget-view+json" in o.get("data", {}) for o in viewer["outputs"])
     assert (out / "tables" / "fit_summary.csv").exists()
     # the stage trace: the start, each of the preset's three stages, and init-only's single row
     trace = {(r["method"], r["stage"]): r for r in m["stage_trace"]}
