@@ -524,7 +524,7 @@ class _Fitter:
             try:
                 prev = None
                 for _ in range(int(m.lbfgs.get("steps", 1))):  # the released loop: step until the loss stalls
-                    loss = float(opt.step(closure))
+                    loss = float(opt.step(closure).detach())
                     if prev is not None and abs(prev - loss) <= m.lbfgs["tolerance_change"] * max(abs(prev), abs(loss), 1.0):
                         break
                     prev = loss
