@@ -5,7 +5,9 @@
 - :func:`method_table`: fit / reuse the presets on a source (:func:`~dexavatar.experiments.fitting_runs.compare_methods`)
   and return the kit's table (TR-V2V per region, MPVPE, seconds per frame) and the runs.
 - :func:`beside_paper`: the paper's rows of a table, then the kit's (a ``source`` column tells them apart).
-- :func:`robustness_study`: error against corruption severity per kind, level and method.
+- :func:`robustness_study`: error against corruption severity per kind, level and method
+  (:mod:`dexavatar.experiments.robustness`: keypoints detected on corrupted renders, or the
+  cheaper keypoint-level corruptions).
 - :func:`method_overlays`, :func:`robustness_panels`: the qualitative images.
 - :func:`table_metrics`: a table as a JSON-ready ``{method: {column: value}}``.
 
@@ -22,7 +24,7 @@ import pandas as pd
 __all__ = ["TABLE1_PRESETS", "TABLE2_PRESETS", "TABLE3_PRESETS", "TABLES3_PRESETS", "ROBUSTNESS_PRESETS",
            "ALL_REGIONS", "PAPER_ROWS", "evaluation_source", "kit_label", "fit_options", "method_table", "beside_paper",
            "table_metrics", "check_table", "method_overlays", "robustness_study", "robustness_panels",
-           "robustness_summary", "source_size"]
+           "robustness_summary", "robustness_fit_panels", "robustness_metrics", "detection_table", "detection_monotone", "source_size"]
 
 TABLE1_PRESETS = ["init_only", "smplifyx", "eva_like", "dexavatar"]
 TABLE2_PRESETS = ["dexavatar_bp_u", "dexavatar_bp_f", "dexavatar_bp_f_bio", "dexavatar_no_biomech"]
@@ -135,47 +137,13 @@ def method_overlays(runs: dict, src, model, sign: int = 0, frames=None, n_frames
     return overlay_strip(images, frames=tuple(cols))
 
 
-def robustness_study(presets, model, kinds=("blur", "occlusion", "noise"), levels=(0, 2), eval_profile: str = "quick",
-                     num_signs: int = 4, frames_per_sign: int = 6, reuse: bool = True, lbfgs_iterations: int = 0,
-                     prior_training: str = "fit", progress: bool = True, source: str = "") -> tuple[pd.DataFrame, dict, dict]:
-    """Fit ``presets`` on the synthetic set (``num_signs`` x ``frames_per_sign``; 0 = the
-    profile's) at each corruption ``(kind, level)``. Returns the long table (columns kind, level,
-    method, the regions, MPVPE), the runs and the sources, both keyed by ``(kind, level)``. Level 0
-    is the uncorrupted set, the same for every kind (fitted once, then reused). A real ``source``
-    cannot be corrupted: only level 0 is scored on it (once, as kind ``none``)."""
-    rows, runs_by, sources = [], {}, {}
-    levels = sorted({int(lv) for lv in levels})
-    grid = [("none", 0)] if source else [(k, lv) for k in kinds for lv in levels]
-    for kind, level in grid:
-        src = evaluation_source(model, source, eval_profile, corruption=None if source else (kind, level),
-                                num_signs=num_signs, frames_per_sign=frames_per_sign)
-        table, runs = method_table(presets, src, model, reuse=reuse, lbfgs_iterations=lbfgs_iterations,
-                                   prior_training=prior_training, progress=progress)
-        runs_by[(kind, level)], sources[(kind, level)] = runs, src
-        for method, row in table.iterrows():
-            rows.append({"kind": kind, "level": level, "method": method,
-                         **{c: row[c] for c in table.columns if c in ALL_REGIONS or c == "MPVPE"}})
-    return pd.DataFrame(rows), runs_by, sources
-
-
-def robustness_summary(df: pd.DataFrame, region: str = "UBody(-F)") -> pd.DataFrame:
-    """Per kind and method: the error at the lowest and highest level and the increase (mm)."""
-    out = []
-    for (kind, method), d in df.groupby(["kind", "method"], sort=False):
-        d = d.sort_values("level")
-        lo, hi = d.iloc[0], d.iloc[-1]
-        out.append({"kind": kind, "method": method, "from_level": lo["level"], "to_level": hi["level"],
-                    f"{region} at from": lo[region], f"{region} at to": hi[region], "increase": hi[region] - lo[region]})
-    return pd.DataFrame(out)
-
-
-def robustness_panels(runs_by: dict, sources: dict, model, sign: int = 0, n_frames: int = 3) -> dict:
-    """``{kind: image}``: sign ``sign`` at the highest level of each kind, the frames rendered
-    with that corruption and every method's fit over them."""
-    out = {}
-    for kind in dict.fromkeys(k for k, _ in runs_by):
-        level = max(lv for k, lv in runs_by if k == kind)
-        src = sources[(kind, level)]
-        out[kind] = method_overlays(runs_by[(kind, level)], src, model, sign, n_frames=n_frames,
-                                    corruption=(kind, level) if level else None)
-    return out
+# the robustness study lives in dexavatar.experiments.robustness (issue 12); its names stay importable here
+from dexavatar.experiments.robustness import (  # noqa: E402
+    detection_monotone,
+    detection_table,
+    robustness_fit_panels,
+    robustness_metrics,
+    robustness_panels,
+    robustness_study,
+    robustness_summary,
+)

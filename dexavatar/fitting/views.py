@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 
 __all__ = ["plot_loss_curves", "per_frame_errors", "plot_per_frame_errors", "overlay_strip", "result_turntable",
-           "plot_method_bars", "plot_robustness"]
+           "plot_method_bars", "plot_robustness", "plot_detection_quality"]
 
 _SHOWN = ("data", "init", "body_prior", "hand_prior", "temporal", "collision", "body_biomech", "hand_biomech")
 
@@ -113,19 +113,50 @@ def plot_method_bars(table: pd.DataFrame, regions=("UBody(-F)", "LHand", "RHand"
 
 
 def plot_robustness(df: pd.DataFrame, region: str = "UBody(-F)"):
-    """Error against severity: ``df`` rows (kind, level, method, <region>...); one panel per kind."""
+    """Error against severity: ``df`` rows (kind, level, method, <region>...); one panel per
+    kind, a line per method with its 95 % interval as a band (columns ``<region> lo`` /
+    ``<region> hi``, or ``lo`` / ``hi``, when the table has them)."""
     import matplotlib.pyplot as plt
 
+    lo_col, hi_col = (f"{region} lo", f"{region} hi") if f"{region} lo" in df else ("lo", "hi")
+    bands = lo_col in df and hi_col in df
     kinds = list(dict.fromkeys(df["kind"]))
     fig, axes = plt.subplots(1, len(kinds), figsize=(4.0 * len(kinds), 3.0), squeeze=False, sharey=True)
     for ax, k in zip(axes[0], kinds):
         d = df[df["kind"] == k]
         for m, dm in d.groupby("method", sort=False):
             dm = dm.sort_values("level")
-            ax.plot(dm["level"], dm[region], "o-", label=m)
+            (line,) = ax.plot(dm["level"], dm[region], "o-", label=m)
+            if bands:
+                ax.fill_between(dm["level"].to_numpy(float), dm[lo_col].to_numpy(float), dm[hi_col].to_numpy(float),
+                                color=line.get_color(), alpha=0.18, lw=0)
         ax.set_title(f"{k}", fontsize=10)
         ax.set_xlabel("severity level")
-    axes[0, 0].set_ylabel(f"TR-V2V {region} (mm)")
+        ax.set_xticks(sorted({int(v) for v in d["level"]}))
+    axes[0, 0].set_ylabel(f"TR-V2V {region} (mm)" + (", 95 % interval" if bands else ""))
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_detection_quality(det: pd.DataFrame):
+    """2D keypoint error (px) and each hand's detection rate against severity, a line per kind:
+    ``det`` rows (kind, level, kp_error_px, left_rate, right_rate), as
+    :func:`dexavatar.experiments.robustness.detection_table` returns them."""
+    import matplotlib.pyplot as plt
+
+    cols = [("kp_error_px", "2D keypoint error (px)"), ("left_rate", "left hand detection rate"),
+            ("right_rate", "right hand detection rate")]
+    fig, axes = plt.subplots(1, len(cols), figsize=(3.9 * len(cols), 3.0), squeeze=False)
+    for ax, (c, title) in zip(axes[0], cols):
+        for k, d in det.groupby("kind", sort=False):
+            d = d.sort_values("level")
+            ax.plot(d["level"], d[c], "o-", label=k)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("severity level")
+        ax.set_xticks(sorted({int(v) for v in det["level"]}))
+        if c != "kp_error_px":
+            ax.set_ylim(-0.03, 1.03)
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
     return fig
