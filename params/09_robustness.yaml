@@ -2,12 +2,16 @@
 # rendered, corrupted (motion blur along the frame's image motion / patches over the hands and face /
 # sensor noise; dexavatar.data.image_corruption.IMAGE_LEVELS), MediaPipe detects the keypoints on it, the
 # simulated regressors degrade with the same level, and SMPLify-X, EVA*-like and DexAvatar are fitted.
-# Measured on 2 shared cores (this branch): MediaPipe Holistic ~0.09-0.22 s a 514x300 frame (mean ~0.14),
-# rendering ~0.05-0.09 s a frame (once per frame, shared by every corruption); detections are cached
-# under results/detections/robustness, so a rerun only fits. Detection of the quick set (4 signs x 8
-# frames, 3 kinds x levels 1-3 + level 0 = 320 frames): ~60 s with rendering and set generation.
-# quick: fits at levels 0 and 3 only (4 sets x 3 presets x 32 frames); levels 1-2 are detection-only.
-# full: 15 signs x 30 frames, fits at every level (10 sets; hours on a CPU).
+# Measured on this branch (2 cores shared with other jobs, load 2-7): MediaPipe Holistic 0.12-0.22 s a
+# 514x300 frame on clean / light levels, 0.03-0.09 s where it finds no hands (heavy levels); rendering
+# 0.04-0.09 s a frame, once per frame and shared by every corruption. Detections are cached under
+# results/detections/robustness, so a rerun only fits. Building the sources of 4 signs x 8 frames at
+# levels 0-3 (320 detected frames, with set generation and renders): 56-64 s.
+# quick: 4 signs x 6 frames (240 detected frames, ~45 s), fits at levels 0 and 3 only (4 sets x 3 presets
+# x 24 frames = 288 frame fits: ~3 min, the old keypoint study's measured cost for as many), ~4 min in
+# all; levels 1-2 are detection-only there. The quick wall time with fits was not re-measured on this
+# branch (the shared machine was overloaded). full: 15 signs x 30 frames, fits at every level (10 sets;
+# hours on a CPU).
 # corruption_source: keypoints runs the cheaper keypoint-level corruptions (no render, no MediaPipe).
 body_model_path: ""
 source: ""            # a real source cannot be corrupted: only level 0 is scored on it
@@ -18,12 +22,12 @@ kinds: [blur, occlusion, noise]
 levels: [0, 1, 2, 3]
 fit_levels: []        # empty: every level
 robust_signs: 4
-robust_frames: 8
+robust_frames: 6
 region: UBody(-F)
 panel_sign: 0
 reuse: true
 lbfgs_iterations: 0
 prior_training: fit
 profiles:
-  quick: {eval_profile: quick, levels: [0, 1, 2, 3], fit_levels: [0, 3], robust_signs: 4, robust_frames: 8, prior_training: fit}
+  quick: {eval_profile: quick, levels: [0, 1, 2, 3], fit_levels: [0, 3], robust_signs: 4, robust_frames: 6, prior_training: fit}
   full: {eval_profile: full, levels: [0, 1, 2, 3], fit_levels: [], robust_signs: 15, robust_frames: 30, prior_training: full}

@@ -155,3 +155,28 @@ def test_image_source_detects_on_corrupted_renders(body_model, tmp_path, monkeyp
     for a, b in zip(again.observations, worst.observations):
         np.testing.assert_array_equal(a.kp2d, b.kp2d)
         np.testing.assert_array_equal(a.conf, b.conf)
+
+
+@pytest.mark.skipif(not HAS_MEDIAPIPE, reason="mediapipe not installed")
+def test_robustness_study_long_table_both_corruption_sources(body_model, tmp_path, monkeypatch):
+    """The study's long table with intervals, on the instant init-only preset, from images and
+    from the keypoint-level model."""
+    _needs_rendering()
+    monkeypatch.setenv("DEXAVATAR_RESULTS", str(tmp_path))
+    from dexavatar.experiments.tables import detection_table, robustness_study, robustness_summary
+
+    for how in ("image", "keypoints"):
+        df, runs, sources = robustness_study(["init_only"], body_model, kinds=("noise",), levels=(0, MAX_LEVEL),
+                                             eval_profile="tiny", num_signs=2, frames_per_sign=3, progress=False,
+                                             corruption_source=how, prior_training="")
+        assert list(df["level"]) == [0, MAX_LEVEL] and set(runs) == {("noise", 0), ("noise", MAX_LEVEL)}
+        assert ((df["lo"] <= df["UBody(-F)"]) & (df["UBody(-F)"] <= df["hi"])).all(), df
+        assert (df["lo"] < df["hi"]).all()  # two signs: a real spread
+        assert all(s.info["corruption_source"] == how for s in sources.values())
+        det = detection_table(sources).set_index("level")
+        # the 2D error at the top level is larger than on the clean set, either way
+        assert det.loc[MAX_LEVEL, "kp_error_px"] > det.loc[0, "kp_error_px"], (how, det)
+        summary = robustness_summary(df)
+        assert {"from lo", "to hi", "increase"} <= set(summary.columns)
+    with pytest.raises(ValueError, match="corruption_source"):
+        robustness_study(["init_only"], body_model, corruption_source="pixels")

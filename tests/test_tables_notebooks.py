@@ -71,20 +71,28 @@ def test_tables_notebooks_06_to_09(tmp_path, open_model_path, monkeypatch):
                        overrides={**FAST, "robust_signs": 2, "robust_frames": 3, "levels": [0, 1]})
     assert rec.ok, rec.error
     m = _metrics(tmp_path, "09_robustness")
-    assert m["signs"] == 2 and m["frames_per_sign"] == [3, 3]
+    assert m["signs"] == 2 and m["frames_per_sign"] == [3, 3] and m["corruption_source"] == "image"
     rows = m["robustness"]
     assert len(rows) == 3 * 2 * 3  # kinds x levels x methods
     assert {(r["kind"], r["level"]) for r in rows} == {(k, lv) for k in ("blur", "occlusion", "noise") for lv in (0, 1)}
     for r in rows:
         assert r["UBody(-F)"] is not None and math.isfinite(r["UBody(-F)"]), r
+        assert r["lo"] <= r["UBody(-F)"] <= r["hi"] and r["lo"] == r["UBody(-F) lo"], r  # bootstrap over the 2 signs
     level0 = {(r["method"], r["UBody(-F)"]) for r in rows if r["level"] == 0}
-    assert len(level0) == 3  # level 0 is the same set for every kind
-    t1 = _metrics(tmp_path, "06_main_table")["table1"]
-    for method, v in level0:  # and the same set as 06's (same profile and sizes): its fits were reused
-        assert v == pytest.approx(t1[method]["UBody(-F)"]), method
+    assert len(level0) == 3  # level 0 is the same set (the clean renders) for every kind
+    for kind in ("blur", "occlusion", "noise"):  # the detection quality of every level, recorded
+        for lv in ("0", "1"):
+            d = m["detection"][kind][lv]
+            assert d["kp_error_px"] is not None and 0 < d["kp_error_px"] < 300, (kind, lv, d)
+            assert 0 <= d["left_rate"] <= 1 and 0 <= d["right_rate"] <= 1 and d["n_points"] > 0
+        assert m["detection"][kind]["0"] == m["detection"]["blur"]["0"]
+        assert isinstance(m["monotone"][kind]["all"], bool) and m["monotone"][kind]["levels"] == [0, 1]
+    assert m["detect_s_per_frame"] is not None and 0 < m["detect_s_per_frame"] < 5  # MediaPipe ran (fresh tree)
     out = tmp_path / "09_robustness"
-    for fig in ("robustness", "panel_blur", "panel_occlusion", "panel_noise"):
+    for fig in ("robustness", "detection_quality", "panel_blur", "panel_occlusion", "panel_noise", "fits_blur"):
         assert (out / "figures" / f"{fig}.png").exists(), fig
+    assert (out / "tables" / "detection_quality.csv").exists()
+    assert any((tmp_path / "detections" / "robustness").glob("noise1_*.npz"))  # the detections are cached
 
     text = build_report(tmp_path, profile="tiny").read_text()
     for name in ("06_main_table", "07_ablation_body_prior", "08_ablation_hand_prior", "09_robustness"):
