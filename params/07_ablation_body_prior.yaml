@@ -1,11 +1,11 @@
 # 07_ablation_body_prior: paper Table 2 (BP_u / BP_f / BP_f+bio, plus no biomech in fitting).
 # Same evaluation source as 06 for the same profile: DexAvatar (= BP_f+bio) is reused from 06.
-# quick: 8 signs x 10 frames; 3 new fits (~3.5 min on 2 cores).
+# quick: 16 signs x 16 frames; 3 new fits.
 body_model_path: ""
 source: ""
 eval_profile: quick
-eval_signs: 0          # 0: the profile number (quick: 8 signs, 2 one-handed)
-eval_frames: 0         # 0: the profile number (quick: 8 frames per sign)
+eval_signs: 0          # 0: the profile number (quick: 16 signs, 4 one-handed)
+eval_frames: 0         # 0: the profile number (quick: 16 frames per sign)
 methods: [dexavatar_bp_u, dexavatar_bp_f, dexavatar_bp_f_bio, dexavatar_no_biomech]
 reuse: true
 lbfgs_iterations: 0
