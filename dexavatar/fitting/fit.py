@@ -484,9 +484,16 @@ class _Fitter:
             snapshot = {k: x.detach().clone() for k, x in v.items()}
             use_pen = self.pen is not None and w["collision"] > 0
             state = {"evals": 0, "pairs": None}
-            opt = torch.optim.LBFGS(params, lr=m.lbfgs["lr"], max_iter=int(m.lbfgs["iterations"]),
-                                    tolerance_grad=m.lbfgs["tolerance_grad"], tolerance_change=m.lbfgs["tolerance_change"],
-                                    history_size=int(m.lbfgs["history_size"]), line_search_fn="strong_wolfe")
+            lb = m.lbfgs
+            if lb.get("optimizer", "batched") == "batched":
+                from dexavatar.fitting.lbfgs import BatchedLBFGS
+
+                opt = BatchedLBFGS(params, lr=lb["lr"], max_iter=int(lb["iterations"]), tolerance_grad=lb["tolerance_grad"],
+                                   tolerance_change=lb["tolerance_change"], history_size=int(lb["history_size"]))
+            else:
+                opt = torch.optim.LBFGS(params, lr=lb["lr"], max_iter=int(lb["iterations"]),
+                                        tolerance_grad=lb["tolerance_grad"], tolerance_change=lb["tolerance_change"],
+                                        history_size=int(lb["history_size"]), line_search_fn="strong_wolfe")
 
             def closure():
                 opt.zero_grad()
@@ -519,12 +526,16 @@ class _Fitter:
                         flags[i].add("nonfinite_loss")
                 history.append((si, state["evals"], torch.stack([T[k].detach() for k in TERMS], -1).numpy().copy()))
                 state["evals"] += 1
-                return loss
+                state["sum"] = loss
+                return total.detach()  # per element (BatchedLBFGS); torch's LBFGS gets the sum
 
             try:
                 prev = None
+                summed = isinstance(opt, torch.optim.LBFGS)
+                step_closure = (lambda: (closure(), state["sum"])[1]) if summed else closure
                 for _ in range(int(m.lbfgs.get("steps", 1))):  # the released loop: step until the loss stalls
-                    loss = float(opt.step(closure).detach())
+                    out = opt.step(step_closure).detach()
+                    loss = float(out if summed else torch.where(torch.isfinite(out), out, torch.zeros_like(out)).sum())
                     if prev is not None and abs(prev - loss) <= m.lbfgs["tolerance_change"] * max(abs(prev), abs(loss), 1.0):
                         break
                     prev = loss

@@ -42,7 +42,12 @@ Keys (defaults in :data:`DEFAULTS`):
                     SMPLify-X's depth term). Depth by similar triangles, then global orientation
                     and translation fitted to those points; they stay free afterwards only if
                     ``free`` names them
-``lbfgs``           ``lr``, ``iterations`` (LBFGS iterations of one ``optimizer.step``),
+``lbfgs``           ``optimizer``: ``batched`` (default: every element its own L-BFGS, history and
+                    backtracking line search, :class:`~dexavatar.fitting.lbfgs.BatchedLBFGS`; an
+                    element's fit does not depend on its batch) or ``torch`` (one
+                    ``torch.optim.LBFGS``, strong Wolfe, over the batch's summed loss: the elements
+                    share curvature pairs and step lengths); ``lr`` (first trial step),
+                    ``iterations`` (LBFGS iterations of one ``optimizer.step``),
                     ``steps`` (``optimizer.step`` calls per stage, default 1; the released code, like
                     SMPLify-X's, calls step up to 30 times with 30 inner iterations each and stops
                     early when the loss changes by less than ``tolerance_change`` relative between
@@ -95,7 +100,7 @@ DEFAULTS = {
     "penetration": {"refresh": 10, "max_pairs": 4000, "unit_m": 0.01},
     "camera_init": {"enabled": False, "points": [5, 6, 11, 12], "min_conf": 0.3, "iterations": 30,
                     "depth_weight": 100.0},
-    "lbfgs": {"lr": 0.5, "iterations": 30, "steps": 1, "tolerance_grad": 1e-9, "tolerance_change": 1e-9, "history_size": 100},
+    "lbfgs": {"optimizer": "batched", "lr": 0.5, "iterations": 30, "steps": 1, "tolerance_grad": 1e-9, "tolerance_change": 1e-9, "history_size": 100},
     "batch_size": 64,
     "weights": {k: 0.0 for k in WEIGHT_KEYS},
 }
@@ -202,9 +207,10 @@ def load_method(name_or_path, **overrides) -> Method:
     if float(opts["hand_init_sigma"]) < 0:
         raise ValueError(f"method preset {path}: hand_init_sigma must be >= 0 (0: L1), got {opts['hand_init_sigma']!r}")
     lb = opts["lbfgs"]
-    if sorted(set(lb) - set(DEFAULTS["lbfgs"])) or int(lb["steps"]) < 1 or int(lb["iterations"]) < 1:
-        raise ValueError(f"method preset {path}: lbfgs takes {sorted(DEFAULTS['lbfgs'])} with steps >= 1 and "
-                         f"iterations >= 1, got {lb!r}")
+    if (sorted(set(lb) - set(DEFAULTS["lbfgs"])) or int(lb["steps"]) < 1 or int(lb["iterations"]) < 1
+            or lb["optimizer"] not in ("batched", "torch")):
+        raise ValueError(f"method preset {path}: lbfgs takes {sorted(DEFAULTS['lbfgs'])} with steps >= 1, "
+                         f"iterations >= 1 and optimizer 'batched' or 'torch', got {lb!r}")
     bad_free = sorted(set(opts["free"]) - set(FREE_KEYS))
     if bad_free:
         raise ValueError(f"method preset {path}: free may hold {FREE_KEYS}, got {bad_free}")

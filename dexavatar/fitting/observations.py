@@ -27,6 +27,13 @@ Sapiens / OpenPose keypoints, SMPLer-X and HaMeR files; the layout is described 
                                decider sees only ``kp2d`` / ``conf``
 =============================  ===================================================================
 
+Hands that the detector gave to the wrong side (a hand's root at the other body wrist,
+:func:`hand_swaps`) are put back on construction, for every method alike, and those frames carry
+the input flag ``hands_swapped``: one such frame at the start of a sign otherwise drags the
+dominant arm across the body, and the frame-after-frame fits carry it to the sign's end (measured on
+the quick set: sign E008, swapped in its first frame, UBody(-F) 291 mm with DexAvatar against 33 mm
+for its regressor start).
+
 A per-sign camera with per-frame regressor camera translations is folded into the body
 translation: with ``x_cam = R x + t_f`` and the fixed camera ``t_ref`` (the median over frames),
 ``transl_f = Rᵀ (t_f − t_ref)`` gives the same projection.
@@ -40,10 +47,58 @@ import numpy as np
 
 __all__ = ["SignObservations", "from_eval_set", "eval_set_observations", "INPUT_FLAGS", "load_sign_folder",
            "load_observations", "load_keypoints_folder", "openpose_to_coco_wholebody", "ObservationFormatError",
+           "hand_swaps", "unswap_hands",
            "MissingInputWarning"]
 
 #: per-frame input flags (see :meth:`SignObservations.input_flags`)
-INPUT_FLAGS = ("no_keypoints", "no_left_hand", "no_right_hand", "nonfinite_input")
+INPUT_FLAGS = ("no_keypoints", "no_left_hand", "no_right_hand", "nonfinite_input", "hands_swapped")
+
+#: COCO-WholeBody: the body's wrists and the hands' roots (hand point 0 is the wrist)
+_BODY_WRIST = {"left": 9, "right": 10}
+_HAND_ROOT = {"left": 91, "right": 112}
+_HAND_SLICE = {"left": slice(91, 112), "right": slice(112, 133)}
+SWAP_MIN_CONF = 0.3     # points that take part in the left/right check
+
+
+def hand_swaps(kp2d, conf, min_conf: float = SWAP_MIN_CONF) -> np.ndarray:
+    """Frames ``(T,)`` bool whose two hands' 21 points were given to the wrong side.
+
+    Whole-body detectors sometimes exchange the hands (the left hand's points returned as the
+    right's). A hand's root (its point 0, the wrist) then sits at the *other* body wrist (COCO 9 /
+    10). A frame is swapped when the hands' confident roots, summed, are at least twice as far from
+    their own body wrists as from the other ones and the saving is over a quarter of the shoulder
+    width (a scale of the person in the image; 40 px without confident shoulders). Only points with
+    confidence above ``min_conf`` take part; a frame without both body wrists is never swapped."""
+    kp = np.asarray(kp2d, np.float64)
+    c = np.asarray(conf, np.float64)
+    T = kp.shape[0]
+    wr = {s: kp[:, i] for s, i in _BODY_WRIST.items()}
+    wr_ok = (c[:, 9] > min_conf) & (c[:, 10] > min_conf)
+    sw = np.linalg.norm(kp[:, 5] - kp[:, 6], axis=-1)
+    scale = np.where((c[:, 5] > min_conf) & (c[:, 6] > min_conf) & (sw > 1), sw, 40.0)
+    own, other = np.zeros(T), np.zeros(T)
+    n = np.zeros(T)
+    for s, o in (("left", "right"), ("right", "left")):
+        root = kp[:, _HAND_ROOT[s]]
+        ok = c[:, _HAND_ROOT[s]] > min_conf
+        own += np.where(ok, np.linalg.norm(root - wr[s], axis=-1), 0.0)
+        other += np.where(ok, np.linalg.norm(root - wr[o], axis=-1), 0.0)
+        n += ok
+    return wr_ok & (n > 0) & (own >= 2.0 * other) & (own - other > 0.25 * scale)
+
+
+def unswap_hands(kp2d, conf, min_conf: float = SWAP_MIN_CONF):
+    """``(kp2d, conf, swapped)``: the hands' points put back on their sides in the frames
+    :func:`hand_swaps` finds (copies; ``swapped`` (T,) bool)."""
+    kp, c = np.array(kp2d, copy=True), np.array(conf, copy=True)
+    swapped = hand_swaps(kp, c, min_conf)
+    if swapped.any():
+        L, R = _HAND_SLICE["left"], _HAND_SLICE["right"]
+        for a in (kp, c):
+            left = a[swapped, L].copy()
+            a[swapped, L] = a[swapped, R]
+            a[swapped, R] = left
+    return kp, c, swapped
 
 _POSE_SHAPES = {"global_orient": (3,), "transl": (3,), "body_pose": (21, 3), "left_hand_pose": (15, 3),
                 "right_hand_pose": (15, 3)}
@@ -65,6 +120,7 @@ class SignObservations:
     frame_ids: np.ndarray | None = None
     decision_track: dict | None = field(default=None, repr=False)
     nonfinite: np.ndarray = field(default=None, repr=False)
+    swapped: np.ndarray = field(default=None, repr=False)
 
     def __post_init__(self):
         kp = np.asarray(self.kp2d, np.float64)
@@ -78,8 +134,12 @@ class SignObservations:
             raise ValueError(f"{self.name}: no frames")
         bad = ~np.isfinite(kp).all(-1) | ~np.isfinite(conf)
         self.nonfinite = bad.any(-1)
-        self.conf = np.where(bad, 0.0, np.clip(conf, 0.0, 1.0)).astype(np.float32)
-        self.kp2d = np.where(bad[..., None], 0.0, kp).astype(np.float32)
+        conf = np.where(bad, 0.0, np.clip(conf, 0.0, 1.0))
+        kp = np.where(bad[..., None], 0.0, kp)
+        # hands given to the wrong side by the detector are put back (and the frames flagged)
+        kp, conf, self.swapped = unswap_hands(kp, conf)
+        self.conf = conf.astype(np.float32)
+        self.kp2d = kp.astype(np.float32)
         init = {k: np.asarray(v, np.float32) for k, v in self.init.items()}
         if "betas" not in init:
             raise ValueError(f"{self.name}: init needs 'betas'")
@@ -134,6 +194,8 @@ class SignObservations:
                 f.append("no_right_hand")
             if self.nonfinite[t]:
                 f.append("nonfinite_input")
+            if self.swapped[t]:
+                f.append("hands_swapped")
             out.append(f)
         return out
 
@@ -169,8 +231,8 @@ def _check_track(name: str, track) -> dict:
     if ids.shape != (len(kp),):
         raise ValueError(f"{name}: decision_track['frame_ids'] must be ({len(kp)},), got {ids.shape}")
     bad = ~np.isfinite(kp).all(-1) | ~np.isfinite(conf)
-    return {"kp2d": np.where(bad[..., None], 0.0, kp).astype(np.float32),
-            "conf": np.where(bad, 0.0, np.clip(conf, 0.0, 1.0)).astype(np.float32), "frame_ids": ids}
+    kp, conf, _ = unswap_hands(np.where(bad[..., None], 0.0, kp), np.where(bad, 0.0, np.clip(conf, 0.0, 1.0)))
+    return {"kp2d": kp.astype(np.float32), "conf": conf.astype(np.float32), "frame_ids": ids}
 
 
 def from_eval_set(eval_set, i: int, hands_from: str = "hamer") -> SignObservations:
