@@ -68,7 +68,7 @@ import numpy as np
 __all__ = [
     "Keypoints2D", "DetectionFormatError", "LAYOUTS", "NUM_COCO_WHOLEBODY", "NUM_OPENPOSE",
     "COCO_WHOLEBODY_PARTS", "load_mmpose_wholebody", "load_coco_wholebody", "load_sapiens_json",
-    "load_openpose_folder", "frame_number", "order_by_frame_number", "check_keypoint_range",
+    "load_openpose_folder", "load_openpose_file", "is_openpose_json", "frame_number", "order_by_frame_number", "check_keypoint_range",
     "OFFIMAGE_BAND",
 ]
 
@@ -423,3 +423,63 @@ def load_openpose_folder(folder, image_size=None) -> Keypoints2D:
         if best is not None:
             xy[t], conf[t] = best[:, :2], best[:, 2]
     return Keypoints2D(xy, conf, "openpose", image_size, str(folder), ids)
+
+
+def is_openpose_json(path) -> bool:
+    """True when ``path`` is a JSON file of OpenPose's ``--write_json`` (a dict with a ``people`` list)."""
+    p = Path(path)
+    if not p.is_file() or p.suffix.lower() != ".json":
+        return False
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return False
+    return isinstance(data, dict) and isinstance(data.get("people"), list)
+
+
+def load_openpose_file(path, image_size=None) -> Keypoints2D:
+    """One OpenPose ``*_keypoints.json`` (one image / frame) -> :class:`Keypoints2D` in
+    ``coco_wholebody`` (133 points, one frame).
+
+    BODY25 body and feet and both 21-point hands as :func:`load_openpose_folder` +
+    :func:`dexavatar.fitting.observations.openpose_to_coco_wholebody`; the face
+    (``face_keypoints_2d``, 70 points: the 68 dlib points then two pupils) goes to COCO-WholeBody's
+    68 face points 23-90 (the same 68-point order), the pupils dropped. With several people, the
+    one with the highest mean confidence over body and hands; none: confidence 0 everywhere.
+    """
+    from dexavatar.fitting.observations import openpose_to_coco_wholebody
+
+    f = Path(path)
+    data = _read_json(f)
+    if not isinstance(data, dict) or not isinstance(data.get("people"), list):
+        raise _fail(f, "expected a dict with a 'people' list (OpenPose --write_json)")
+    k = NUM_OPENPOSE
+    best, best_face, best_mean = np.zeros((k, 3)), np.zeros((68, 3)), -np.inf
+    for i, person in enumerate(data["people"]):
+        if not isinstance(person, dict) or "pose_keypoints_2d" not in person:
+            raise _fail(f, f"person {i}: missing 'pose_keypoints_2d'")
+        trip = np.zeros((k, 3))
+        start = 0
+        for key, n in _OPENPOSE_PARTS:
+            vals = person.get(key) or []
+            if len(vals):
+                trip[start:start + n] = _as_float(vals, (n, 3), f, f"person {i} '{key}'")
+            start += n
+        face = np.zeros((68, 3))
+        vals = person.get("face_keypoints_2d") or []
+        if len(vals):
+            n = len(list(_flatten(vals))) // 3
+            if n not in (68, 70):
+                raise _fail(f, f"person {i} 'face_keypoints_2d': expected 68 or 70 points, got {n}")
+            face = _as_float(vals, (n, 3), f, f"person {i} 'face_keypoints_2d'")[:68]
+        c = np.where(np.isfinite(trip[:, 2]), trip[:, 2], 0.0)
+        if c.mean() > best_mean:
+            best, best_face, best_mean = trip, face, c.mean()
+    op = Keypoints2D(best[None, :, :2], np.where(np.isfinite(best[None, :, 2]), best[None, :, 2], 0.0), "openpose",
+                     image_size, str(f), [frame_number(f.name.replace("_keypoints.json", "")) or 0])
+    xy, conf = openpose_to_coco_wholebody(op)
+    xy[0, 23:91] = best_face[:, :2]
+    conf[0, 23:91] = np.where(np.isfinite(best_face[:, 2]), best_face[:, 2], 0.0)
+    conf[~np.isfinite(xy).all(-1)] = 0.0
+    xy[conf <= 0] = 0.0
+    return Keypoints2D(xy.astype(np.float32), conf.astype(np.float32), "coco_wholebody", image_size, str(f), op.frame_ids)

@@ -36,7 +36,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                                    "the DexAvatar method, and write parameters, meshes, a .glb, overlay videos and "
                                    "report.json into --out.")
     p.add_argument("video", metavar="VIDEO",
-                   help="video file (.mp4, .mov, ...), folder of frames, .pose file, MMPose .json, or a folder of "
+                   help="video file (.mp4, .mov, ...), one image (.jpg, .png: a one-frame fit, overlay.png), folder "
+                        "of frames, .pose file, MMPose .json, an OpenPose *_keypoints.json, or a folder of "
                         "Sapiens / OpenPose keypoint JSON files")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (written only when the fit succeeded)")
     p.add_argument("--method", default="dexavatar", help="preset in params/methods or a YAML path (default: dexavatar)")
@@ -53,6 +54,17 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--free-orientation", action="store_true",
                    help="let the method preset free the global orientation in the fit (default: held where the "
                         "torso stage of the initialisation put it, upright unless the torso shows a lean)")
+    p.add_argument("--keypoints", metavar="FILE",
+                   help="keypoints for VIDEO's frames instead of MediaPipe, e.g. the OpenPose *_keypoints.json "
+                        "of one image (BODY25 + hands + face)")
+    p.add_argument("--no-hand-fallback", action="store_true",
+                   help="do not look for the hands Holistic misses with MediaPipe Hands (frame and wrist crop) "
+                        "nor bridge short gaps")
+    shape = p.add_mutually_exclusive_group()
+    shape.add_argument("--fit-shape", dest="fit_shape", action="store_true", default=None,
+                       help="fit one body shape (betas) for the whole clip with the camera depth (the default)")
+    shape.add_argument("--no-fit-shape", dest="fit_shape", action="store_false",
+                       help="keep the body shape at the mean")
     p.add_argument("--no-videos", action="store_true", help="skip overlay.mp4 and side_by_side.mp4")
     p.add_argument("--no-export", action="store_true", help="skip meshes/ (OBJ) and avatar.glb")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
@@ -87,13 +99,31 @@ def run(args: argparse.Namespace) -> int:
                     stride=args.stride, one_handed=True if args.one_handed else None,
                     progress=not args.no_progress, export=not args.no_export, videos=not args.no_videos,
                     image_size=parse_image_size(args.image_size), method_overrides=overrides,
-                    train_if_missing=args.prior_budget, free_orientation=bool(getattr(args, "free_orientation", False)))
+                    train_if_missing=args.prior_budget, free_orientation=bool(getattr(args, "free_orientation", False)),
+                    keypoints=getattr(args, "keypoints", None),
+                    hand_fallback=not getattr(args, "no_hand_fallback", False),
+                    fit_shape=getattr(args, "fit_shape", None))
     r = fit.report
     spf, rep = r["seconds_per_frame"], r["reprojection_px"]
     print(f"{fit.name}: {r['frames']} frames ({r['image_size'][0]}x{r['image_size'][1]}, {r['fps']:.1f} fps), "
           f"detection {spf['detection']:.2f} s/frame, fit {spf['fit']:.2f} s/frame (+ init {spf['init']:.2f})")
     print(f"reprojection (conf > {r['reprojection_min_conf']}): all {_fmt(rep['all'], ' px')}, "
           f"body {_fmt(rep['body'], ' px')}, hands {_fmt(rep['hands'], ' px')}")
+    io = r.get("input_orientation")
+    if io and io.get("applied"):
+        what = (f"EXIF orientation {io['exif_orientation']} ({io['meaning']})" if io["kind"] == "exif"
+                else f"rotation tag {io['rotation_deg']:.0f} degrees")
+        print(f"input orientation: {what} applied, {io['size'][0]}x{io['size'][1]}")
+    hands = r.get("hands")
+    if hands:
+        d = hands["detection_rate"]
+        print("hands found (share of frames): " + "; ".join(
+            f"{s} {100 * d['holistic'][s]:.0f} % Holistic -> {100 * d['after_fallback'][s]:.0f} % with MediaPipe Hands "
+            f"-> {100 * d['after_bridging'][s]:.0f} % bridged (wrist in view {100 * hands['wrist_in_view'][s]:.0f} %)"
+            for s in ("left", "right")))
+    if r["shape"]["enabled"]:
+        sh = r["shape"]
+        print(f"body shape fitted for the clip: height {sh['height_m']:.2f} m (mean shape {sh['height_m_mean_shape']:.2f} m)")
     o = r["orientation"]
     print(f"tilt from upright: median {o['tilt_median_deg']:.1f}, max {o['tilt_max_deg']:.1f} degrees; "
           f"turn from the camera: median {o['yaw_abs_median_deg']:.1f} degrees "
@@ -105,4 +135,9 @@ def run(args: argparse.Namespace) -> int:
     if r["decision"].get("used"):
         print(f"one-handed: dominant hand {r['decision']['used']} ({r['decision'].get('rule')})")
     print(f"outputs: {fit.out} ({', '.join(r.get('files', []))})")
+    q = r["fit_quality"]
+    if q["bad_fit"]:
+        import sys
+
+        print(f"warning: {q['warning']}", file=sys.stderr)
     return 0

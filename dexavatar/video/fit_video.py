@@ -71,7 +71,8 @@ import torch
 
 from dexavatar.video.upright import body_tilt, tilt_summary
 
-__all__ = ["VideoFit", "fit_video", "load_video_input", "initialise", "demo_clip", "per_frame_reprojection",
+__all__ = ["VideoFit", "fit_video", "load_video_input", "fit_quality", "BAD_FIT_SHARE", "FIT_SHAPE_DEFAULT",
+           "plot_hand_detection", "initialise", "demo_clip", "per_frame_reprojection",
            "BODY_INIT_OVERRIDES", "KEYPOINT_SUFFIXES", "overlay_strip", "plot_reprojection", "plot_losses"]
 
 #: Overrides of the DexAvatar preset for the body initialisation (one stage: data on the torso /
@@ -95,6 +96,13 @@ BODY_INIT_OVERRIDES = {
 }
 KEYPOINT_SUFFIXES = (".pose", ".json")
 _MIN_CONF = 0.3
+#: a fit whose mean reprojection error (all points, confidence > 0.3) exceeds this share of the
+#: image height is flagged ``bad_fit`` in report.json and warned about on the command line. 5 %:
+#: the fits of the rendered test clips with the fit-budget priors reach 1.6 % (4.5 px of 288);
+#: a photo read on its side (EXIF ignored) gave 30 % (issue 19).
+BAD_FIT_SHARE = 0.05
+#: fit_video's default for the clip shape fit (``fit_shape=None``); see fit_video
+FIT_SHAPE_DEFAULT = True
 
 
 @dataclass
@@ -143,7 +151,11 @@ class VideoFit:
                 "frames_without_person": len(r["frames_without_person"]),
                 "dominant_hand": r["decision"].get("used"),
                 "tilt_median_deg": r["orientation"]["tilt_median_deg"],
-                "tilt_max_deg": r["orientation"]["tilt_max_deg"]}
+                "tilt_max_deg": r["orientation"]["tilt_max_deg"],
+                "bad_fit": r["fit_quality"]["bad_fit"],
+                "reprojection_share_of_height": r["fit_quality"]["reprojection_share_of_height"]["all"],
+                "hand_detection_rate": (r["hands"] or {}).get("detection_rate"),
+                "shape_fitted": r["shape"]["enabled"]}
 
     def background(self) -> np.ndarray:
         """The input frames, or white frames of the image size for keypoint-only inputs."""
@@ -286,6 +298,10 @@ def _load_keypoint_file(path: Path, image_size):
         xy, conf = openpose_to_coco_wholebody(op)
         return Keypoints2D(xy, conf, "coco_wholebody", op.image_size, str(path), op.frame_ids), None
     if path.is_file():
+        from dexavatar.data.detections import is_openpose_json, load_openpose_file
+
+        if is_openpose_json(path):
+            return load_openpose_file(path, image_size=image_size), None
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
@@ -298,11 +314,20 @@ def _load_keypoint_file(path: Path, image_size):
 
 
 def load_video_input(source, max_frames: int | None = None, stride: int = 1, image_size=None,
-                     fps: float | None = None, progress: bool = True) -> dict:
+                     fps: float | None = None, progress: bool = True, keypoints=None,
+                     hand_fallback: bool = True) -> dict:
     """Read ``source`` and detect (or load) its COCO-WholeBody keypoints.
 
+    ``source`` may be one image (.jpg, .png, ...: a one-frame video, its EXIF orientation
+    applied; MediaPipe runs in its still-image mode), and ``keypoints`` a keypoint file for the
+    frames instead of MediaPipe (an OpenPose ``*_keypoints.json`` for one image, or any keypoint
+    input fit_video reads, with as many frames). ``hand_fallback``: MediaPipe Hands where
+    Holistic found no hand (:func:`dexavatar.video.hands.recover_hands`).
+
     Returns ``{"frames": (T, H, W, 3) uint8 or None, "keypoints": Keypoints2D (image_size set),
-    "fps", "kind": "video" | "frames" | "keypoints", "seconds_read", "seconds_detect"}``.
+    "fps", "kind": "video" | "frames" | "image" | "keypoints" | "image+keypoints",
+    "seconds_read", "seconds_detect", "orientation" (the input's orientation metadata, or None),
+    "hands" (the fallback's report, or None)}``.
     Raises ValueError / FileNotFoundError with a one-line message for every input problem
     (missing path, corrupt file, no image size for keypoints, mediapipe missing).
     """
@@ -317,7 +342,7 @@ def load_video_input(source, max_frames: int | None = None, stride: int = 1, ima
     if image_size is not None:
         image_size = (int(image_size[0]), int(image_size[1]))
     t0 = time.perf_counter()
-    if _keypoints_only(path):
+    if keypoints is None and _keypoints_only(path):
         kp, file_fps = _load_keypoint_file(path, image_size)
         if image_size is not None:
             kp.image_size = image_size
@@ -331,18 +356,46 @@ def load_video_input(source, max_frames: int | None = None, stride: int = 1, ima
                          [kp.frame_ids[i] for i in keep])
         rate = float(fps or file_fps or 25.0) / (1 if fps else stride)
         return {"frames": None, "keypoints": kp, "fps": rate, "kind": "keypoints",
-                "seconds_read": time.perf_counter() - t0, "seconds_detect": 0.0}
-    frames, rate = read_frames(path, max_frames=max_frames, stride=stride, progress=progress)
+                "seconds_read": time.perf_counter() - t0, "seconds_detect": 0.0, "orientation": None, "hands": None}
+    frames, rate, info = read_frames(path, max_frames=max_frames, stride=stride, progress=progress, return_info=True)
+    kind = info["kind"]
     t1 = time.perf_counter()
+    H, W = frames.shape[1:3]
+    if keypoints is not None:
+        kpath = Path(keypoints).expanduser()
+        if not kpath.exists():
+            raise FileNotFoundError(f"{kpath}: no such keypoint file")
+        from dexavatar.data.detections import is_openpose_json, load_openpose_file
+
+        if is_openpose_json(kpath):
+            kp = load_openpose_file(kpath, image_size=(W, H))
+        else:
+            kp, _ = _load_keypoint_file(kpath, (W, H))
+        if kp.image_size is not None and tuple(kp.image_size) != (W, H):
+            raise ValueError(f"{kpath}: the keypoints are for a {kp.image_size[0]}x{kp.image_size[1]} image, "
+                             f"{path} is {W}x{H} (after its orientation metadata); pass the matching image")
+        kp.image_size = (W, H)
+        if kp.num_frames != len(frames):
+            raise ValueError(f"{kpath}: {kp.num_frames} keypoint frames for the {len(frames)} frames of {path}")
+        kp.source = str(kpath)
+        return {"frames": frames, "keypoints": kp, "fps": float(fps or rate), "kind": f"{kind}+keypoints",
+                "seconds_read": t1 - t0, "seconds_detect": 0.0, "orientation": info.get("orientation"),
+                "hands": None}
     from dexavatar.video.detect import DetectorUnavailable, detect_holistic
 
     try:
-        kp = detect_holistic(frames, progress=progress)
+        kp, raw = detect_holistic(frames, progress=progress, return_raw=True, static_image_mode=len(frames) == 1)
+        hands = None
+        if hand_fallback:
+            from dexavatar.video.hands import recover_hands
+
+            kp, hands = recover_hands(frames, kp, raw, progress=progress)
     except DetectorUnavailable as e:
         raise ValueError(str(e)) from None
     kp.source = str(path)
-    return {"frames": frames, "keypoints": kp, "fps": float(fps or rate), "kind": "frames" if path.is_dir() else "video",
-            "seconds_read": t1 - t0, "seconds_detect": time.perf_counter() - t1}
+    return {"frames": frames, "keypoints": kp, "fps": float(fps or rate), "kind": kind,
+            "seconds_read": t1 - t0, "seconds_detect": time.perf_counter() - t1,
+            "orientation": info.get("orientation"), "hands": hands}
 
 
 # ------------------------------------------------------------------------------ initialisation
@@ -421,6 +474,24 @@ def per_frame_reprojection(result, observations, body_model, min_conf: float = _
     return reprojection_errors(result, observations, body_model, min_conf)
 
 
+def fit_quality(rep: dict, image_size, threshold: float = BAD_FIT_SHARE) -> dict:
+    """``report["fit_quality"]`` from :func:`per_frame_reprojection`'s dict: the mean errors as a
+    share of the image height, and whether the fit is a bad one (``all`` over ``threshold``)."""
+    H = float(image_size[1])
+    share = {k: (round(float(rep[f"mean_{k}"]) / H, 4) if np.isfinite(rep[f"mean_{k}"]) else None)
+             for k in ("all", "body", "hands")}
+    per = np.asarray(rep["all"], np.float64) / H
+    bad_frames = [int(t) for t in np.flatnonzero(np.isfinite(per) & (per > threshold))]
+    bad = share["all"] is not None and share["all"] > threshold
+    warning = None
+    if bad:
+        warning = (f"bad fit: the mean reprojection error is {100 * share['all']:.1f} % of the image height "
+                   f"(threshold {100 * threshold:.0f} %); check the input's orientation, that the whole signer is "
+                   f"detected (overlay), or fit more iterations")
+    return {"reprojection_share_of_height": share, "threshold": float(threshold), "bad_fit": bool(bad),
+            "bad_frames": bad_frames, "warning": warning}
+
+
 def _nan_none(x):
     x = float(x)
     return round(x, 3) if np.isfinite(x) else None
@@ -467,7 +538,14 @@ def _write_outputs(fit: VideoFit, folder: Path, body_model, export: bool, videos
         export_obj_sequence(fit.vertices, fit.faces, folder / "meshes", progress=progress)
         files["meshes"] = folder / "meshes"
         files["glb"] = export_gltf(fit.vertices, fit.faces, folder / "avatar.glb", fps=fit.fps)
-    if videos:
+    if videos and fit.num_frames == 1:  # one image: a PNG overlay instead of the videos
+        from PIL import Image
+
+        fit.overlay_frames = overlay_frames(fit.background(), fit.vertices, fit.faces, fit.observations.camera,
+                                            keypoints=kp, progress=False)
+        Image.fromarray(fit.overlay_frames[0]).save(folder / "overlay.png")
+        files["overlay"] = folder / "overlay.png"
+    elif videos:
         camera = fit.observations.camera
         fit.overlay_frames = overlay_frames(fit.background(), fit.vertices, fit.faces, camera, keypoints=kp,
                                             progress=progress)
@@ -484,7 +562,9 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
               image_size=None, fps: float | None = None, priors: dict | None = None,
               train_if_missing: str | None = "quick", name: str | None = None,
               method_overrides: dict | None = None, free_orientation: bool = False,
-              orientation_sigma_deg: dict | None = None, hip_conf: float = 0.6) -> VideoFit:
+              orientation_sigma_deg: dict | None = None, hip_conf: float = 0.6, keypoints=None,
+              hand_fallback: bool = True, fit_shape: bool | None = None,
+              bad_fit_share: float = BAD_FIT_SHARE) -> VideoFit:
     """Fit SMPL-X to a video (or its keypoints) on a CPU; see the module doc for the steps.
 
     Parameters
@@ -535,6 +615,21 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     hip_conf : float
         Confidence a detected hip needs for the torso stage to use it (cropped videos: the
         detector guesses hips out of the image at low confidence).
+    keypoints : str or Path, optional
+        Keypoints for the frames of ``source`` instead of MediaPipe: an OpenPose
+        ``*_keypoints.json`` (BODY25 + hands + face) for one image, or another keypoint input
+        with as many frames (:func:`load_video_input`).
+    hand_fallback : bool
+        True (default): MediaPipe Hands on the frames / sides where Holistic found no hand, on the
+        frame and on a wrist crop, and short gaps bridged (:mod:`dexavatar.video.hands`).
+    fit_shape : bool, optional
+        Fit one body shape (betas) for the whole clip with the camera depth, between the
+        initialisation and the fit (:func:`dexavatar.video.shape.fit_clip_shape`); the fit holds it.
+        None: :data:`FIT_SHAPE_DEFAULT`. No method preset frees the shape, so the paper-protocol
+        runs (``fit_signs`` on the evaluation sets) never do this.
+    bad_fit_share : float
+        A fit whose mean reprojection error exceeds this share of the image height is flagged
+        (``fit_quality``).
 
     Returns
     -------
@@ -548,7 +643,15 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         ``tilt_deg``, the trunk's angle to the image's vertical, with ``roll_deg``,
         ``pitch_deg``, ``yaw_deg``, ``orient_tilt_deg``; ``tilt_median_deg``, ``tilt_max_deg``,
         ``yaw_abs_median_deg``, ``yaw_abs_max_deg``; ``hips_used`` per frame; ``held`` whether the
-        fit held the torso stage's orientation; the prior's ``sigma_deg``).
+        fit held the torso stage's orientation; the prior's ``sigma_deg``); ``input_orientation``:
+        the orientation metadata of the input (EXIF orientation of an image, rotation tag of a
+        video; :func:`~dexavatar.video.io.read_frames`), None for keypoint-only inputs; ``hands``:
+        the hand fallback's report (per-hand detection rate of Holistic, after the fallback and
+        after bridging, share of frames with the wrist in view; :func:`~dexavatar.video.hands.recover_hands`),
+        None where it did not run; ``shape``: the clip shape fit (``enabled``, betas, heights,
+        errors) or ``{"enabled": False}``; ``fit_quality``: ``reprojection_share_of_height``
+        (mean error all / body / hands over the image height), ``threshold``, ``bad_fit`` (bool),
+        ``bad_frames`` (frames whose own error exceeds the threshold), ``warning`` (text or None).
 
     Raises
     ------
@@ -577,7 +680,7 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
                                                       "free": [k for k in method.free if k != "global_orient"]})
     t_start = time.perf_counter()
     inp = load_video_input(source, max_frames=max_frames, stride=stride, image_size=image_size, fps=fps,
-                           progress=progress)
+                           progress=progress, keypoints=keypoints, hand_fallback=hand_fallback)
     kp, T = inp["keypoints"], inp["keypoints"].num_frames
     person = (kp.conf > _MIN_CONF).any(axis=1)
     if not person.any():
@@ -596,6 +699,13 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     t_init = time.perf_counter()
     init, camera, info = initialise(kp, body_model, priors, method=method, progress=progress,
                                     orientation_sigma_deg=orientation_sigma_deg, hip_conf=hip_conf)
+    shape_info = {"enabled": False}
+    if FIT_SHAPE_DEFAULT if fit_shape is None else fit_shape:
+        from dexavatar.video.shape import fit_clip_shape
+
+        betas, updated, shape_info = fit_clip_shape(kp, init, camera, body_model, min_conf=_MIN_CONF)
+        shape_info = {"enabled": True, **shape_info}
+        init = dict(init, betas=betas, transl=updated["transl"])
     name = name or Path(str(source)).stem or "video"
     obs = SignObservations(name, kp.xy, kp.conf, camera, init, one_handed=one_handed,
                            hands=info["hands"], frame_ids=np.asarray(kp.frame_ids))
@@ -626,6 +736,10 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         "flagged_frames": flagged, "flag_counts": counts,
         "decision": result.decision,
         "orientation": tilt,
+        "input_orientation": inp.get("orientation"),
+        "hands": inp.get("hands"),
+        "shape": shape_info,
+        "fit_quality": fit_quality(rep, kp.image_size, bad_fit_share),
     }
     fit = VideoFit(name, str(source), result, obs, kp, inp["frames"], float(inp["fps"]), vertices,
                    np.asarray(body_model.faces_np), report, init=init)
@@ -692,6 +806,34 @@ def plot_reprojection(fit: VideoFit):
     ax.set_ylabel("reprojection error (px)")
     ax.set_title("mean distance to the detected keypoints (conf > 0.3); grey: no person")
     ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_hand_detection(fit: VideoFit):
+    """Per hand, which step found it in each frame (Holistic, MediaPipe Hands on the frame or on
+    the wrist crop, bridged, missing), with the detection rates before / after the fallback."""
+    import matplotlib.pyplot as plt
+
+    hands = fit.report.get("hands")
+    fig, ax = plt.subplots(figsize=(7, 1.9))
+    if not hands:
+        ax.text(0.5, 0.5, "no hand fallback in this fit (keypoint input, or hand_fallback=False)", ha="center")
+        ax.set_axis_off()
+        return fig
+    colours = {"holistic": "tab:green", "hands_full": "tab:blue", "hands_crop": "tab:purple", "bridged": "tab:orange",
+               None: "0.85"}
+    for row, side in enumerate(("left", "right")):
+        for t, by in enumerate(hands["found_by"][side]):
+            ax.barh(row, 1, left=t - 0.5, color=colours[by], edgecolor="none")
+    rate = hands["detection_rate"]
+    ax.set_yticks([0, 1], [f"{s} hand: {100 * rate['holistic'][s]:.0f} % -> {100 * rate['after_bridging'][s]:.0f} %"
+                           for s in ("left", "right")])
+    ax.set_xlabel("frame")
+    ax.set_xlim(-0.5, hands["frames"] - 0.5)
+    handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in colours.values()]
+    ax.legend(handles, ["Holistic", "Hands (frame)", "Hands (wrist crop)", "bridged", "missing"], fontsize=7,
+              ncol=5, loc="upper center", bbox_to_anchor=(0.5, 1.45), frameon=False)
     fig.tight_layout()
     return fig
 

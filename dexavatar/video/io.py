@@ -10,6 +10,19 @@
   same size; its fps is ``folder_fps``;
 - a single image file (one frame).
 
+Orientation metadata is applied before anything else sees the pixels, and reported by
+:func:`read_frames` with ``return_info=True`` (``info["orientation"]``):
+
+- images: the EXIF ``Orientation`` tag (0x0112; values 2-8 flip and / or turn the stored pixels,
+  e.g. 6 = "rotate 90 degrees clockwise to display", what portrait phone photos carry) is applied
+  with Pillow's ``ImageOps.exif_transpose`` (Pillow documentation, ``PIL.ImageOps``);
+- videos: phone videos store upright-ness as a display matrix / ``rotate`` tag. The ffmpeg
+  that imageio-ffmpeg runs rotates the decoded frames by it (ffmpeg's ``-autorotate``, on by
+  default); the tag itself is read with OpenCV (``cv2.CAP_PROP_ORIENTATION_META``, degrees,
+  OpenCV's videoio documentation) and the frame size checked against the stored size. Where the
+  decoder did not turn a 90 / 270 degree clip (the frames keep the stored width x height), the
+  frames are turned here.
+
 Every problem with the input (missing path, empty folder, corrupt or unsupported file, images
 of different sizes, no frames) raises :class:`VideoInputError`, a ``ValueError`` whose message
 names the file and says what to do; no decoder traceback escapes.
@@ -20,7 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["VideoInputError", "IMAGE_SUFFIXES", "read_frames", "write_video"]
+__all__ = ["VideoInputError", "IMAGE_SUFFIXES", "EXIF_ORIENTATION", "read_frames", "write_video",
+           "image_orientation", "video_rotation"]
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 
@@ -59,11 +73,41 @@ def _progress(iterable, total, desc, enabled):
     return tqdm(iterable, total=total, desc=desc, unit="frame", leave=False)
 
 
-def _read_image(path: Path) -> np.ndarray:
-    from PIL import Image, UnidentifiedImageError
+#: EXIF Orientation values (TIFF/EXIF tag 0x0112) -> what they mean
+EXIF_ORIENTATION = {1: "upright", 2: "mirrored", 3: "rotated 180", 4: "flipped vertically",
+                    5: "mirrored, rotated 90 counter-clockwise", 6: "rotated 90 clockwise",
+                    7: "mirrored, rotated 90 clockwise", 8: "rotated 90 counter-clockwise"}
+
+
+def image_orientation(path) -> int:
+    """The EXIF Orientation tag of an image file (1 when absent or unreadable)."""
+    from PIL import Image
 
     try:
         with Image.open(path) as im:
+            value = im.getexif().get(0x0112, 1)
+    except Exception:
+        return 1
+    try:
+        value = int(value)
+    except (TypeError, ValueError):
+        return 1
+    return value if value in EXIF_ORIENTATION else 1
+
+
+def _read_image(path: Path, info: dict | None = None) -> np.ndarray:
+    from PIL import Image, ImageOps, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as im:
+            stored = im.size
+            orientation = int(im.getexif().get(0x0112, 1) or 1)
+            im = ImageOps.exif_transpose(im)  # the EXIF Orientation applied (a copy); None-safe since Pillow 9
+            if info is not None:
+                info.setdefault("orientation", {"kind": "exif", "exif_orientation": orientation,
+                                                "meaning": EXIF_ORIENTATION.get(orientation, "unknown"),
+                                                "applied": orientation not in (0, 1),
+                                                "stored_size": list(stored), "size": list(im.size)})
             im = im.convert("RGB") if im.mode not in ("RGB", "L", "I;16", "I") else im
             return _as_rgb(np.asarray(im), path)
     except (UnidentifiedImageError, OSError, ValueError) as e:
@@ -71,7 +115,7 @@ def _read_image(path: Path) -> np.ndarray:
                               f"re-save it as PNG or JPEG, or remove it from the folder") from None
 
 
-def _read_folder(folder: Path, max_frames, stride, progress, folder_fps):
+def _read_folder(folder: Path, max_frames, stride, progress, folder_fps, info=None):
     from dexavatar.data.detections import DetectionFormatError, order_by_frame_number
 
     files = [p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES]
@@ -91,7 +135,7 @@ def _read_folder(folder: Path, max_frames, stride, progress, folder_fps):
         files = files[:max_frames]
     frames = []
     for path in _progress(files, len(files), f"reading {folder.name}", progress):
-        image = _read_image(path)
+        image = _read_image(path, info)
         if frames and image.shape != frames[0].shape:
             raise VideoInputError(f"{path}: size {image.shape[1]}x{image.shape[0]} differs from the first frame "
                                   f"{files[0].name} ({frames[0].shape[1]}x{frames[0].shape[0]}); all frames of a "
@@ -100,7 +144,28 @@ def _read_folder(folder: Path, max_frames, stride, progress, folder_fps):
     return np.stack(frames), float(folder_fps)
 
 
-def _read_video(path: Path, max_frames, stride, progress):
+def video_rotation(path) -> float | None:
+    """The rotation tag of a video file in degrees (OpenCV's ``CAP_PROP_ORIENTATION_META``:
+    0, 90, 180 or 270), or None when OpenCV cannot open it / does not know the property."""
+    try:
+        import cv2
+    except ImportError:
+        return None
+    prop = getattr(cv2, "CAP_PROP_ORIENTATION_META", None)
+    if prop is None:
+        return None
+    cap = cv2.VideoCapture(str(path))
+    try:
+        if not cap.isOpened():
+            return None
+        value = float(cap.get(prop))
+        size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+    finally:
+        cap.release()
+    return (value % 360.0, size) if np.isfinite(value) else None
+
+
+def _read_video(path: Path, max_frames, stride, progress, info=None):
     try:
         import imageio.v2 as imageio
         import imageio_ffmpeg  # noqa: F401  (the plugin's binary)
@@ -114,7 +179,11 @@ def _read_video(path: Path, max_frames, stride, progress):
     frames = []
     fps = None
     try:
-        reader = imageio.get_reader(path, format="FFMPEG")
+        import warnings
+
+        with warnings.catch_warnings():  # imageio-ffmpeg warns when ffmpeg's autorotation changes the size
+            warnings.simplefilter("ignore")
+            reader = imageio.get_reader(path, format="FFMPEG")
     except Exception as e:  # imageio raises OSError / RuntimeError / IndexError depending on the damage
         raise VideoInputError(f"{path}: not a readable video ({type(e).__name__}: {_short(e)}); "
                               f"{hint.replace('FILE', str(path))}") from None
@@ -149,7 +218,23 @@ def _read_video(path: Path, max_frames, stride, progress):
             pass
     if not frames:
         raise VideoInputError(f"{path}: the video has no frames; {hint.replace('FILE', str(path))}")
-    return np.stack(frames), float(fps or 25.0)
+    frames = np.stack(frames)
+    rot = video_rotation(path)
+    rotation, stored = (rot if rot is not None else (None, None))
+    applied_here = False
+    if rotation is not None and int(round(rotation)) % 180 == 90 and stored is not None and stored[0] != stored[1] \
+            and frames.shape[2] == stored[0] and frames.shape[1] == stored[1]:
+        # the decoder kept the stored (unturned) size: turn the frames to display orientation
+        # (the tag is the clockwise angle to display, as ffmpeg's `rotate`)
+        frames = np.ascontiguousarray(np.rot90(frames, k=-1 if int(round(rotation)) == 90 else 1, axes=(1, 2)))
+        applied_here = True
+    if info is not None:
+        info["orientation"] = {"kind": "video_rotation", "rotation_deg": rotation,
+                               "stored_size": list(stored) if stored else None,
+                               "size": [int(frames.shape[2]), int(frames.shape[1])],
+                               "applied": bool(rotation) if rotation is not None else False,
+                               "applied_by": (None if not rotation else ("dexavatar" if applied_here else "ffmpeg"))}
+    return frames, float(fps or 25.0)
 
 
 def _short(e: BaseException, n: int = 200) -> str:
@@ -158,7 +243,7 @@ def _short(e: BaseException, n: int = 200) -> str:
 
 
 def read_frames(source, max_frames: int | None = None, stride: int = 1, progress: bool = True,
-                folder_fps: float = 25.0) -> tuple[np.ndarray, float]:
+                folder_fps: float = 25.0, return_info: bool = False):
     """Read a video file, a folder of frames or one image into memory.
 
     Parameters
@@ -173,6 +258,10 @@ def read_frames(source, max_frames: int | None = None, stride: int = 1, progress
         Show a tqdm progress bar.
     folder_fps : float
         Frame rate reported for folders and single images (they carry none).
+    return_info : bool
+        Also return ``info``: ``{"kind": "video" | "frames" | "image", "orientation": {...}}``
+        (module doc: the EXIF orientation of the (first) image, or the video's rotation tag, and
+        whether it was applied).
 
     Returns
     -------
@@ -181,6 +270,8 @@ def read_frames(source, max_frames: int | None = None, stride: int = 1, progress
     fps : float
         Frames per second of the returned frames (the file's rate / ``stride``; 25 when a
         video file does not say).
+    info : dict
+        Only with ``return_info=True``.
 
     Raises
     ------
@@ -192,13 +283,19 @@ def read_frames(source, max_frames: int | None = None, stride: int = 1, progress
     if not path.exists():
         raise VideoInputError(f"{path}: no such file or folder; pass a video file (.mp4, .mov, ...) "
                               f"or a folder of frames (.png / .jpg)")
+    info: dict = {}
     if path.is_dir():
-        frames, fps = _read_folder(path, max_frames, stride, progress, folder_fps)
-        return frames, fps / stride
-    if path.suffix.lower() in IMAGE_SUFFIXES:
-        return _read_image(path)[None], float(folder_fps)
-    frames, fps = _read_video(path, max_frames, stride, progress)
-    return frames, fps / stride
+        info["kind"] = "frames"
+        frames, fps = _read_folder(path, max_frames, stride, progress, folder_fps, info)
+        fps = fps / stride
+    elif path.suffix.lower() in IMAGE_SUFFIXES:
+        info["kind"] = "image"
+        frames, fps = _read_image(path, info)[None], float(folder_fps)
+    else:
+        info["kind"] = "video"
+        frames, fps = _read_video(path, max_frames, stride, progress, info)
+        fps = fps / stride
+    return (frames, fps, info) if return_info else (frames, fps)
 
 
 def write_video(frames, path, fps: float = 25.0) -> Path:
