@@ -101,8 +101,13 @@ _MIN_CONF = 0.3
 #: the fits of the rendered test clips with the fit-budget priors reach 1.6 % (4.5 px of 288);
 #: a photo read on its side (EXIF ignored) gave 30 % (issue 19).
 BAD_FIT_SHARE = 0.05
-#: fit_video's default for the clip shape fit (``fit_shape=None``); see fit_video
-FIT_SHAPE_DEFAULT = True
+#: fit_video's default for the clip shape fit (``fit_shape=None``). Off, from measurement (issue 19):
+#: on the 6-frame demo clip (mean shape, fit-budget priors, 10 iterations) it lowered the error a
+#: little (all 3.74 -> 3.49 px, body 7.44 -> 6.79, hands 2.77 -> 2.62; height 1.705 m, true 1.690);
+#: on a real 41-frame ASL clip (4 iterations) it raised it (all 10.2 -> 13.2 px, hands 7.8 -> 12.0;
+#: body 18.0 -> 17.2); on a rendered signer 20 % taller (tiny priors) the shape stage's own error fell
+#: 39.5 -> 7.5 px but the fitted height stayed at the mean (1.685 m): the pose and depth absorb it.
+FIT_SHAPE_DEFAULT = False
 
 
 @dataclass
@@ -195,7 +200,7 @@ def _signing_pose(body_model, T: int) -> dict:
 
 def demo_clip(path, body_model=None, frames: int = 8, size=(384, 288), fps: float = 10.0,
               background=(70, 90, 110), return_truth: bool = False, tilt_deg: float = 0.0,
-              tilt_axis=(0.0, 0.0, 1.0)):
+              tilt_axis=(0.0, 0.0, 1.0), betas=None):
     """Render a short clip of the body model signing and write it as a video (.mp4 / .gif).
 
     The model faces the camera, both hands raised in front of the chest (palms to the camera,
@@ -224,6 +229,8 @@ def demo_clip(path, body_model=None, frames: int = 8, size=(384, 288), fps: floa
         Lean of the whole body from upright, degrees (0: upright, facing the camera).
     tilt_axis : (3,) array-like
         World axis of the lean (normalised here).
+    betas : (10,) array-like, optional
+        Body shape of the signer (default: the mean shape).
 
     Returns
     -------
@@ -249,8 +256,11 @@ def demo_clip(path, body_model=None, frames: int = 8, size=(384, 288), fps: floa
         raise ValueError(f"demo_clip: tilt_axis must be a non-zero 3-vector and tilt_deg finite, got {tilt_axis!r}, {tilt_deg!r}")
     orient = torch.as_tensor(np.radians(float(tilt_deg)) * axis / np.linalg.norm(axis), dtype=torch.float32)
     global_orient = orient[None].expand(T, 3).contiguous()
+    shape = {}
+    if betas is not None:
+        shape["betas"] = torch.as_tensor(np.asarray(betas, np.float32).reshape(1, -1)).expand(T, -1).contiguous()
     with torch.no_grad():
-        out = body_model(**pose, global_orient=global_orient, transl=transl)
+        out = body_model(**pose, global_orient=global_orient, transl=transl, **shape)
     vertices = out.vertices.numpy()
     images = np.stack([render_mesh(v, body_model.faces_np, camera, background=background)[..., :3] for v in vertices])
     path = Path(path)
@@ -260,7 +270,9 @@ def demo_clip(path, body_model=None, frames: int = 8, size=(384, 288), fps: floa
     kp = out.keypoints.numpy()
     return path, {"camera": camera, "vertices": vertices, "keypoints": kp, "uv": project(kp, camera),
                   "params": {k: v.numpy() for k, v in pose.items()} | {"transl": transl.numpy(),
-                                                                        "global_orient": global_orient.numpy()}}
+                                                                        "global_orient": global_orient.numpy(),
+                                                                        "betas": (np.zeros(10, np.float32) if betas is None
+                                                                                  else np.asarray(betas, np.float32))}}
 
 
 # ------------------------------------------------------------------------------------- input

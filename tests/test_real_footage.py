@@ -1,0 +1,295 @@
+"""Issue 19: real footage. Input orientation metadata, the bad-fit flag, one image (+ OpenPose
+JSON), the MediaPipe Hands fallback with gap bridging, and the clip's body shape.
+
+Everything is rendered here from the open model; nothing from ../shared is read. The priors are
+tiny ones trained into a temporary results folder (as in test_fit_video.py).
+"""
+from __future__ import annotations
+
+import importlib.util
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from dexavatar.data.detections import Keypoints2D
+from dexavatar.render import rendering_available
+
+needs_render = pytest.mark.skipif(not rendering_available(), reason="off-screen rendering (OSMesa) unavailable")
+needs_mediapipe = pytest.mark.skipif(importlib.util.find_spec("mediapipe") is None,
+                                     reason="mediapipe not installed (in environment.txt: `make setup`)")
+ITER = {"lbfgs": {"iterations": 3}, "latent_init": "encode"}
+#: betas of the open model for a signer 20 % taller than the mean at the mean shoulder width
+#: (found by a grid search over the first two components: height x1.200, shoulder width x1.001)
+TALL_BETAS = np.array([2.9, 3.2, 0, 0, 0, 0, 0, 0, 0, 0], np.float32)
+
+
+@pytest.fixture(scope="module")
+def env(tmp_path_factory, body_model):
+    from dexavatar.fitting.fit import load_priors
+    from dexavatar.fitting.methods import load_method
+
+    root = tmp_path_factory.mktemp("results")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("DEXAVATAR_RESULTS", str(root))
+        priors = load_priors(load_method("dexavatar"), body_model, train_if_missing="tiny")
+        yield {"root": root, "priors": priors}
+
+
+def _render_frames(body_model, T=4, betas=None):
+    from dexavatar.video.fit_video import demo_clip
+
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as d:
+        path, truth = demo_clip(Path(d) / "c.gif", body_model, frames=T, betas=betas, return_truth=True)
+    from dexavatar.camera import front_camera
+    from dexavatar.render import render_mesh
+
+    camera = front_camera(384, 288, target=(0.0, 0.3, 0.0), extent=1.3)
+    frames = np.stack([render_mesh(v, body_model.faces_np, camera, background=(70, 90, 110))[..., :3]
+                       for v in truth["vertices"]])
+    return frames, truth
+
+
+@pytest.fixture(scope="module")
+def rendered(body_model):
+    """4 frames of the mean-shape signer (lossless), with the truth."""
+    return _render_frames(body_model, 4)
+
+
+# ------------------------------------------------------------------------- orientation metadata
+def test_exif_orientation_applied(rendered, tmp_path):
+    from PIL import Image
+
+    from dexavatar.video.io import read_frames
+
+    upright = rendered[0][0]
+    Image.fromarray(upright).save(tmp_path / "upright.png")
+    stored = np.ascontiguousarray(np.rot90(upright, k=1))  # what a camera held sideways stores
+    exif = Image.Exif()
+    exif[0x0112] = 6  # "rotate 90 degrees clockwise to display"
+    Image.fromarray(stored).save(tmp_path / "phone.png", exif=exif)
+    Image.fromarray(stored).save(tmp_path / "phone.jpg", exif=exif, quality=95)
+    a, _, ia = read_frames(tmp_path / "upright.png", return_info=True)
+    b, _, ib = read_frames(tmp_path / "phone.png", return_info=True)
+    assert ia["orientation"]["exif_orientation"] == 1 and not ia["orientation"]["applied"]
+    assert ib["orientation"]["exif_orientation"] == 6 and ib["orientation"]["applied"]
+    assert ib["orientation"]["stored_size"] == [288, 384] and ib["orientation"]["size"] == [384, 288]
+    assert np.array_equal(a, b)
+    c, _ = read_frames(tmp_path / "phone.jpg")
+    assert c.shape == a.shape and np.abs(c.astype(int) - a).mean() < 3  # JPEG: lossy, but the same way up
+
+
+def test_video_rotation_tag_reported(tmp_path):
+    import imageio_ffmpeg
+    import subprocess
+
+    from dexavatar.video.io import read_frames, write_video
+
+    frames = np.zeros((3, 96, 128, 3), np.uint8)
+    frames[:, :20, :30] = 255  # a white top-left corner
+    write_video(frames, tmp_path / "plain.mp4", fps=10)
+    r = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error", "-display_rotation", "-90",
+                        "-i", str(tmp_path / "plain.mp4"), "-c", "copy", str(tmp_path / "rot.mp4")], capture_output=True)
+    if r.returncode != 0:
+        pytest.skip(f"this ffmpeg cannot tag a rotation: {r.stderr[-200:]!r}")
+    plain, _, ip = read_frames(tmp_path / "plain.mp4", return_info=True, progress=False)
+    rot, _, ir = read_frames(tmp_path / "rot.mp4", return_info=True, progress=False)
+    assert ip["orientation"]["rotation_deg"] in (0.0, None) and not ip["orientation"]["applied"]
+    assert ir["orientation"]["rotation_deg"] == 90.0 and ir["orientation"]["applied"]
+    assert rot.shape[1:3] == (128, 96)  # portrait: turned 90 degrees clockwise
+    assert np.abs(rot.astype(int) - np.rot90(plain, k=-1, axes=(1, 2))).mean() < 4
+    assert rot[0, :30, -20:].mean() > 200 and rot[0, :30, :20].mean() < 50  # the top-left corner is now top-right
+
+
+def test_fit_quality_flag():
+    from dexavatar.video.fit_video import BAD_FIT_SHARE, fit_quality
+
+    good = {"mean_all": 4.0, "mean_body": 5.0, "mean_hands": 3.0, "all": np.array([4.0, 3.0, np.nan])}
+    q = fit_quality(good, (640, 480))
+    assert not q["bad_fit"] and q["warning"] is None and q["threshold"] == BAD_FIT_SHARE
+    assert q["reprojection_share_of_height"]["all"] == pytest.approx(4.0 / 480, abs=1e-4)
+    bad = {"mean_all": 0.3 * 480, "mean_body": 150.0, "mean_hands": float("nan"), "all": np.array([10.0, 200.0])}
+    q = fit_quality(bad, (640, 480))
+    assert q["bad_fit"] and "30.0 %" in q["warning"] and q["bad_frames"] == [1]
+    assert q["reprojection_share_of_height"]["hands"] is None
+
+
+@needs_render
+@needs_mediapipe
+def test_exif_photo_fits_like_upright(env, rendered, body_model, tmp_path):
+    """One image through fit_video (MediaPipe on a still): the EXIF-6 photo gives the keypoints and
+    the fit of the same photo stored upright; the report records the orientation."""
+    from PIL import Image
+
+    from dexavatar.video.fit_video import fit_video
+
+    upright = rendered[0][1]
+    Image.fromarray(upright).save(tmp_path / "upright.png")
+    exif = Image.Exif()
+    exif[0x0112] = 6
+    Image.fromarray(np.ascontiguousarray(np.rot90(upright, k=1))).save(tmp_path / "phone.png", exif=exif)
+    kw = dict(body_model=body_model, priors=env["priors"], progress=False, export=False,
+              method_overrides={"lbfgs": {"iterations": 2}}, fit_shape=False)
+    a = fit_video(tmp_path / "upright.png", out=tmp_path / "a", **kw)
+    b = fit_video(tmp_path / "phone.png", out=tmp_path / "b", **kw)
+    assert a.keypoints.num_frames == 1 and (a.keypoints.conf[0, [5, 6, 9, 10]] > 0.5).all()
+    assert np.array_equal(a.keypoints.xy, b.keypoints.xy) and np.array_equal(a.keypoints.conf, b.keypoints.conf)
+    assert np.allclose(a.vertices, b.vertices, atol=1e-5)
+    report = json.loads((tmp_path / "b" / "report.json").read_text())
+    assert report["input"] == "image" and report["input_orientation"]["exif_orientation"] == 6
+    assert report["input_orientation"]["applied"] is True and report["image_size"] == [384, 288]
+    assert "fit_quality" in report and report["fit_quality"]["bad_fit"] == (
+        report["fit_quality"]["reprojection_share_of_height"]["all"] > report["fit_quality"]["threshold"])
+    assert (tmp_path / "b" / "overlay.png").is_file() and not (tmp_path / "b" / "overlay.mp4").exists()
+
+
+# ------------------------------------------------------------------------- image + OpenPose JSON
+@needs_render
+def test_image_with_openpose_json(env, rendered, body_model, tmp_path):
+    """One image + an OpenPose *_keypoints.json (BODY25, hands, 70-point face; written from the
+    rendered model's projected keypoints, confidence 0.9): the fit lands near them."""
+    from PIL import Image
+
+    from dexavatar.body_model.joint_maps import to_openpose
+    from dexavatar.data.detections import load_openpose_file
+    from dexavatar.video.fit_video import fit_video
+
+    frames, truth = rendered
+    Image.fromarray(frames[2]).save(tmp_path / "signer.png")
+    op = to_openpose(truth["uv"][2])
+
+    def trip(a, n):
+        out = np.zeros((n, 3))
+        out[:len(a), :2], out[:len(a), 2] = a, 0.9
+        out[(a == 0).all(-1).nonzero()[0], 2] = 0.0  # points the model does not have
+        return out.ravel().tolist()
+
+    face = np.zeros((70, 3))  # the open model has no face points: OpenPose's zeros
+    person = {"pose_keypoints_2d": trip(op["body"], 25), "hand_left_keypoints_2d": trip(op["lhand"], 21),
+              "hand_right_keypoints_2d": trip(op["rhand"], 21), "face_keypoints_2d": face.ravel().tolist()}
+    js = tmp_path / "signer_000000000000_keypoints.json"
+    js.write_text(json.dumps({"version": 1.3, "people": [person]}))
+    kp = load_openpose_file(js, image_size=(384, 288))
+    assert kp.xy.shape == (1, 133, 2) and np.allclose(kp.xy[0, 9], truth["uv"][2, 20], atol=1e-3)  # left wrist
+    fit = fit_video(tmp_path / "signer.png", keypoints=js, out=tmp_path / "out", body_model=body_model,
+                    priors=env["priors"], progress=False, method_overrides=ITER, fit_shape=True)
+    r = fit.report
+    assert r["input"] == "image+keypoints" and r["frames"] == 1 and r["hands"] is None
+    # bounds for the tiny priors, which cannot bend the fingers far from their mean (test_fit_video's
+    # MAX_REPROJ caveat); measured with the shape fit on: body 35.8, hands 241.7, all 168.9 px (off: body
+    # 84.5, hands 113.1, all 103.0 px: on one image the mean shape leaves the body far off)
+    assert r["reprojection_px"]["body"] < 45.0 and r["reprojection_px"]["hands"] < 300.0, r["reprojection_px"]
+    assert r["fit_quality"]["bad_fit"] == (r["fit_quality"]["reprojection_share_of_height"]["all"] > 0.05)
+    files = {p.name for p in (tmp_path / "out").iterdir()}
+    assert {"params.npz", "avatar.glb", "meshes", "overlay.png", "report.json"} <= files
+    assert "overlay.mp4" not in files and "side_by_side.mp4" not in files
+
+
+# ------------------------------------------------------------------------- hands Holistic misses
+class _NoHands:
+    """A MediaPipe Hands stand-in that never finds a hand (the bridging alone)."""
+
+    def process(self, image):
+        return type("R", (), {"multi_hand_landmarks": None, "multi_handedness": None})()
+
+    def close(self):
+        pass
+
+
+def _moving_hands(T=40, W=320, H=240):
+    """Keypoints of a body whose wrists move on straight lines; both hands found in every frame."""
+    xy = np.zeros((T, 133, 2), np.float32)
+    conf = np.zeros((T, 133), np.float32)
+    t = np.arange(T, dtype=np.float32)
+    shape = np.stack([np.cos(np.linspace(0, 3, 21)), np.sin(np.linspace(0, 3, 21))], -1) * 15
+    for wrist, elbow, start, x0 in ((9, 7, 91, 200.0), (10, 8, 112, 100.0)):
+        w = np.stack([x0 + 2 * t, 120 + t], -1)
+        xy[:, wrist], xy[:, elbow] = w, w + [0, 50]
+        xy[:, start:start + 21] = w[:, None] + shape[None]
+        conf[:, [wrist, elbow]] = 0.9
+        conf[:, start:start + 21] = 1.0
+    return Keypoints2D(xy, conf, "coco_wholebody", (W, H), "synthetic", list(range(T)))
+
+
+def test_bridging_short_gap_not_long():
+    from dexavatar.video.hands import BRIDGE_CONF, MAX_BRIDGE_GAP, recover_hands
+
+    full = _moving_hands()
+    kp = Keypoints2D(full.xy.copy(), full.conf.copy(), full.layout, full.image_size, "", full.frame_ids)
+    kp.conf[5:7, 91:112] = 0  # left: a gap of 2 frames
+    kp.xy[5:7, 91:112] = 0
+    kp.conf[5:35, 112:133] = 0  # right: a gap of 30
+    kp.xy[5:35, 112:133] = 0
+    frames = np.zeros((40, 240, 320, 3), np.uint8)
+    out, rep = recover_hands(frames, kp, model=_NoHands())
+    assert 2 <= MAX_BRIDGE_GAP < 30
+    assert rep["found_by"]["left"][5:7] == ["bridged", "bridged"] and rep["counts"]["left"]["bridged"] == 2
+    assert np.allclose(out.xy[5:7, 91:112], full.xy[5:7, 91:112], atol=1e-3)  # follows the wrist
+    assert np.allclose(out.conf[5:7, 91:112], BRIDGE_CONF)
+    assert (out.conf[5:35, 112:133] == 0).all() and rep["counts"]["right"]["missing"] == 30
+    assert rep["detection_rate"]["holistic"]["left"] == pytest.approx(38 / 40)
+    assert rep["detection_rate"]["after_bridging"]["left"] == 1.0
+    assert rep["detection_rate"]["after_bridging"]["right"] == pytest.approx(10 / 40)
+    # the wrist out of the image in the gap: nothing invented
+    kp.xy[6, 9] = [-50.0, 120.0]
+    out, rep = recover_hands(frames, kp, model=_NoHands())
+    assert (out.conf[5:7, 91:112] == 0).all() and rep["wrist_in_view"]["left"] == pytest.approx(39 / 40)
+
+
+@needs_render
+@needs_mediapipe
+def test_hands_fallback_finds_masked_hands(rendered):
+    """Holistic's hands masked on some frames: MediaPipe Hands (frame or wrist crop) finds them
+    again, each on its own side, where Holistic had them."""
+    from dexavatar.video.detect import LEFT_HAND_START as L, RIGHT_HAND_START as R, detect_holistic
+    from dexavatar.video.hands import FALLBACK_CONF, recover_hands
+
+    frames = rendered[0]
+    kp, raw = detect_holistic(frames, progress=False, return_raw=True)
+    assert (kp.conf[:, L] > 0).all() and (kp.conf[:, R] > 0).all(), "Holistic should find both rendered hands"
+    masked = Keypoints2D(kp.xy.copy(), kp.conf.copy(), kp.layout, kp.image_size, "", kp.frame_ids)
+    for t, start in ((1, L), (2, L), (2, R), (3, R)):
+        masked.xy[t, start:start + 21], masked.conf[t, start:start + 21] = 0, 0
+    out, rep = recover_hands(frames, masked, raw, bridge=False)
+    for t, start, side in ((1, L, "left"), (2, L, "left"), (2, R, "right"), (3, R, "right")):
+        assert rep["found_by"][side][t] in ("hands_full", "hands_crop"), (side, t, rep["found_by"])
+        err = np.linalg.norm(out.xy[t, start:start + 21] - kp.xy[t, start:start + 21], axis=-1).mean()
+        size = np.ptp(kp.xy[t, start:start + 21], axis=0).max()
+        assert err < 0.25 * size, f"{side} hand at frame {t}: {err:.1f} px from Holistic's (hand {size:.0f} px)"
+        assert np.allclose(out.conf[t, start:start + 21], FALLBACK_CONF)
+    assert rep["detection_rate"]["holistic"] == {"left": 0.5, "right": 0.5}
+    assert rep["detection_rate"]["after_fallback"] == {"left": 1.0, "right": 1.0}
+    assert rep["seconds_per_frame"] > 0
+
+
+# ------------------------------------------------------------------------- the signer's proportions
+@needs_render
+@needs_mediapipe
+@pytest.mark.xfail(strict=True, reason="issue 19, measured: the shape stage lowers its error (39.5 -> 7.5 px) "
+                   "but the fitted height stays at the mean (1.685 m vs 1.690): the per-frame pose and depth "
+                   "absorb the proportions; fit_shape is off by default for this reason")
+def test_tall_signer_shape(env, body_model, tmp_path):
+    """A signer 20 % taller than the mean (same shoulder width): the clip shape fit makes the
+    avatar taller and lowers the reprojection error against the mean shape."""
+    from dexavatar.video.fit_video import fit_video
+    from dexavatar.video.io import write_video
+    from dexavatar.video.shape import model_height
+
+    assert model_height(body_model, TALL_BETAS) / model_height(body_model, np.zeros(10)) == pytest.approx(1.2, abs=0.01)
+    frames, truth = _render_frames(body_model, 4, betas=TALL_BETAS)
+    write_video(frames, tmp_path / "tall.mp4", fps=10)
+    kw = dict(body_model=body_model, priors=env["priors"], progress=False, videos=False, export=False,
+              method_overrides=ITER)
+    mean = fit_video(tmp_path / "tall.mp4", fit_shape=False, **kw)
+    shaped = fit_video(tmp_path / "tall.mp4", fit_shape=True, **kw)
+    s = shaped.report["shape"]
+    assert s["enabled"] and not mean.report["shape"]["enabled"]
+    assert s["height_m"] > 1.05 * s["height_m_mean_shape"], s
+    assert s["error_px_after"] < s["error_px_before"], s
+    assert np.allclose(shaped.result.params["betas"], s["betas"], atol=1e-4)  # the fit held the clip's shape
+    rm, rs = mean.report["reprojection_px"], shaped.report["reprojection_px"]
+    assert rs["body"] < rm["body"], f"body reprojection with the fitted shape {rs['body']} vs mean shape {rm['body']}"
