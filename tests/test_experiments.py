@@ -261,3 +261,15 @@ def test_reproduce_continues_after_failure(tmp_path: Path, nb_dir: Path):
     assert (summary["n_ok"], summary["n_failed"]) == (1, 1)
     assert [r["status"] for r in summary["runs"]] == ["failed", "ok"]
     assert "1 ok, 1 failed" in (results / "reproduce_summary.md").read_text()
+
+
+def test_kernel_threads_default_to_one_and_reject_nonsense(monkeypatch):
+    from dexavatar.experiments.runner import kernel_threads
+
+    monkeypatch.delenv("DEXAVATAR_THREADS", raising=False)
+    assert kernel_threads() == 1
+    monkeypatch.setenv("DEXAVATAR_THREADS", "3")
+    assert kernel_threads() == 3
+    monkeypatch.setenv("DEXAVATAR_THREADS", "many")
+    with pytest.raises(ValueError, match="DEXAVATAR_THREADS"):
+        kernel_threads()

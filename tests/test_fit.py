@@ -262,3 +262,38 @@ def test_head_points_are_weighted_in_stage_one(body_model):
     assert float(T["data"][0].detach()) > 0.0
     body, hands, face = fit_module._coco_groups()
     assert body[0:5].all() and not face[0:5].any() and face[23:91].all()
+
+
+def test_hands_given_to_the_wrong_side_are_put_back():
+    from dexavatar.fitting.observations import hand_swaps, unswap_hands
+
+    T = 4
+    kp = np.zeros((T, 133, 2), np.float32)
+    conf = np.zeros((T, 133), np.float32)
+    kp[:, 5], kp[:, 6] = (300, 100), (200, 100)      # shoulders (left on the image right), width 100
+    kp[:, 9], kp[:, 10] = (320, 220), (180, 220)     # body wrists
+    conf[:, [5, 6, 9, 10]] = 0.9
+    hand = np.random.default_rng(0).normal(0, 5, (21, 2))
+    kp[:, 91:112], kp[:, 112:133] = kp[:, 9][:, None] + hand, kp[:, 10][:, None] + hand
+    conf[:, 91:133] = 0.9
+    kp[1, 91:112], kp[1, 112:133] = kp[0, 112:133], kp[0, 91:112]   # frame 1: hands exchanged
+    conf[2, 10], conf[2, 91:112] = 0.0, 0.0                          # frame 2: right wrist missed, left hand missed,
+    kp[2, 112:133] = kp[2, 9] + hand                                 # the one hand found sits at the left wrist
+    kp[3, 9], kp[3, 10] = (250, 220), (255, 220)                     # frame 3: hands together: no evidence
+    kp[3, 91:112], kp[3, 112:133] = kp[3, 10] + hand, kp[3, 9] + hand
+    assert hand_swaps(kp, conf).tolist() == [False, True, True, False]
+    fixed, fconf, swapped = unswap_hands(kp, conf)
+    np.testing.assert_allclose(fixed[1, 91:112], kp[0, 91:112])
+    np.testing.assert_allclose(fixed[2, 91:112], kp[2, 112:133])
+    assert fconf[2, 91:112].min() == pytest.approx(0.9) and fconf[2, 112:133].max() == 0.0
+    obs = _observations_from_arrays(kp, conf)
+    assert [("hands_swapped" in f) for f in obs.input_flags()] == [False, True, True, False]
+
+
+def _observations_from_arrays(kp, conf):
+    from dexavatar.camera import front_camera
+    from dexavatar.fitting.observations import SignObservations
+
+    T = kp.shape[0]
+    return SignObservations("x", kp, conf, front_camera(514, 300, target=(0, 0.3, 0), extent=1.0),
+                            {"betas": np.zeros(10), "body_pose": np.zeros((T, 21, 3))})

@@ -84,6 +84,26 @@ class UnknownNotebookError(ExperimentError):
         super().__init__(f"unknown notebook {name!r}; available notebooks: {listing}")
 
 
+#: threads of the notebook kernels' torch / BLAS (``$DEXAVATAR_THREADS``, default 1). Measured on
+#: 2 cores: the fits' closures are as fast on 1 thread as on 2 when the machine is idle (16 ms at a
+#: batch of 16) and 4x faster when another job shares the machine (45 vs 186 ms), prior training is
+#: 35 % faster on 2 (idle); and the numbers depend on the thread count (reduction order), so a
+#: fixed count keeps reruns identical on any machine size.
+_THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def kernel_threads() -> int:
+    """Torch / BLAS threads of the notebook kernels: ``$DEXAVATAR_THREADS`` or 1."""
+    raw = os.environ.get("DEXAVATAR_THREADS", "1")
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ValueError(f"DEXAVATAR_THREADS must be a positive integer (threads of each notebook kernel), got {raw!r}")
+    return n
+
+
 class CurrentInterpreterKernelManager(AsyncKernelManager):
     """Kernel manager that starts the ``python3`` kernel on this very interpreter (``sys.executable``).
 
@@ -395,6 +415,7 @@ def _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, pro
     def final(path, ok=True):
         return str((out_dir if ok else failed_dir) / Path(path).name)
 
+    threads = kernel_threads()
     provenance: dict[str, Any] = {
         "name": name,
         "status": "running",
@@ -419,6 +440,7 @@ def _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, pro
         "kernel_name": kernel,
         "cwd": str(paths.REPO_ROOT),
         "environment": {k: v for k, v in sorted(os.environ.items()) if k.startswith("DEXAVATAR_")},
+        "torch_threads": threads,
         "command": sys.argv,
         "start_time": _now(),
         "end_time": None,
@@ -428,6 +450,8 @@ def _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, pro
 
     status, error, failed_cell, exc_to_raise = "ok", None, None, None
     start = time.perf_counter()
+    saved_env = {k: os.environ.get(k) for k in _THREAD_VARS}
+    os.environ.update({k: str(threads) for k in _THREAD_VARS})  # the kernel inherits them
     try:
         papermill.execute_notebook(
             str(nb_path),
@@ -456,6 +480,12 @@ def _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, pro
         status, exc_to_raise = "failed", exc
         error = f"{type(exc).__name__}: {exc}".strip()
         provenance["traceback"] = _traceback.format_exc()
+    finally:
+        for k, v in saved_env.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
     duration = time.perf_counter() - start
 
     ok = status == "ok"

@@ -14,6 +14,11 @@ per-element gradient, the problems being independent), so an iteration costs one
 evaluation plus one per backtracking step that any element still needs.
 
 The result of an element depends only on its own problem, whatever batch it is fitted in (tested).
+It is the preset option ``lbfgs.optimizer: batched``, not the default: at the kit's budget of 30
+iterations a stage the backtracking search (which can only shorten the trial step) gets less far
+than torch's strong-Wolfe search (which can also lengthen it), so the summed fit is both better
+and faster there (measured on the quick set, DexAvatar: UBody(-F) 39.5 vs 53.4 mm, 94 vs 167 s;
+:mod:`~dexavatar.fitting.methods`). A per-element strong-Wolfe search would remove the trade-off.
 """
 from __future__ import annotations
 

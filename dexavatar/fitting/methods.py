@@ -42,11 +42,15 @@ Keys (defaults in :data:`DEFAULTS`):
                     SMPLify-X's depth term). Depth by similar triangles, then global orientation
                     and translation fitted to those points; they stay free afterwards only if
                     ``free`` names them
-``lbfgs``           ``optimizer``: ``batched`` (default: every element its own L-BFGS, history and
-                    backtracking line search, :class:`~dexavatar.fitting.lbfgs.BatchedLBFGS`; an
-                    element's fit does not depend on its batch) or ``torch`` (one
-                    ``torch.optim.LBFGS``, strong Wolfe, over the batch's summed loss: the elements
-                    share curvature pairs and step lengths); ``lr`` (first trial step),
+``lbfgs``           ``optimizer``: ``torch`` (default: one ``torch.optim.LBFGS``, strong Wolfe, over
+                    the batch's summed loss: the elements share curvature pairs and step lengths,
+                    so a fit depends somewhat on its batch) or ``batched`` (every element its own
+                    L-BFGS, history and backtracking line search,
+                    :class:`~dexavatar.fitting.lbfgs.BatchedLBFGS`: a fit does not depend on its
+                    batch; measured on the quick set, DexAvatar at 3 x 30 iterations: UBody(-F)
+                    53.4 vs 39.5 mm, LHand 6.8 vs 5.2, RHand 10.2 vs 7.5, 167 vs 94 s; without
+                    strong Wolfe's extrapolation it gets less far in 30 iterations); ``lr`` (first
+                    trial step),
                     ``iterations`` (LBFGS iterations of one ``optimizer.step``),
                     ``steps`` (``optimizer.step`` calls per stage, default 1; the released code, like
                     SMPLify-X's, calls step up to 30 times with 30 inner iterations each and stops
@@ -100,7 +104,7 @@ DEFAULTS = {
     "penetration": {"refresh": 10, "max_pairs": 4000, "unit_m": 0.01},
     "camera_init": {"enabled": False, "points": [5, 6, 11, 12], "min_conf": 0.3, "iterations": 30,
                     "depth_weight": 100.0},
-    "lbfgs": {"optimizer": "batched", "lr": 0.5, "iterations": 30, "steps": 1, "tolerance_grad": 1e-9, "tolerance_change": 1e-9, "history_size": 100},
+    "lbfgs": {"optimizer": "torch", "lr": 0.5, "iterations": 30, "steps": 1, "tolerance_grad": 1e-9, "tolerance_change": 1e-9, "history_size": 100},
     "batch_size": 64,
     "weights": {k: 0.0 for k in WEIGHT_KEYS},
 }

@@ -31,8 +31,10 @@ Hands that the detector gave to the wrong side (a hand's root at the other body 
 :func:`hand_swaps`) are put back on construction, for every method alike, and those frames carry
 the input flag ``hands_swapped``: one such frame at the start of a sign otherwise drags the
 dominant arm across the body, and the frame-after-frame fits carry it to the sign's end (measured on
-the quick set: sign E008, swapped in its first frame, UBody(-F) 291 mm with DexAvatar against 33 mm
-for its regressor start).
+the quick set: sign E008, swapped in its first frame, UBody(-F) 113 mm with DexAvatar before this
+step and 76 mm after, against 33 mm for its regressor start; the set's DexAvatar UBody(-F)
+39.5 -> 37.7 mm; the check found 6 of the set's 7
+swapped frames and no false one, 8 of 13 and none false on 57 signs x 16 frames).
 
 A per-sign camera with per-frame regressor camera translations is folded into the body
 translation: with ``x_cam = R x + t_f`` and the fixed camera ``t_ref`` (the median over frames),
@@ -57,7 +59,8 @@ INPUT_FLAGS = ("no_keypoints", "no_left_hand", "no_right_hand", "nonfinite_input
 _BODY_WRIST = {"left": 9, "right": 10}
 _HAND_ROOT = {"left": 91, "right": 112}
 _HAND_SLICE = {"left": slice(91, 112), "right": slice(112, 133)}
-SWAP_MIN_CONF = 0.3     # points that take part in the left/right check
+SWAP_MIN_CONF = 0.3     # hand roots that take part in the left/right check
+SWAP_WRIST_CONF = 0.1   # body wrists that do (a weakly seen wrist is still where it is)
 
 
 def hand_swaps(kp2d, conf, min_conf: float = SWAP_MIN_CONF) -> np.ndarray:
@@ -65,26 +68,29 @@ def hand_swaps(kp2d, conf, min_conf: float = SWAP_MIN_CONF) -> np.ndarray:
 
     Whole-body detectors sometimes exchange the hands (the left hand's points returned as the
     right's). A hand's root (its point 0, the wrist) then sits at the *other* body wrist (COCO 9 /
-    10). A frame is swapped when the hands' confident roots, summed, are at least twice as far from
-    their own body wrists as from the other ones and the saving is over a quarter of the shoulder
-    width (a scale of the person in the image; 40 px without confident shoulders). Only points with
-    confidence above ``min_conf`` take part; a frame without both body wrists is never swapped."""
+    10). Per hand slot with a confident root: it points to a swap when it lies within a quarter of
+    the shoulder width (the person's scale in the image; 40 px without confident shoulders) of
+    the other body wrist and its own body wrist is missing or at least that much farther away;
+    it points against one when it lies nearer its own wrist than the other. A frame is swapped
+    when some slot points to a swap and none against. Hand roots take part above ``min_conf``,
+    body wrists and shoulders above :data:`SWAP_WRIST_CONF`."""
     kp = np.asarray(kp2d, np.float64)
     c = np.asarray(conf, np.float64)
-    T = kp.shape[0]
-    wr = {s: kp[:, i] for s, i in _BODY_WRIST.items()}
-    wr_ok = (c[:, 9] > min_conf) & (c[:, 10] > min_conf)
     sw = np.linalg.norm(kp[:, 5] - kp[:, 6], axis=-1)
-    scale = np.where((c[:, 5] > min_conf) & (c[:, 6] > min_conf) & (sw > 1), sw, 40.0)
-    own, other = np.zeros(T), np.zeros(T)
-    n = np.zeros(T)
+    wc = SWAP_WRIST_CONF
+    scale = 0.25 * np.where((c[:, 5] > wc) & (c[:, 6] > wc) & (sw > 1), sw, 160.0)
+    T = kp.shape[0]
+    pro, con = np.zeros(T, bool), np.zeros(T, bool)
     for s, o in (("left", "right"), ("right", "left")):
         root = kp[:, _HAND_ROOT[s]]
         ok = c[:, _HAND_ROOT[s]] > min_conf
-        own += np.where(ok, np.linalg.norm(root - wr[s], axis=-1), 0.0)
-        other += np.where(ok, np.linalg.norm(root - wr[o], axis=-1), 0.0)
-        n += ok
-    return wr_ok & (n > 0) & (own >= 2.0 * other) & (own - other > 0.25 * scale)
+        own_ok, oth_ok = c[:, _BODY_WRIST[s]] > wc, c[:, _BODY_WRIST[o]] > wc
+        d_own = np.where(own_ok, np.linalg.norm(root - kp[:, _BODY_WRIST[s]], axis=-1), np.inf)
+        d_oth = np.where(oth_ok, np.linalg.norm(root - kp[:, _BODY_WRIST[o]], axis=-1), np.inf)
+        with np.errstate(invalid="ignore"):  # inf - inf where both wrists are missing: no evidence
+            pro |= ok & (d_oth < scale) & (d_own - d_oth > scale)
+        con |= ok & (d_own <= d_oth)
+    return pro & ~con
 
 
 def unswap_hands(kp2d, conf, min_conf: float = SWAP_MIN_CONF):
