@@ -7,12 +7,17 @@
 # synthetic set: UBody(-F) 45.9 mm from zero vs 29.2 mm encoded, 6 signs x 6 frames).
 # Head points (nose, eyes, ears, COCO 0-4) follow body_joints [0.5, 1.0, 1.5] like every
 # OpenPose body keypoint in SMPLify-X's code (which the released code is built on); before, the
-# kit gave them the face weights [1, 1, 2]. Not yet re-measured on the quick set (the fitting
-# priors were still training on the shared machine when this changed).
-# Left as the kit had them, not yet measured against the released choice: camera_init off (the
-# released code keeps orientation / translation from the regressor); hand_free both (the released
-# code frees only the dominant hand of one-handed signs: hand_free: dominant); the init term is
-# L1 on all parts (the released hand init term is robustified, GMoF); 30 LBFGS iterations a stage.
+# kit gave them the face weights [1, 1, 2].
+# Released choices kept: camera_init off (orientation / translation from the regressor);
+# hand_free: dominant (one-handed signs free only the dominant hand's latent), which the kit had at
+# both: measured on the quick set (16 signs x 16 frames, paired bootstrap over signs) dominant -
+# both = +0.03 [-0.05, +0.11] mm UBody(-F), -0.00 [-0.03, +0.02] LHand, -0.03 [-0.06, +0.01] RHand:
+# within noise, so the released choice.
+# Kit deviations, each measured: latents start at the regressor's pose (above); the hands' init
+# term is L1 like the body's (the released hand term is robustified, hand_init_sigma > 0 gives
+# Geman-McClure; its scale is not in the released configuration, see the issue-11 note for the
+# measurement); one optimizer.step of 30 LBFGS iterations a stage (lbfgs.steps: 30 is the
+# released outer loop, up to 30x the cost on a CPU).
 label: DexAvatar
 description: SignBPoser + SignHPoser (f+bio), temporal, L_pen, body + hand biomech, Hand Decision Maker
 body_prior: signbposer_f+bio_z33_b1.5
@@ -22,6 +27,7 @@ temporal: true
 warm_start: true
 latent_init: encode
 one_handed: decision
+hand_free: dominant
 decision: track      # kit change (issue 11): the released rule (decision: released) scores the wrists'
                      # motion on the fitted frames only and sends ties to the left hand; 'track' decides
                      # on the sign's whole detected track, then the higher, then the more confident wrist.
