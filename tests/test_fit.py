@@ -70,7 +70,7 @@ def test_every_preset_loads_and_names_its_stages():
     assert not sx.temporal and sx.body_prior.startswith("vposer_like")
     # camera / orientation from the torso first, then fixed (the measurement in smplifyx.yaml)
     assert sx.camera_init["enabled"] and not {"global_orient", "transl"} & set(sx.free)
-    assert not dex.camera_init["enabled"] and dex.hand_free == "both"
+    assert not dex.camera_init["enabled"] and dex.hand_free == "dominant"  # the released choice (measured: within noise)
     eva = load_method("eva_like")  # base: smplifyx, overrides merged key by key
     assert eva.num_stages == 5 and eva.stages[0]["init_body_core"] == 1200 and eva.stages[0]["hand_prior"] == 404
     assert [s["body_prior"] for s in eva.stages] == [4.78] * 5 and not eva.camera_init["enabled"]
