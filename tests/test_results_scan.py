@@ -65,3 +65,7 @@ def test_report_links_only_committed_figures(tmp_path, monkeypatch):
     links = scan.report_image_links(text)
     assert "09_robustness/figures/panel_blur.png" in links
     assert not any("panel_noise" in l for l in links) and "panel_noise.png" in text
+    # a small ignored figure is not shown either (the report once embedded one git did not commit)
+    (big / "panel_noise.png").write_bytes(b"\x89PNG" + b"0" * 100)
+    text = report_mod.build_report(tmp_path, "quick").read_text(encoding="utf-8")
+    assert not any("panel_noise" in l for l in scan.report_image_links(text)) and "panel_noise.png" in text

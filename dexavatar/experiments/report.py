@@ -456,17 +456,18 @@ def build_report(results_root=None, profile: str | None = "quick") -> Path:
             lines += ["Per-sign errors (what the intervals resample): "
                       + ", ".join(f"[{f.stem}]({f.relative_to(root).as_posix()})" for f in per_sign_files), ""]
         figs = sorted((folder / "figures").glob("*.png"))
-        shown = [f for f in figs if f.stat().st_size <= MAX_FIGURE_BYTES][:MAX_FIGURES]
+        uncommitted = git_ignored(figs)  # files git would not commit are named, never linked
+        linkable = [f for f in figs if f.resolve() not in uncommitted]
+        shown = [f for f in linkable if f.stat().st_size <= MAX_FIGURE_BYTES][:MAX_FIGURES]
         for f in shown:
             rel = f.relative_to(root).as_posix()
             lines += [f"![{name}: {f.stem}]({rel})", ""]
         rest = [f for f in figs if f not in shown]
-        uncommitted = git_ignored(rest)  # e.g. the multi-MB noise panels: named, not linked
         kept = [f for f in rest if f.resolve() not in uncommitted]
         if kept:
             lines += ["Other figures: " + ", ".join(f"[{f.stem}]({f.relative_to(root).as_posix()})" for f in kept), ""]
         if uncommitted:
-            lines += ["Not committed (too large; written by the run): "
+            lines += ["Not committed (git ignores them: too large to keep; written by the run): "
                       + ", ".join(f"`{f.relative_to(root).as_posix()}`" for f in rest if f not in kept), ""]
     path = root / REPORT_FILE
     path.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
