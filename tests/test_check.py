@@ -138,3 +138,15 @@ def test_interval_cells_compare_as_one_cell_and_timing_stays_aside(tmp_path):
                      ("06_main_table/tables/table1_kit_all_regions.csv", "row 2 (DexAvatar), column UBody(-F) hi")], where
     cell = next(d for d in compare_results(ref, tmp_path) if d.file.endswith("table1.csv"))
     assert (cell.committed, cell.fresh) == ("39.80 [36.10, 43.20]", "39.80 [36.10, 43.40]")
+
+
+def test_paths_inside_a_staging_folder_name_the_final_folder():
+    """A metric recorded during a run points into the run's random staging folder; what is
+    committed (and compared by --check) names the folder the run is swapped into."""
+    from dexavatar import paths
+    from dexavatar.experiments.record import portable
+
+    staged = paths.REPO_ROOT / "results" / ".01_body_filtering.staging-4amm7pa7" / "filtered_corpus"
+    assert portable(str(staged)) == "results/01_body_filtering/filtered_corpus"
+    assert portable({"a": [str(staged)]}) == {"a": ["results/01_body_filtering/filtered_corpus"]}
+    assert portable("/data/.hidden/x") == "/data/.hidden/x"  # other dot-folders are left alone

@@ -16,6 +16,7 @@ import datetime as _dt
 import json
 import math
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -84,16 +85,24 @@ def to_jsonable(obj: Any) -> Any:
     return str(obj)
 
 
+_STAGING = re.compile(r"(?<=[/\\])\.([^/\\]+)\.staging-[^/\\]+")
+
+
 def portable(value: Any) -> Any:
     """``value`` with absolute paths made machine-independent, for what is committed and compared
     across machines (metrics, tables): a path inside the repository becomes relative to its root
     (``results/checkpoints/x.pt``), one inside the home folder ``~/...``; mappings, lists and
-    pandas objects are converted element by element; everything else is returned unchanged."""
+    pandas objects are converted element by element; everything else is returned unchanged. A
+    path inside a staging folder (``.NAME.staging-XXXX``, :mod:`dexavatar.staging`) names the folder
+    ``NAME`` the run is swapped into."""
     if isinstance(value, os.PathLike):
         value = os.fspath(value)
     if isinstance(value, str):
         if not os.path.isabs(value):
             return value
+        # a run writes into its staging folder .NAME.staging-XXXX, swapped in as NAME on success:
+        # name the folder the file ends in (the staging name is random and gone after the swap)
+        value = _STAGING.sub(r"\1", value)
         p = Path(value)
         for root, prefix in ((paths.REPO_ROOT, ""), (Path.home(), "~/")):
             for r in (root, root.resolve()):
