@@ -38,3 +38,48 @@ def body_model64(open_model_path):
     from dexavatar.body_model import load_body_model
 
     return load_body_model(open_model_path, dtype=torch.float64)
+
+
+#: a prior-free preset (direct axis-angle poses), cheap enough for tests
+NO_PRIORS_PRESET = """
+label: test preset
+body_prior: ""
+hand_prior: ""
+temporal: true
+latent_init: encode
+one_handed: decision
+hand_target: hamer
+lbfgs: {iterations: 8}
+weights:
+  data: 1
+  init_body_core: 1200
+  init_body_rest: 1200
+  init_lhand: 1200
+  init_rhand: 1200
+  body_joints: 1
+  hand_joints: 1
+  temporal: 2000
+  body_biomech: 100
+"""
+
+
+@pytest.fixture(scope="session")
+def no_prior_preset(tmp_path_factory):
+    """Path of :data:`NO_PRIORS_PRESET` written as a method preset YAML."""
+    path = tmp_path_factory.mktemp("methods") / "noprior.yaml"
+    path.write_text(NO_PRIORS_PRESET)
+    return path
+
+
+@pytest.fixture(scope="module")
+def tiny_prior_env(tmp_path_factory, body_model):
+    """A results folder of the module's own (``$DEXAVATAR_RESULTS``) with DexAvatar's priors
+    trained at the tiny budget: ``{"root": folder, "priors": {...}}``."""
+    from dexavatar.fitting.fit import load_priors
+    from dexavatar.fitting.methods import load_method
+
+    root = tmp_path_factory.mktemp("results")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("DEXAVATAR_RESULTS", str(root))
+        priors = load_priors(load_method("dexavatar"), body_model, train_if_missing="tiny")
+        yield {"root": root, "priors": priors}

@@ -8,34 +8,11 @@ import pytest
 
 from dexavatar.fitting.methods import WEIGHT_KEYS
 
-#: a prior-free preset (direct axis-angle poses), cheap enough for tests
-NO_PRIORS = """
-label: test preset
-body_prior: ""
-hand_prior: ""
-temporal: true
-latent_init: encode
-one_handed: decision
-hand_target: hamer
-lbfgs: {iterations: 8}
-weights:
-  data: 1
-  init_body_core: 1200
-  init_body_rest: 1200
-  init_lhand: 1200
-  init_rhand: 1200
-  body_joints: 1
-  hand_joints: 1
-  temporal: 2000
-  body_biomech: 100
-"""
 
 
 @pytest.fixture(scope="module")
-def preset(tmp_path_factory):
-    path = tmp_path_factory.mktemp("methods") / "noprior.yaml"
-    path.write_text(NO_PRIORS)
-    return path
+def preset(no_prior_preset):
+    return no_prior_preset
 
 
 @pytest.fixture(scope="module")

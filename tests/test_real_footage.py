@@ -26,15 +26,8 @@ TALL_BETAS = np.array([2.9, 3.2, 0, 0, 0, 0, 0, 0, 0, 0], np.float32)
 
 
 @pytest.fixture(scope="module")
-def env(tmp_path_factory, body_model):
-    from dexavatar.fitting.fit import load_priors
-    from dexavatar.fitting.methods import load_method
-
-    root = tmp_path_factory.mktemp("results")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("DEXAVATAR_RESULTS", str(root))
-        priors = load_priors(load_method("dexavatar"), body_model, train_if_missing="tiny")
-        yield {"root": root, "priors": priors}
+def env(tiny_prior_env):
+    return tiny_prior_env
 
 
 def _render_frames(body_model, T=4, betas=None):

@@ -4,38 +4,16 @@ from __future__ import annotations
 
 import pytest
 
-#: a prior-free preset (direct axis-angle poses), cheap enough for tests
-NO_PRIORS = """
-label: test preset
-body_prior: ""
-hand_prior: ""
-temporal: true
-latent_init: encode
-one_handed: decision
-hand_target: hamer
-lbfgs: {iterations: 8}
-weights:
-  data: 1
-  init_body_core: 1200
-  init_body_rest: 1200
-  init_lhand: 1200
-  init_rhand: 1200
-  body_joints: 1
-  hand_joints: 1
-  temporal: 2000
-  body_biomech: 100
-"""
 
 
 @pytest.fixture(scope="module")
-def fitted(tmp_path_factory, body_model):
+def fitted(tmp_path_factory, body_model, no_prior_preset):
     """method_table on the tiny synthetic source (3 signs x 4 frames, one one-handed)."""
     from dexavatar.experiments.fitting_runs import synthetic_source
     from dexavatar.experiments.tables import method_table
 
     root = tmp_path_factory.mktemp("results")
-    preset = root / "noprior.yaml"
-    preset.write_text(NO_PRIORS)
+    preset = no_prior_preset
     mp = pytest.MonkeyPatch()
     mp.setenv("DEXAVATAR_RESULTS", str(root))
     try:

@@ -408,21 +408,27 @@ def load_openpose_folder(folder, image_size=None) -> Keypoints2D:
             raise _fail(f, "expected a dict with a 'people' list (OpenPose --write_json)")
         best, best_mean = None, -np.inf
         for i, person in enumerate(data["people"]):
-            if not isinstance(person, dict) or "pose_keypoints_2d" not in person:
-                raise _fail(f, f"person {i}: missing 'pose_keypoints_2d'")
-            trip = np.zeros((k, 3))
-            start = 0
-            for key, n in _OPENPOSE_PARTS:
-                vals = person.get(key) or []
-                if len(vals):  # OpenPose writes [] for parts it did not run
-                    trip[start:start + n] = _as_float(vals, (n, 3), f, f"person {i} '{key}'")
-                start += n
+            trip = _openpose_person(person, f, i)
             c = np.where(np.isfinite(trip[:, 2]), trip[:, 2], 0.0)
             if best is None or c.mean() > best_mean:
                 best, best_mean = trip, c.mean()
         if best is not None:
             xy[t], conf[t] = best[:, :2], best[:, 2]
     return Keypoints2D(xy, conf, "openpose", image_size, str(folder), ids)
+
+
+def _openpose_person(person, f: Path, i: int) -> np.ndarray:
+    """Person ``i`` of OpenPose file ``f``: its BODY25 + hands ``(NUM_OPENPOSE, 3)`` (x, y, conf)."""
+    if not isinstance(person, dict) or "pose_keypoints_2d" not in person:
+        raise _fail(f, f"person {i}: missing 'pose_keypoints_2d'")
+    trip = np.zeros((NUM_OPENPOSE, 3))
+    start = 0
+    for key, n in _OPENPOSE_PARTS:
+        vals = person.get(key) or []
+        if len(vals):  # OpenPose writes [] for parts it did not run
+            trip[start:start + n] = _as_float(vals, (n, 3), f, f"person {i} '{key}'")
+        start += n
+    return trip
 
 
 def is_openpose_json(path) -> bool:
@@ -453,18 +459,9 @@ def load_openpose_file(path, image_size=None) -> Keypoints2D:
     data = _read_json(f)
     if not isinstance(data, dict) or not isinstance(data.get("people"), list):
         raise _fail(f, "expected a dict with a 'people' list (OpenPose --write_json)")
-    k = NUM_OPENPOSE
-    best, best_face, best_mean = np.zeros((k, 3)), np.zeros((68, 3)), -np.inf
+    best, best_face, best_mean = np.zeros((NUM_OPENPOSE, 3)), np.zeros((68, 3)), -np.inf
     for i, person in enumerate(data["people"]):
-        if not isinstance(person, dict) or "pose_keypoints_2d" not in person:
-            raise _fail(f, f"person {i}: missing 'pose_keypoints_2d'")
-        trip = np.zeros((k, 3))
-        start = 0
-        for key, n in _OPENPOSE_PARTS:
-            vals = person.get(key) or []
-            if len(vals):
-                trip[start:start + n] = _as_float(vals, (n, 3), f, f"person {i} '{key}'")
-            start += n
+        trip = _openpose_person(person, f, i)
         face = np.zeros((68, 3))
         vals = person.get("face_keypoints_2d") or []
         if len(vals):
