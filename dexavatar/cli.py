@@ -72,6 +72,13 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_USAGE)
 
 
+def _scheduler_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scheduler", metavar="WHERE", default=None,
+                   help="where the fit units and sweep runs go: local (a LocalCluster, one worker per core; the "
+                        "default), serial, a scheduler address tcp://HOST:PORT, or a dask-jobqueue file like "
+                        "params/cluster.example.yaml (default: $DEXAVATAR_SCHEDULER, else local)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="dexavatar",
@@ -89,6 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a parameter (YAML value: 3, 0.5, true, [1, 2]); a dotted key sets one entry of a mapping",
     )  # fmt: skip
     run.add_argument("--no-progress", action="store_true", help="hide the per-cell progress bar")
+    _scheduler_arg(run)
     run.add_argument("--timeout", type=float, metavar="SECONDS", help="per-cell time limit")
 
     rep = sub.add_parser("reproduce", help="run every notebook in order and summarise")
@@ -97,6 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--stop-on-error", action="store_true", help="skip the remaining notebooks after a failure")
     rep.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     rep.add_argument("--timeout", type=float, metavar="SECONDS", help="per-cell time limit")
+    _scheduler_arg(rep)
     rep.add_argument("--check", action="store_true",
                      help="compare the fresh tables and metrics with the committed ones and print every cell "
                           "that differs (timing columns aside); exit code 1 if any does")
@@ -120,6 +129,9 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--prior-budget", default="fit", choices=["tiny", "quick", "fit", "full"],
                      help="training budget of a prior checkpoint that is missing or was trained with a smaller "
                           "budget (default: fit, minutes per prior on a CPU)")
+    _scheduler_arg(fit)
+    fit.add_argument("--chunk-signs", type=int, default=8, metavar="N",
+                     help="signs per fit unit (default 8): the units run in parallel on --scheduler")
     fit.add_argument("--offimage-keypoints", default="error", choices=["error", "drop"],
                      help="keypoints far outside the image: fail naming the frame (default), or give them "
                           "confidence 0 and flag the frame 'offimage_keypoints'")
@@ -209,7 +221,13 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     run_id = new_run_id()
     with staged_output(out, overwrite=args.overwrite, what="--out", kind="fit", run_id=run_id,
                        recognise=_FIT_OUTPUT) as stage:
-        results = fit_signs(obs, method, model, priors=priors, progress=not args.no_progress)
+        if len(obs) > 1:  # chunks of signs, on the scheduler (--scheduler; serial, LocalCluster, address)
+            from .experiments.fitting_runs import fit_chunks
+
+            results = fit_chunks(obs, method, model, priors=priors, scheduler=args.scheduler,
+                                 chunk_signs=args.chunk_signs, progress=not args.no_progress)
+        else:
+            results = fit_signs(obs, method, model, priors=priors, progress=not args.no_progress)
         lines = []
         for r, o in zip(results, obs):
             for t in dropped[o.name]:
@@ -266,6 +284,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         params_file = Path(args.params).expanduser()
         if not params_file.is_file():
             raise UsageError(f"parameter file {args.params} not found")
+    if args.scheduler:  # the kernel reads it (dexavatar.experiments.cluster)
+        from .experiments.cluster import SCHEDULER_ENV
+
+        os.environ[SCHEDULER_ENV] = args.scheduler
     try:
         rec = run_notebook(
             args.name,
@@ -314,6 +336,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         continue_on_error=not args.stop_on_error,
         progress=not args.no_progress,
         timeout=args.timeout,
+        scheduler=args.scheduler,
     )
     print(f"summary: {_show(paths.results_root() / 'reproduce_summary.md')}")
     ok = all(r.ok for r in records)

@@ -1,9 +1,15 @@
 """Shared fixtures. Tests build their own data; none reads ../shared."""
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import torch
+
+# the suite runs fit units in-process (a LocalCluster per test process and per notebook kernel
+# would only add start-up time); tests/test_cluster.py starts its own clusters
+os.environ.setdefault("DEXAVATAR_SCHEDULER", "serial")
 
 
 def assert_close(actual, expected, atol=1e-6, rtol=0.0, what="value"):

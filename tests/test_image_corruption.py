@@ -180,3 +180,32 @@ def test_robustness_study_long_table_both_corruption_sources(body_model, tmp_pat
         assert {"from lo", "to hi", "increase"} <= set(summary.columns)
     with pytest.raises(ValueError, match="corruption_source"):
         robustness_study(["init_only"], body_model, corruption_source="pixels")
+
+
+def test_the_common_point_error_sees_through_a_detector_that_drops_its_worst_points():
+    """A detector that, at the higher level, misses the points it placed worst: the error over
+    its own detections falls, the error over the points found at every level rises."""
+    from types import SimpleNamespace
+
+    from dexavatar.experiments.robustness import detection_metrics, detection_monotone, detection_table
+
+    rng = np.random.default_rng(0)
+    T = 4
+    gt = rng.uniform(50, 250, (T, 133, 2))
+    valid = np.ones(133, bool)
+    es = SimpleNamespace(sign=lambda i: {"gt_kp2d": gt, "kp_valid": valid})
+    off = np.zeros((T, 133, 2))
+    off[..., 0] = rng.uniform(0, 10, (T, 133))  # 0-10 px off, per point
+    sources = {}
+    for level, (scale, keep) in enumerate([(1.0, 10.0), (1.2, 10.0), (1.4, 5.0)]):
+        conf = np.ones((T, 133))
+        conf[..., 17:] = 0  # body points only
+        conf[(off[..., 0] > keep)] = 0.0  # level 2: the points 5-10 px off are lost
+        obs = SimpleNamespace(kp2d=gt + off * scale, conf=conf, image_size=(300, 300))
+        sources[("blur", level)] = SimpleNamespace(observations=[obs], eval_set=es,
+                                                   info={"detection": detection_metrics([obs], es)})
+    det = detection_table(sources).set_index("level")
+    assert det.loc[2, "kp_error_px"] < det.loc[1, "kp_error_px"]                # selection: falls
+    assert det.loc[0, "kp_error_common_px"] < det.loc[1, "kp_error_common_px"] < det.loc[2, "kp_error_common_px"]
+    mono = detection_monotone(det.reset_index())["blur"]
+    assert mono["kp_error_rises"] is True and mono["kp_error_detected_rises"] is False

@@ -102,7 +102,11 @@ def test_tables_notebooks_06_to_09(tmp_path, open_model_path, monkeypatch):
             d = m["detection"][kind][lv]
             assert d["kp_error_px"] is not None and 0 < d["kp_error_px"] < 300, (kind, lv, d)
             assert 0 <= d["left_rate"] <= 1 and 0 <= d["right_rate"] <= 1 and d["n_points"] > 0
-        assert m["detection"][kind]["0"] == m["detection"]["blur"]["0"]
+        # level 0 is the same detection for every kind; only the points common to a kind's levels differ
+        same = {k: v for k, v in m["detection"][kind]["0"].items() if k != "kp_error_common_px"}
+        assert same == {k: v for k, v in m["detection"]["blur"]["0"].items() if k != "kp_error_common_px"}
+        common = [m["detection"][kind][lv]["kp_error_common_px"] for lv in ("0", "1")]
+        assert common[0] <= m["detection"][kind]["0"]["kp_error_px"] * 3 and all(c > 0 for c in common), common
         assert isinstance(m["monotone"][kind]["all"], bool) and m["monotone"][kind]["levels"] == [0, 1]
     assert m["detect_s_per_frame"] is not None and 0 < m["detect_s_per_frame"] < 5  # MediaPipe ran (fresh tree)
     out = tmp_path / "09_robustness"

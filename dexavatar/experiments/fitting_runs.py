@@ -21,7 +21,8 @@ import pandas as pd
 
 from dexavatar import paths
 
-__all__ = ["EvalSource", "synthetic_source", "real_source", "run_method", "compare_methods", "MethodRun",
+__all__ = ["EvalSource", "synthetic_source", "real_source", "run_method", "run_methods", "compare_methods", "MethodRun",
+           "fit_unit", "fit_chunks", "FIT_CHUNK_SIGNS", "train_missing_priors",
            "decision_report", "hand_decision_metrics", "EVAL_PROFILES", "sign_frames", "sign_overlays", "sign_errors",
            "evaluate_results", "stage_trace", "orientation_errors"]
 
@@ -146,16 +147,40 @@ def evaluate_results(results, source: EvalSource, model):
     return evaluate_sequences(preds, gts, signs)
 
 
-def run_method(method, source: EvalSource, model, reuse: bool = True, progress: bool = True, priors=None,
-               train_if_missing: str | None = "fit", **overrides) -> MethodRun:
-    """Fit ``method`` (a preset name or Method) on ``source``, score it, cache the fits.
+#: signs per fit unit (one unit: one chunk of a source's signs under one preset). The fits of a
+#: chunk run as one batch; the chunks are independent, so they run in parallel on a Dask cluster
+#: (:mod:`dexavatar.experiments.cluster`). The split is fixed by this number, never by the number
+#: of workers, so every scheduler fits the same batches and gives the same numbers. 8 keeps two
+#: workers busy on the quick profile (16 signs) and a batch large enough to vectorise well.
+FIT_CHUNK_SIGNS = 8
 
-    The cache key ignores the preset's name, label and description: two presets with the same
-    settings (e.g. ``dexavatar_bp_f_bio`` and ``dexavatar``) share one set of fits. A missing
-    prior checkpoint is trained with the ``train_if_missing`` budget (:func:`~dexavatar.fitting.fit.load_priors`)."""
-    from dexavatar.fitting.fit import fit_signs
+
+def _chunks(n: int, size: int) -> list[list[int]]:
+    size = max(1, int(size))
+    return [list(range(i, min(n, i + size))) for i in range(0, n, size)]
+
+
+@dataclass
+class _Plan:
+    """One preset on one source: where its fits are cached and which chunks are still to fit."""
+
+    method: object
+    key: str
+    folder: Path
+    priors: dict | None
+    chunks: list
+    done: dict = field(default_factory=dict)     # chunk index -> list of FitResult
+    reused: MethodRun | None = None
+
+    @property
+    def todo(self) -> list[int]:
+        return [i for i in range(len(self.chunks)) if i not in self.done]
+
+
+def _plan(method, source: EvalSource, model, reuse: bool, priors, train_if_missing, chunk_signs: int,
+          overrides: dict) -> _Plan:
     from dexavatar.fitting.methods import Method, load_method
-    from dexavatar.fitting.outputs import load_fit, save_fit
+    from dexavatar.fitting.outputs import load_fit
 
     m = method if isinstance(method, Method) else load_method(method, **overrides)
     spec = {k: v for k, v in m.to_dict().items() if k not in ("name", "source", "label", "description")}
@@ -164,41 +189,242 @@ def run_method(method, source: EvalSource, model, reuse: bool = True, progress: 
 
         # loads them, or trains missing / weaker ones and saves them first: the key sees the result
         priors = load_priors(m, model, train_if_missing)
-    key = _hash({"method": spec, "source": source.key, "priors": _prior_files(m)})
+    chunks = _chunks(len(source.observations), chunk_signs) if m.kind != "init_only" else [
+        list(range(len(source.observations)))]
+    key = _hash({"method": spec, "source": source.key, "priors": _prior_files(m), "chunk_signs": int(chunk_signs)})
     fits = paths.results_root() / "fits"
     folder = fits / f"{m.name}__{source.name}__{key}"
+    plan = _Plan(m, key, folder, priors, chunks)
     done = folder / "run.json"
     if reuse and not done.exists():  # the same fits under another preset's name
         same = sorted(fits.glob(f"*__{source.name}__{key}/run.json")) if fits.is_dir() else []
         if same:
-            folder, done = same[0].parent, same[0]
+            plan.folder, done = same[0].parent, same[0]
     if reuse and done.exists():
         meta = json.loads(done.read_text())
-        results = [load_fit(folder / o.name) for o in source.observations]
+        results = [load_fit(plan.folder / o.name) for o in source.observations]
         ev = evaluate_results(results, source, model)
-        return MethodRun(m.name, m.label, results, ev, meta["seconds"], meta["seconds_per_frame"], folder, True)
-    t0 = time.perf_counter()
-    results = fit_signs(source.observations, m, model, priors=priors, progress=progress,
-                        train_if_missing=train_if_missing)
-    seconds = time.perf_counter() - t0
+        plan.reused = MethodRun(m.name, m.label, results, ev, meta["seconds"], meta["seconds_per_frame"], plan.folder,
+                                True)
+        return plan
+    if reuse:  # chunks an interrupted run finished (each marked after its fits were written)
+        for i, idx in enumerate(chunks):
+            if (plan.folder / f"chunk_{i:03d}.done").exists():
+                try:
+                    plan.done[i] = [load_fit(plan.folder / source.observations[j].name) for j in idx]
+                except (FileNotFoundError, ValueError, KeyError):
+                    pass
+    return plan
+
+
+def fit_unit(observations, method, threads: int, model=None, priors=None) -> list:
+    """One fit unit: :func:`~dexavatar.fitting.fit.fit_signs` of ``observations`` (one chunk of
+    signs) with ``method`` and loaded ``priors``, with ``threads`` torch threads (the caller's,
+    so a worker computes exactly what the caller would). Runs on Dask workers."""
+    import torch
+
+    from dexavatar.fitting.fit import fit_signs
+
+    if torch.get_num_threads() != threads:
+        torch.set_num_threads(threads)
+    return fit_signs(observations, method, model, priors=priors, progress=False, train_if_missing=None)
+
+
+def train_prior_unit(name: str, budget: str, threads: int, model=None) -> bytes:
+    """Train the prior checkpoint ``name`` with ``budget`` (what
+    :func:`~dexavatar.fitting.fit.load_priors` would train) in a scratch results folder, with
+    ``threads`` torch threads; the checkpoint file's bytes (the caller saves them, so workers
+    need no shared disk). Runs on Dask workers."""
+    import os
+    import tempfile
+
+    import torch
+
+    from dexavatar.fitting.fit import _config_from_name
+    from dexavatar.priors.explore import load_or_train_prior
+
+    if torch.get_num_threads() != threads:
+        torch.set_num_threads(threads)
+    old = os.environ.get("DEXAVATAR_RESULTS")
+    with tempfile.TemporaryDirectory(prefix="dexavatar-prior-") as tmp:
+        os.environ["DEXAVATAR_RESULTS"] = tmp
+        try:
+            load_or_train_prior(_config_from_name(name), model, training=budget, at_least=budget)
+            return paths.checkpoint_path(name).read_bytes()
+        finally:
+            if old is None:
+                os.environ.pop("DEXAVATAR_RESULTS", None)
+            else:
+                os.environ["DEXAVATAR_RESULTS"] = old
+
+
+def train_missing_priors(methods, model, budget: str | None, scheduler: str | None = None,
+                         progress: bool = True, overrides: dict | None = None) -> list[str]:
+    """Train, as parallel units, every prior checkpoint the presets ``methods`` need that is
+    missing or weaker than ``budget`` (:func:`~dexavatar.priors.explore.needs_training`), and save
+    them under ``results/checkpoints``; the names trained."""
+    import torch
+
+    from dexavatar.experiments.cluster import run_units
+    from dexavatar.fitting.fit import _config_from_name
+    from dexavatar.fitting.methods import Method, load_method
+    from dexavatar.priors.explore import needs_training
+
+    if not budget:
+        return []
+    names = []
+    for method in methods:
+        m = method if isinstance(method, Method) else load_method(method, **(overrides or {}))
+        if m.kind == "init_only":
+            continue
+        for name in (m.body_prior, m.hand_prior):
+            if name and name not in names and needs_training(_config_from_name(name), budget):
+                names.append(name)
+    if len(names) < 2:  # one prior: load_priors trains it in place
+        return []
+
+    def save(i, data):
+        path = paths.checkpoint_path(names[i])
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_bytes(data)
+        tmp.replace(path)
+
+    run_units(train_prior_unit, [(n, budget, torch.get_num_threads()) for n in names], shared={"model": model},
+              scheduler=scheduler, on_result=save, progress=progress, desc=f"train {len(names)} priors")
+    return names
+
+
+def fit_chunks(observations, method, model, priors: dict | None = None, scheduler: str | None = None,
+               chunk_signs: int = FIT_CHUNK_SIGNS, progress: bool = True) -> list:
+    """:func:`~dexavatar.fitting.fit.fit_signs` of ``observations`` in chunks of ``chunk_signs``
+    signs, the chunks run where ``scheduler`` says (:mod:`dexavatar.experiments.cluster`); one
+    FitResult per sign, in order (what ``dexavatar fit`` runs over a large folder)."""
+    import torch
+
+    from dexavatar.experiments.cluster import run_units
+
+    obs = list(observations)
+    chunks = _chunks(len(obs), chunk_signs)
+    units = [([obs[j] for j in idx], method, torch.get_num_threads()) for idx in chunks]
+    out = run_units(fit_unit, units, shared={"model": model, "priors": priors}, scheduler=scheduler,
+                    progress=progress, desc=f"fit {getattr(method, 'label', method)}")
+    return [r for chunk in out for r in chunk]
+
+
+def _fit_plans(plans: list[_Plan], source: EvalSource, model, progress: bool, scheduler) -> None:
+    """Fit every unfinished chunk of ``plans`` (all presets' chunks together, so a cluster works on
+    them at once), writing each chunk's fits as it finishes."""
+    import torch
+
+    from dexavatar.experiments.cluster import run_units
+    from dexavatar.fitting.fit import fit_signs
+    from dexavatar.fitting.outputs import save_fit
+
+    units, where = [], []
+    for pi, p in enumerate(plans):
+        if p.method.kind == "init_only":  # nothing to optimise: in place
+            p.done[0] = fit_signs(source.observations, p.method, model, progress=False)
+            p.folder.mkdir(parents=True, exist_ok=True)
+            for r in p.done[0]:
+                save_fit(r, p.folder)
+            continue
+        for ci in p.todo:
+            units.append(([source.observations[j] for j in p.chunks[ci]], p.method, torch.get_num_threads(), pi))
+            where.append((pi, ci))
+
+    def written(u, results):
+        pi, ci = where[u]
+        p = plans[pi]
+        p.folder.mkdir(parents=True, exist_ok=True)
+        for r in results:
+            save_fit(r, p.folder)
+        (p.folder / f"chunk_{ci:03d}.done").write_text(json.dumps({"signs": [r.name for r in results]}))
+        p.done[ci] = results
+
+    priors_by = {pi: p.priors for pi, p in enumerate(plans)}
+    names = ", ".join(dict.fromkeys(p.method.label for p in plans if p.todo))
+    run_units(_fit_unit_of_plan, units, shared={"model": model, "priors_by": priors_by}, scheduler=scheduler,
+              on_result=written, progress=progress, desc=f"fit {names}" if names else "fit")
+
+
+def _fit_unit_of_plan(observations, method, threads, plan_index, model=None, priors_by=None):
+    return fit_unit(observations, method, threads, model=model, priors=(priors_by or {}).get(plan_index))
+
+
+def _finish(p: _Plan, source: EvalSource, model, seconds: float) -> MethodRun:
+    results = [r for ci in range(len(p.chunks)) for r in p.done[ci]]
     ev = evaluate_results(results, source, model)
-    for r in results:
-        save_fit(r, folder)
-    spf = seconds / max(source.num_frames, 1)
-    done.write_text(json.dumps({"method": m.name, "label": m.label, "source": source.label, "seconds": seconds,
-                                "seconds_per_frame": spf, "evaluation": ev.to_dict()}, indent=1, default=str))
-    return MethodRun(m.name, m.label, results, ev, seconds, spf, folder, False)
+    compute = float(sum(r.seconds for r in results))
+    spf = compute / max(source.num_frames, 1)
+    p.folder.mkdir(parents=True, exist_ok=True)
+    (p.folder / "run.json").write_text(json.dumps(
+        {"method": p.method.name, "label": p.method.label, "source": source.label, "seconds": compute,
+         "seconds_per_frame": spf, "wall_seconds": seconds, "chunks": p.chunks,
+         "evaluation": ev.to_dict()}, indent=1, default=str))
+    return MethodRun(p.method.name, p.method.label, results, ev, compute, spf, p.folder, False)
+
+
+def run_methods(methods, source: EvalSource, model, reuse: bool = True, progress: bool = True, priors=None,
+                train_if_missing: str | None = "fit", scheduler: str | None = None,
+                chunk_signs: int = FIT_CHUNK_SIGNS, **overrides) -> dict:
+    """Fit every preset of ``methods`` (names or Methods) on ``source``, score them, cache the fits:
+    ``{name: MethodRun}`` in the order given.
+
+    The signs are split into chunks of ``chunk_signs``; every (preset, chunk) unit not in the
+    cache runs where ``scheduler`` says (:mod:`dexavatar.experiments.cluster`: serial, a
+    LocalCluster (default on a multi-core machine), a scheduler address or a dask-jobqueue file),
+    all presets' units at once. The numbers do not depend on the scheduler. Each chunk's fits are
+    written as it finishes (``results/fits/<method>__<source>__<key>/``), so an interrupted run
+    resumes from the chunks it finished. The cache key ignores the preset's name, label and
+    description: two presets with the same settings (``dexavatar_bp_f_bio`` and ``dexavatar``)
+    share one set of fits. Missing prior checkpoints are trained with the ``train_if_missing``
+    budget (:func:`~dexavatar.fitting.fit.load_priors`) before any unit starts."""
+    t0 = time.perf_counter()
+    if priors is None:  # the missing priors of all presets at once (each then loads in _plan)
+        train_missing_priors(methods, model, train_if_missing, scheduler, progress, overrides)
+    plans = {}
+    for name in methods:
+        label = name if isinstance(name, str) else name.name
+        plans[label] = _plan(name, source, model, reuse, priors, train_if_missing, chunk_signs, overrides)
+    first: dict = {}  # presets with the same settings (same key) share one set of fits
+    for name, p in plans.items():
+        if p.reused is None:
+            first.setdefault(p.key, name)
+    todo = [plans[n] for n in first.values()]
+    if todo:
+        _fit_plans(todo, source, model, progress, scheduler)
+    seconds = time.perf_counter() - t0
+    done = {n: _finish(plans[n], source, model, seconds) for n in first.values()}
+    out = {}
+    for name, p in plans.items():
+        if p.reused is not None:
+            out[name] = p.reused
+        elif first[p.key] == name:
+            out[name] = done[name]
+        else:
+            r = done[first[p.key]]
+            out[name] = MethodRun(p.method.name, p.method.label, r.results, r.evaluation, r.seconds,
+                                  r.seconds_per_frame, r.folder, True)
+    return out
+
+
+def run_method(method, source: EvalSource, model, reuse: bool = True, progress: bool = True, priors=None,
+               train_if_missing: str | None = "fit", scheduler: str | None = None, **overrides) -> MethodRun:
+    """Fit ``method`` (a preset name or Method) on ``source``, score it, cache the fits
+    (:func:`run_methods` with one preset)."""
+    return next(iter(run_methods([method], source, model, reuse=reuse, progress=progress, priors=priors,
+                                 train_if_missing=train_if_missing, scheduler=scheduler, **overrides).values()))
 
 
 def compare_methods(methods, source: EvalSource, model, reuse: bool = True, progress: bool = True,
-                    train_if_missing: str | None = "fit", **overrides) -> tuple[pd.DataFrame, dict]:
+                    train_if_missing: str | None = "fit", scheduler: str | None = None,
+                    **overrides) -> tuple[pd.DataFrame, dict]:
     """Run each preset of ``methods`` (``overrides`` passed to every preset, e.g.
-    ``lbfgs={"iterations": 5}``); the table (one row per method, TR-V2V per region in mm,
-    MPVPE, seconds per frame) and the runs by preset name."""
-    runs = {}
-    for name in methods:
-        runs[name] = run_method(name, source, model, reuse=reuse, progress=progress,
-                                train_if_missing=train_if_missing, **overrides)
+    ``lbfgs={"iterations": 5}``) with :func:`run_methods`; the table (one row per method, TR-V2V
+    per region in mm, MPVPE, seconds per frame) and the runs by preset name."""
+    runs = run_methods(methods, source, model, reuse=reuse, progress=progress, train_if_missing=train_if_missing,
+                       scheduler=scheduler, **overrides)
     table = pd.DataFrame([r.row() for r in runs.values()]).set_index("method")
     return table, runs
 

@@ -125,18 +125,56 @@ def detection_metrics(observations, eval_set) -> dict:
     return out
 
 
+def _point_errors(observations, eval_set) -> tuple[np.ndarray, np.ndarray]:
+    """Per point of every frame of every sign (``(N, 133)`` each): the distance (px) of the
+    detection to the true projection, and whether it counts in :func:`detection_metrics` (a
+    detected body point / a point of a found hand, true projection in the image)."""
+    errs, used = [], []
+    for i, o in enumerate(observations):
+        a = eval_set.sign(i)
+        gt = np.asarray(a["gt_kp2d"], np.float64)
+        valid = np.asarray(a["kp_valid"], bool)
+        W, H = o.image_size
+        inside = (gt[..., 0] >= 0) & (gt[..., 0] < W) & (gt[..., 1] >= 0) & (gt[..., 1] < H) & valid[None]
+        conf = np.asarray(o.conf, np.float64)
+        m = np.zeros_like(inside)
+        m[:, BODY] = inside[:, BODY] & (conf[:, BODY] > BODY_MIN_CONF)
+        for sl in HANDS.values():
+            m[:, sl] = _hand_found(conf[:, sl])[:, None] & inside[:, sl] & (conf[:, sl] > HAND_MIN_CONF)
+        errs.append(np.linalg.norm(np.asarray(o.kp2d, np.float64) - gt, axis=-1))
+        used.append(m)
+    return np.concatenate(errs), np.concatenate(used)
+
+
 def detection_table(sources: dict) -> pd.DataFrame:
     """One row per (kind, level) of ``sources`` with its :func:`detection_metrics` (sources
-    without ground-truth projections, i.e. real data, are skipped) and the detector's seconds
-    per frame (NaN when the detections came from the cache)."""
-    rows = []
+    without ground-truth projections, i.e. real data, are skipped), the detector's seconds per
+    frame (NaN when the detections came from the cache) and ``kp_error_common_px``: the mean
+    error over the points detected at *every* level of that kind. The error over each level's
+    own detected points (``kp_error_px``) can fall with the level because the detector drops the
+    hardest points first; on a common set of points only the corruption changes."""
+    rows, common = [], {}
     for (kind, level), src in sources.items():
         m = src.info.get("detection")
         if m is None:
             continue
         rows.append({"kind": kind, "level": level, **m, "detect_s_per_frame": src.info.get("detect_s_per_frame",
                                                                                           float("nan"))})
-    return pd.DataFrame(rows)
+        if src.eval_set is not None:
+            common.setdefault(kind, {})[level] = _point_errors(src.observations, src.eval_set)
+    table = pd.DataFrame(rows)
+    if table.empty:
+        return table
+    values = []
+    for kind, level in zip(table["kind"], table["level"]):
+        per = common.get(kind, {})
+        if level not in per or len({e.shape for e, _ in per.values()}) != 1:
+            values.append(float("nan"))
+            continue
+        both = np.logical_and.reduce([u for _, u in per.values()])
+        values.append(float(per[level][0][both].mean()) if both.any() else float("nan"))
+    table.insert(table.columns.get_loc("kp_error_px") + 1, "kp_error_common_px", values)
+    return table
 
 
 def _rises(v) -> bool:
@@ -150,7 +188,9 @@ def _falls(v) -> bool:
 
 
 def detection_monotone(det: pd.DataFrame) -> dict:
-    """Per kind, whether the 2D error rises strictly with every level (``kp_error_rises``) and
+    """Per kind, whether the 2D error on the common points (``kp_error_common_px``, see
+    :func:`detection_table`) rises strictly with every level (``kp_error_rises``; the error
+    over each level's own detections: ``kp_error_detected_rises``, reported only) and
     each hand's detection rate never rises and ends lower (``<side>_rate_falls``,
     ``hand_rate_falls`` for both hands pooled); ``all``: every one of them. As measured: False
     is recorded as False."""
@@ -159,7 +199,9 @@ def detection_monotone(det: pd.DataFrame) -> dict:
         return out
     for kind, d in det.groupby("kind", sort=False):
         d = d.sort_values("level")
-        r = {"levels": [int(x) for x in d["level"]], "kp_error_rises": _rises(d["kp_error_px"]),
+        err = d["kp_error_common_px"] if "kp_error_common_px" in d else d["kp_error_px"]
+        r = {"levels": [int(x) for x in d["level"]], "kp_error_rises": _rises(err),
+             "kp_error_detected_rises": _rises(d["kp_error_px"]),
              **{f"{s}_rate_falls": _falls(d[f"{s}_rate"]) for s in (*HANDS, "hand")}}
         r["all"] = bool(r["kp_error_rises"] and r["left_rate_falls"] and r["right_rate_falls"])
         out[kind] = r

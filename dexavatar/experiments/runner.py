@@ -536,42 +536,10 @@ def format_summary(records: Sequence[RunRecord]) -> str:
     return f"{table}\n{len(records)} notebooks: {', '.join(parts)}; total {_fmt_duration(total)}\n"
 
 
-def reproduce(
-    names: Sequence[str] | None = None,
-    profile: str | None = "quick",
-    continue_on_error: bool = True,
-    params_dir: str | Path | None = None,
-    *,
-    notebooks_dir: str | Path | None = None,
-    results_root: str | Path | None = None,
-    kernel_name: str | None = None,
-    progress: bool = True,
-    cell_progress: bool = False,
-    timeout: float | None = None,
-    stream: Any = None,
-) -> list[RunRecord]:
-    """Run the notebooks (all, or ``names``) in order, each with ``params/NAME.yaml`` and ``profile``.
-
-    A failing notebook (or one whose parameters are invalid) is recorded and the next one runs; with
-    ``continue_on_error=False`` the rest are marked skipped. Prints the summary to ``stream``
-    (stdout) and writes ``results/reproduce_summary.json`` and ``.md``. Unknown names raise
-    :class:`UnknownNotebookError` before anything runs.
-    """
+def _run_all(selected, root, profile, params_dir, kernel_name, cell_progress, notebooks_dir, timeout,
+             continue_on_error, progress) -> tuple[list[RunRecord], bool]:
     from tqdm.auto import tqdm
 
-    stream = stream if stream is not None else sys.stdout
-    if names is None:
-        selected = discover_notebooks(notebooks_dir)
-    else:
-        selected = []
-        for n in names:
-            resolved = resolve_notebook(n, notebooks_dir)[0]
-            if resolved not in selected:
-                selected.append(resolved)
-        selected.sort(key=_order_key)
-    root = (Path(results_root) if results_root is not None else paths.results_root()).expanduser().resolve()
-
-    started, t0 = _now(), time.perf_counter()
     records: list[RunRecord] = []
     failed = False
     bar = tqdm(selected, desc="reproduce", unit="notebook", disable=not progress, file=sys.stderr)
@@ -600,6 +568,52 @@ def reproduce(
             bar.write(f"{name}: FAILED: {rec.error_line}", file=sys.stderr)
     bar.close()
 
+    return records, failed
+
+
+def reproduce(
+    names: Sequence[str] | None = None,
+    profile: str | None = "quick",
+    continue_on_error: bool = True,
+    params_dir: str | Path | None = None,
+    *,
+    notebooks_dir: str | Path | None = None,
+    results_root: str | Path | None = None,
+    kernel_name: str | None = None,
+    progress: bool = True,
+    cell_progress: bool = False,
+    timeout: float | None = None,
+    stream: Any = None,
+    scheduler: str | None = None,
+) -> list[RunRecord]:
+    """Run the notebooks (all, or ``names``) in order, each with ``params/NAME.yaml`` and ``profile``.
+
+    A failing notebook (or one whose parameters are invalid) is recorded and the next one runs; with
+    ``continue_on_error=False`` the rest are marked skipped. Prints the summary to ``stream``
+    (stdout) and writes ``results/reproduce_summary.json`` and ``.md``. Unknown names raise
+    :class:`UnknownNotebookError` before anything runs. ``scheduler``: where the notebooks' fit
+    units and sweep runs go (:mod:`dexavatar.experiments.cluster`; default ``$DEXAVATAR_SCHEDULER``,
+    else a LocalCluster started once here and shared by every kernel).
+    """
+    stream = stream if stream is not None else sys.stdout
+    if names is None:
+        selected = discover_notebooks(notebooks_dir)
+    else:
+        selected = []
+        for n in names:
+            resolved = resolve_notebook(n, notebooks_dir)[0]
+            if resolved not in selected:
+                selected.append(resolved)
+        selected.sort(key=_order_key)
+    root = (Path(results_root) if results_root is not None else paths.results_root()).expanduser().resolve()
+
+    from .cluster import describe, shared_scheduler
+
+    started, t0 = _now(), time.perf_counter()
+    where = describe(scheduler)
+    with shared_scheduler(scheduler):
+        records, failed = _run_all(selected, root, profile, params_dir, kernel_name, cell_progress, notebooks_dir,
+                                   timeout, continue_on_error, progress)
     summary = format_summary(records)
     n_failed = sum(r.status == "failed" for r in records)
     write_json(
@@ -612,6 +626,7 @@ def reproduce(
             "n_ok": sum(r.ok for r in records),
             "n_failed": n_failed,
             "n_skipped": sum(r.status == "skipped" for r in records),
+            "scheduler": where,
             "git": git_info(),
             "runs": [r.to_dict() for r in records],
         },

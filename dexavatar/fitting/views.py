@@ -151,22 +151,26 @@ def plot_robustness(df: pd.DataFrame, region: str = "UBody(-F)"):
 
 
 def plot_detection_quality(det: pd.DataFrame):
-    """2D keypoint error (px) and each hand's detection rate against severity, a line per kind:
-    ``det`` rows (kind, level, kp_error_px, left_rate, right_rate), as
-    :func:`dexavatar.experiments.robustness.detection_table` returns them."""
+    """2D keypoint error (px; on the points detected at every level, ``kp_error_common_px``,
+    where the table has it, dashed: over each level's own detections) and each hand's detection
+    rate against severity, a line per kind: ``det`` rows (kind, level, kp_error_px, left_rate,
+    right_rate), as :func:`dexavatar.experiments.robustness.detection_table` returns them."""
     import matplotlib.pyplot as plt
 
-    cols = [("kp_error_px", "2D keypoint error (px)"), ("left_rate", "left hand detection rate"),
-            ("right_rate", "right hand detection rate")]
+    err = "kp_error_common_px" if "kp_error_common_px" in det else "kp_error_px"
+    cols = [(err, "2D keypoint error (px)" + (", common points" if err != "kp_error_px" else "")),
+            ("left_rate", "left hand detection rate"), ("right_rate", "right hand detection rate")]
     fig, axes = plt.subplots(1, len(cols), figsize=(3.9 * len(cols), 3.0), squeeze=False)
     for ax, (c, title) in zip(axes[0], cols):
         for k, d in det.groupby("kind", sort=False):
             d = d.sort_values("level")
-            ax.plot(d["level"], d[c], "o-", label=k)
+            line, = ax.plot(d["level"], d[c], "o-", label=k)
+            if c == err and err != "kp_error_px":
+                ax.plot(d["level"], d["kp_error_px"], "--", color=line.get_color(), alpha=0.5, lw=1)
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("severity level")
         ax.set_xticks(sorted({int(v) for v in det["level"]}))
-        if c != "kp_error_px":
+        if c not in ("kp_error_px", "kp_error_common_px"):
             ax.set_ylim(-0.03, 1.03)
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()

@@ -7,7 +7,7 @@ import torch
 from dexavatar import paths
 from dexavatar.priors.models import PriorConfig
 
-__all__ = ["BUDGET_RANK", "checkpoint_budget", "load_or_train_prior", "arm_pose_pair", "handshape_pair"]
+__all__ = ["BUDGET_RANK", "checkpoint_budget", "needs_training", "load_or_train_prior", "arm_pose_pair", "handshape_pair"]
 
 
 #: training budgets from weakest to strongest (a checkpoint of a weaker budget is retrained on demand)
@@ -21,6 +21,17 @@ def checkpoint_budget(path) -> str | None:
     _, _, meta = load_checkpoint(path)
     tc = meta.get("train_config")
     return getattr(tc, "profile", None) if tc is not None else None
+
+
+def needs_training(config: PriorConfig, at_least: str) -> bool:
+    """Whether :func:`load_or_train_prior` with ``at_least`` would train ``config`` now: its
+    checkpoint is missing, was trained with a weaker budget, or holds another configuration."""
+    from dexavatar.priors import load_checkpoint
+
+    path = paths.checkpoint_path(config.name)
+    if not path.exists() or BUDGET_RANK.get(checkpoint_budget(path) or "tiny", 0) < BUDGET_RANK[at_least]:
+        return True
+    return load_checkpoint(path)[1] != config
 
 
 def load_or_train_prior(config: PriorConfig, body_model, training: str = "tiny", progress: bool = False,

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pandas as pd
 
-__all__ = ["SWEEP_GRIDS", "SweepRun", "sweep_runs", "grid_runs", "run_sweep", "sweep_table",
+__all__ = ["SWEEP_GRIDS", "SweepRun", "sweep_runs", "grid_runs", "run_sweep", "sweep_unit", "sweep_table",
            "save_sweep_tables", "PAPER_NOTE", "TABLE_NAMES"]
 
 TABLE_NAMES = {"body": "S1", "hand": "S2"}
@@ -94,28 +94,55 @@ def grid_runs(kinds, latents_body, latents_hand, variants, biomech_weights, gene
 
 
 def run_sweep(runs: list[SweepRun], results_dir: str | Path, base: dict | None = None,
-              progress: bool = True) -> pd.DataFrame:
+              progress: bool = True, scheduler: str | None = None) -> pd.DataFrame:
     """Run notebook 03 for every configuration into ``results_dir/runs/<name>/``; a run that fails
-    is recorded (status, error) and the sweep goes on. Returns one row per run."""
-    from tqdm.auto import tqdm
+    is recorded (status, error) and the sweep goes on. Returns one row per run, in the order of
+    ``runs``. The configurations are independent units: they run where ``scheduler`` says
+    (:mod:`dexavatar.experiments.cluster`; by default a LocalCluster, one configuration per
+    worker at a time), each in its own kernel, with the same numbers as one after another."""
+    from dexavatar import paths
+    from dexavatar.experiments.cluster import run_units
 
+    root = Path(results_dir).resolve() / "runs"
+    units = [(run, dict(base or {}), str(root), str(paths.results_root().resolve())) for run in runs]
+    return pd.DataFrame(run_units(sweep_unit, units, scheduler=scheduler, progress=progress, desc="sweep"))
+
+
+def sweep_unit(run: SweepRun, base: dict, root: str, results_root: str) -> dict:
+    """One sweep configuration: notebook 03 into ``root/<run name>/`` (checkpoint under
+    ``<results_root>/checkpoints/sweeps/``); its table row. Runs on Dask workers too."""
+    import os
+
+    from dexavatar.experiments.cluster import SCHEDULER_ENV
+
+    # the sweep's kernel reads the caller's results root, and never waits on the cluster running it
+    env = {"DEXAVATAR_RESULTS": results_root, SCHEDULER_ENV: "serial"}
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        return _sweep_row(run, base, root)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _sweep_row(run: SweepRun, base: dict, root: str) -> dict:
     from dexavatar.experiments.runner import run_notebook
 
-    rows = []
-    root = Path(results_dir) / "runs"
-    for run in tqdm(runs, desc="sweep", disable=not progress):
-        # sweep checkpoints live under checkpoints/sweeps/ (canonical names there), apart from the
-        # priors the fitting uses (checkpoints/NAME.pt, trained with the fitting budget)
-        cfg = PriorConfig(run.kind, run.variant, latent_dim=run.latent_dim, c6=run.biomech_weight)
-        overrides = dict(base or {}) | {"kind": run.kind, "variant": run.variant, "latent_dim": run.latent_dim,
-                                         "biomech_weight": run.biomech_weight, "checkpoint_name": f"sweeps/{cfg.name}",
-                                         "n_render": 1}
-        record = run_notebook("03_train_prior", overrides=overrides, results_root=root / run.name, progress=False)
-        rows.append({"run": run.name, "kind": run.kind, "variant": run.variant, "latent_dim": run.latent_dim,
-                     "biomech_weight": run.biomech_weight if run.variant == "f+bio" else None,
-                     "status": record.status, "error": record.error_line if not record.ok else "",
-                     "seconds": round(record.duration_s, 1), **(record.metrics or {})})
-    return pd.DataFrame(rows)
+    # sweep checkpoints live under checkpoints/sweeps/ (canonical names there), apart from the
+    # priors the fitting uses (checkpoints/NAME.pt, trained with the fitting budget)
+    cfg = PriorConfig(run.kind, run.variant, latent_dim=run.latent_dim, c6=run.biomech_weight)
+    overrides = dict(base) | {"kind": run.kind, "variant": run.variant, "latent_dim": run.latent_dim,
+                              "biomech_weight": run.biomech_weight, "checkpoint_name": f"sweeps/{cfg.name}",
+                              "n_render": 1}
+    record = run_notebook("03_train_prior", overrides=overrides, results_root=Path(root) / run.name, progress=False)
+    return {"run": run.name, "kind": run.kind, "variant": run.variant, "latent_dim": run.latent_dim,
+            "biomech_weight": run.biomech_weight if run.variant == "f+bio" else None,
+            "status": record.status, "error": record.error_line if not record.ok else "",
+            "seconds": round(record.duration_s, 1), **(record.metrics or {})}
 
 
 def sweep_table(runs: pd.DataFrame, kind: str, data_label: str) -> pd.DataFrame:
