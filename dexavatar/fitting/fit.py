@@ -206,7 +206,7 @@ class _Batch:
         mask = []
         for s, _ in rows:
             d = decisions[s]["used"]
-            mask.append(joint_weights(one_handed=d).numpy())
+            mask.append(joint_weights(lower_body_off=not obs_list[s].lower_body, one_handed=d).numpy())
         self.mask = torch.as_tensor(np.stack(mask), dtype=dtype)
         cams = [obs_list[s].camera for s, _ in rows]
         self.R = torch.as_tensor(np.stack([np.asarray(c.R) for c in cams]), dtype=dtype)

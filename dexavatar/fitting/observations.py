@@ -25,6 +25,9 @@ Sapiens / OpenPose keypoints, SMPLer-X and HaMeR files; the layout is described 
                                SGNify folder's whole keypoint sequence, of which ``kp2d`` is the
                                central segment; the synthetic set's ``track_kp2d``). None: the
                                decider sees only ``kp2d`` / ``conf``
+``lower_body``                 False (default, the paper's rule): the lower-body keypoints (COCO
+                               11-22) get weight 0 in the data term; True: they are fitted
+                               (whole-body input, :mod:`dexavatar.video.whole_body`)
 =============================  ===================================================================
 
 Hands that the detector gave to the wrong side (a hand's root at the other body wrist,
@@ -127,6 +130,7 @@ class SignObservations:
     decision_track: dict | None = field(default=None, repr=False)
     nonfinite: np.ndarray = field(default=None, repr=False)
     swapped: np.ndarray = field(default=None, repr=False)
+    lower_body: bool = False
 
     def __post_init__(self):
         kp = np.asarray(self.kp2d, np.float64)

@@ -8,6 +8,8 @@
   ``pose-format`` package (MediaPipe Holistic or OpenPose layout).
 - :mod:`~dexavatar.video.initialise`: :func:`camera_from_torso`, a camera and per-frame body
   translation from the detected torso, without learned regressors.
+- :mod:`~dexavatar.video.whole_body`: whole-body input (issue 18): when the hips and legs are
+  used (:func:`plan_body_parts`), the camera from the torso's width and height, the generic prior.
 - :mod:`~dexavatar.video.overlay`: :func:`overlay_video` and :func:`side_by_side_video`.
 - :mod:`~dexavatar.video.fit_video`: :func:`fit_video` (the whole pipeline: input, detection,
   regressor-free initialisation, DexAvatar fit, outputs; ``dexavatar fit-video``) and

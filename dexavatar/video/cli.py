@@ -65,6 +65,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
                        help="fit one body shape (betas) for the whole clip with the camera depth (the default)")
     shape.add_argument("--no-fit-shape", dest="fit_shape", action="store_false",
                        help="keep the body shape at the mean")
+    p.add_argument("--whole-body", default="auto", choices=["auto", "on", "off"],
+                   help="fit the hips and legs: auto (default) when hips, knees and ankles are detected with "
+                        "confidence (camera depth from the torso height too, the generic full-body prior); "
+                        "off: the paper's upper-body treatment")
     p.add_argument("--no-videos", action="store_true", help="skip overlay.mp4 and side_by_side.mp4")
     p.add_argument("--no-export", action="store_true", help="skip meshes/ (OBJ) and avatar.glb")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
@@ -102,13 +106,14 @@ def run(args: argparse.Namespace) -> int:
                     train_if_missing=args.prior_budget, free_orientation=bool(getattr(args, "free_orientation", False)),
                     keypoints=getattr(args, "keypoints", None),
                     hand_fallback=not getattr(args, "no_hand_fallback", False),
-                    fit_shape=getattr(args, "fit_shape", None))
+                    fit_shape=getattr(args, "fit_shape", None), whole_body=getattr(args, "whole_body", "auto"))
     r = fit.report
     spf, rep = r["seconds_per_frame"], r["reprojection_px"]
     print(f"{fit.name}: {r['frames']} frames ({r['image_size'][0]}x{r['image_size'][1]}, {r['fps']:.1f} fps), "
           f"detection {spf['detection']:.2f} s/frame, fit {spf['fit']:.2f} s/frame (+ init {spf['init']:.2f})")
     print(f"reprojection (conf > {r['reprojection_min_conf']}): all {_fmt(rep['all'], ' px')}, "
           f"body {_fmt(rep['body'], ' px')}, hands {_fmt(rep['hands'], ' px')}")
+    print(f"body parts fitted: {' + '.join(r['body_parts'])} ({r['body_parts_reason']})")
     io = r.get("input_orientation")
     if io and io.get("applied"):
         what = (f"EXIF orientation {io['exif_orientation']} ({io['meaning']})" if io["kind"] == "exif"

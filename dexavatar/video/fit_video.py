@@ -21,6 +21,10 @@ what a CPU can do without them:
      prior, the body at the prior's mean pose (:func:`~dexavatar.video.upright.fit_orientation`;
      weak where the torso shows the orientation, as a sideways lean, strong where it does not,
      as a pitch toward the camera), then a running median over 5 frames;
+   - whole-body input (hips, knees and ankles detected with confidence; ``whole_body``,
+     :mod:`dexavatar.video.whole_body`): depth from the torso height as well as the shoulder
+     width, the orientation started from hips and shoulders, the leg points in the data terms of
+     the body step and the fit, and the generic full-body prior in place of SignBPoser;
    - body: the body prior's mean pose (``prior.decode(z = 0)``) refined on the 2D torso and arm
      keypoints by one short LBFGS stage, the DexAvatar preset with the overrides of
      :data:`BODY_INIT_OVERRIDES`: only the data term (body joints: shoulders, elbows, wrists;
@@ -160,7 +164,7 @@ class VideoFit:
                 "bad_fit": r["fit_quality"]["bad_fit"],
                 "reprojection_share_of_height": r["fit_quality"]["reprojection_share_of_height"]["all"],
                 "hand_detection_rate": (r["hands"] or {}).get("detection_rate"),
-                "shape_fitted": r["shape"]["enabled"]}
+                "shape_fitted": r["shape"]["enabled"], "body_parts": r.get("body_parts")}
 
     def background(self) -> np.ndarray:
         """The input frames, or white frames of the image size for keypoint-only inputs."""
@@ -413,7 +417,7 @@ def load_video_input(source, max_frames: int | None = None, stride: int = 1, ima
 # ------------------------------------------------------------------------------ initialisation
 def initialise(keypoints, body_model, priors: dict, method=None, progress: bool = False,
                orientation_sigma_deg: dict | None = None, hip_conf: float = 0.6,
-               orientation_window: int = 5) -> tuple[dict, object, dict]:
+               orientation_window: int = 5, lower_body: bool = False) -> tuple[dict, object, dict]:
     """The regressor-free initialisation (module doc, step 2).
 
     1. camera and translation from the shoulders (:func:`~dexavatar.video.initialise.camera_from_torso`);
@@ -429,6 +433,13 @@ def initialise(keypoints, body_model, priors: dict, method=None, progress: bool 
     from step 3, hands = the hand prior's mean), ``camera`` the video camera, ``info`` with the
     torso-only translation, the mean poses, ``hips_used`` (T,) bool, ``orientation_sigma_deg``
     and the body fit's seconds.
+
+    ``lower_body=True`` (whole-body input, :mod:`dexavatar.video.whole_body`): the camera depth
+    and translation come from the shoulders and hips (:func:`~dexavatar.video.whole_body.camera_from_body`),
+    the orientation stage starts from the hips and shoulders
+    (:func:`~dexavatar.video.whole_body.orientation_from_torso`) and counts hips from
+    ``min(hip_conf, LEG_CONF)``, and the body step fits the leg points too; ``info["camera"]``
+    says where each frame's depth came from.
     """
     from dexavatar.fitting.fit import fit_signs
     from dexavatar.fitting.methods import load_method
@@ -437,7 +448,15 @@ def initialise(keypoints, body_model, priors: dict, method=None, progress: bool 
     from dexavatar.video.upright import ORIENT_SIGMA_DEG, fit_orientation
 
     T = keypoints.num_frames
-    camera, transl = camera_from_torso(keypoints, body_model=body_model, min_conf=_MIN_CONF)
+    start_orient, camera_info = None, None
+    if lower_body:
+        from dexavatar.video.whole_body import LEG_CONF, camera_from_body, orientation_from_torso
+
+        hip_conf = min(float(hip_conf), LEG_CONF)
+        camera, transl, camera_info = camera_from_body(keypoints, body_model, min_conf=_MIN_CONF, hip_conf=hip_conf)
+        start_orient = orientation_from_torso(keypoints, min_conf=_MIN_CONF, hip_conf=hip_conf)
+    else:
+        camera, transl = camera_from_torso(keypoints, body_model=body_model, min_conf=_MIN_CONF)
     body_prior, hand_prior = priors.get("body"), priors.get("hand")
     with torch.no_grad():
         if body_prior is not None:
@@ -455,16 +474,18 @@ def initialise(keypoints, body_model, priors: dict, method=None, progress: bool 
     sigma = dict(ORIENT_SIGMA_DEG if orientation_sigma_deg is None else orientation_sigma_deg)
     t0 = time.perf_counter()
     orient = fit_orientation(keypoints.xy, keypoints.conf, camera, body_model, transl, body_pose=body_init,
-                             min_conf=_MIN_CONF, hip_conf=hip_conf, sigma_deg=sigma)
+                             global_orient=start_orient, min_conf=_MIN_CONF, hip_conf=hip_conf, sigma_deg=sigma)
     global_orient = _running_median(orient["global_orient"].astype(np.float64), int(orientation_window)).astype(np.float32)
     seconds_orient = time.perf_counter() - t0
     init = {"betas": np.zeros(10, np.float32), "global_orient": global_orient, "transl": orient["transl"],
             "body_pose": body_init, "left_hand_pose": hands["left"], "right_hand_pose": hands["right"]}
     base = method if method is not None else "dexavatar"
+    prior_override = {}
     if not isinstance(base, str):
+        prior_override = {"body_prior": base.body_prior}  # a whole-body fit swaps the preset's prior
         base = base.source or base.name
-    body_method = load_method(base, **BODY_INIT_OVERRIDES)
-    obs = SignObservations("body_init", keypoints.xy, keypoints.conf, camera, init)
+    body_method = load_method(base, **BODY_INIT_OVERRIDES, **prior_override)
+    obs = SignObservations("body_init", keypoints.xy, keypoints.conf, camera, init, lower_body=bool(lower_body))
     t0 = time.perf_counter()
     res = fit_signs([obs], body_method, body_model, priors=priors, progress=progress)[0]
     seconds = time.perf_counter() - t0
@@ -473,7 +494,7 @@ def initialise(keypoints, body_model, priors: dict, method=None, progress: bool 
         refined[k] = np.asarray(res.params[k], np.float32)
     info = {"torso_transl": transl, "body_mean": body_mean, "hand_mean": hand_mean, "seconds": seconds,
             "seconds_orientation": seconds_orient, "hands": hands, "hips_used": orient["hips_used"],
-            "orientation_sigma_deg": sigma, "hip_conf": float(hip_conf)}
+            "orientation_sigma_deg": sigma, "hip_conf": float(hip_conf), "camera": camera_info}
     return refined, camera, info
 
 
@@ -576,7 +597,7 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
               method_overrides: dict | None = None, free_orientation: bool = False,
               orientation_sigma_deg: dict | None = None, hip_conf: float = 0.6, keypoints=None,
               hand_fallback: bool = True, fit_shape: bool | None = None,
-              bad_fit_share: float = BAD_FIT_SHARE) -> VideoFit:
+              bad_fit_share: float = BAD_FIT_SHARE, whole_body: str | bool | None = "auto") -> VideoFit:
     """Fit SMPL-X to a video (or its keypoints) on a CPU; see the module doc for the steps.
 
     Parameters
@@ -642,6 +663,14 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     bad_fit_share : float
         A fit whose mean reprojection error exceeds this share of the image height is flagged
         (``fit_quality``).
+    whole_body : ``"auto"`` (default), ``"on"`` or ``"off"`` (True / False / None also taken)
+        Whether the hips and legs are fitted (:mod:`dexavatar.video.whole_body`): ``auto`` when
+        hips, knees and ankles are detected with confidence (:func:`~dexavatar.video.whole_body.plan_body_parts`).
+        Then the camera depth and translation come from the torso's width and height, the
+        orientation starts from hips and shoulders, the leg points enter the data term and a
+        sign-language body prior is replaced by the generic full-body one
+        (:func:`~dexavatar.video.whole_body.whole_body_method`; ``priors["whole_body"]``, when
+        given, is used as that prior).
 
     Returns
     -------
@@ -663,7 +692,9 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         None where it did not run; ``shape``: the clip shape fit (``enabled``, betas, heights,
         errors) or ``{"enabled": False}``; ``fit_quality``: ``reprojection_share_of_height``
         (mean error all / body / hands over the image height), ``threshold``, ``bad_fit`` (bool),
-        ``bad_frames`` (frames whose own error exceeds the threshold), ``warning`` (text or None).
+        ``bad_frames`` (frames whose own error exceeds the threshold), ``warning`` (text or None);
+        ``body_parts`` (``["upper"]`` or ``["upper", "legs"]``), ``body_parts_reason`` (why), and
+        ``whole_body`` (the decision's details, the body prior used and the camera depths).
 
     Raises
     ------
@@ -702,15 +733,24 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     if not shoulders.any():
         raise ValueError(f"{source}: no frame of {T} shows a shoulder confidently (confidence >= {_MIN_CONF}); "
                          f"the camera is placed from the torso, so the upper body must be in the image")
+    from dexavatar.video.whole_body import plan_body_parts, whole_body_method, whole_body_priors
+
+    parts = plan_body_parts(kp, whole_body)
+    prior_note, own_prior = None, method.body_prior
+    if parts["legs"]:
+        method, prior_note = whole_body_method(method)
     if body_model is None:
         from dexavatar.body_model import load_body_model
 
         body_model = load_body_model()
     if priors is None:
         priors = load_priors(method, body_model, train_if_missing=train_if_missing, progress=progress)
+    elif method.body_prior != own_prior:
+        priors = whole_body_priors(method, priors, body_model, train_if_missing, progress)
     t_init = time.perf_counter()
     init, camera, info = initialise(kp, body_model, priors, method=method, progress=progress,
-                                    orientation_sigma_deg=orientation_sigma_deg, hip_conf=hip_conf)
+                                    orientation_sigma_deg=orientation_sigma_deg, hip_conf=hip_conf,
+                                    lower_body=parts["legs"])
     shape_info = {"enabled": False}
     if FIT_SHAPE_DEFAULT if fit_shape is None else fit_shape:
         from dexavatar.video.shape import fit_clip_shape
@@ -720,7 +760,7 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         init = dict(init, betas=betas, transl=updated["transl"])
     name = name or Path(str(source)).stem or "video"
     obs = SignObservations(name, kp.xy, kp.conf, camera, init, one_handed=one_handed,
-                           hands=info["hands"], frame_ids=np.asarray(kp.frame_ids))
+                           hands=info["hands"], frame_ids=np.asarray(kp.frame_ids), lower_body=parts["legs"])
     t_fit = time.perf_counter()
     result = fit_signs([obs], method, body_model, priors=priors, progress=progress)[0]
     seconds_fit = time.perf_counter() - t_fit
@@ -752,6 +792,9 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         "hands": inp.get("hands"),
         "shape": shape_info,
         "fit_quality": fit_quality(rep, kp.image_size, bad_fit_share),
+        "body_parts": parts["body_parts"], "body_parts_reason": parts["reason"],
+        "whole_body": {**{k: v for k, v in parts.items() if k not in ("body_parts", "reason")},
+                       "body_prior": method.body_prior or None, "prior_note": prior_note, "camera": info.get("camera")},
     }
     fit = VideoFit(name, str(source), result, obs, kp, inp["frames"], float(inp["fps"]), vertices,
                    np.asarray(body_model.faces_np), report, init=init)
