@@ -30,6 +30,10 @@ supplies the pieces :func:`~dexavatar.video.fit_video.fit_video` swaps in then:
   shoulders: the roll in the image plane from the hip-to-shoulder direction, and a half turn
   (yaw 180 degrees) where the body's left appears on the image left (seen from behind).
 
+- :func:`standing_keypoints` / :func:`write_openpose_json`: a synthetic whole-body input (the
+  open model standing in a known pose a few metres from the video camera, its keypoints projected,
+  written as an OpenPose BODY25 + hands JSON), for the tests and for trying the path by hand.
+
 The paper-protocol fits (``fit_signs`` on the evaluation sets, notebooks 05-09) never come here:
 their observations keep ``lower_body=False`` (:class:`~dexavatar.fitting.observations.SignObservations`).
 """
@@ -40,7 +44,8 @@ import dataclasses
 import numpy as np
 
 __all__ = ["LEG_POINTS", "LEG_CONF", "LEG_SHARE", "GENERIC_BODY_PRIOR", "MODES", "plan_body_parts",
-           "whole_body_method", "camera_from_body", "orientation_from_torso", "model_torso_points"]
+           "whole_body_method", "whole_body_priors", "camera_from_body", "orientation_from_torso",
+           "model_torso_points", "standing_pose", "standing_keypoints", "write_openpose_json"]
 
 #: COCO-WholeBody hips, knees, ankles (left / right)
 LEG_POINTS = (11, 12, 13, 14, 15, 16)
@@ -285,7 +290,7 @@ def whole_body_priors(method, priors: dict | None, body_model, train_if_missing:
 
 
 # ------------------------------------------------------------------ a synthetic whole-body input
-def standing_pose(body_model=None) -> dict:
+def standing_pose() -> dict:
     """A standing pose with the legs and arms off the rest pose, ``{"body_pose": (21, 3)}``
     float32 axis-angle: arms lowered 55 degrees from the T-pose with the elbows bent 30, the left
     knee bent 25 degrees with its hip flexed 15 (one foot a little forward), the right hip
@@ -325,7 +330,7 @@ def standing_keypoints(body_model, image_size=(600, 800), distance_m: float = 3.
 
     W, H = int(image_size[0]), int(image_size[1])
     camera = video_camera((W, H))
-    pose = standing_pose(body_model)["body_pose"] if body_pose is None else np.asarray(body_pose, np.float32)
+    pose = standing_pose()["body_pose"] if body_pose is None else np.asarray(body_pose, np.float32)
     rot = Rotation.from_rotvec([0.0, 0.0, np.radians(roll_deg)]) * Rotation.from_rotvec([0.0, np.radians(yaw_deg), 0.0])
     orient = rot.as_rotvec().astype(np.float32)[None]
     dtype = body_model.v_template.dtype
