@@ -122,6 +122,25 @@ def _bvh(v: np.ndarray, f: np.ndarray):
     return fcl.CollisionObject(m, fcl.Transform())
 
 
+_GROUPS: dict = {}
+
+
+def _group_index(lab: np.ndarray) -> tuple:
+    """Triangles ordered by group (stable: ascending ids within a group), the groups and where
+    each starts / ends in that order; cached for the last few label arrays (the fit's one)."""
+    key = (lab.shape, hash(lab.tobytes()))
+    hit = _GROUPS.get(key)
+    if hit is None:
+        order = np.argsort(lab, kind="stable")
+        groups, starts = np.unique(lab[order], return_index=True)
+        ends = np.append(starts[1:], len(lab))
+        hit = (order, groups, starts, ends)
+        if len(_GROUPS) > 8:
+            _GROUPS.clear()
+        _GROUPS[key] = hit
+    return hit
+
+
 def find_collisions(vertices, faces, face_labels=None, candidate_pairs=None,
                     max_contacts: int = 100000) -> np.ndarray:
     """Colliding triangle pairs ``(P, 2)`` int64 (sorted rows, each pair once).
@@ -147,28 +166,33 @@ def find_collisions(vertices, faces, face_labels=None, candidate_pairs=None,
         face_labels = np.zeros(len(F), dtype=np.int64)
         candidate_pairs = [(0, 0)]
     lab = _np(face_labels, np.int64)
-    groups = np.unique(lab)
+    order, groups, starts, ends = _group_index(lab)
     if candidate_pairs is None:
         candidate_pairs = [(int(a), int(b)) for i, a in enumerate(groups) for b in groups[i + 1:]]
-    idx = {int(g): np.flatnonzero(lab == g) for g in groups}
-    tri = v[F]  # (F, 3, 3)
-    tlo, thi = tri.min(axis=1), tri.max(axis=1)  # per-triangle boxes (F, 3)
-    lo = {g: tlo[ii].min(0) for g, ii in idx.items()}
-    hi = {g: thi[ii].max(0) for g, ii in idx.items()}
+    span = {int(g): (int(s0), int(s1)) for g, s0, s1 in zip(groups, starts, ends)}
+    idx = {g: order[s0:s1] for g, (s0, s1) in span.items()}  # each group's triangles, ascending
+    tri = v[F[order]]  # (F, 3, 3), grouped
+    tlo, thi = tri.min(axis=1), tri.max(axis=1)  # per-triangle boxes (F, 3), grouped
+    glo, ghi = np.minimum.reduceat(tlo, starts, axis=0), np.maximum.reduceat(thi, starts, axis=0)
+    pos = {int(g): k for k, g in enumerate(groups)}
+    cand = [(int(a), int(b)) for a, b in candidate_pairs if a in pos and b in pos]
+    if not cand:
+        return np.zeros((0, 2), dtype=np.int64)
+    ka, kb = np.array([pos[a] for a, _ in cand]), np.array([pos[b] for _, b in cand])
+    olo, ohi = np.maximum(glo[ka], glo[kb]), np.minimum(ghi[ka], ghi[kb])  # the boxes' overlaps (C, 3)
+    overlapping = np.flatnonzero((olo <= ohi).all(axis=1))
 
     found = []
-    for a, b in candidate_pairs:
-        if a not in idx or b not in idx:
-            continue
-        blo, bhi = np.maximum(lo[a], lo[b]), np.minimum(hi[a], hi[b])
-        if np.any(blo > bhi):
-            continue  # the parts' boxes do not overlap
+    for c in overlapping.tolist():  # only the part pairs whose boxes overlap
+        (a, b), blo, bhi = cand[c], olo[c], ohi[c]
         # crop both parts to the triangles touching the boxes' overlap: small trees to build
         sub = []
         for g in (a, b):
-            ii = idx[g]
-            ii = ii[np.all(tlo[ii] <= bhi, axis=1) & np.all(thi[ii] >= blo, axis=1)]
-            sub.append(ii)
+            s0, s1 = span[g]
+            l, h = tlo[s0:s1], thi[s0:s1]
+            keep = ((l[:, 0] <= bhi[0]) & (l[:, 1] <= bhi[1]) & (l[:, 2] <= bhi[2])
+                    & (h[:, 0] >= blo[0]) & (h[:, 1] >= blo[1]) & (h[:, 2] >= blo[2]))
+            sub.append(idx[g][keep])
         if len(sub[0]) == 0 or len(sub[1]) == 0:
             continue
         oa, ob = (_bvh(v, F[ii].astype(np.int32)) for ii in sub)
