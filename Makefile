@@ -6,12 +6,14 @@
 # missing (as root; otherwise they print the command), and build or reuse the cached open body
 # model.
 #   make reproduce CHECK=1   also compare the fresh tables with the committed ones (cells that differ)
+#   make reproduce SCHEDULER=serial|local|tcp://HOST:PORT|cluster.yaml   where the fit units run (README)
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 PROFILE ?= quick
 CHECK ?=
+SCHEDULER ?=
 STAMP := $(VENV)/.installed
 
 .PHONY: reproduce test setup osmesa model detect benchmarks clean-results nbstripout browser
@@ -26,7 +28,7 @@ NBSTRIP_KEYS := metadata.widgets metadata.language_info.codemirror_mode metadata
 NBSTRIP := '$(abspath $(VENV))/bin/python' -m nbstripout --keep-id --extra-keys '$(NBSTRIP_KEYS)'
 
 reproduce: setup osmesa model
-	$(PY) -m dexavatar reproduce --profile $(PROFILE)$(if $(CHECK), --check)
+	$(PY) -m dexavatar reproduce --profile $(PROFILE)$(if $(CHECK), --check)$(if $(SCHEDULER), --scheduler $(SCHEDULER))
 
 # as root the browser step installs chromium, so a missing browser fails the browser test there
 # (DEXAVATAR_REQUIRE_BROWSER=1) instead of skipping it; a set CI variable does the same (tests/test_browser.py)

@@ -145,3 +145,13 @@ def test_a_sweep_on_the_cluster_gives_the_serial_rows(tmp_path, monkeypatch, ope
     assert keep, "the sweep rows carry no MPJPE / MPVPE columns"
     pd.testing.assert_frame_equal(rows["serial"][["run", *keep]], rows["local"][["run", *keep]], check_exact=True)
     assert (tmp_path / "local" / "checkpoints" / "sweeps").is_dir()
+
+
+def test_the_example_cluster_file_gives_a_one_thread_worker_job():
+    from pathlib import Path
+
+    cls, kwargs, jobs = cluster.jobqueue_spec(Path(__file__).parents[1] / "params" / "cluster.example.yaml")
+    assert cls.__name__ == "SLURMCluster" and jobs >= 1
+    with cls(**kwargs) as c:  # builds the job script; submits nothing
+        script = c.job_script()
+    assert "#SBATCH" in script and "--nthreads 1" in script and "OMP_NUM_THREADS=1" in script

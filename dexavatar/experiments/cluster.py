@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 __all__ = ["SCHEDULER_ENV", "scheduler_setting", "get_client", "close_client", "run_units", "describe",
-           "local_workers", "shared_scheduler"]
+           "local_workers", "shared_scheduler", "jobqueue_spec"]
 
 #: environment variable naming the scheduler (``serial``, ``local``, an address or a cluster file)
 SCHEDULER_ENV = "DEXAVATAR_SCHEDULER"
@@ -90,20 +90,31 @@ def _start_local(workers: int | None = None, threads: int = 1):
     return cluster, Client(cluster)
 
 
-def _start_jobqueue(path: Path):
+def jobqueue_spec(path) -> tuple[type, dict, int]:
+    """A dask-jobqueue cluster file (``params/cluster.example.yaml``): the cluster class its
+    ``kind`` names, the keyword arguments for it (everything else in the file) and ``jobs``."""
     import yaml
-    from distributed import Client
 
+    path = Path(path)
     spec = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(spec, dict):
+        raise ValueError(f"{path}: expected a mapping (kind, jobs, cores, memory, ...); see params/cluster.example.yaml")
     kind = str(spec.pop("kind", "")).lower()
     jobs = int(spec.pop("jobs", 1))
-    import dask_jobqueue
-
     classes = {"slurm": "SLURMCluster", "pbs": "PBSCluster", "sge": "SGECluster", "lsf": "LSFCluster"}
     if kind not in classes:
         raise ValueError(f"{path}: 'kind' must be one of {sorted(classes)} (the batch system), got {kind!r}; "
                          f"see params/cluster.example.yaml")
-    cluster = getattr(dask_jobqueue, classes[kind])(**spec)
+    import dask_jobqueue
+
+    return getattr(dask_jobqueue, classes[kind]), spec, jobs
+
+
+def _start_jobqueue(path: Path):
+    from distributed import Client
+
+    cls, kwargs, jobs = jobqueue_spec(path)
+    cluster = cls(**kwargs)
     cluster.scale(jobs=jobs)
     return cluster, Client(cluster)
 
