@@ -469,6 +469,9 @@ def _main(argv: Sequence[str] | None) -> int:
             raise
         _error(str(exc))
         return EXIT_USAGE
+    except ConnectionError as exc:  # --scheduler: nobody answers at the address
+        _error(str(exc))
+        return EXIT_FAILED
     except KeyboardInterrupt:
         _error("interrupted")
         return EXIT_INTERRUPTED

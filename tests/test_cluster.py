@@ -155,3 +155,13 @@ def test_the_example_cluster_file_gives_a_one_thread_worker_job():
     with cls(**kwargs) as c:  # builds the job script; submits nothing
         script = c.job_script()
     assert "#SBATCH" in script and "--nthreads 1" in script and "OMP_NUM_THREADS=1" in script
+
+
+def test_the_cli_names_a_dead_scheduler_in_one_line(capsys):
+    from dexavatar.cli import main
+
+    t0 = time.perf_counter()
+    code = main(["reproduce", "--only", "00_body_model", "--scheduler", "tcp://127.0.0.1:9", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code != 0 and "no Dask scheduler answers at tcp://127.0.0.1:9" in err and "Traceback" not in err
+    assert time.perf_counter() - t0 < cluster.CONNECT_TIMEOUT + 10
