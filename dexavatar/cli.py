@@ -8,6 +8,7 @@
     dexavatar fit INPUT --out DIR [--method dexavatar] [--meshes] [--overlays] [--overwrite] [--prior-budget B]
     dexavatar evaluate PRED_DIR GT_DIR [--out DIR]
     dexavatar fit-video VIDEO --out DIR
+    dexavatar train-priors [--out DIR | --check] [--budget B] [--names NAME ...]
     dexavatar info
 
 Exit codes: 0 success, 1 a notebook (or the model build) failed, 2 invalid input (unknown
@@ -120,9 +121,22 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--prior-budget", default="fit", choices=["tiny", "quick", "fit", "full"],
                      help="training budget of a prior checkpoint that is missing or was trained with a smaller "
                           "budget (default: fit, minutes per prior on a CPU)")
+    fit.add_argument("--no-shipped-priors", action="store_true",
+                     help="train a missing prior instead of using the one shipped with the kit")
     fit.add_argument("--offimage-keypoints", default="error", choices=["error", "drop"],
                      help="keypoints far outside the image: fail naming the frame (default), or give them "
                           "confidence 0 and flag the frame 'offimage_keypoints'")
+
+    tp = sub.add_parser("train-priors", help="rebuild the prior checkpoints shipped with the kit and say whether "
+                                              "the shipped ones differ from what the current code trains")
+    tp.add_argument("--out", metavar="DIR", help="write the new checkpoints + manifest.json here (default: the "
+                                                 "package folder dexavatar/priors/shipped)")
+    tp.add_argument("--check", action="store_true", help="train into a temporary folder and only compare (writes nothing)")
+    tp.add_argument("--budget", choices=["tiny", "quick", "fit", "full"],
+                    help="training budget (default: each shipped prior's own, fit)")
+    tp.add_argument("--names", nargs="+", metavar="NAME", help="only these priors (default: every shipped one)")
+    tp.add_argument("--model", metavar="NPZ", help="SMPL-X model file (default: $DEXAVATAR_SMPLX_MODEL, else the open model)")
+    tp.add_argument("--no-progress", action="store_true", help="hide the progress bars")
 
     ev = sub.add_parser("evaluate", help="TR-V2V of predicted meshes against SGNify-layout ground truth")
     ev.add_argument("pred_dir", metavar="PRED_DIR", help="<sign>/<frame:06d>.obj or <sign>/meshes/<frame:06d>.obj")
@@ -143,10 +157,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _announce_prior_training(method, budget: str | None) -> None:
+def _announce_prior_training(method, budget: str | None, shipped: bool = False) -> None:
     """Say, before it starts, which priors ``fit`` must train (missing, or trained with a smaller
     budget than ``budget``), with what budget, and how to avoid it."""
     from .priors.explore import BUDGET_RANK, checkpoint_budget
+
+    from .fitting.fit import _config_from_name
+    from .priors.ready import shipped_checkpoint
 
     if not budget:
         return
@@ -154,6 +171,8 @@ def _announce_prior_training(method, budget: str | None) -> None:
         name = getattr(method, f"{part}_prior", None)
         if not name:
             continue
+        if shipped and shipped_checkpoint(name, at_least=budget, config=_config_from_name(name)) is not None:
+            continue  # load_priors takes the shipped one (and says so) if results/ lacks it
         path = paths.checkpoint_path(name)
         if path.exists():
             have = checkpoint_budget(path) or "tiny"
@@ -204,8 +223,10 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     for o in obs:  # keypoints far outside the image: an error, or confidence 0 with --offimage-keypoints drop
         o.conf, dropped[o.name] = check_keypoint_range(o.kp2d, o.conf, o.image_size, frame_ids=o.frame_ids,
                                                        source=f"sign {o.name!r}", drop=args.offimage_keypoints == "drop")
-    _announce_prior_training(method, args.prior_budget)
-    priors = load_priors(method, model, train_if_missing=args.prior_budget, progress=not args.no_progress)
+    shipped = not getattr(args, "no_shipped_priors", False)
+    _announce_prior_training(method, args.prior_budget, shipped)
+    priors = load_priors(method, model, train_if_missing=args.prior_budget, progress=not args.no_progress,
+                         shipped=shipped)
     run_id = new_run_id()
     with staged_output(out, overwrite=args.overwrite, what="--out", kind="fit", run_id=run_id,
                        recognise=_FIT_OUTPUT) as stage:
@@ -406,8 +427,36 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_train_priors(args: argparse.Namespace) -> int:
+    """``train-priors``: rebuild the shipped priors, one line per prior: same / differs (what)."""
+    from .priors.ready import SHIPPED_PRIORS, train_priors
+
+    if args.out and args.check:
+        raise UsageError("--check writes nothing; leave out --out (or drop --check to write there)")
+    unknown = sorted(set(args.names or ()) - set(SHIPPED_PRIORS))
+    if unknown:
+        raise UsageError(f"--names {unknown}: not shipped priors; the kit ships {list(SHIPPED_PRIORS)}")
+    model = None
+    if args.model:
+        from .body_model import load_body_model
+
+        model = load_body_model(args.model)
+    reports = train_priors(out=args.out, names=args.names, budget=args.budget, body_model=model, check=args.check,
+                           progress=not args.no_progress)
+    for r in reports:
+        if r["verdict"] == "new":
+            what = "no shipped checkpoint to compare with"
+        elif r["verdict"] == "same":
+            what = f"same as the shipped one (configs, data hash, weights max |diff| {r['max_abs_weight_diff']:.3g})"
+        else:
+            what = (f"differs from the shipped one in {', '.join(r['differences'])} "
+                    f"(weights max |diff| {r['max_abs_weight_diff']:.3g})")
+        print(f"{r['name']} ({r['budget']} budget): {what}" + (f"; written to {_show(r['path'])}" if r["path"] else ""))
+    return EXIT_OK
+
+
 COMMANDS = {"run": _cmd_run, "reproduce": _cmd_reproduce, "build-model": _cmd_build_model, "info": _cmd_info,
-            "fit": _cmd_fit, "evaluate": _cmd_evaluate}
+            "fit": _cmd_fit, "evaluate": _cmd_evaluate, "train-priors": _cmd_train_priors}
 
 
 def _video_command(args):
@@ -442,7 +491,7 @@ def _main(argv: Sequence[str] | None) -> int:
         # For run / reproduce these are raised before anything runs: unknown notebook (the runner's
         # ExperimentError is a ValueError), bad parameter file, unknown parameter. Failures inside a
         # notebook come back as a failed RunRecord, not as exceptions.
-        if args.command not in ("run", "reproduce", "fit", "evaluate", "fit-video") and not isinstance(exc, UsageError):
+        if args.command not in ("run", "reproduce", "fit", "evaluate", "fit-video", "train-priors") and not isinstance(exc, UsageError):
             raise
         _error(str(exc))
         return EXIT_USAGE

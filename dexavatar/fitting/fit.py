@@ -3,10 +3,25 @@
 :func:`fit_signs` fits a list of :class:`~dexavatar.fitting.observations.SignObservations` with
 a :class:`~dexavatar.fitting.methods.Method`. Two schedules:
 
-- **temporal** presets (DexAvatar): frame after frame, each frame's body pose pulled towards the
-  previous frame's fit (frame 0: towards the regressor's pose), every sign's frame t optimised
-  together in one batch (the signs are independent problems; one LBFGS over the sum of their
-  losses, which is what lets two cores work on 10+ signs at once);
+- **temporal** presets (DexAvatar), ``schedule: frame`` (the released protocol, the default):
+  frame after frame, each frame's body pose pulled towards the previous frame's fit (frame 0:
+  towards the regressor's pose), every sign's frame t optimised together in one batch (the signs
+  are independent problems; one LBFGS over the sum of their losses, which is what lets two cores
+  work on 10+ signs at once);
+- **temporal** presets with ``schedule: sequence`` (preset key ``window``, W frames, 0 = the whole
+  clip): the frames of a window ``[kW, (k+1)W)`` are the elements of one batch and one joint
+  problem. The temporal term of frame t pulls its body pose ``(21, 3)`` towards frame t-1's pose
+  *of the same batch* (differentiable both ways, so each frame is pulled by both neighbours);
+  the window's first frame is pulled to the previous window's last fit (fixed), the clip's first
+  frame to the regressor's pose. Windows of several signs are packed into one batch up to
+  ``batch_size`` frames (whole windows, at least one). The optimizer is one
+  ``torch.optim.LBFGS`` (strong Wolfe) over the batch's summed loss: with the coupling term a
+  window is one problem whose gradient of frame t includes frame t+1's temporal term, so the
+  per-element :class:`~dexavatar.fitting.lbfgs.BatchedLBFGS` (independent problems, per-element
+  line searches on per-element losses) does not apply; the preset loader refuses that pairing.
+  Every frame starts as ``latent_init`` says (no warm start from the previous frame: the frames
+  of a window are solved together). A clip of T frames costs ceil(T / W) optimisations instead of
+  T;
 - **independent** presets (SMPLify-X, EVA*-like): every frame of every sign on its own, in
   batches of ``batch_size``.
 
@@ -88,7 +103,8 @@ class FitResult:
 
 
 # ----------------------------------------------------------------------------------- priors
-def load_priors(method: Method, body_model=None, train_if_missing: str | None = "fit", progress: bool = False) -> dict:
+def load_priors(method: Method, body_model=None, train_if_missing: str | None = "fit", progress: bool = False,
+                shipped: bool = False) -> dict:
     """The priors a preset names, ``{"body": prior or None, "hand": prior or None}``.
 
     Checkpoints come from ``results/checkpoints/NAME.pt``. One that is missing, or was trained
@@ -96,10 +112,15 @@ def load_priors(method: Method, body_model=None, train_if_missing: str | None = 
     with that budget on the embedded corpus and saved (the fitting budget "fit" by default: the
     quick sweep priors reconstruct too coarsely for a latent-space fit). ``None``: use what is
     there, and a missing checkpoint is an error that says which notebook writes it.
+
+    ``shipped=True`` (the ``fit`` / ``fit-video`` commands): before training, or instead of the
+    error, use the checkpoint shipped with the kit (:mod:`dexavatar.priors.ready`) when it has the
+    same configuration and a budget of at least ``train_if_missing``, and say so once (stderr).
+    The notebooks keep the default False: a reproduce run trains its own.
     """
     from dexavatar import paths
     from dexavatar.priors import load_checkpoint
-    from dexavatar.priors.explore import load_or_train_prior
+    from dexavatar.priors.explore import BUDGET_RANK, checkpoint_budget, load_or_train_prior
 
     out = {}
     for part in ("body", "hand"):
@@ -108,7 +129,20 @@ def load_priors(method: Method, body_model=None, train_if_missing: str | None = 
             out[part] = None
             continue
         path = paths.checkpoint_path(name)
-        if train_if_missing:
+        ready = None
+        if shipped:
+            from dexavatar.priors.ready import announce, shipped_checkpoint
+
+            have = path.exists()
+            weaker = (have and train_if_missing is not None
+                      and BUDGET_RANK.get(checkpoint_budget(path) or "tiny", 0) < BUDGET_RANK[train_if_missing])
+            if not have or weaker:
+                ready = shipped_checkpoint(name, at_least=train_if_missing, config=_config_from_name(name))
+                if ready is not None:
+                    announce(name, ready, f"{path} {'was trained with a weaker budget' if weaker else 'does not exist'}")
+        if ready is not None:
+            prior, _, _ = load_checkpoint(ready, expected_config=_config_from_name(name))
+        elif train_if_missing:
             prior, _ = load_or_train_prior(_config_from_name(name), body_model, training=train_if_missing,
                                            progress=progress, at_least=train_if_missing)
         elif path.exists():
@@ -230,7 +264,8 @@ class _Batch:
         # hand_free "dominant": in one-handed signs the other hand's variables stay at their start
         self.hand_frozen = {side: torch.as_tensor([method.hand_free == "dominant" and decisions[s]["used"] not in (None, side)
                                                    for s, _ in rows]) for side in ("left", "right")}
-        self.temporal_ref = None
+        self.temporal_ref = None  # (B, 21, 3) fixed reference body pose of each element's temporal term
+        self.prev_index = None    # (B,) long: row of the element's previous frame in this batch, -1: none
 
 
 # ----------------------------------------------------------------------------------- the fit
@@ -324,8 +359,14 @@ class _Fitter:
             T["hand_prior"] = w["hand_prior"] ** 2 * sum((v[s] - b.relaxed[s]).square().flatten(1).sum(-1)
                                                          for s in ("left", "right"))
         zero = bp_.new_zeros(bp_.shape[0])
-        T["temporal"] = (w["temporal"] * temporal_loss(bp_, b.temporal_ref, sigma=100.0)
-                         if (w["temporal"] > 0 and b.temporal_ref is not None) else zero)
+        if w["temporal"] > 0 and b.temporal_ref is not None:
+            ref = b.temporal_ref
+            if b.prev_index is not None:  # sequence schedule: the previous frame of the same batch, live
+                inside = (b.prev_index >= 0)[:, None, None]
+                ref = torch.where(inside, bp_[b.prev_index.clamp(min=0)], ref)
+            T["temporal"] = w["temporal"] * temporal_loss(bp_, ref, sigma=100.0)
+        else:
+            T["temporal"] = zero
         T["body_biomech"] = (w["body_biomech"] * body_biomech_loss(bp_, self.fb, self.body_limits, mode=m.biomech_mode)
                              if w["body_biomech"] > 0 else zero)
         T["hand_biomech"] = (w["hand_biomech"] * sum(hand_biomech_loss(p[f"{s}_hand_pose"], s, self.fh, self.hand_limits,
@@ -609,8 +650,25 @@ def fit_signs(observations, method, body_model, priors: dict | None = None, prog
     stage_params = [[] for _ in obs_list]
     stage_names = [[] for _ in obs_list]
 
+    sequence = bool(method.temporal) and method.schedule == "sequence"
+
     def batches():
-        if method.temporal:
+        if sequence:
+            W = int(method.window) or max(n_frames)
+            cap = max(1, int(method.batch_size))
+            for k in range(-(-max(n_frames) // W)):  # window k of every sign after window k-1 of all
+                rows: list = []
+                for s in range(len(obs_list)):
+                    win = [(s, t) for t in range(k * W, min((k + 1) * W, n_frames[s]))]
+                    if not win:
+                        continue
+                    if rows and len(rows) + len(win) > cap:
+                        yield rows
+                        rows = []
+                    rows.extend(win)
+                if rows:
+                    yield rows
+        elif method.temporal:
             for t in range(max(n_frames)):
                 yield [(s, t) for s in range(len(obs_list)) if n_frames[s] > t]
         else:
@@ -621,15 +679,25 @@ def fit_signs(observations, method, body_model, priors: dict | None = None, prog
 
     from tqdm.auto import tqdm
 
-    total = max(n_frames) if method.temporal else -(-sum(n_frames) // max(1, int(method.batch_size)))
-    bar = tqdm(batches(), total=total, desc=f"fit {method.label}", unit="frame" if method.temporal else "batch",
-               disable=not progress)
+    if sequence:
+        plan = list(batches())
+        bar = tqdm(plan, total=len(plan), desc=f"fit {method.label} (windows of {int(method.window) or 'all'})",
+                   unit="batch", disable=not progress)
+    else:
+        total = max(n_frames) if method.temporal else -(-sum(n_frames) // max(1, int(method.batch_size)))
+        bar = tqdm(batches(), total=total, desc=f"fit {method.label}", unit="frame" if method.temporal else "batch",
+                   disable=not progress)
     prev_vars, prev_pose = {}, {}
     for rows in bar:
         t0 = time.perf_counter()
         b = _Batch(rows, obs_list, decisions, method, fitter.relaxed, fitter.dtype)
         previous = None
-        if method.temporal:
+        if sequence:
+            where = {row: i for i, row in enumerate(rows)}
+            b.prev_index = torch.as_tensor([where.get((s, t - 1), -1) for s, t in rows], dtype=torch.long)
+            ref = [prev_pose.get(s, obs_list[s].init["body_pose"][0]) for s, _ in rows]
+            b.temporal_ref = torch.as_tensor(np.stack(ref), dtype=fitter.dtype)
+        elif method.temporal:
             ref = [prev_pose.get(s, obs_list[s].init["body_pose"][0]) for s, _ in rows]
             b.temporal_ref = torch.as_tensor(np.stack(ref), dtype=fitter.dtype)
             if method.warm_start and all(s in prev_vars for s, _ in rows):

@@ -16,7 +16,20 @@ Keys (defaults in :data:`DEFAULTS`):
 ``free``            what is optimised: ``body``, ``hands`` (latents, or poses without a prior),
                     and optionally ``global_orient``, ``transl``, ``betas``
 ``temporal``        frame after frame with the temporal term (else all frames independently)
-``warm_start``      sequential fits start each frame from the previous frame's solution
+``schedule``        how a ``temporal`` preset walks a clip: ``frame`` (default, the released
+                    protocol: frame after frame, each frame's body pose pulled to the previous
+                    frame's *fixed* fit) or ``sequence`` (windows of ``window`` frames fitted as one
+                    joint problem: the temporal term couples neighbouring frames *inside* the batch,
+                    differentiable both ways; a window's first frame is pulled to the previous
+                    window's last fit, the clip's first frame to the regressor's pose). The
+                    sequence schedule needs ``lbfgs.optimizer: torch`` (one LBFGS over the
+                    window's summed loss: the coupled frames are one problem, not independent ones)
+``window``          frames per window of ``schedule: sequence`` (default 16; 0 = the whole clip);
+                    windows are chained, not overlapping; ``batch_size`` caps the frames of one
+                    batch (windows of several signs are packed together up to it, at least one
+                    window)
+``warm_start``      sequential fits start each frame from the previous frame's solution (``frame``
+                    schedule only; ``sequence`` starts every frame as ``latent_init`` says)
 ``latent_init``     ``zero`` (released code) or ``encode`` (the regressor pose's posterior mean)
 ``one_handed``      ``decision`` (Hand Decision Maker), ``truth`` (oracle, for ablations), ``off``
 ``decision``        ``released`` (the released code's wrist-motion ratio rule on the fitted frames,
@@ -83,6 +96,8 @@ WEIGHT_KEYS = ("data", "init_body_core", "init_body_rest", "init_lhand", "init_r
                "hand_prior", "body_joints", "hand_joints", "face_joints", "collision", "shape", "temporal",
                "body_biomech", "hand_biomech")
 FREE_KEYS = ("body", "hands", "global_orient", "transl", "betas")
+#: option keys :meth:`Method.to_dict` omits while they hold these defaults (cache keys unchanged)
+_QUIET_DEFAULTS = {"schedule": "frame", "window": 16}
 
 DEFAULTS = {
     "label": "",
@@ -92,6 +107,8 @@ DEFAULTS = {
     "hand_prior": "",
     "free": ["body", "hands"],
     "temporal": False,
+    "schedule": "frame",
+    "window": 16,
     "warm_start": True,
     "latent_init": "zero",
     "one_handed": "off",
@@ -139,7 +156,12 @@ class Method:
         return len(self.stages)
 
     def to_dict(self) -> dict:
-        return {"name": self.name, **copy.deepcopy(self.options), "source": self.source}
+        """The options with name and source. Keys added after the fit caches were keyed
+        (:data:`_QUIET_DEFAULTS`) are left out while at their default, so a preset that does not
+        use them keeps its cache key (and its cached fits)."""
+        opts = {k: v for k, v in copy.deepcopy(self.options).items()
+                if not (k in _QUIET_DEFAULTS and v == _QUIET_DEFAULTS[k])}
+        return {"name": self.name, **opts, "source": self.source}
 
 
 def _merge(base: dict, override: dict) -> dict:
@@ -215,6 +237,20 @@ def load_method(name_or_path, **overrides) -> Method:
             or lb["optimizer"] not in ("batched", "torch")):
         raise ValueError(f"method preset {path}: lbfgs takes {sorted(DEFAULTS['lbfgs'])} with steps >= 1, "
                          f"iterations >= 1 and optimizer 'batched' or 'torch', got {lb!r}")
+    if opts["schedule"] not in ("frame", "sequence"):
+        raise ValueError(f"method preset {path}: schedule must be 'frame' (frame after frame) or 'sequence' "
+                         f"(windows fitted jointly), got {opts['schedule']!r}")
+    if not isinstance(opts["window"], int) or isinstance(opts["window"], bool) or opts["window"] < 0:
+        raise ValueError(f"method preset {path}: window must be a whole number of frames >= 1 (0: the whole clip), "
+                         f"got {opts['window']!r}")
+    if opts["schedule"] == "sequence":
+        if not opts["temporal"]:
+            raise ValueError(f"method preset {path}: schedule 'sequence' couples neighbouring frames by the "
+                             "temporal term; set temporal: true (and a temporal weight), or use schedule: frame")
+        if lb["optimizer"] != "torch":
+            raise ValueError(f"method preset {path}: schedule 'sequence' is one joint problem per window (the "
+                             "temporal term couples its frames), which lbfgs.optimizer 'batched' (independent "
+                             "per-element problems) cannot solve; use lbfgs.optimizer: torch")
     bad_free = sorted(set(opts["free"]) - set(FREE_KEYS))
     if bad_free:
         raise ValueError(f"method preset {path}: free may hold {FREE_KEYS}, got {bad_free}")

@@ -65,6 +65,13 @@ def add_parser(sub) -> argparse.ArgumentParser:
                        help="fit one body shape (betas) for the whole clip with the camera depth (the default)")
     shape.add_argument("--no-fit-shape", dest="fit_shape", action="store_false",
                        help="keep the body shape at the mean")
+    p.add_argument("--schedule", choices=["frame", "sequence"],
+                   help="fit schedule: 'frame' (frame after frame, the paper protocol) or 'sequence' (windows of "
+                        "--window frames fitted jointly); default: the preset's sequence, else fit_video's "
+                        "VIDEO_SCHEDULE_DEFAULT")
+    p.add_argument("--window", type=int, metavar="W", help="frames per window of --schedule sequence (0: the whole clip)")
+    p.add_argument("--no-shipped-priors", action="store_true",
+                   help="train a missing prior instead of using the one shipped with the kit")
     p.add_argument("--no-videos", action="store_true", help="skip overlay.mp4 and side_by_side.mp4")
     p.add_argument("--no-export", action="store_true", help="skip meshes/ (OBJ) and avatar.glb")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
@@ -102,11 +109,15 @@ def run(args: argparse.Namespace) -> int:
                     train_if_missing=args.prior_budget, free_orientation=bool(getattr(args, "free_orientation", False)),
                     keypoints=getattr(args, "keypoints", None),
                     hand_fallback=not getattr(args, "no_hand_fallback", False),
-                    fit_shape=getattr(args, "fit_shape", None))
+                    fit_shape=getattr(args, "fit_shape", None), schedule=getattr(args, "schedule", None),
+                    window=getattr(args, "window", None),
+                    shipped_priors=not getattr(args, "no_shipped_priors", False))
     r = fit.report
     spf, rep = r["seconds_per_frame"], r["reprojection_px"]
     print(f"{fit.name}: {r['frames']} frames ({r['image_size'][0]}x{r['image_size'][1]}, {r['fps']:.1f} fps), "
-          f"detection {spf['detection']:.2f} s/frame, fit {spf['fit']:.2f} s/frame (+ init {spf['init']:.2f})")
+          f"detection {spf['detection']:.2f} s/frame, fit {spf['fit']:.2f} s/frame (+ init {spf['init']:.2f}; "
+          f"schedule {r['schedule']['schedule']}"
+          + (f", windows of {r['schedule']['window'] or 'all'}" if r["schedule"]["window"] is not None else "") + ")")
     print(f"reprojection (conf > {r['reprojection_min_conf']}): all {_fmt(rep['all'], ' px')}, "
           f"body {_fmt(rep['body'], ' px')}, hands {_fmt(rep['hands'], ' px')}")
     io = r.get("input_orientation")

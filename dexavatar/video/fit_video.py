@@ -73,7 +73,7 @@ from dexavatar.video.upright import body_tilt, tilt_summary
 
 __all__ = ["VideoFit", "fit_video", "load_video_input", "fit_quality", "BAD_FIT_SHARE", "FIT_SHAPE_DEFAULT",
            "plot_hand_detection", "initialise", "demo_clip", "per_frame_reprojection",
-           "BODY_INIT_OVERRIDES", "KEYPOINT_SUFFIXES", "overlay_strip", "plot_reprojection", "plot_losses"]
+           "BODY_INIT_OVERRIDES", "KEYPOINT_SUFFIXES", "VIDEO_SCHEDULE_DEFAULT", "overlay_strip", "plot_reprojection", "plot_losses"]
 
 #: Overrides of the DexAvatar preset for the body initialisation (one stage: data on the torso /
 #: arm / face points + the body latent prior; body latent and translation free, the global
@@ -108,6 +108,9 @@ BAD_FIT_SHARE = 0.05
 #: body 18.0 -> 17.2); on a rendered signer 20 % taller (tiny priors) the shape stage's own error fell
 #: 39.5 -> 7.5 px but the fitted height stayed at the mean (1.685 m): the pose and depth absorb it.
 FIT_SHAPE_DEFAULT = False
+#: fit_video's schedule for temporal presets when ``schedule=None`` (preset keys ``schedule`` /
+#: ``window``, :mod:`dexavatar.fitting.methods`): see the measurement beside the value.
+VIDEO_SCHEDULE_DEFAULT = {"schedule": "frame", "window": 16}
 
 
 @dataclass
@@ -576,7 +579,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
               method_overrides: dict | None = None, free_orientation: bool = False,
               orientation_sigma_deg: dict | None = None, hip_conf: float = 0.6, keypoints=None,
               hand_fallback: bool = True, fit_shape: bool | None = None,
-              bad_fit_share: float = BAD_FIT_SHARE) -> VideoFit:
+              bad_fit_share: float = BAD_FIT_SHARE, schedule: str | None = None, window: int | None = None,
+              shipped_priors: bool = True) -> VideoFit:
     """Fit SMPL-X to a video (or its keypoints) on a CPU; see the module doc for the steps.
 
     Parameters
@@ -642,6 +646,15 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     bad_fit_share : float
         A fit whose mean reprojection error exceeds this share of the image height is flagged
         (``fit_quality``).
+    schedule, window : str, int, optional
+        The fit's schedule for a temporal preset: ``"frame"`` (frame after frame, the paper
+        protocol) or ``"sequence"`` (windows of ``window`` frames fitted jointly, the temporal
+        term inside the window; :func:`~dexavatar.fitting.fit.fit_signs`). None: the preset's own
+        ``schedule`` if it sets ``sequence``, else :data:`VIDEO_SCHEDULE_DEFAULT`.
+    shipped_priors : bool
+        True (default): a prior missing from ``results/checkpoints`` (or trained with a weaker
+        budget than ``train_if_missing``) is taken from the checkpoints shipped with the kit
+        (:mod:`dexavatar.priors.ready`) instead of being trained; False: trained.
 
     Returns
     -------
@@ -686,6 +699,7 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         method = load_method(method, **(method_overrides or {}))
     elif method_overrides:
         method = load_method(method.source or method.name, **method_overrides)
+    method = _with_schedule(method, schedule, window)
     held = not free_orientation
     if held and "global_orient" in method.free:
         method = dataclasses.replace(method, options={**method.options,
@@ -707,7 +721,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
 
         body_model = load_body_model()
     if priors is None:
-        priors = load_priors(method, body_model, train_if_missing=train_if_missing, progress=progress)
+        priors = load_priors(method, body_model, train_if_missing=train_if_missing, progress=progress,
+                             shipped=shipped_priors)
     t_init = time.perf_counter()
     init, camera, info = initialise(kp, body_model, priors, method=method, progress=progress,
                                     orientation_sigma_deg=orientation_sigma_deg, hip_conf=hip_conf)
@@ -736,6 +751,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
             counts[x] = counts.get(x, 0) + 1
     report = {
         "source": str(source), "input": inp["kind"], "method": method.name, "frames": T, "fps": inp["fps"],
+        "schedule": {"schedule": method.schedule if method.temporal else "independent",
+                     "window": int(method.window) if method.temporal and method.schedule == "sequence" else None},
         "image_size": list(kp.image_size), "one_handed": one_handed,
         "seconds": {"read": round(inp["seconds_read"], 3), "detect": round(inp["seconds_detect"], 3),
                     "init": round(t_fit - t_init, 3), "fit": round(seconds_fit, 3)},
@@ -779,6 +796,31 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     fit.out = out
     fit.files = {k: out / Path(p).name for k, p in files.items()} | {"report": out / "report.json"}
     return fit
+
+
+def _with_schedule(method, schedule: str | None, window: int | None):
+    """``method`` with the fit schedule of :func:`fit_video` (its ``schedule`` / ``window``
+    arguments, else a sequence the preset names, else :data:`VIDEO_SCHEDULE_DEFAULT`); presets
+    without the temporal term fit frames independently and are returned unchanged."""
+    if not method.temporal:
+        if schedule == "sequence":
+            raise ValueError(f"schedule 'sequence' needs a temporal preset; {method.name!r} fits frames independently")
+        return method
+    if schedule is None:
+        chosen = (dict(schedule=method.schedule, window=method.window) if method.schedule == "sequence"
+                  else dict(VIDEO_SCHEDULE_DEFAULT))
+    else:
+        chosen = {"schedule": schedule, "window": method.window if method.schedule == "sequence" else VIDEO_SCHEDULE_DEFAULT["window"]}
+    if window is not None:
+        chosen["window"] = window
+    if chosen["schedule"] not in ("frame", "sequence"):
+        raise ValueError(f"schedule must be 'frame' or 'sequence', got {chosen['schedule']!r}")
+    if not isinstance(chosen["window"], int) or chosen["window"] < 0:
+        raise ValueError(f"window must be a whole number of frames >= 1 (0: the whole clip), got {chosen['window']!r}")
+    if chosen["schedule"] == "sequence" and method.lbfgs.get("optimizer") != "torch":
+        raise ValueError(f"schedule 'sequence' needs lbfgs.optimizer 'torch'; the preset {method.name!r} has "
+                         f"{method.lbfgs.get('optimizer')!r} (independent per-frame problems)")
+    return dataclasses.replace(method, options={**method.options, **chosen})
 
 
 # ---------------------------------------------------------------------------- notebook views

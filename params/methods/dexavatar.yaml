@@ -24,6 +24,10 @@ body_prior: signbposer_f+bio_z33_b1.5
 hand_prior: signhposer_f+bio_z23_b1.5
 free: [body, hands]          # the released choice: latents only; add global_orient, transl to free them
 temporal: true
+schedule: frame      # the released protocol: frame after frame, each frame pulled to the previous frame's
+                     # fixed fit (the paper's). `schedule: sequence` + `window: W` fits windows of W frames as
+                     # one joint problem, the temporal term live between neighbours inside the window
+                     # (dexavatar_sequence.yaml; fit-video's choice: VIDEO_SCHEDULE_DEFAULT)
 warm_start: true
 latent_init: encode
 one_handed: decision
