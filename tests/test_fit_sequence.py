@@ -93,3 +93,24 @@ def test_default_schedule_keeps_the_cache_key():
     d = load_method("dexavatar").to_dict()
     assert "schedule" not in d and "window" not in d
     assert load_method("dexavatar", schedule="sequence").to_dict()["schedule"] == "sequence"
+
+
+def test_fit_video_schedule_choice():
+    """fit-video: the measured default (VIDEO_SCHEDULE_DEFAULT) for temporal presets, 'frame' on
+    request, --iterations kept, a preset's own sequence kept, independent presets untouched."""
+    from dexavatar.video.fit_video import VIDEO_SCHEDULE_DEFAULT, _with_schedule
+
+    d = _with_schedule(load_method("dexavatar"), None, None)
+    assert (d.schedule, d.window, d.lbfgs["iterations"]) == ("sequence", VIDEO_SCHEDULE_DEFAULT["window"],
+                                                            VIDEO_SCHEDULE_DEFAULT["iterations"])
+    f = _with_schedule(load_method("dexavatar"), "frame", None)
+    assert f.schedule == "frame" and f.lbfgs["iterations"] == 30
+    k = _with_schedule(load_method("dexavatar", lbfgs={"iterations": 3}), None, 8, keep_iterations=True)
+    assert (k.schedule, k.window, k.lbfgs["iterations"]) == ("sequence", 8, 3)
+    s = _with_schedule(load_method("dexavatar_sequence"), None, None)
+    assert (s.window, s.lbfgs["iterations"], s.batch_size) == (16, 60, 16)
+    assert not _with_schedule(load_method("smplifyx"), None, None).temporal
+    with pytest.raises(ValueError, match="temporal preset"):
+        _with_schedule(load_method("smplifyx"), "sequence", None)
+    with pytest.raises(ValueError, match="window must be"):
+        _with_schedule(load_method("dexavatar"), "sequence", -2)

@@ -109,8 +109,15 @@ BAD_FIT_SHARE = 0.05
 #: 39.5 -> 7.5 px but the fitted height stayed at the mean (1.685 m): the pose and depth absorb it.
 FIT_SHAPE_DEFAULT = False
 #: fit_video's schedule for temporal presets when ``schedule=None`` (preset keys ``schedule`` /
-#: ``window``, :mod:`dexavatar.fitting.methods`): see the measurement beside the value.
-VIDEO_SCHEDULE_DEFAULT = {"schedule": "frame", "window": 16}
+#: ``window``, :mod:`dexavatar.fitting.methods`), with ``iterations``: LBFGS iterations a stage of
+#: the sequence windows (used unless the call overrides ``lbfgs.iterations``). Measured (issue 13,
+#: tests/benchmarks/measure_sequence_schedule.py, quick set 16 signs x 16 frames, paired bootstrap
+#: over signs, sequence - frame, mm): windows of 16 at the preset's 30 iterations were worse on the
+#: hands (one window per batch: LHand +0.88 [+0.19, +1.52], RHand +0.25 [-0.27, +0.71], UBody(-F)
+#: -4.20 [-9.73, +0.57]); at 60 iterations no worse anywhere (UBody(-F) -5.85 [-11.49, -1.10],
+#: LHand +0.54 [-0.10, +1.16], RHand -0.41 [-0.92, +0.05]), so that is the default. fit-video's fit
+#: on a rendered 40-frame clip: see tests/benchmarks/bm_video_speed.py.
+VIDEO_SCHEDULE_DEFAULT = {"schedule": "sequence", "window": 16, "iterations": 60}
 
 
 @dataclass
@@ -650,7 +657,9 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         The fit's schedule for a temporal preset: ``"frame"`` (frame after frame, the paper
         protocol) or ``"sequence"`` (windows of ``window`` frames fitted jointly, the temporal
         term inside the window; :func:`~dexavatar.fitting.fit.fit_signs`). None: the preset's own
-        ``schedule`` if it sets ``sequence``, else :data:`VIDEO_SCHEDULE_DEFAULT`.
+        ``schedule`` if it sets ``sequence``, else :data:`VIDEO_SCHEDULE_DEFAULT` (windows of 16
+        frames at 60 LBFGS iterations a stage, chosen by measurement; ``"frame"`` gives the
+        paper protocol).
     shipped_priors : bool
         True (default): a prior missing from ``results/checkpoints`` (or trained with a weaker
         budget than ``train_if_missing``) is taken from the checkpoints shipped with the kit
@@ -699,7 +708,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         method = load_method(method, **(method_overrides or {}))
     elif method_overrides:
         method = load_method(method.source or method.name, **method_overrides)
-    method = _with_schedule(method, schedule, window)
+    user_iterations = "iterations" in ((method_overrides or {}).get("lbfgs") or {})
+    method = _with_schedule(method, schedule, window, keep_iterations=user_iterations)
     held = not free_orientation
     if held and "global_orient" in method.free:
         method = dataclasses.replace(method, options={**method.options,
@@ -752,7 +762,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     report = {
         "source": str(source), "input": inp["kind"], "method": method.name, "frames": T, "fps": inp["fps"],
         "schedule": {"schedule": method.schedule if method.temporal else "independent",
-                     "window": int(method.window) if method.temporal and method.schedule == "sequence" else None},
+                     "window": int(method.window) if method.temporal and method.schedule == "sequence" else None,
+                     "iterations": int(method.lbfgs["iterations"])},
         "image_size": list(kp.image_size), "one_handed": one_handed,
         "seconds": {"read": round(inp["seconds_read"], 3), "detect": round(inp["seconds_detect"], 3),
                     "init": round(t_fit - t_init, 3), "fit": round(seconds_fit, 3)},
@@ -798,19 +809,22 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     return fit
 
 
-def _with_schedule(method, schedule: str | None, window: int | None):
+def _with_schedule(method, schedule: str | None, window: int | None, keep_iterations: bool = False):
     """``method`` with the fit schedule of :func:`fit_video` (its ``schedule`` / ``window``
-    arguments, else a sequence the preset names, else :data:`VIDEO_SCHEDULE_DEFAULT`); presets
-    without the temporal term fit frames independently and are returned unchanged."""
+    arguments, else a sequence the preset names, else :data:`VIDEO_SCHEDULE_DEFAULT`, whose
+    ``iterations`` apply to a sequence schedule the preset does not name itself unless
+    ``keep_iterations``); presets without the temporal term fit frames independently and are
+    returned unchanged."""
     if not method.temporal:
         if schedule == "sequence":
             raise ValueError(f"schedule 'sequence' needs a temporal preset; {method.name!r} fits frames independently")
         return method
+    default = {k: v for k, v in VIDEO_SCHEDULE_DEFAULT.items() if k != "iterations"}
+    own = method.schedule == "sequence"  # the preset names its sequence schedule (and its iterations)
     if schedule is None:
-        chosen = (dict(schedule=method.schedule, window=method.window) if method.schedule == "sequence"
-                  else dict(VIDEO_SCHEDULE_DEFAULT))
+        chosen = dict(schedule=method.schedule, window=method.window) if own else dict(default)
     else:
-        chosen = {"schedule": schedule, "window": method.window if method.schedule == "sequence" else VIDEO_SCHEDULE_DEFAULT["window"]}
+        chosen = {"schedule": schedule, "window": method.window if own else default["window"]}
     if window is not None:
         chosen["window"] = window
     if chosen["schedule"] not in ("frame", "sequence"):
@@ -820,7 +834,11 @@ def _with_schedule(method, schedule: str | None, window: int | None):
     if chosen["schedule"] == "sequence" and method.lbfgs.get("optimizer") != "torch":
         raise ValueError(f"schedule 'sequence' needs lbfgs.optimizer 'torch'; the preset {method.name!r} has "
                          f"{method.lbfgs.get('optimizer')!r} (independent per-frame problems)")
-    return dataclasses.replace(method, options={**method.options, **chosen})
+    options = {**method.options, **chosen}
+    iters = VIDEO_SCHEDULE_DEFAULT.get("iterations")
+    if chosen["schedule"] == "sequence" and not own and not keep_iterations and iters:
+        options["lbfgs"] = {**method.lbfgs, "iterations": int(iters)}
+    return dataclasses.replace(method, options=options)
 
 
 # ---------------------------------------------------------------------------- notebook views

@@ -12,3 +12,10 @@ label: DexAvatar (sequence)
 description: DexAvatar with windows of frames fitted jointly (temporal term inside the window)
 schedule: sequence
 window: 16
+batch_size: 16       # one 16-frame window per batch (what fit-video's single clip gives)
+lbfgs:
+  iterations: 60     # measured on the quick set (16 signs x 16 frames, paired bootstrap over signs,
+                     # this preset - dexavatar, mm): at 30 iterations the hands were worse (LHand +0.88
+                     # [+0.19, +1.52]); at 60: UBody(-F) -5.85 [-11.49, -1.10], LHand +0.54 [-0.10, +1.16],
+                     # RHand -0.41 [-0.92, +0.05] (no worse). Frame-after-frame batches all signs' frame t,
+                     # so on a set of many signs it is the faster schedule; the sequence wins on one clip.

@@ -23,7 +23,8 @@ import torch
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=40, help="frames of the rendered clip (>= 40 for the issue's figure)")
-    ap.add_argument("--window", type=int, nargs="+", default=[16, 0], help="sequence windows to time (0: whole clip)")
+    ap.add_argument("--window", type=int, nargs="*", default=[],
+                    help="also time sequence windows of these sizes at the preset's 30 iterations (0: whole clip)")
     ap.add_argument("--signs", type=int, default=4)
     ap.add_argument("--sign-frames", type=int, default=8)
     ap.add_argument("--skip-video", action="store_true")
@@ -49,15 +50,20 @@ def main() -> None:
             print(f"fit-video on a rendered clip of {args.frames} frames (demo_clip, {time.perf_counter() - t0:.1f} s "
                   f"to render); DexAvatar preset, {base.num_stages} stages x {base.lbfgs['iterations']} iterations",
                   flush=True)
-            runs = [("frame", None)] + [("sequence", w) for w in args.window]
-            for schedule, window in runs:
+            # fit-video's default (VIDEO_SCHEDULE_DEFAULT), the paper's frame after frame, extra windows
+            runs = [(None, None, None), ("frame", None, None)] + [("sequence", w, 30) for w in args.window]
+            for schedule, window, iters in runs:
                 t0 = time.perf_counter()
                 fit = fit_video(clip, out=None, body_model=model, priors=priors, progress=False, export=False,
-                                videos=False, schedule=schedule, window=window)
+                                videos=False, schedule=schedule, window=window,
+                                method_overrides={"lbfgs": {"iterations": iters}} if iters else None)
                 r = fit.report
                 spf, rep = r["seconds_per_frame"], r["reprojection_px"]
-                label = schedule if window is None else f"sequence, window {window or 'all'}"
-                print(f"  {label:26s} fit {spf['fit']:6.3f} s/frame (+ init {spf['init']:.3f}, detection "
+                sch = r["schedule"]
+                label = (f"{'default: ' if schedule is None else ''}{sch['schedule']}"
+                         + (f", window {sch['window'] or 'all'}" if sch["window"] is not None else "")
+                         + f", {sch['iterations']} it")
+                print(f"  {label:36s} fit {spf['fit']:6.3f} s/frame (+ init {spf['init']:.3f}, detection "
                       f"{spf['detection']:.3f}); reprojection all {rep['all']:.2f} px, body {rep['body']:.2f}, "
                       f"hands {rep['hands']:.2f}; wall {time.perf_counter() - t0:.1f} s", flush=True)
 

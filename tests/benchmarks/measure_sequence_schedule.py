@@ -18,6 +18,8 @@ def main(argv=None):
     ap.add_argument("--window", type=int, nargs="+", default=[16])
     ap.add_argument("--batch", type=int, nargs="+", default=[64])
     ap.add_argument("--preset", default="dexavatar")
+    ap.add_argument("--iterations", type=int, nargs="+", default=[None],
+                    help="LBFGS iterations a stage of the sequence runs (default: the preset's)")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     from dexavatar.body_model import load_body_model
@@ -30,8 +32,11 @@ def main(argv=None):
     runs = {"frame": run_method(a.preset, src, model, progress=False)}
     for w in a.window:
         for bs in a.batch:
-            m = load_method(a.preset, schedule="sequence", window=w, batch_size=bs)
-            runs[f"sequence W={w} batch={bs}"] = run_method(m, src, model, progress=False)
+            for it in a.iterations:
+                extra = {"lbfgs": {"iterations": it}} if it else {}
+                m = load_method(a.preset, schedule="sequence", window=w, batch_size=bs, **extra)
+                runs[f"sequence W={w} batch={bs}" + (f" iter={it}" if it else "")] = run_method(m, src, model,
+                                                                                                 progress=False)
     regions = ("UBody(-F)", "LHand", "RHand")
     print(f"{a.preset} on {src.label} ({src.num_frames} frames), torch threads 1")
     for name, r in runs.items():
