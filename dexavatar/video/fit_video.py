@@ -116,7 +116,10 @@ FIT_SHAPE_DEFAULT = False
 #: hands (one window per batch: LHand +0.88 [+0.19, +1.52], RHand +0.25 [-0.27, +0.71], UBody(-F)
 #: -4.20 [-9.73, +0.57]); at 60 iterations no worse anywhere (UBody(-F) -5.85 [-11.49, -1.10],
 #: LHand +0.54 [-0.10, +1.16], RHand -0.41 [-0.92, +0.05]), so that is the default. fit-video's fit
-#: on a rendered 40-frame clip: see tests/benchmarks/bm_video_speed.py.
+#: on a rendered 40-frame clip (tests/benchmarks/bm_video_speed.py, 2 cores, one thread, machine
+#: otherwise idle): this default 2.31 s/frame (reprojection all / body / hands 3.07 / 8.02 / 1.78 px),
+#: frame after frame 3.12 s/frame (3.11 / 7.75 / 1.90 px), windows of 16 at 30 iterations 1.31
+#: s/frame (3.61 / 8.59 / 2.30 px).
 VIDEO_SCHEDULE_DEFAULT = {"schedule": "sequence", "window": 16, "iterations": 60}
 
 
