@@ -83,7 +83,7 @@ def main() -> None:
                 t0 = time.perf_counter()
                 fit_signs(src.observations, m, model, priors=pr, progress=False)
                 dt = time.perf_counter() - t0
-                what = name + (f" (sequence, window {extra['window']})" if extra else
+                what = name + (f" (sequence, window {extra['window']}, {m.lbfgs['iterations']} it)" if extra else
                                (" (frame after frame)" if m.temporal else " (independent frames)"))
                 print(f"  {what:36s} L_pen {'on ' if pen else 'off'}  {dt / n:6.3f} s/frame  ({dt:.1f} s)", flush=True)
     print("aims (issue 13): fit-video <= 0.5 s/frame; DexAvatar batched <= 0.2 s/frame with L_pen (2 cores)")
