@@ -77,7 +77,7 @@ from dexavatar.video.upright import body_tilt, tilt_summary
 
 __all__ = ["VideoFit", "fit_video", "load_video_input", "fit_quality", "BAD_FIT_SHARE", "FIT_SHAPE_DEFAULT",
            "plot_hand_detection", "initialise", "demo_clip", "per_frame_reprojection",
-           "BODY_INIT_OVERRIDES", "KEYPOINT_SUFFIXES", "overlay_strip", "plot_reprojection", "plot_losses"]
+           "BODY_INIT_OVERRIDES", "KEYPOINT_SUFFIXES", "VIDEO_SCHEDULE_DEFAULT", "overlay_strip", "plot_reprojection", "plot_losses"]
 
 #: Overrides of the DexAvatar preset for the body initialisation (one stage: data on the torso /
 #: arm / face points + the body latent prior; body latent and translation free, the global
@@ -112,6 +112,19 @@ BAD_FIT_SHARE = 0.05
 #: body 18.0 -> 17.2); on a rendered signer 20 % taller (tiny priors) the shape stage's own error fell
 #: 39.5 -> 7.5 px but the fitted height stayed at the mean (1.685 m): the pose and depth absorb it.
 FIT_SHAPE_DEFAULT = False
+#: fit_video's schedule for temporal presets when ``schedule=None`` (preset keys ``schedule`` /
+#: ``window``, :mod:`dexavatar.fitting.methods`), with ``iterations``: LBFGS iterations a stage of
+#: the sequence windows (used unless the call overrides ``lbfgs.iterations``). Measured (issue 13,
+#: tests/benchmarks/measure_sequence_schedule.py, quick set 16 signs x 16 frames, paired bootstrap
+#: over signs, sequence - frame, mm): windows of 16 at the preset's 30 iterations were worse on the
+#: hands (one window per batch: LHand +0.88 [+0.19, +1.52], RHand +0.25 [-0.27, +0.71], UBody(-F)
+#: -4.20 [-9.73, +0.57]); at 60 iterations no worse anywhere (UBody(-F) -5.85 [-11.49, -1.10],
+#: LHand +0.54 [-0.10, +1.16], RHand -0.41 [-0.92, +0.05]), so that is the default. fit-video's fit
+#: on a rendered 40-frame clip (tests/benchmarks/bm_video_speed.py, 2 cores, one thread, machine
+#: otherwise idle): this default 2.31 s/frame (reprojection all / body / hands 3.07 / 8.02 / 1.78 px),
+#: frame after frame 3.12 s/frame (3.11 / 7.75 / 1.90 px), windows of 16 at 30 iterations 1.31
+#: s/frame (3.61 / 8.59 / 2.30 px).
+VIDEO_SCHEDULE_DEFAULT = {"schedule": "sequence", "window": 16, "iterations": 60}
 
 
 @dataclass
@@ -597,7 +610,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
               method_overrides: dict | None = None, free_orientation: bool = False,
               orientation_sigma_deg: dict | None = None, hip_conf: float = 0.6, keypoints=None,
               hand_fallback: bool = True, fit_shape: bool | None = None,
-              bad_fit_share: float = BAD_FIT_SHARE, whole_body: str | bool | None = "auto") -> VideoFit:
+              bad_fit_share: float = BAD_FIT_SHARE, whole_body: str | bool | None = "auto",
+              schedule: str | None = None, window: int | None = None, shipped_priors: bool = True) -> VideoFit:
     """Fit SMPL-X to a video (or its keypoints) on a CPU; see the module doc for the steps.
 
     Parameters
@@ -671,6 +685,17 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         sign-language body prior is replaced by the generic full-body one
         (:func:`~dexavatar.video.whole_body.whole_body_method`; ``priors["whole_body"]``, when
         given, is used as that prior).
+    schedule, window : str, int, optional
+        The fit's schedule for a temporal preset: ``"frame"`` (frame after frame, the paper
+        protocol) or ``"sequence"`` (windows of ``window`` frames fitted jointly, the temporal
+        term inside the window; :func:`~dexavatar.fitting.fit.fit_signs`). None: the preset's own
+        ``schedule`` if it sets ``sequence``, else :data:`VIDEO_SCHEDULE_DEFAULT` (windows of 16
+        frames at 60 LBFGS iterations a stage, chosen by measurement; ``"frame"`` gives the
+        paper protocol).
+    shipped_priors : bool
+        True (default): a prior missing from ``results/checkpoints`` (or trained with a weaker
+        budget than ``train_if_missing``) is taken from the checkpoints shipped with the kit
+        (:mod:`dexavatar.priors.ready`) instead of being trained; False: trained.
 
     Returns
     -------
@@ -717,6 +742,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         method = load_method(method, **(method_overrides or {}))
     elif method_overrides:
         method = load_method(method.source or method.name, **method_overrides)
+    user_iterations = "iterations" in ((method_overrides or {}).get("lbfgs") or {})
+    method = _with_schedule(method, schedule, window, keep_iterations=user_iterations)
     held = not free_orientation
     if held and "global_orient" in method.free:
         method = dataclasses.replace(method, options={**method.options,
@@ -744,7 +771,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
 
         body_model = load_body_model()
     if priors is None:
-        priors = load_priors(method, body_model, train_if_missing=train_if_missing, progress=progress)
+        priors = load_priors(method, body_model, train_if_missing=train_if_missing, progress=progress,
+                             shipped=shipped_priors)
     elif method.body_prior != own_prior:
         priors = whole_body_priors(method, priors, body_model, train_if_missing, progress)
     t_init = time.perf_counter()
@@ -776,6 +804,9 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
             counts[x] = counts.get(x, 0) + 1
     report = {
         "source": str(source), "input": inp["kind"], "method": method.name, "frames": T, "fps": inp["fps"],
+        "schedule": {"schedule": method.schedule if method.temporal else "independent",
+                     "window": int(method.window) if method.temporal and method.schedule == "sequence" else None,
+                     "iterations": int(method.lbfgs["iterations"])},
         "image_size": list(kp.image_size), "one_handed": one_handed,
         "seconds": {"read": round(inp["seconds_read"], 3), "detect": round(inp["seconds_detect"], 3),
                     "init": round(t_fit - t_init, 3), "fit": round(seconds_fit, 3)},
@@ -822,6 +853,38 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     fit.out = out
     fit.files = {k: out / Path(p).name for k, p in files.items()} | {"report": out / "report.json"}
     return fit
+
+
+def _with_schedule(method, schedule: str | None, window: int | None, keep_iterations: bool = False):
+    """``method`` with the fit schedule of :func:`fit_video` (its ``schedule`` / ``window``
+    arguments, else a sequence the preset names, else :data:`VIDEO_SCHEDULE_DEFAULT`, whose
+    ``iterations`` apply to a sequence schedule the preset does not name itself unless
+    ``keep_iterations``); presets without the temporal term fit frames independently and are
+    returned unchanged."""
+    if not method.temporal:
+        if schedule == "sequence":
+            raise ValueError(f"schedule 'sequence' needs a temporal preset; {method.name!r} fits frames independently")
+        return method
+    default = {k: v for k, v in VIDEO_SCHEDULE_DEFAULT.items() if k != "iterations"}
+    own = method.schedule == "sequence"  # the preset names its sequence schedule (and its iterations)
+    if schedule is None:
+        chosen = dict(schedule=method.schedule, window=method.window) if own else dict(default)
+    else:
+        chosen = {"schedule": schedule, "window": method.window if own else default["window"]}
+    if window is not None:
+        chosen["window"] = window
+    if chosen["schedule"] not in ("frame", "sequence"):
+        raise ValueError(f"schedule must be 'frame' or 'sequence', got {chosen['schedule']!r}")
+    if not isinstance(chosen["window"], int) or chosen["window"] < 0:
+        raise ValueError(f"window must be a whole number of frames >= 1 (0: the whole clip), got {chosen['window']!r}")
+    if chosen["schedule"] == "sequence" and method.lbfgs.get("optimizer") != "torch":
+        raise ValueError(f"schedule 'sequence' needs lbfgs.optimizer 'torch'; the preset {method.name!r} has "
+                         f"{method.lbfgs.get('optimizer')!r} (independent per-frame problems)")
+    options = {**method.options, **chosen}
+    iters = VIDEO_SCHEDULE_DEFAULT.get("iterations")
+    if chosen["schedule"] == "sequence" and not own and not keep_iterations and iters:
+        options["lbfgs"] = {**method.lbfgs, "iterations": int(iters)}
+    return dataclasses.replace(method, options=options)
 
 
 # ---------------------------------------------------------------------------- notebook views
