@@ -171,8 +171,9 @@ def find_collisions(vertices, faces, face_labels=None, candidate_pairs=None,
         candidate_pairs = [(int(a), int(b)) for i, a in enumerate(groups) for b in groups[i + 1:]]
     span = {int(g): (int(s0), int(s1)) for g, s0, s1 in zip(groups, starts, ends)}
     idx = {g: order[s0:s1] for g, (s0, s1) in span.items()}  # each group's triangles, ascending
-    tri = v[F[order]]  # (F, 3, 3), grouped
-    tlo, thi = tri.min(axis=1), tri.max(axis=1)  # per-triangle boxes (F, 3), grouped
+    Fo = F[order]  # grouped; the boxes elementwise over the 3 corners (faster than a reduce over axis 1)
+    c0, c1, c2 = v[Fo[:, 0]], v[Fo[:, 1]], v[Fo[:, 2]]
+    tlo, thi = np.minimum(np.minimum(c0, c1), c2), np.maximum(np.maximum(c0, c1), c2)  # (F, 3) per triangle
     glo, ghi = np.minimum.reduceat(tlo, starts, axis=0), np.maximum.reduceat(thi, starts, axis=0)
     pos = {int(g): k for k, g in enumerate(groups)}
     cand = [(int(a), int(b)) for a, b in candidate_pairs if a in pos and b in pos]
