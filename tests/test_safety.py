@@ -335,8 +335,9 @@ def test_defect8_fit_announces_prior_training_and_takes_a_budget(tmp_path, monke
     monkeypatch.setenv("DEXAVATAR_RESULTS", str(tmp_path / "results"))
     method = tmp_path / "fast.yaml"
     method.write_text("base: dexavatar\nlbfgs: {iterations: 2}\n")
+    # the priors shipped with the kit would be used (announced); --no-shipped-priors trains them
     code = main(["fit", "synthetic:tiny", "--out", str(tmp_path / "fits"), "--method", str(method),
-                 "--signs", "E001_symmetric_L", "--prior-budget", "tiny", "--no-progress"])
+                 "--signs", "E001_symmetric_L", "--prior-budget", "tiny", "--no-progress", "--no-shipped-priors"])
     cap = capsys.readouterr()
     assert code == 0, cap.err
     assert "training the body prior signbposer_f+bio_z33_b1.5 with the 'tiny' budget" in cap.err
