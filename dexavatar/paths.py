@@ -11,10 +11,13 @@ ask this module. Environment variables override the defaults:
 """
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 
 __all__ = [
+    "positive_int_env",
+    "scoped_env",
     "REPO_ROOT",
     "PACKAGE_ROOT",
     "cache_dir",
@@ -119,3 +122,34 @@ def checkpoints_dir() -> Path:
 def checkpoint_path(name: str) -> Path:
     """``results/checkpoints/NAME.pt``."""
     return checkpoints_dir() / f"{name}.pt"
+
+
+def positive_int_env(name: str, default: int, what: str) -> int:
+    """``$name`` as a positive integer (``default`` when unset or empty); a clear error naming the
+    variable and ``what`` it sets otherwise."""
+    raw = os.environ.get(name, "")
+    if not raw:
+        return default
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ValueError(f"{name} must be a positive integer ({what}), got {raw!r}")
+    return n
+
+
+@contextlib.contextmanager
+def scoped_env(values: dict):
+    """Set the environment variables ``values`` for the ``with`` block, then put back what was
+    there before (unset ones are unset again)."""
+    saved = {k: os.environ.get(k) for k in values}
+    os.environ.update({k: str(v) for k, v in values.items()})
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v

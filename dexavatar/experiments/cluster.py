@@ -29,6 +29,8 @@ import os
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from dexavatar.paths import positive_int_env, scoped_env
+
 __all__ = ["SCHEDULER_ENV", "scheduler_setting", "get_client", "close_client", "run_units", "describe",
            "local_workers", "shared_scheduler", "jobqueue_spec"]
 
@@ -42,14 +44,8 @@ _STATE: dict = {"client": None, "cluster": None, "setting": None}
 
 def local_workers() -> int:
     """Worker processes of the default LocalCluster: ``$DEXAVATAR_WORKERS`` or the usable cores."""
-    raw = os.environ.get("DEXAVATAR_WORKERS", "")
-    if raw:
-        try:
-            n = int(raw)
-        except ValueError:
-            n = 0
-        if n < 1:
-            raise ValueError(f"DEXAVATAR_WORKERS must be a positive integer (worker processes), got {raw!r}")
+    n = positive_int_env("DEXAVATAR_WORKERS", 0, "worker processes")
+    if n:
         return n
     try:
         return max(1, len(os.sched_getaffinity(0)))
@@ -177,20 +173,13 @@ def shared_scheduler(scheduler: str | None = None):
     for the processes started inside (the notebook kernels of a reproduce run), so they share its
     workers instead of each starting a cluster. Yields the setting the kernels see."""
     s = scheduler_setting(scheduler)
-    old = os.environ.get(SCHEDULER_ENV)
-    value = "serial"
-    if s != "serial":
-        value = get_client(s).scheduler.address
-    os.environ[SCHEDULER_ENV] = value
+    value = "serial" if s == "serial" else get_client(s).scheduler.address
     try:
-        yield value
+        with scoped_env({SCHEDULER_ENV: value}):
+            yield value
     finally:
         if s != "serial":
             close_client()
-        if old is None:
-            os.environ.pop(SCHEDULER_ENV, None)
-        else:
-            os.environ[SCHEDULER_ENV] = old
 
 
 def run_units(fn: Callable, units: Sequence[tuple], shared: dict | None = None, scheduler: str | None = None,

@@ -235,7 +235,6 @@ def train_prior_unit(name: str, budget: str, threads: int, model=None) -> bytes:
     :func:`~dexavatar.fitting.fit.load_priors` would train) in a scratch results folder, with
     ``threads`` torch threads; the checkpoint file's bytes (the caller saves them, so workers
     need no shared disk). Runs on Dask workers."""
-    import os
     import tempfile
 
     import torch
@@ -245,17 +244,9 @@ def train_prior_unit(name: str, budget: str, threads: int, model=None) -> bytes:
 
     if torch.get_num_threads() != threads:
         torch.set_num_threads(threads)
-    old = os.environ.get("DEXAVATAR_RESULTS")
-    with tempfile.TemporaryDirectory(prefix="dexavatar-prior-") as tmp:
-        os.environ["DEXAVATAR_RESULTS"] = tmp
-        try:
-            load_or_train_prior(_config_from_name(name), model, training=budget, at_least=budget)
-            return paths.checkpoint_path(name).read_bytes()
-        finally:
-            if old is None:
-                os.environ.pop("DEXAVATAR_RESULTS", None)
-            else:
-                os.environ["DEXAVATAR_RESULTS"] = old
+    with tempfile.TemporaryDirectory(prefix="dexavatar-prior-") as tmp, paths.scoped_env({"DEXAVATAR_RESULTS": tmp}):
+        load_or_train_prior(_config_from_name(name), model, training=budget, at_least=budget)
+        return paths.checkpoint_path(name).read_bytes()
 
 
 def train_missing_priors(methods, model, budget: str | None, scheduler: str | None = None,

@@ -81,6 +81,22 @@ def _hand_found(conf_hand: np.ndarray) -> np.ndarray:
     return (conf_hand > HAND_MIN_CONF).mean(-1) >= 0.5
 
 
+def _sign_points(o, a: dict) -> tuple:
+    """One sign: per point ``(T, 133)`` the detection's distance (px) to the true projection, whether
+    it counts (a detected body point / a point of a found hand, true projection in the image),
+    whether the true projection is in the image, and the confidences."""
+    gt = np.asarray(a["gt_kp2d"], np.float64)
+    valid = np.asarray(a["kp_valid"], bool)
+    W, H = o.image_size
+    inside = (gt[..., 0] >= 0) & (gt[..., 0] < W) & (gt[..., 1] >= 0) & (gt[..., 1] < H) & valid[None]
+    conf = np.asarray(o.conf, np.float64)
+    used = np.zeros_like(inside)
+    used[:, BODY] = inside[:, BODY] & (conf[:, BODY] > BODY_MIN_CONF)
+    for sl in HANDS.values():
+        used[:, sl] = _hand_found(conf[:, sl])[:, None] & inside[:, sl] & (conf[:, sl] > HAND_MIN_CONF)
+    return np.linalg.norm(np.asarray(o.kp2d, np.float64) - gt, axis=-1), used, inside, conf
+
+
 def detection_metrics(observations, eval_set) -> dict:
     """2D detection quality of ``observations`` against ``eval_set``'s ground-truth projections.
 
@@ -93,21 +109,12 @@ def detection_metrics(observations, eval_set) -> dict:
     body_err, hand_err = [], []
     found = {s: [] for s in HANDS}
     for i, o in enumerate(observations):
-        a = eval_set.sign(i)
-        gt = np.asarray(a["gt_kp2d"], np.float64)
-        valid = np.asarray(a["kp_valid"], bool)
-        W, H = o.image_size
-        inside = (gt[..., 0] >= 0) & (gt[..., 0] < W) & (gt[..., 1] >= 0) & (gt[..., 1] < H) & valid[None]
-        err = np.linalg.norm(np.asarray(o.kp2d, np.float64) - gt, axis=-1)
-        conf = np.asarray(o.conf, np.float64)
-        b = inside[:, BODY] & (conf[:, BODY] > BODY_MIN_CONF)
-        body_err.append(err[:, BODY][b])
+        err, used, inside, conf = _sign_points(o, eval_set.sign(i))
+        body_err.append(err[:, BODY][used[:, BODY]])
         for side, sl in HANDS.items():
             ok = inside[:, sl].mean(-1) >= 0.5
-            f = _hand_found(conf[:, sl])
-            found[side].append(f[ok])
-            pts = f[:, None] & inside[:, sl] & (conf[:, sl] > HAND_MIN_CONF)
-            hand_err.append(err[:, sl][pts])
+            found[side].append(_hand_found(conf[:, sl])[ok])
+            hand_err.append(err[:, sl][used[:, sl]])
     be, he = np.concatenate(body_err), np.concatenate(hand_err)
     allerr = np.concatenate([be, he])
     out = {"kp_error_px": float(allerr.mean()) if allerr.size else float("nan"),
@@ -131,17 +138,8 @@ def _point_errors(observations, eval_set) -> tuple[np.ndarray, np.ndarray]:
     detected body point / a point of a found hand, true projection in the image)."""
     errs, used = [], []
     for i, o in enumerate(observations):
-        a = eval_set.sign(i)
-        gt = np.asarray(a["gt_kp2d"], np.float64)
-        valid = np.asarray(a["kp_valid"], bool)
-        W, H = o.image_size
-        inside = (gt[..., 0] >= 0) & (gt[..., 0] < W) & (gt[..., 1] >= 0) & (gt[..., 1] < H) & valid[None]
-        conf = np.asarray(o.conf, np.float64)
-        m = np.zeros_like(inside)
-        m[:, BODY] = inside[:, BODY] & (conf[:, BODY] > BODY_MIN_CONF)
-        for sl in HANDS.values():
-            m[:, sl] = _hand_found(conf[:, sl])[:, None] & inside[:, sl] & (conf[:, sl] > HAND_MIN_CONF)
-        errs.append(np.linalg.norm(np.asarray(o.kp2d, np.float64) - gt, axis=-1))
+        err, m, _, _ = _sign_points(o, eval_set.sign(i))
+        errs.append(err)
         used.append(m)
     return np.concatenate(errs), np.concatenate(used)
 

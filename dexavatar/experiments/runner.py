@@ -94,14 +94,7 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 def kernel_threads() -> int:
     """Torch / BLAS threads of the notebook kernels: ``$DEXAVATAR_THREADS`` or 1."""
-    raw = os.environ.get("DEXAVATAR_THREADS", "1")
-    try:
-        n = int(raw)
-    except ValueError:
-        n = 0
-    if n < 1:
-        raise ValueError(f"DEXAVATAR_THREADS must be a positive integer (threads of each notebook kernel), got {raw!r}")
-    return n
+    return paths.positive_int_env("DEXAVATAR_THREADS", 1, "threads of each notebook kernel")
 
 
 class CurrentInterpreterKernelManager(AsyncKernelManager):

@@ -111,22 +111,12 @@ def run_sweep(runs: list[SweepRun], results_dir: str | Path, base: dict | None =
 def sweep_unit(run: SweepRun, base: dict, root: str, results_root: str) -> dict:
     """One sweep configuration: notebook 03 into ``root/<run name>/`` (checkpoint under
     ``<results_root>/checkpoints/sweeps/``); its table row. Runs on Dask workers too."""
-    import os
-
     from dexavatar.experiments.cluster import SCHEDULER_ENV
+    from dexavatar.paths import scoped_env
 
     # the sweep's kernel reads the caller's results root, and never waits on the cluster running it
-    env = {"DEXAVATAR_RESULTS": results_root, SCHEDULER_ENV: "serial"}
-    saved = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
-    try:
+    with scoped_env({"DEXAVATAR_RESULTS": results_root, SCHEDULER_ENV: "serial"}):
         return _sweep_row(run, base, root)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
 
 
 def _sweep_row(run: SweepRun, base: dict, root: str) -> dict:
