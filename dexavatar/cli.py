@@ -174,7 +174,7 @@ def _announce_prior_training(method, budget: str | None, shipped: bool = False) 
     budget than ``budget``), with what budget, and how to avoid it."""
     from .priors.explore import BUDGET_RANK, checkpoint_budget
 
-    from .fitting.fit import _config_from_name
+    from .priors.models import prior_config_from_name
     from .priors.ready import shipped_checkpoint
 
     if not budget:
@@ -183,7 +183,7 @@ def _announce_prior_training(method, budget: str | None, shipped: bool = False) 
         name = getattr(method, f"{part}_prior", None)
         if not name:
             continue
-        if shipped and shipped_checkpoint(name, at_least=budget, config=_config_from_name(name)) is not None:
+        if shipped and shipped_checkpoint(name, at_least=budget, config=prior_config_from_name(name)) is not None:
             continue  # load_priors takes the shipped one (and says so) if results/ lacks it
         path = paths.checkpoint_path(name)
         if path.exists():
@@ -200,7 +200,7 @@ def _announce_prior_training(method, budget: str | None, shipped: bool = False) 
 
 def _cmd_fit(args: argparse.Namespace) -> int:
     from .body_model import load_body_model
-    from .data.detections import check_keypoint_range
+    from .io.detections import check_keypoint_range
     from .fitting.fit import fit_signs, load_priors, reprojection_error
     from .fitting.methods import load_method
     from .fitting.outputs import save_fit
@@ -271,7 +271,7 @@ _FIT_OUTPUT = ("run.json", "*/fit.json")
 
 def _read_sign_frames(sign_dir: Path, obs):
     """The sign's frames (images/<frame:06d>.png) for overlays, or None when absent."""
-    from .data.sgnify import IMAGE_EXTS
+    from .io.sgnify import IMAGE_EXTS
 
     import imageio.v3 as iio
     import numpy as np
@@ -342,7 +342,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from .experiments.check import compare_results, format_differences, reference_results
-    from .experiments.runner import resolve_notebook, reproduce
+    from .experiments.reproduction import reproduce
+    from .experiments.runner import resolve_notebook
 
     reference = None
     if args.check:  # read the committed numbers before the run overwrites them

@@ -12,7 +12,7 @@ import torch
 from dexavatar import camera as cam
 from dexavatar import render
 from dexavatar.body_model import joint_maps
-from dexavatar.body_model.poses import demo_pose
+from dexavatar.anatomy.poses import demo_pose
 from dexavatar.body_model.regions import REGION_NAMES, region_labels, vertex_regions
 
 __all__ = [
@@ -185,7 +185,7 @@ def render_joint_map(model, layout: str = "coco_wholebody", params=None) -> np.n
 
 
 def render_poses(model, names=("t_pose", "signer_space", "fist", "point"), betas=None) -> np.ndarray:
-    """Named demonstration poses side by side (see :mod:`dexavatar.body_model.poses`)."""
+    """Named demonstration poses side by side (see :mod:`dexavatar.anatomy.poses`)."""
     images = []
     for name in names:
         params = demo_pose(name, model)
@@ -254,8 +254,8 @@ def render_hand_comparison(model, side: str, poses: dict, frame: int = 0) -> np.
 
 def render_rectification_examples(model, rect, side: str = "right", n: int = 3) -> np.ndarray:
     """Rows of raw / rectified (/ clean) renders of the ``n`` most-corrected frames of one hand
-    (``rect``: :class:`dexavatar.data.cleaning.HandCorpusRectification`)."""
-    from dexavatar.data.cleaning import hand_examples
+    (``rect``: :class:`dexavatar.priors.cleaning.HandCorpusRectification`)."""
+    from dexavatar.priors.cleaning import hand_examples
 
     poses = {"raw": rect.raw[side], "rectified": rect.rectified[side]}
     if rect.clean[side] is not None:

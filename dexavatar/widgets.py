@@ -77,7 +77,7 @@ class MeshView:
 
 def mesh_view(body_model, pose: str | dict = "signer_space", title: str | None = None) -> MeshView:
     """An inline, rotatable 3D view of the body in a named demo pose (or a parameter dict)."""
-    from dexavatar.body_model.poses import demo_pose
+    from dexavatar.anatomy.poses import demo_pose
 
     params = demo_pose(pose, body_model) if isinstance(pose, str) else pose
     name = title if title is not None else (pose.replace("_", " ") if isinstance(pose, str) else "")
@@ -110,7 +110,7 @@ def body_panel(body_model, pose: str = "arms_down", joints: Sequence[str] = PANE
     (degrees, added to ``pose``), move the first ``n_betas`` shape coefficients."""
     import ipywidgets as w
     from dexavatar.body_model import joint_index
-    from dexavatar.body_model.poses import demo_pose
+    from dexavatar.anatomy.poses import demo_pose
 
     base = demo_pose(pose, body_model)
     n_betas = min(int(n_betas), int(getattr(body_model, "num_betas", n_betas)))

@@ -1,6 +1,6 @@
 # 09_robustness: Supp. 7 (qualitative in the paper), quantified from images: each evaluation frame is
 # rendered, corrupted (motion blur along the frame's image motion / patches over the hands and face /
-# sensor noise; dexavatar.data.image_corruption.IMAGE_LEVELS), MediaPipe detects the keypoints on it, the
+# sensor noise; dexavatar.synthetic.corruption.IMAGE_LEVELS), MediaPipe detects the keypoints on it, the
 # simulated regressors degrade with the same level, and SMPLify-X, EVA*-like and DexAvatar are fitted.
 # Measured on this branch (2 cores shared with other jobs, load 2-7): MediaPipe Holistic 0.12-0.22 s a
 # 514x300 frame on clean / light levels, 0.03-0.09 s where it finds no hands (heavy levels); rendering

@@ -13,7 +13,7 @@ from dexavatar.anatomy import (
     rectify_hands, violations,
 )
 from dexavatar.body_model import joint_index
-from dexavatar.body_model.poses import demo_pose, handshape_angles
+from dexavatar.anatomy.poses import demo_handshape_angles, demo_pose
 
 
 @pytest.fixture(scope="module")
@@ -213,7 +213,7 @@ def test_precision_recall():
 def test_flat_hand_and_fist_lie_inside_the_hand_limits(hf, side):
     limits = load_hand_limits()
     flat = torch.zeros(1, 15, 3, dtype=torch.float64)
-    fist = hand_angles_to_pose(torch.as_tensor(handshape_angles("fist"))[None], side, hf)
+    fist = hand_angles_to_pose(torch.as_tensor(demo_handshape_angles("fist"))[None], side, hf)
     for name, pose in (("flat", flat), ("fist", fist)):
         excess = violations(hand_pose_to_angles(pose, side, hf), limits, tolerance=1e-6)
         assert torch.all(excess == 0), f"{side} {name}: {[HAND_JOINTS[i] for i in torch.nonzero(excess.abs().sum(-1)[0]).flatten()]}"
@@ -306,7 +306,7 @@ def test_flat_relaxed_and_fist_pass_the_hand_table_in_mano_frames(body_model64, 
     mano = hand_frames(body_model64, "mano", relaxed=relaxed)
     limits = load_hand_limits()
     flat = torch.zeros(1, 15, 3, dtype=torch.float64)
-    fist = hand_angles_to_pose(torch.as_tensor(handshape_angles("fist"))[None], side, frames)
+    fist = hand_angles_to_pose(torch.as_tensor(demo_handshape_angles("fist"))[None], side, frames)
     for name, pose in (("flat", flat), ("relaxed", relaxed[side][None]), ("fist", fist)):
         angles = hand_pose_to_angles(pose, side, mano)
         excess = violations(angles, limits, tolerance=1e-6)

@@ -82,6 +82,7 @@ def test_reference_comes_from_the_commit_not_the_disk(tmp_path):
 
 
 def test_cli_check_reports_and_fails_on_a_difference(tmp_path, monkeypatch, capsys):
+    from dexavatar.experiments import reproduction as reproduce_mod
     from dexavatar.experiments import runner
 
     _write(tmp_path)
@@ -91,14 +92,14 @@ def test_cli_check_reports_and_fails_on_a_difference(tmp_path, monkeypatch, caps
         _write(tmp_path, TABLE.replace("12.5", "12.6"))
         return [runner.RunRecord("06_main_table", "ok", 1.0, tmp_path / "06_main_table")]
 
-    monkeypatch.setattr(runner, "reproduce", fake_reproduce)
+    monkeypatch.setattr(reproduce_mod, "reproduce", fake_reproduce)
     assert cli.main(["reproduce", "--check", "--no-progress"]) == 1
     out = capsys.readouterr().out
     assert "row 1 (init-only), column LHand: committed '12.5', fresh '12.6'" in out
     assert "check: 1 differing cells" in out
     assert (tmp_path / "reproduce_check.txt").is_file()
 
-    monkeypatch.setattr(runner, "reproduce", lambda names=None, **kw: [
+    monkeypatch.setattr(reproduce_mod, "reproduce", lambda names=None, **kw: [
         runner.RunRecord("06_main_table", "ok", 1.0, tmp_path / "06_main_table")])
     _write(tmp_path)
     assert cli.main(["reproduce", "--check", "--no-progress"]) == 0

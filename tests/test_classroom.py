@@ -234,7 +234,7 @@ def test_fit_viewer_of_a_video_fit_uses_its_meshes_and_overlays():
 
 def test_frame_viewer_without_overlays_renders_the_mesh(body_model, rendering):
     from dexavatar import widgets
-    from dexavatar.body_model.poses import demo_pose
+    from dexavatar.anatomy.poses import demo_pose
 
     v = np.stack([body_model(**demo_pose(n, body_model)).vertices[0].detach().numpy() for n in ("t_pose", "arms_down")])
     box = widgets.frame_viewer(v, body_model.faces_np, None)

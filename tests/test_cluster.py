@@ -132,7 +132,7 @@ def test_a_missing_cluster_file_is_named(tmp_path):
 def test_a_sweep_on_the_cluster_gives_the_serial_rows(tmp_path, monkeypatch, open_model_path, local_cluster):
     """Each sweep configuration (notebook 03 in its own kernel) is a unit: two workers run two at
     once, with the rows one-after-another gives."""
-    from dexavatar.priors.sweeps import SweepRun, run_sweep
+    from dexavatar.experiments.sweeps import SweepRun, run_sweep
 
     runs = [SweepRun("hand", "u", 6, 1.5), SweepRun("hand", "f", 6, 1.5)]
     base = {"corpus_profile": "tiny", "training": "tiny"}

@@ -9,7 +9,7 @@ fcl = pytest.importorskip("fcl")
 trimesh = pytest.importorskip("trimesh")
 
 from dexavatar.fitting import PenetrationTerm, face_parts, find_collisions, penetration_loss  # noqa: E402
-from dexavatar.body_model.poses import demo_pose  # noqa: E402
+from dexavatar.anatomy.poses import demo_pose  # noqa: E402
 
 
 def two_spheres(offset: float):
@@ -96,7 +96,7 @@ def test_face_parts_cover_the_body(body_model):
 
 @pytest.mark.parametrize("name", ["t_pose", "arms_down", "signer_space", "point"])
 def test_rest_and_demo_poses_have_few_collisions(body_model, term, name):
-    from dexavatar.body_model.poses import demo_pose
+    from dexavatar.anatomy.poses import demo_pose
 
     v = body_model(**demo_pose(name, body_model)).vertices
     pairs = term.detect(v)[0]
@@ -151,7 +151,7 @@ def test_optimising_the_body_pose_removes_the_penetration(body_model, term):
 
 
 def test_batched_term(body_model, term):
-    from dexavatar.body_model.poses import demo_pose
+    from dexavatar.anatomy.poses import demo_pose
 
     p0, p1 = demo_pose("t_pose", body_model), demo_pose("hand_through_chest", body_model)
     p = {k: torch.cat([p0[k], p1[k]]) for k in p0}

@@ -8,8 +8,8 @@ import pytest
 import torch
 
 from dexavatar.anatomy import body_frames, filter_body, hand_frames, load_body_limits, load_hand_limits
-from dexavatar.data import cleaning
-from dexavatar.data.motion import MotionSequence, save_amass_npz
+from dexavatar.priors import cleaning
+from dexavatar.io.motion import MotionSequence, save_amass_npz
 
 
 def _sequence(T, seed, bad_frames=()):

@@ -9,20 +9,17 @@ import pandas as pd
 import pytest
 import torch
 
-from dexavatar.data import corpora
-from dexavatar.data.body_corpus import (
-    CORRUPTION_KINDS, BodyCorpusConfig, forward_kinematics, generate_body_corpus, two_bone_ik,
-)
-from dexavatar.data.corpora import (
+from dexavatar.synthetic import corpora
+from dexavatar.synthetic.body_corpus import CORRUPTION_KINDS, BodyCorpusConfig, generate_body_corpus
+from dexavatar.synthetic.corpora import (
     assign_signer_splits, corpus_config, corpus_summary, keyframe_trajectory, load_corpus, minimum_jerk,
     minimum_jerk_path, read_manifest,
 )
-from dexavatar.data.generic_corpus import GenericCorpusConfig, generate_generic_corpus
-from dexavatar.data.hand_corpus import (
-    ARTEFACT_CODES, HANDSHAPES, TWO_HANDED_LETTERS, TWO_HANDED_WORDS, WORDS, HandCorpusConfig,
-    generate_hand_corpus, handshape_angles,
-)
-from dexavatar.data.motion import load_amass_npz
+from dexavatar.synthetic.generic_corpus import GenericCorpusConfig, generate_generic_corpus
+from dexavatar.synthetic.hand_corpus import ARTEFACT_CODES, TWO_HANDED_WORDS, WORDS, HandCorpusConfig, generate_hand_corpus
+from dexavatar.synthetic.handshapes import HANDSHAPES, TWO_HANDED_LETTERS, handshape_angles
+from dexavatar.synthetic.signing_space import forward_kinematics, two_bone_ik
+from dexavatar.io.motion import load_amass_npz
 
 BODY_CFG = BodyCorpusConfig(num_signers=4, sequences_per_signer=1, signs_per_sequence=4, seed=3)
 HAND_CFG = HandCorpusConfig(num_signers=8, num_words=3, seed=5)
@@ -320,7 +317,7 @@ def test_generic_corpus_deterministic_and_readable(body_model, generic_corpus):
     assert df.loc["total", "frames"] == generic_corpus.num_frames
 
 
-def test_facade_lazy_exports():
+def test_facade_exports():
     assert corpora.generate_body_corpus is generate_body_corpus
     assert corpora.WORDS is WORDS
     with pytest.raises(AttributeError):

@@ -1,4 +1,4 @@
-"""Motion loaders and writers (dexavatar.data.motion). Every fixture is built in tmp_path."""
+"""Motion loaders and writers (dexavatar.io.motion). Every fixture is built in tmp_path."""
 from __future__ import annotations
 
 import pickle
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from dexavatar.data import (
+from dexavatar.io import (
     AMASS_SMPLH_COLUMNS,
     AMASS_SMPLX_COLUMNS,
     SIGNAVATARS_COLUMNS,
@@ -462,7 +462,7 @@ def test_loaded_sequence_runs_through_model(tmp_path, body_model):
 
 
 def test_rotate_world_rotates_every_vertex(body_model):
-    from dexavatar.data import Z_UP_TO_Y_UP
+    from dexavatar.io import Z_UP_TO_Y_UP
 
     s = random_seq(T=3, per_frame_betas=True)
     s.meta["up_axis"] = "z"

@@ -1,5 +1,5 @@
 """Exporting the synthetic evaluation set in the real layouts and reading it back
-(dexavatar.data.eval_export, dexavatar.data.regressors, observations.load_observations)."""
+(dexavatar.synthetic.eval_export, dexavatar.io.regressors, observations.load_observations)."""
 from __future__ import annotations
 
 import json
@@ -9,26 +9,26 @@ import warnings
 import numpy as np
 import pytest
 
-from dexavatar.data.detections import DetectionFormatError
-from dexavatar.data.eval_export import export_eval_set, gt_vertices, render_sign_frames
-from dexavatar.data.eval_set import EvalSetConfig, generate_eval_set
-from dexavatar.data.regressors import (RegressorFormatError, load_hamer_folder, load_smplerx_folder,
+from dexavatar.io.detections import DetectionFormatError
+from dexavatar.synthetic.eval_export import export_eval_set, gt_vertices, render_sign_frames
+from dexavatar.synthetic.eval_set import EvalSetConfig, generate_eval_set
+from dexavatar.io.regressors import (RegressorFormatError, load_hamer_folder, load_smplerx_folder,
                                        mirror_axis_angle, write_smplerx_frame)
-from dexavatar.data.sgnify import SgnifyEvalSet
+from dexavatar.io.sgnify import SgnifyEvalSet
 from dexavatar.fitting.observations import (MissingInputWarning, ObservationFormatError, from_eval_set,
                                             load_keypoints_folder, load_observations, load_sign_folder)
 
 
 @pytest.fixture(scope="module")
 def tiny(body_model):
-    return generate_eval_set(EvalSetConfig.tiny(), body_model)
+    return generate_eval_set(EvalSetConfig.tiny(frames_per_sign=8), body_model)  # the tests below drop and corrupt frames 4-7
 
 
 @pytest.fixture(scope="module")
 def exported(tiny, body_model, tmp_path_factory):
     root = tmp_path_factory.mktemp("export")
     summary = export_eval_set(tiny, root, body_model, meshes=True, frames=False, progress=False)
-    assert summary["signs"] == 3 and summary["frames"] == 24
+    assert summary["signs"] == tiny.config.num_signs and summary["frames"] == tiny.config.num_signs * tiny.config.frames_per_sign
     return root
 
 

@@ -1,4 +1,4 @@
-"""Synthetic evaluation set (dexavatar.data.eval_set): tiny configurations only."""
+"""Synthetic evaluation set (dexavatar.synthetic.eval_set): tiny configurations only."""
 from __future__ import annotations
 
 import json
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dexavatar.camera import project
-from dexavatar.data.eval_set import LHAND, RHAND, EvalSetConfig, generate_eval_set, occluded_points
+from dexavatar.synthetic.eval_set import LHAND, RHAND, EvalSetConfig, generate_eval_set, occluded_points
 
 CLEAN = dict(kp_noise_px=0.0, hand_noise_px=0.0, blur_factor=0.0, conf_drop=0.0, swap_prob=0.0)
 
@@ -108,7 +108,7 @@ def test_regressor_bias_pulls_toward_the_mean(body_model):
     es = generate_eval_set(EvalSetConfig.tiny(num_signs=1, one_handed=0, regressor_bias=0.5, param_noise=0.0),
                            body_model)
     a = es.sign(0)
-    from dexavatar.body_model.poses import demo_pose
+    from dexavatar.anatomy.poses import demo_pose
 
     mean = demo_pose("arms_down", body_model)["body_pose"][0].numpy()  # the regressor's average pose
     np.testing.assert_allclose(a["init_body_pose"], 0.5 * a["body_pose"] + 0.5 * mean, atol=1e-5)
@@ -163,7 +163,7 @@ def test_frames_spread(body_model):
 
 
 # ------------------------------------------------------------------------------ corruptions
-from dexavatar.data.eval_set import CORRUPTION_KINDS, corrupted_config  # noqa: E402
+from dexavatar.synthetic.eval_set import CORRUPTION_KINDS, corrupted_config  # noqa: E402
 
 _GT = ("betas", "global_orient", "transl", "body_pose", "left_hand_pose", "right_hand_pose", "joints3d",
        "gt_kp2d", "kp_valid", "in_frame", "frame_ids", "camera_K", "camera_R", "camera_t")

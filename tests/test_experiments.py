@@ -13,11 +13,11 @@ import pytest
 from dexavatar import paths
 from dexavatar.experiments.params import check_params, load_params, notebook_parameters, parse_value
 from dexavatar.experiments.record import load_metrics, portable, record_metrics, save_figure, save_table, to_jsonable
+from dexavatar.experiments.reproduction import reproduce
 from dexavatar.experiments.runner import (
     RunRecord,
     UnknownNotebookError,
     discover_notebooks,
-    reproduce,
     resolve_notebook,
     run_notebook,
 )

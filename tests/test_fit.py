@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
-from dexavatar.body_model.poses import demo_pose
+from dexavatar.anatomy.poses import demo_pose
 from dexavatar.camera import project
 from dexavatar.fitting.fit import FitResult, fit_signs, fit_vertices, reprojection_error
 from dexavatar.fitting.methods import WEIGHT_KEYS, list_methods, load_method
@@ -20,7 +20,7 @@ DATA_ONLY = dict(body_prior="", hand_prior="", temporal=False, latent_init="enco
 
 
 def _camera(model):
-    from dexavatar.data.eval_set import _upper_body_camera
+    from dexavatar.synthetic.eval_set import _upper_body_camera
 
     with torch.no_grad():
         kp = model(**demo_pose("signer_space", model)).keypoints.numpy()

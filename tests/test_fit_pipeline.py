@@ -73,8 +73,8 @@ def test_subset_keeps_ground_truth_aligned(body_model, tiny_source):
 
 def test_cli_fit_and_evaluate(tmp_path, body_model, preset, capsys):
     from dexavatar.cli import main
-    from dexavatar.data.eval_export import export_eval_set
-    from dexavatar.data.eval_set import EvalSetConfig, generate_eval_set
+    from dexavatar.synthetic.eval_export import export_eval_set
+    from dexavatar.synthetic.eval_set import EvalSetConfig, generate_eval_set
 
     es = generate_eval_set(EvalSetConfig.tiny(num_signs=2, frames_per_sign=3), body_model)
     root = tmp_path / "sgnify"

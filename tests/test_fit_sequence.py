@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from dexavatar.body_model.poses import demo_pose
+from dexavatar.anatomy.poses import demo_pose
 from dexavatar.fitting.fit import fit_signs
 from dexavatar.fitting.methods import load_method
 from dexavatar.fitting.observations import SignObservations

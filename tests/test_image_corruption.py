@@ -6,8 +6,8 @@ import importlib.util
 import numpy as np
 import pytest
 
-from dexavatar.data.eval_set import EvalSetConfig, generate_eval_set
-from dexavatar.data.image_corruption import (IMAGE_KINDS, MAX_LEVEL, blur_kernel, corrupt_frame, corruption_centres,
+from dexavatar.synthetic.eval_set import EvalSetConfig, generate_eval_set
+from dexavatar.synthetic.corruption import (IMAGE_KINDS, MAX_LEVEL, blur_kernel, corrupt_frame, corruption_centres,
                                              degraded_config, image_motion, level_parameters, motion_blur, occlude,
                                              sensor_noise)
 
@@ -25,7 +25,7 @@ def _needs_rendering():
 def rendered(body_model):
     """A tiny set's sign 0: its rendered frames (T, H, W, 3), ground-truth 2D points and validity."""
     _needs_rendering()
-    from dexavatar.data.eval_export import render_sign_frames
+    from dexavatar.synthetic.eval_export import render_sign_frames
 
     es = generate_eval_set(EvalSetConfig.tiny(num_signs=1, one_handed=0, frames_per_sign=3), body_model)
     a = es.sign(0)
@@ -163,7 +163,7 @@ def test_robustness_study_long_table_both_corruption_sources(body_model, tmp_pat
     from the keypoint-level model."""
     _needs_rendering()
     monkeypatch.setenv("DEXAVATAR_RESULTS", str(tmp_path))
-    from dexavatar.experiments.tables import detection_table, robustness_study, robustness_summary
+    from dexavatar.experiments.robustness import detection_table, robustness_study, robustness_summary
 
     for how in ("image", "keypoints"):
         df, runs, sources = robustness_study(["init_only"], body_model, kinds=("noise",), levels=(0, MAX_LEVEL),

@@ -310,7 +310,7 @@ def test_checkpoint_round_trip_and_refusals(body_model, tmp_path):
 # ------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def tiny_corpora(body_model, tmp_path_factory):
-    from dexavatar.data.corpora import generate_corpus
+    from dexavatar.synthetic.corpora import generate_corpus
 
     root = tmp_path_factory.mktemp("prior_corpora")
     generate_corpus("body", "tiny", root / "body", model=body_model, progress=False, num_signers=3, signs_per_sequence=2)
@@ -319,7 +319,7 @@ def tiny_corpora(body_model, tmp_path_factory):
 
 
 def test_body_data_variants(body_model, tiny_corpora):
-    from dexavatar.data.corpora import load_corpus
+    from dexavatar.synthetic.corpora import load_corpus
 
     path = str(tiny_corpora / "body")
     u = prior_dataset("body", "u", body_model, corpus_path=path)
@@ -343,8 +343,8 @@ def test_body_data_variants(body_model, tiny_corpora):
 
 
 def test_body_data_from_a_filtered_folder(body_model, tiny_corpora, tmp_path):
-    from dexavatar.data import cleaning
-    from dexavatar.data.corpora import load_corpus
+    from dexavatar.priors import cleaning
+    from dexavatar.synthetic.corpora import load_corpus
 
     path = str(tiny_corpora / "body")
     seqs = load_corpus(path)
@@ -358,7 +358,7 @@ def test_body_data_from_a_filtered_folder(body_model, tiny_corpora, tmp_path):
 
 
 def test_hand_data_variants(body_model, tiny_corpora):
-    from dexavatar.data.corpora import load_corpus
+    from dexavatar.synthetic.corpora import load_corpus
 
     path = str(tiny_corpora / "hand")
     u = prior_dataset("hand", "u", body_model, corpus_path=path)

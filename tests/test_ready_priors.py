@@ -25,7 +25,7 @@ def _no_training(monkeypatch):
 
 
 def test_shipped_files_match_the_manifest():
-    from dexavatar.fitting.fit import _config_from_name
+    from dexavatar.priors.models import prior_config_from_name
     from dexavatar.priors import load_checkpoint
 
     man = shipped_manifest()["priors"]
@@ -36,7 +36,7 @@ def test_shipped_files_match_the_manifest():
         path = shipped_dir() / e["file"]
         assert path.is_file() and path.stat().st_size == e["bytes"]
         assert ready._sha256(path) == e["sha256"], f"{path} changed without its manifest entry"
-        _, cfg, meta = load_checkpoint(path, expected_config=_config_from_name(name))
+        _, cfg, meta = load_checkpoint(path, expected_config=prior_config_from_name(name))
         assert meta["data_hash"] == e["data_hash"] and meta["train_config"].profile == e["budget"] == "fit"
         total += path.stat().st_size
     assert total < 6e6, f"shipped priors take {total / 1e6:.1f} MB"
@@ -85,11 +85,11 @@ def test_fit_video_without_checkpoints_starts_without_training(body_model, tmp_p
 
 def test_compare_checkpoints_same_and_differs(body_model, tmp_path):
     """Two trainings of one prior at the tiny budget are the same; a changed weight differs."""
-    from dexavatar.fitting.fit import _config_from_name
+    from dexavatar.priors.models import prior_config_from_name
     from dexavatar.priors import load_checkpoint, save_checkpoint
 
     name = SHIPPED_PRIORS[1]  # the hand prior (smaller corpus)
-    cfg = _config_from_name(name)
+    cfg = prior_config_from_name(name)
     ref = tmp_path / "ref"
     ready.train_checkpoint(cfg, "tiny", body_model, ref / f"{name}.pt")
     ready.write_manifest(ref, [name])

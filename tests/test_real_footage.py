@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import torch
 
-from dexavatar.data.detections import Keypoints2D
+from dexavatar.io.detections import Keypoints2D
 from dexavatar.render import rendering_available
 
 needs_render = pytest.mark.skipif(not rendering_available(), reason="off-screen rendering (OSMesa) unavailable")
@@ -148,7 +148,7 @@ def test_image_with_openpose_json(env, rendered, body_model, tmp_path):
     from PIL import Image
 
     from dexavatar.body_model.joint_maps import to_openpose
-    from dexavatar.data.detections import load_openpose_file
+    from dexavatar.io.detections import load_openpose_file
     from dexavatar.video.fit_video import fit_video
 
     frames, truth = rendered

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dexavatar.data.detections import DetectionFormatError, load_mmpose_wholebody, load_openpose_folder, load_sapiens_json
+from dexavatar.io.detections import DetectionFormatError, load_mmpose_wholebody, load_openpose_folder, load_sapiens_json
 from dexavatar.staging import (MARKER, FolderBusyError, OutputExistsError, atomic_write, folder_lock,
                                staged_output)
 
@@ -158,7 +158,7 @@ def test_defect3_sapiens_and_image_folders_in_frame_order(tmp_path):
 # ------------------------------------------------------------------- defect 6 / 7: keypoints
 def test_defect6_keypoints_far_outside_the_image(tmp_path):
     """Defect 6: coordinates x10^6 were fitted and published with exit 0."""
-    from dexavatar.data.detections import check_keypoint_range
+    from dexavatar.io.detections import check_keypoint_range
 
     xy = np.full((3, 133, 2), 100.0)
     conf = np.full((3, 133), 0.9)

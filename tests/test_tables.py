@@ -101,7 +101,7 @@ def test_bars_carry_the_intervals(fitted):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from dexavatar.fitting.views import plot_method_bars
+    from dexavatar.evaluation.views import plot_method_bars
 
     _, table, _ = fitted
     fig = plot_method_bars(table)

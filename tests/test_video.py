@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from dexavatar.camera import front_camera, project
-from dexavatar.data.detections import DetectionFormatError, Keypoints2D
+from dexavatar.io.detections import DetectionFormatError, Keypoints2D
 from dexavatar.render import rendering_available
 from dexavatar.video.io import VideoInputError, read_frames, write_video
 
@@ -32,7 +32,7 @@ BACKGROUND = (70, 90, 110)
 def _hands_up_pose(model):
     """Left hand raised high (image right), right hand low and out; palms to the camera, fingers spread."""
     from dexavatar.anatomy import hand_angles_to_pose, hand_frames
-    from dexavatar.body_model.poses import _rotvec
+    from dexavatar.anatomy.poses import _rotvec
     from dexavatar.body_model.skeleton import joint_index
 
     body = torch.zeros(1, 21, 3)
@@ -360,7 +360,7 @@ def test_fit_orientation_recovers_a_lean_from_the_torso(body_model):
 def test_export_obj_and_gltf(body_model, tmp_path):
     import trimesh
 
-    from dexavatar.export import export_gltf, export_obj_sequence, read_glb_json
+    from dexavatar.io.meshes import export_gltf, export_obj_sequence, read_glb_json
 
     faces = body_model.faces_np
     with torch.no_grad():

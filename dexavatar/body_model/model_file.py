@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,7 +18,7 @@ import numpy as np
 from dexavatar import paths
 from dexavatar.body_model.skeleton import NUM_JOINTS, PARENTS
 
-__all__ = ["ModelArrays", "resolve_model_path", "read_model_file", "SMPLX_SOURCE"]
+__all__ = ["ModelArrays", "resolve_model_path", "read_model_file", "smplx_hands_mean", "SMPLX_SOURCE"]
 
 SMPLX_SOURCE = (
     "the official SMPL-X model (SMPLX_NEUTRAL.npz, SMPL-X v1.1) from https://smpl-x.is.tue.mpg.de "
@@ -193,3 +194,30 @@ def _read_cached(path_str: str, kind: str, _mtime: int) -> ModelArrays:
         weights=np.asarray(arrays["weights"], dtype=np.float64), parents=parents,
         landmarks=landmarks, metadata=metadata,
     )
+
+
+def smplx_hands_mean(model_path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """``(hands_meanl, hands_meanr)`` (45,) each, from an SMPL-X model ``.npz`` (licensed file).
+
+    The open model's means are zero. Pass the result as ``hands_mean=`` to the SignAvatars
+    loader / writer to convert between mean-relative and flat-hand poses.
+    """
+    model_path = Path(model_path)
+    if not model_path.is_file():
+        raise FileNotFoundError(f"{model_path}: no such SMPL-X model file.")
+    try:
+        with np.load(model_path, allow_pickle=False) as npz:
+            data = {k: npz[k] for k in ("hands_meanl", "hands_meanr") if k in npz.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"{model_path}: cannot read as an SMPL-X model .npz ({type(exc).__name__}: {exc}).") from None
+    missing = [k for k in ("hands_meanl", "hands_meanr") if k not in data]
+    if missing:
+        raise ValueError(f"{model_path}: no {missing} in the model file; expected an SMPL-X model .npz "
+                         "with 'hands_meanl' and 'hands_meanr' (45,) each.")
+    out = []
+    for k in ("hands_meanl", "hands_meanr"):
+        v = np.asarray(data[k], np.float32).reshape(-1)
+        if v.shape != (45,):
+            raise ValueError(f"{model_path}: {k!r} has {v.size} values; expected 45.")
+        out.append(v)
+    return out[0], out[1]

@@ -1,6 +1,6 @@
 """Evaluate a folder of predicted meshes against an SGNify-layout ground-truth folder.
 
-Ground truth (``gt_dir``, read with :class:`dexavatar.data.sgnify.SgnifyEvalSet`)::
+Ground truth (``gt_dir``, read with :class:`dexavatar.io.sgnify.SgnifyEvalSet`)::
 
     gt_dir/signs.txt                         <Name> 0 (one-handed) | <Name> ~0 (two-handed)
     gt_dir/segment.json                      {sign: [start, end]}: central frames range(start, end)
@@ -31,6 +31,8 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from .metrics import Evaluation, evaluate_sequences
+
+from dexavatar.io.jsonio import write_json
 
 __all__ = ["evaluate_folders", "evaluate_command", "main", "read_obj_vertices", "prediction_folder",
            "EvaluationInputError", "check_run_files"]
@@ -166,7 +168,7 @@ def evaluate_folders(pred_dir, gt_dir, model=None, dominant: str = "right", allo
     joints), so the result has the region TR-V2V columns and MPVPE, not MPJPE.
     """
     from dexavatar.body_model.regions import vertex_regions
-    from dexavatar.data.sgnify import SgnifyEvalSet
+    from dexavatar.io.sgnify import SgnifyEvalSet
 
     pred_dir, gt_dir = Path(pred_dir), Path(gt_dir)
     if not pred_dir.is_dir():
@@ -248,7 +250,7 @@ def evaluate_command(pred_dir, gt_dir, out=None, model_path=None, dominant: str 
 
     Returns 0, or 2 after printing one ``error: ...`` line (stderr) for invalid input.
     """
-    from dexavatar.data.sgnify import SgnifyFormatError
+    from dexavatar.io.sgnify import SgnifyFormatError
 
     try:
         result = evaluate_folders(pred_dir, gt_dir, model=model_path, dominant=dominant,
@@ -266,7 +268,7 @@ def evaluate_command(pred_dir, gt_dir, out=None, model_path=None, dominant: str 
         out.mkdir(parents=True, exist_ok=True)
         result.table.to_csv(out / "evaluation.csv")
         result.per_sign.to_csv(out / "evaluation_per_sign.csv")
-        (out / "metrics.json").write_text(json.dumps(result.to_dict(), indent=2) + "\n", encoding="utf-8")
+        write_json(out / "metrics.json", result.to_dict())
     return 0
 
 

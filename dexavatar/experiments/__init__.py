@@ -3,7 +3,7 @@
 - :mod:`.record` (light, used inside notebooks): ``record_metrics``, ``save_figure``, ``save_image``,
   ``save_animation``, ``save_table``.
 - :mod:`.params`: ``load_params``, ``notebook_parameters``, ``check_params``.
-- :mod:`.runner`: ``run_notebook``, ``reproduce``, ``discover_notebooks``, ``RunRecord``.
+- :mod:`.runner`: ``run_notebook``, ``discover_notebooks``, ``RunRecord``; :mod:`.reproduction`: ``reproduce``.
 
 Only :mod:`.record` is imported eagerly so that a notebook's ``from dexavatar.experiments import
 record_metrics`` does not pull in papermill; the rest loads on first use.
@@ -22,7 +22,7 @@ _LAZY = {
     "check_params": "params",
     "NotebookParameter": "params",
     "run_notebook": "runner",
-    "reproduce": "runner",
+    "reproduce": "reproduction",
     "discover_notebooks": "runner",
     "resolve_notebook": "runner",
     "RunRecord": "runner",

@@ -3,7 +3,7 @@
 A *unit* is a piece of work whose result does not depend on where or with what it runs: one
 chunk of signs under one method preset for the fits of notebooks 05-09
 (:func:`~dexavatar.experiments.fitting_runs.compare_methods`), one configuration of a prior sweep
-(:func:`~dexavatar.priors.sweeps.run_sweep`). :func:`run_units` runs a list of them
+(:func:`~dexavatar.experiments.sweeps.run_sweep`). :func:`run_units` runs a list of them
 
 - ``serial``: one after another in this process (what a 1-core machine gets);
 - ``local`` (the default): on a :class:`distributed.LocalCluster` sized to the machine, one

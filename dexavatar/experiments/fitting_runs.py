@@ -1,7 +1,7 @@
 """Fit methods on an evaluation set and score them: what notebooks 05-09 call.
 
 An *evaluation source* is either the synthetic evaluation set (the embedded default, a profile
-name or an :class:`~dexavatar.data.eval_set.EvalSetConfig`, optionally corrupted) or a real
+name or an :class:`~dexavatar.synthetic.eval_set.EvalSetConfig`, optionally corrupted) or a real
 SGNify-layout folder with detector outputs (:func:`~dexavatar.fitting.observations.load_observations`
 and ``<sign>/gt_meshes``). :func:`run_method` fits one preset on it, caches the fits under
 ``results/fits/<method>__<key>/`` (``key`` hashes the preset, the source and the prior
@@ -19,14 +19,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from dexavatar.io.jsonio import write_json
 from dexavatar import paths
 
 __all__ = ["EvalSource", "synthetic_source", "real_source", "run_method", "run_methods", "compare_methods", "MethodRun",
            "fit_unit", "fit_chunks", "FIT_CHUNK_SIGNS", "train_missing_priors",
-           "decision_report", "hand_decision_metrics", "EVAL_PROFILES", "sign_frames", "sign_overlays", "sign_errors",
+           "decision_report", "hand_decision_metrics", "sign_frames", "sign_overlays", "sign_errors",
            "evaluate_results", "stage_trace", "orientation_errors"]
 
-from dexavatar.data.eval_set import EVAL_PROFILES  # noqa: E402  (the one table of evaluation-set sizes)
+from dexavatar.config import profile_entry  # noqa: E402  (the one profile table)
 
 
 @dataclass
@@ -62,17 +63,15 @@ def _hash(obj) -> str:
 
 
 def synthetic_source(profile="quick", model=None, corruption: tuple | None = None, **overrides) -> EvalSource:
-    """The embedded evaluation set of ``profile`` (:data:`EVAL_PROFILES`) with ``overrides`` of
-    :class:`~dexavatar.data.eval_set.EvalSetConfig` fields, optionally ``corruption = (kind, level)``."""
-    from dexavatar.data.eval_set import EvalSetConfig, corrupted_config, generate_eval_set
+    """The embedded evaluation set of ``profile`` (``eval_set`` of :data:`dexavatar.config.PROFILES`) with ``overrides`` of
+    :class:`~dexavatar.synthetic.eval_set.EvalSetConfig` fields, optionally ``corruption = (kind, level)``."""
+    from dexavatar.synthetic.eval_set import EvalSetConfig, corrupted_config, generate_eval_set
     from dexavatar.fitting.fit import FitResult, fit_vertices
     from dexavatar.fitting.observations import eval_set_observations
 
     if model is None:
         raise ValueError("synthetic_source needs the body model")
-    if profile not in EVAL_PROFILES:
-        raise ValueError(f"unknown evaluation profile {profile!r}; choose one of {tuple(EVAL_PROFILES)}")
-    cfg = EvalSetConfig(**{**EVAL_PROFILES[profile], **overrides})
+    cfg = EvalSetConfig(**{**profile_entry(profile, "eval_set"), **overrides})
     if corruption is not None and corruption[1]:
         cfg = corrupted_config(cfg, corruption[0], corruption[1])
     es = generate_eval_set(cfg, model)
@@ -93,7 +92,7 @@ def synthetic_source(profile="quick", model=None, corruption: tuple | None = Non
 def real_source(root, model=None) -> EvalSource:
     """A real SGNify-layout folder with detector outputs (``keypoints/``, ``smplerx/``,
     optional ``hamer/`` per sign) and ``gt_meshes/``."""
-    from dexavatar.data.sgnify import SgnifyEvalSet
+    from dexavatar.io.sgnify import SgnifyEvalSet
     from dexavatar.evaluation.folders import read_obj_vertices
     from dexavatar.fitting.observations import load_observations
 
@@ -239,13 +238,13 @@ def train_prior_unit(name: str, budget: str, threads: int, model=None) -> bytes:
 
     import torch
 
-    from dexavatar.fitting.fit import _config_from_name
+    from dexavatar.priors.models import prior_config_from_name
     from dexavatar.priors.explore import load_or_train_prior
 
     if torch.get_num_threads() != threads:
         torch.set_num_threads(threads)
     with tempfile.TemporaryDirectory(prefix="dexavatar-prior-") as tmp, paths.scoped_env({"DEXAVATAR_RESULTS": tmp}):
-        load_or_train_prior(_config_from_name(name), model, training=budget, at_least=budget)
+        load_or_train_prior(prior_config_from_name(name), model, training=budget, at_least=budget)
         return paths.checkpoint_path(name).read_bytes()
 
 
@@ -257,7 +256,7 @@ def train_missing_priors(methods, model, budget: str | None, scheduler: str | No
     import torch
 
     from dexavatar.experiments.cluster import run_units
-    from dexavatar.fitting.fit import _config_from_name
+    from dexavatar.priors.models import prior_config_from_name
     from dexavatar.fitting.methods import Method, load_method
     from dexavatar.priors.explore import needs_training
 
@@ -269,7 +268,7 @@ def train_missing_priors(methods, model, budget: str | None, scheduler: str | No
         if m.kind == "init_only":
             continue
         for name in (m.body_prior, m.hand_prior):
-            if name and name not in names and needs_training(_config_from_name(name), budget):
+            if name and name not in names and needs_training(prior_config_from_name(name), budget):
                 names.append(name)
     if len(names) < 2:  # one prior: load_priors trains it in place
         return []
@@ -330,7 +329,7 @@ def _fit_plans(plans: list[_Plan], source: EvalSource, model, progress: bool, sc
         p.folder.mkdir(parents=True, exist_ok=True)
         for r in results:
             save_fit(r, p.folder)
-        (p.folder / f"chunk_{ci:03d}.done").write_text(json.dumps({"signs": [r.name for r in results]}))
+        write_json(p.folder / f"chunk_{ci:03d}.done", {"signs": [r.name for r in results]}, indent=None)
         p.done[ci] = results
 
     priors_by = {pi: p.priors for pi, p in enumerate(plans)}
@@ -349,10 +348,10 @@ def _finish(p: _Plan, source: EvalSource, model, seconds: float) -> MethodRun:
     compute = float(sum(r.seconds for r in results))
     spf = compute / max(source.num_frames, 1)
     p.folder.mkdir(parents=True, exist_ok=True)
-    (p.folder / "run.json").write_text(json.dumps(
-        {"method": p.method.name, "label": p.method.label, "source": source.label, "seconds": compute,
-         "seconds_per_frame": spf, "wall_seconds": seconds, "chunks": p.chunks,
-         "evaluation": ev.to_dict()}, indent=1, default=str))
+    write_json(p.folder / "run.json",
+               {"method": p.method.name, "label": p.method.label, "source": source.label, "seconds": compute,
+                "seconds_per_frame": spf, "wall_seconds": seconds, "chunks": p.chunks,
+                "evaluation": ev.to_dict()}, indent=1)
     return MethodRun(p.method.name, p.method.label, results, ev, compute, spf, p.folder, False)
 
 
@@ -486,7 +485,7 @@ def sign_frames(source: EvalSource, i: int, model, corruption=None):
     camera (what a video of the signer would show), or None for a real source without images."""
     if source.eval_set is None:
         return None
-    from dexavatar.data.eval_export import render_sign_frames
+    from dexavatar.synthetic.eval_export import render_sign_frames
 
     j = source.info.get("indices", list(range(len(source.observations))))[i]
     return render_sign_frames(source.eval_set, j, model, corruption=corruption)
@@ -503,10 +502,10 @@ def sign_overlays(runs: dict, source: EvalSource, i: int, model, frames=None) ->
 
 
 def sign_errors(runs: dict, source: EvalSource, i: int, model) -> pd.DataFrame:
-    """Per-frame TR-V2V (mm) of sign ``i`` for every run (:func:`~dexavatar.fitting.views.per_frame_errors`)."""
+    """Per-frame TR-V2V (mm) of sign ``i`` for every run (:func:`~dexavatar.evaluation.views.per_frame_errors`)."""
     from dexavatar.body_model.regions import vertex_regions
     from dexavatar.fitting.fit import fit_vertices
-    from dexavatar.fitting.views import per_frame_errors
+    from dexavatar.evaluation.views import per_frame_errors
 
     s = source.signs[i]
     verts = {r.label: fit_vertices(r.results[i], model) for r in runs.values()}

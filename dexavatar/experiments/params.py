@@ -21,13 +21,13 @@ The YAML loader used here reads ``1e-3`` as a float (plain PyYAML reads it as th
 from __future__ import annotations
 
 import ast
-import copy
-import re
 import tempfile
 from pathlib import Path
 from typing import Any, Mapping, NamedTuple
 
 import yaml
+
+from dexavatar.config import RUN_PROFILES, YamlLoader, expand_dotted, merge_params, parse_value
 
 __all__ = [
     "KNOWN_PROFILES",
@@ -42,61 +42,9 @@ __all__ = [
 ]
 
 #: Profiles the kit's parameter files use; ``profile=`` may name any profile a file defines.
-KNOWN_PROFILES = ("quick", "full")
+KNOWN_PROFILES = RUN_PROFILES
 
 PROFILES_KEY = "profiles"
-
-
-class _Loader(yaml.SafeLoader):
-    """SafeLoader that also reads ``1e-3`` / ``5E+2`` (no dot) as floats."""
-
-
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(
-        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-        |\.[0-9_]+(?:[eE][-+][0-9]+)?
-        |[-+]?\.(?:inf|Inf|INF)
-        |\.(?:nan|NaN|NAN))$""",
-        re.X,
-    ),
-    list("-+0123456789."),
-)
-
-
-def parse_value(text: str) -> Any:
-    """Parse one value the way a parameter file would (``3`` → int, ``true`` → bool, ``[1, 2]`` → list,
-    ``1e-3`` → float, ``null`` → None, anything else → the string itself)."""
-    try:
-        return yaml.load(text, Loader=_Loader)
-    except yaml.YAMLError:
-        return text
-
-
-def merge_params(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict:
-    """``base`` updated by ``override``; nested mappings are merged key by key (a copy; inputs untouched)."""
-    out = copy.deepcopy(dict(base))
-    for key, value in override.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = merge_params(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
-
-
-def expand_dotted(overrides: Mapping[str, Any]) -> dict:
-    """``{"optimizer.lr": 0.1}`` → ``{"optimizer": {"lr": 0.1}}`` (keys without dots unchanged)."""
-    out: dict = {}
-    for key, value in overrides.items():
-        parts = str(key).split(".")
-        if any(not p for p in parts):
-            raise ValueError(f"invalid parameter name {key!r}")
-        nested: Any = value
-        for part in reversed(parts[1:]):
-            nested = {part: nested}
-        out = merge_params(out, {parts[0]: nested})
-    return out
 
 
 def load_params(path: str | Path, profile: str | None = None) -> dict:
@@ -111,7 +59,7 @@ def load_params(path: str | Path, profile: str | None = None) -> dict:
     if not path.is_file():
         raise FileNotFoundError(f"parameter file {path} not found (expected a YAML mapping of parameter: value)")
     try:
-        data = yaml.load(path.read_text(encoding="utf-8"), Loader=_Loader)
+        data = yaml.load(path.read_text(encoding="utf-8"), Loader=YamlLoader)
     except (OSError, UnicodeDecodeError) as exc:
         raise ValueError(f"parameter file {path} could not be read: {exc}") from None
     except yaml.YAMLError as exc:

@@ -12,16 +12,15 @@ objects are recognised when passed in.
 """
 from __future__ import annotations
 
-import datetime as _dt
 import json
 import math
 import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from dexavatar import paths
+from dexavatar.io.jsonio import to_jsonable, write_json
 
 __all__ = [
     "METRICS_FILE",
@@ -35,54 +34,6 @@ __all__ = [
 ]
 
 METRICS_FILE = "metrics.json"
-
-
-def _float(x: float) -> float | None:
-    return x if math.isfinite(x) else None  # NaN / ±inf are not JSON
-
-
-def to_jsonable(obj: Any) -> Any:
-    """Convert ``obj`` to plain JSON types: numpy / torch scalars and arrays to numbers and lists,
-    NaN and infinities to None, paths and dates to strings, tuples and sets to lists."""
-    if obj is None or isinstance(obj, (bool, str)):
-        return obj
-    if isinstance(obj, int):
-        return int(obj)
-    if isinstance(obj, float):
-        return _float(float(obj))
-    if isinstance(obj, Mapping):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, (set, frozenset)):
-        return [to_jsonable(v) for v in sorted(obj, key=repr)]
-    if isinstance(obj, os.PathLike):
-        return os.fspath(obj)
-    if isinstance(obj, (_dt.datetime, _dt.date, _dt.time)):
-        return obj.isoformat()
-    module = type(obj).__module__ or ""
-    if module.startswith("torch"):
-        if hasattr(obj, "detach"):  # tensor
-            obj = obj.detach().cpu()
-            return to_jsonable(obj.item() if obj.numel() == 1 and obj.dim() == 0 else obj.tolist())
-    if module.startswith("numpy"):
-        if hasattr(obj, "tolist"):  # ndarray and numpy scalars
-            return to_jsonable(obj.tolist())
-    if module.startswith("pandas"):
-        if hasattr(obj, "to_dict"):
-            return to_jsonable(obj.to_dict())
-        if hasattr(obj, "isoformat"):
-            return obj.isoformat()
-    if hasattr(obj, "item") and callable(obj.item):  # other array-likes with a scalar view
-        try:
-            return to_jsonable(obj.item())
-        except (TypeError, ValueError):
-            pass
-    if hasattr(obj, "tolist") and callable(obj.tolist):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, complex):
-        return {"real": _float(obj.real), "imag": _float(obj.imag)}
-    return str(obj)
 
 
 _STAGING = re.compile(r"(?<=[/\\])\.([^/\\]+)\.staging-[^/\\]+")
@@ -118,22 +69,6 @@ def portable(value: Any) -> Any:
     if module.startswith("pandas") and hasattr(value, "map"):  # DataFrame / Series
         return value.map(portable)
     return value
-
-
-def write_json(path: str | Path, data: Any) -> Path:
-    """Write ``data`` (made JSON-safe) to ``path`` atomically, pretty-printed."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(to_jsonable(data), indent=2, allow_nan=False) + "\n"
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def load_metrics(results_dir: str | Path) -> dict:

@@ -22,7 +22,9 @@ import pandas as pd
 
 from .. import paths
 from .record import portable
+from .runner import discover_notebooks
 from .scan import git_ignored
+from .provenance import fmt_duration, git_info
 
 __all__ = ["build_report", "check_orderings", "check_hand_decision", "HAND_DECISION_MIN_ACCURACY", "read_kit_table",
            "read_per_sign", "parse_interval", "ORDERING_CLAIMS", "TABLE_FILES", "VERDICT_WORDS", "REPORT_FILE",
@@ -295,7 +297,7 @@ def _notebook_number(name: str) -> int | None:
 def notebook_entries(root: Path) -> list[tuple[str, bool]]:
     """``[(name, has_results)]`` for notebooks 00-11: those in ``notebooks/`` and those with a
     results folder, in order."""
-    from .runner import discover_notebooks
+
 
     names = {n for n in discover_notebooks() if _notebook_number(n) is not None}
     if root.is_dir():
@@ -308,9 +310,8 @@ def notebook_entries(root: Path) -> list[tuple[str, bool]]:
 def _duration(s: float | None) -> str:
     if s is None:
         return "n/a"
-    from .runner import _fmt_duration
 
-    return _fmt_duration(float(s))
+    return fmt_duration(float(s))
 
 
 def _data_kind(data) -> str:
@@ -345,7 +346,6 @@ def _md_cell(text) -> str:
 # --------------------------------------------------------------------------------- report
 def build_report(results_root=None, profile: str | None = "quick") -> Path:
     """Write ``results_root/REPORT.md`` (default ``results/``) from the notebooks' outputs; returns its path."""
-    from .runner import git_info
 
     root = Path(results_root) if results_root is not None else paths.results_root()
     root = root.expanduser().resolve()

@@ -3,21 +3,21 @@
 Two ways to corrupt the synthetic evaluation set (``corruption_source``):
 
 - ``"image"`` (default): every evaluation frame is rendered (the ground-truth mesh with the
-  sign's camera, :func:`~dexavatar.data.eval_export.render_sign_frames`), corrupted
-  (:mod:`dexavatar.data.image_corruption`: motion blur along the frame's image motion, occluding
+  sign's camera, :func:`~dexavatar.synthetic.eval_export.render_sign_frames`), corrupted
+  (:mod:`dexavatar.synthetic.corruption`: motion blur along the frame's image motion, occluding
   patches over the hands and the face, sensor noise; the level sets the kernel length, the patch
   size, the noise sigma) and the keypoints are **detected on the corrupted image** with the
   kit's MediaPipe Holistic path (:func:`~dexavatar.video.detect.detect_holistic`, one image at a
   time, ``static_image_mode``). The detections replace the observation's 2D keypoints and
   confidences (a hand MediaPipe did not find has confidence 0 in that frame: flagged, not
   dropped); the simulated SMPLer-X-like start and HaMeR-like hands are degraded with the same
-  level (:data:`~dexavatar.data.image_corruption.REGRESSOR_LEVELS`), and a HaMeR-like hand is
+  level (:data:`~dexavatar.synthetic.corruption.REGRESSOR_LEVELS`), and a HaMeR-like hand is
   dropped (SMPLer-X's hand pose instead) where MediaPipe missed that hand. The detections are
   cached under ``results/detections/robustness/`` keyed by the set's config, the corruption and
   the detector, so reruns skip MediaPipe. The Hand Decision Maker sees the fitted frames'
   detections only (no whole-sequence track: it would have to be rendered and detected too).
 - ``"keypoints"``: the cheaper keypoint-level model
-  (:func:`~dexavatar.data.eval_set.corrupted_config`: the simulated detector's errors grow with
+  (:func:`~dexavatar.synthetic.eval_set.corrupted_config`: the simulated detector's errors grow with
   the level; nothing is rendered or detected).
 
 Per (kind, level): :func:`detection_metrics` (the 2D keypoint error against the ground-truth
@@ -36,6 +36,7 @@ from dataclasses import asdict
 import numpy as np
 import pandas as pd
 
+from dexavatar.config import profile_entry
 from dexavatar import paths
 
 __all__ = ["robustness_study", "robustness_summary", "robustness_panels", "robustness_fit_panels",
@@ -60,12 +61,8 @@ def _hash(obj) -> str:
 def _base_config(eval_profile: str, num_signs: int = 0, frames_per_sign: int = 0, **extra):
     """The profile's evaluation config with the study's sizes (0 = the profile's), keeping the
     profile's share of one-handed signs (at least one), as :func:`~dexavatar.experiments.tables.evaluation_source`."""
-    from dexavatar.data.eval_set import EvalSetConfig
-    from dexavatar.experiments.fitting_runs import EVAL_PROFILES
-
-    if eval_profile not in EVAL_PROFILES:
-        raise ValueError(f"unknown evaluation profile {eval_profile!r}; choose one of {tuple(EVAL_PROFILES)}")
-    prof = dict(EVAL_PROFILES[eval_profile])
+    from dexavatar.synthetic.eval_set import EvalSetConfig
+    prof = profile_entry(eval_profile, "eval_set")
     over = {}
     if num_signs:
         n0, one0 = prof.get("num_signs", 57), prof.get("one_handed", 15)
@@ -251,14 +248,14 @@ class _Renders:
 
     def __call__(self, i: int) -> np.ndarray:
         if i not in self._frames:
-            from dexavatar.data.eval_export import render_sign_frames
+            from dexavatar.synthetic.eval_export import render_sign_frames
 
             self._frames[i] = render_sign_frames(self.eval_set, i, self.model, corruption=None)
         return self._frames[i]
 
 
 def _corrupted(eval_set, renders, i: int, kind: str, level) -> np.ndarray:
-    from dexavatar.data.image_corruption import corrupt_frames
+    from dexavatar.synthetic.corruption import corrupt_frames
 
     frames = renders(i)
     if not level:
@@ -271,7 +268,7 @@ def _image_detections(eval_set, renders, kind: str, level, cache: bool = True, p
     """Per sign ``(kp2d, conf)`` detected on the corrupted frames, and ``{"seconds", "frames",
     "cached", "file"}`` (cached under :func:`_detections_dir` by the config, kind, level,
     detector and :data:`_VERSION`)."""
-    from dexavatar.data.image_corruption import level_parameters
+    from dexavatar.synthetic.corruption import level_parameters
 
     k = "clean" if not level else kind
     spec = {"eval": asdict(eval_set.config), "kind": k, "level": float(level),
@@ -301,8 +298,8 @@ def image_sources(model, kinds=("blur", "occlusion", "noise"), levels=(0, 1, 2, 
                   num_signs: int = 0, frames_per_sign: int = 0, cache: bool = True, progress: bool = False) -> dict:
     """``{(kind, level): EvalSource}``: the synthetic set with keypoints detected on corrupted
     renders (module doc). Level 0 (the clean renders) is one source shared by every kind."""
-    from dexavatar.data.eval_set import generate_eval_set
-    from dexavatar.data.image_corruption import IMAGE_LEVELS, degraded_config
+    from dexavatar.synthetic.eval_set import generate_eval_set
+    from dexavatar.synthetic.corruption import IMAGE_LEVELS, degraded_config
 
     for kind in kinds:
         if kind not in IMAGE_LEVELS:
@@ -331,8 +328,8 @@ def image_source(model, kind: str, level, eval_profile: str = "quick", num_signs
     """One :class:`~dexavatar.experiments.fitting_runs.EvalSource` of the image study (module
     doc): ``kind`` at ``level`` (0: the clean renders). ``base`` / ``clean`` / ``degraded`` /
     ``renders`` let :func:`image_sources` share the sets and renders between levels."""
-    from dexavatar.data.eval_set import generate_eval_set
-    from dexavatar.data.image_corruption import degraded_config, level_parameters
+    from dexavatar.synthetic.eval_set import generate_eval_set
+    from dexavatar.synthetic.corruption import degraded_config, level_parameters
     from dexavatar.experiments.fitting_runs import EvalSource
     from dexavatar.fitting.fit import FitResult, fit_vertices
     from dexavatar.fitting.observations import SignObservations, from_eval_set
@@ -540,8 +537,8 @@ def robustness_metrics(robust: pd.DataFrame, summary: pd.DataFrame, det: pd.Data
     :func:`detection_monotone`), the long TR-V2V table with intervals (``robustness``) and its
     summary, and MediaPipe's measured seconds per frame (``detect_s_per_frame``: NaN when every
     detection came from the cache; ``detect_s_per_frame_when_run``: what the cached ones cost)."""
-    from dexavatar.data.eval_set import CORRUPTION_LEVELS
-    from dexavatar.data.image_corruption import IMAGE_LEVELS, REGRESSOR_LEVELS
+    from dexavatar.synthetic.eval_set import CORRUPTION_LEVELS
+    from dexavatar.synthetic.corruption import IMAGE_LEVELS, REGRESSOR_LEVELS
 
     first = next(iter(sources.values()))
     by_kind: dict = {}

@@ -1,4 +1,4 @@
-"""Running the notebooks: one (:func:`run_notebook`) or all in order (:func:`reproduce`).
+"""Running one notebook (:func:`run_notebook`); all in order: :func:`dexavatar.experiments.reproduce.reproduce`.
 
 ``run_notebook("00_body_model")`` executes ``notebooks/00_body_model.ipynb`` with papermill and
 leaves in ``results/00_body_model/``:
@@ -24,15 +24,10 @@ root as working directory.
 """
 from __future__ import annotations
 
-import logging
 
-import datetime as _dt
-import importlib.metadata
-import json
 import os
 import platform
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -40,14 +35,15 @@ import traceback as _traceback
 import uuid
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 from jupyter_client.manager import AsyncKernelManager
 
 from .. import paths
 from .params import check_param_types, check_params, expand_dotted, load_params, merge_params, notebook_parameters
 from ..staging import staged_output
-from .record import load_metrics, markdown_table, to_jsonable, write_json
+from .provenance import git_info, now_iso, package_versions
+from .record import load_metrics, to_jsonable, write_json
 
 __all__ = [
     "ExperimentError",
@@ -57,20 +53,12 @@ __all__ = [
     "resolve_notebook",
     "prepare_params",
     "run_notebook",
-    "reproduce",
-    "format_summary",
     "DEFAULT_KERNEL",
-    "TRACKED_PACKAGES",
 ]
 
 DEFAULT_KERNEL = "python3"
 RESULTS_PARAM = "results_dir"
 PROVENANCE_FILE = "provenance.json"
-SUMMARY_STEM = "reproduce_summary"
-TRACKED_PACKAGES = (
-    "dexavatar", "torch", "numpy", "scipy", "smplx", "trimesh", "roma", "pandas", "matplotlib",
-    "papermill", "nbclient", "nbconvert", "ipykernel", "jupyter_client", "pyrender", "pyrender2", "anny",
-)  # fmt: skip
 
 
 class ExperimentError(ValueError):
@@ -238,51 +226,6 @@ def prepare_params(
     return params
 
 
-# -- provenance --------------------------------------------------------------------------------
-
-
-def _git(*args: str) -> str | None:
-    try:
-        out = subprocess.run(
-            ["git", *args], cwd=paths.REPO_ROOT, capture_output=True, text=True, timeout=20, check=False
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout.strip() if out.returncode == 0 else None
-
-
-def git_info() -> dict:
-    """``{"commit", "dirty", "branch"}`` of the repository; "unknown" for what git cannot tell.
-
-    ``dirty`` is about the code, parameters and notebooks: changes under ``results/`` (what the
-    runs themselves write) do not count, so a reproduce run at a clean commit says so in every
-    notebook it runs."""
-    inside = _git("rev-parse", "--is-inside-work-tree") == "true"
-    if not inside:
-        return {"commit": "unknown", "dirty": "unknown", "branch": "unknown"}
-    status = _git("status", "--porcelain", "--", ".", ":(exclude)results")
-    return {
-        "commit": _git("rev-parse", "HEAD") or "unknown",  # unknown also before the first commit
-        "dirty": bool(status) if status is not None else "unknown",
-        "branch": _git("rev-parse", "--abbrev-ref", "HEAD") or "unknown",
-    }
-
-
-def package_versions(names: Iterable[str] = TRACKED_PACKAGES) -> dict:
-    """Installed versions of ``names`` (packages that are not installed are left out)."""
-    out = {}
-    for name in names:
-        try:
-            out[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            pass
-    return out
-
-
-def _now() -> str:
-    return _dt.datetime.now().astimezone().isoformat(timespec="seconds")
-
-
 # -- running -----------------------------------------------------------------------------------
 
 
@@ -435,7 +378,7 @@ def _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, pro
         "environment": {k: v for k, v in sorted(os.environ.items()) if k.startswith("DEXAVATAR_")},
         "torch_threads": threads,
         "command": sys.argv,
-        "start_time": _now(),
+        "start_time": now_iso(),
         "end_time": None,
         "duration_s": None,
     }
@@ -464,7 +407,7 @@ def _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, pro
         status, failed_cell, exc_to_raise = "failed", exc.exec_count, exc
         error = f"{exc.ename}: {exc.evalue}" if exc.evalue else str(exc.ename)
     except KeyboardInterrupt:
-        provenance.update(status="interrupted", error="KeyboardInterrupt", end_time=_now(),
+        provenance.update(status="interrupted", error="KeyboardInterrupt", end_time=now_iso(),
                           results_dir=str(failed_dir), executed_notebook=final(executed, False), html=None,
                           duration_s=round(time.perf_counter() - start, 3))  # fmt: skip
         write_json(prov_path, provenance)
@@ -498,152 +441,10 @@ def _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, pro
         results_dir=str(out_dir if ok else failed_dir),
         html=final(html_out, ok) if html_out else None,
         executed_notebook=final(executed, ok) if executed.is_file() else None,
-        end_time=_now(),
+        end_time=now_iso(),
         duration_s=round(duration, 3),
         metrics=metrics,
     )
     write_json(prov_path, provenance)
     outcome.update(status=status, error=error, failed_cell=failed_cell, exc=exc_to_raise,
                    duration=round(duration, 3), metrics=metrics)
-
-
-# -- reproduce ---------------------------------------------------------------------------------
-
-
-def _fmt_duration(seconds: float) -> str:
-    if seconds < 60:
-        return f"{seconds:.1f} s"
-    minutes, sec = divmod(int(round(seconds)), 60)
-    return f"{minutes} min {sec:02d} s" if minutes < 60 else f"{minutes // 60} h {minutes % 60:02d} min"
-
-
-def format_summary(records: Sequence[RunRecord]) -> str:
-    """The reproduce summary: a Markdown table (name, status, duration, first error line) and totals."""
-    rows = [[r.name, r.status, _fmt_duration(r.duration_s), r.error_line] for r in records]
-    table = markdown_table(rows, ["notebook", "status", "duration", "error"]) if records else "(no notebooks)\n"
-    counts = {s: sum(r.status == s for r in records) for s in ("ok", "failed", "skipped")}
-    total = sum(r.duration_s for r in records)
-    parts = [f"{counts['ok']} ok", f"{counts['failed']} failed"] + (
-        [f"{counts['skipped']} skipped"] if counts["skipped"] else []
-    )
-    return f"{table}\n{len(records)} notebooks: {', '.join(parts)}; total {_fmt_duration(total)}\n"
-
-
-def _run_all(selected, root, profile, params_dir, kernel_name, cell_progress, notebooks_dir, timeout,
-             continue_on_error, progress) -> tuple[list[RunRecord], bool]:
-    from tqdm.auto import tqdm
-
-    records: list[RunRecord] = []
-    failed = False
-    bar = tqdm(selected, desc="reproduce", unit="notebook", disable=not progress, file=sys.stderr)
-    for name in bar:
-        bar.set_postfix_str(name)
-        if failed and not continue_on_error:
-            records.append(RunRecord(name, "skipped", 0.0, root / name, error="skipped after an earlier failure"))
-            continue
-        try:
-            params_file = _default_params_file(name, params_dir)
-            rec = run_notebook(
-                name,
-                params_file=params_file if params_file.is_file() else None,
-                profile=profile,
-                results_root=root,
-                kernel_name=kernel_name,
-                progress=cell_progress,
-                notebooks_dir=notebooks_dir,
-                timeout=timeout,
-            )
-        except (ValueError, FileNotFoundError) as exc:  # invalid parameters for this notebook
-            rec = RunRecord(name, "failed", 0.0, root / name, error=f"invalid parameters: {exc}")
-        records.append(rec)
-        failed = failed or not rec.ok
-        if not rec.ok:
-            bar.write(f"{name}: FAILED: {rec.error_line}", file=sys.stderr)
-    bar.close()
-
-    return records, failed
-
-
-def reproduce(
-    names: Sequence[str] | None = None,
-    profile: str | None = "quick",
-    continue_on_error: bool = True,
-    params_dir: str | Path | None = None,
-    *,
-    notebooks_dir: str | Path | None = None,
-    results_root: str | Path | None = None,
-    kernel_name: str | None = None,
-    progress: bool = True,
-    cell_progress: bool = False,
-    timeout: float | None = None,
-    stream: Any = None,
-    scheduler: str | None = None,
-) -> list[RunRecord]:
-    """Run the notebooks (all, or ``names``) in order, each with ``params/NAME.yaml`` and ``profile``.
-
-    A failing notebook (or one whose parameters are invalid) is recorded and the next one runs; with
-    ``continue_on_error=False`` the rest are marked skipped. Prints the summary to ``stream``
-    (stdout) and writes ``results/reproduce_summary.json`` and ``.md``. Unknown names raise
-    :class:`UnknownNotebookError` before anything runs. ``scheduler``: where the notebooks' fit
-    units and sweep runs go (:mod:`dexavatar.experiments.cluster`; default ``$DEXAVATAR_SCHEDULER``,
-    else a LocalCluster started once here and shared by every kernel).
-    """
-    stream = stream if stream is not None else sys.stdout
-    if names is None:
-        selected = discover_notebooks(notebooks_dir)
-    else:
-        selected = []
-        for n in names:
-            resolved = resolve_notebook(n, notebooks_dir)[0]
-            if resolved not in selected:
-                selected.append(resolved)
-        selected.sort(key=_order_key)
-    root = (Path(results_root) if results_root is not None else paths.results_root()).expanduser().resolve()
-
-    from .cluster import describe, shared_scheduler
-
-    started, t0 = _now(), time.perf_counter()
-    where = describe(scheduler)
-    with shared_scheduler(scheduler):
-        records, failed = _run_all(selected, root, profile, params_dir, kernel_name, cell_progress, notebooks_dir,
-                                   timeout, continue_on_error, progress)
-    summary = format_summary(records)
-    n_failed = sum(r.status == "failed" for r in records)
-    write_json(
-        root / f"{SUMMARY_STEM}.json",
-        {
-            "profile": profile,
-            "start_time": started,
-            "duration_s": round(time.perf_counter() - t0, 3),
-            "n_notebooks": len(records),
-            "n_ok": sum(r.ok for r in records),
-            "n_failed": n_failed,
-            "n_skipped": sum(r.status == "skipped" for r in records),
-            "scheduler": where,
-            "git": git_info(),
-            "runs": [r.to_dict() for r in records],
-        },
-    )
-    (root / f"{SUMMARY_STEM}.md").write_text(
-        f"# Reproduce summary\n\nprofile: `{profile}`, started {started}\n\n{summary}", encoding="utf-8"
-    )
-    print(f"\n{summary}", end="", file=stream)
-    if names is None or len(records) > 1:
-        from .html import write_index
-        from .report import build_report
-
-        try:
-            report = build_report(root, profile)
-            print(f"report: {report}", file=stream)
-            print(f"index: {write_index(root)}", file=stream)
-        except Exception as exc:  # the notebooks' outputs stay; only the report is missing
-            print(f"report: not written ({type(exc).__name__}: {exc})", file=stream)
-    stream.flush() if hasattr(stream, "flush") else None
-    return records
-
-
-def load_summary(results_root: str | Path | None = None) -> dict:
-    """The last ``reproduce_summary.json`` ({} if none)."""
-    root = Path(results_root) if results_root is not None else paths.results_root()
-    path = root / f"{SUMMARY_STEM}.json"
-    return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}

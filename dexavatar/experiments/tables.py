@@ -25,6 +25,8 @@ import math
 import numpy as np
 import pandas as pd
 
+from dexavatar.config import profile_entry
+
 __all__ = ["TABLE1_PRESETS", "TABLE2_PRESETS", "TABLE3_PRESETS", "TABLES3_PRESETS", "ROBUSTNESS_PRESETS",
            "ALL_REGIONS", "PAPER_ROWS", "evaluation_source", "kit_label", "fit_options", "method_table", "beside_paper",
            "interval_columns", "run_intervals", "per_sign_table", "interval_metrics", "table_metrics", "check_table",
@@ -53,7 +55,7 @@ def _is_interval_column(name) -> bool:
 
 def evaluation_source(model, source: str = "", eval_profile: str = "quick", corruption=None, **overrides):
     """The real SGNify-layout folder ``source`` or, when empty, the embedded synthetic set of
-    ``eval_profile`` with :class:`~dexavatar.data.eval_set.EvalSetConfig` ``overrides`` (sizes:
+    ``eval_profile`` with :class:`~dexavatar.synthetic.eval_set.EvalSetConfig` ``overrides`` (sizes:
     ``num_signs``, ``frames_per_sign``; None values are ignored) and optional ``corruption``."""
     from dexavatar.experiments.fitting_runs import real_source, synthetic_source
 
@@ -65,9 +67,7 @@ def evaluation_source(model, source: str = "", eval_profile: str = "quick", corr
     overrides = {k: int(v) if isinstance(v, float) and v.is_integer() else v for k, v in overrides.items()
                  if v is not None and v != 0}
     if "num_signs" in overrides:  # keep the profile's share of one-handed signs, at least one
-        from dexavatar.experiments.fitting_runs import EVAL_PROFILES
-
-        prof = EVAL_PROFILES[eval_profile]
+        prof = profile_entry(eval_profile, "eval_set")
         n0 = prof.get("num_signs", 57)
         one0 = prof.get("one_handed", 15)
         overrides.setdefault("one_handed", max(1, min(overrides["num_signs"] - 1, round(overrides["num_signs"] * one0 / n0))))
@@ -210,7 +210,7 @@ def method_overlays(runs: dict, src, model, sign: int = 0, frames=None, n_frames
     the detections), plus the plain frames first when the source has images; ``n_frames``
     columns spread over the sign."""
     from dexavatar.experiments.fitting_runs import sign_frames, sign_overlays
-    from dexavatar.fitting.views import overlay_strip
+    from dexavatar.evaluation.views import method_overlay_strip
 
     sign = int(sign) % len(src.observations)
     if frames is None:
@@ -221,16 +221,4 @@ def method_overlays(runs: dict, src, model, sign: int = 0, frames=None, n_frames
         images = {title: frames, **images}
     T = src.observations[sign].num_frames
     cols = sorted({int(round(x)) for x in np.linspace(0, T - 1, max(1, min(n_frames, T)))})
-    return overlay_strip(images, frames=tuple(cols))
-
-
-# the robustness study lives in dexavatar.experiments.robustness (issue 12); its names stay importable here
-from dexavatar.experiments.robustness import (  # noqa: E402
-    detection_monotone,
-    detection_table,
-    robustness_fit_panels,
-    robustness_metrics,
-    robustness_panels,
-    robustness_study,
-    robustness_summary,
-)
+    return method_overlay_strip(images, frames=tuple(cols))

@@ -52,6 +52,7 @@ import pandas as pd
 import torch
 
 from dexavatar.fitting.methods import Method, load_method
+from dexavatar.priors.models import prior_config_from_name
 from dexavatar.fitting.observations import SignObservations
 
 __all__ = ["FitResult", "fit_signs", "fit_sign", "load_priors", "fit_vertices", "TERMS", "FIT_FLAGS",
@@ -137,13 +138,13 @@ def load_priors(method: Method, body_model=None, train_if_missing: str | None = 
             weaker = (have and train_if_missing is not None
                       and BUDGET_RANK.get(checkpoint_budget(path) or "tiny", 0) < BUDGET_RANK[train_if_missing])
             if not have or weaker:
-                ready = shipped_checkpoint(name, at_least=train_if_missing, config=_config_from_name(name))
+                ready = shipped_checkpoint(name, at_least=train_if_missing, config=prior_config_from_name(name))
                 if ready is not None:
                     announce(name, ready, f"{path} {'was trained with a weaker budget' if weaker else 'does not exist'}")
         if ready is not None:
-            prior, _, _ = load_checkpoint(ready, expected_config=_config_from_name(name))
+            prior, _, _ = load_checkpoint(ready, expected_config=prior_config_from_name(name))
         elif train_if_missing:
-            prior, _ = load_or_train_prior(_config_from_name(name), body_model, training=train_if_missing,
+            prior, _ = load_or_train_prior(prior_config_from_name(name), body_model, training=train_if_missing,
                                            progress=progress, at_least=train_if_missing)
         elif path.exists():
             prior, _, _ = load_checkpoint(path)
@@ -157,27 +158,13 @@ def load_priors(method: Method, body_model=None, train_if_missing: str | None = 
     return out
 
 
-def _config_from_name(name: str):
-    """``signbposer_f+bio_z33_b1.5`` -> its PriorConfig."""
-    from dexavatar.priors.models import PRIOR_NAMES, PriorConfig
-
-    kinds = {v: k for k, v in PRIOR_NAMES.items()}
-    for stem, kind in kinds.items():
-        if name.startswith(stem + "_"):
-            rest = name[len(stem) + 1:].split("_")
-            variant, latent = rest[0], int(rest[1][1:])
-            kw = {"c6": float(rest[2][1:])} if len(rest) > 2 else {}
-            return PriorConfig(kind, variant=variant, latent_dim=latent, **kw)
-    raise ValueError(f"cannot read a prior configuration from the checkpoint name {name!r}")
-
-
 # ----------------------------------------------------------------------------------- helpers
 def _relaxed_hands(body_model) -> dict:
     from dexavatar.anatomy import hand_angles_to_pose, hand_frames
-    from dexavatar.body_model.poses import handshape_angles
+    from dexavatar.anatomy.poses import demo_handshape_angles
 
     fh = hand_frames(body_model)
-    return {s: hand_angles_to_pose(torch.as_tensor(handshape_angles("relaxed")), s, fh).float() for s in ("left", "right")}
+    return {s: hand_angles_to_pose(torch.as_tensor(demo_handshape_angles("relaxed")), s, fh).float() for s in ("left", "right")}
 
 
 def _coco_groups():

@@ -88,7 +88,10 @@ import copy
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import yaml
+
 from dexavatar import paths
+from dexavatar.config import YamlLoader, merge_params
 
 __all__ = ["Method", "load_method", "list_methods", "methods_dir", "WEIGHT_KEYS", "DEFAULTS"]
 
@@ -166,17 +169,12 @@ class Method:
 
 def _merge(base: dict, override: dict) -> dict:
     """``base`` updated by ``override``, nested mappings key by key (the parameter files' rule)."""
-    from dexavatar.experiments.params import merge_params
-
     return merge_params(base, override)
 
 
 def _read(path: Path) -> dict:
-    from dexavatar.experiments.params import _Loader
-    import yaml
-
     try:
-        data = yaml.load(path.read_text(encoding="utf-8"), Loader=_Loader) or {}
+        data = yaml.load(path.read_text(encoding="utf-8"), Loader=YamlLoader) or {}
     except yaml.YAMLError as e:
         raise ValueError(f"method preset {path}: not valid YAML ({e})") from None
     if not isinstance(data, dict):

@@ -50,8 +50,10 @@ from pathlib import Path
 
 import numpy as np
 
+from dexavatar.io.jsonio import read_json
+
 __all__ = ["SignObservations", "from_eval_set", "eval_set_observations", "INPUT_FLAGS", "load_sign_folder",
-           "load_observations", "load_keypoints_folder", "openpose_to_coco_wholebody", "ObservationFormatError",
+           "load_observations", "load_keypoints_folder", "ObservationFormatError",
            "hand_swaps", "unswap_hands",
            "MissingInputWarning"]
 
@@ -246,7 +248,7 @@ def _check_track(name: str, track) -> dict:
 
 
 def from_eval_set(eval_set, i: int, hands_from: str = "hamer") -> SignObservations:
-    """Sign ``i`` of a :class:`~dexavatar.data.eval_set.EvalSet` as fitting input.
+    """Sign ``i`` of a :class:`~dexavatar.synthetic.eval_set.EvalSet` as fitting input.
 
     The camera's intrinsics and rotation are the set's; its translation is the median of the
     SMPLer-X-like per-frame camera translations (``init_cam_t``), and each frame's deviation from
@@ -287,16 +289,16 @@ def eval_set_observations(eval_set, hands_from: str = "hamer") -> list[SignObser
 
 # ------------------------------------------------------------------------------------------
 # Real-input folders: an SGNify-layout root whose sign folders hold keypoints/, smplerx/ and an
-# optional hamer/ (the layout dexavatar.data.eval_export writes).
+# optional hamer/ (the layout dexavatar.synthetic.eval_export writes).
 #
-#   <root>/signs.txt, <root>/segment.json      as dexavatar.data.sgnify reads them
+#   <root>/signs.txt, <root>/segment.json      as dexavatar.io.sgnify reads them
 #   <root>/labels.json                         optional {sign: {dominant, ...}} (evaluation only)
 #   <root>/<sign>/keypoints/                   one MMPose predictions JSON (list of {frame_id,
 #                                              instances}), or Sapiens per-image JSONs
 #                                              ({instance_info: [...]}), or OpenPose
 #                                              *_keypoints.json files (67 points, mapped to 133)
 #   <root>/<sign>/smplerx/                     SMPLer-X smplx/*.npz + meta/*.json (the camera)
-#   <root>/<sign>/hamer/                       optional HaMeR-style *.npz (dexavatar.data.regressors)
+#   <root>/<sign>/hamer/                       optional HaMeR-style *.npz (dexavatar.io.regressors)
 #
 # Frames: the sign's central frames from segment.json when loading a root (each source's other
 # frames are ignored), else the keypoints' frames (then every source must have as many frames).
@@ -310,21 +312,6 @@ class ObservationFormatError(ValueError):
 
 class MissingInputWarning(UserWarning):
     """Some frames of a sign lack a regressor result and were filled (the message says which)."""
-
-
-# OpenPose BODY25 index of each COCO-WholeBody body / foot point (0-22)
-_BODY25_TO_COCO = [0, 16, 15, 18, 17, 5, 2, 6, 3, 7, 4, 12, 9, 13, 10, 14, 11, 19, 20, 21, 22, 23, 24]
-
-
-def openpose_to_coco_wholebody(kp):
-    """:class:`~dexavatar.data.detections.Keypoints2D` in the ``openpose`` layout (67 points) ->
-    ``(xy (T, 133, 2), conf (T, 133))`` COCO-WholeBody; the 68 face points get confidence 0."""
-    T = kp.num_frames
-    xy = np.zeros((T, 133, 2), np.float32)
-    conf = np.zeros((T, 133), np.float32)
-    xy[:, :23], conf[:, :23] = kp.xy[:, _BODY25_TO_COCO], kp.conf[:, _BODY25_TO_COCO]
-    xy[:, 91:133], conf[:, 91:133] = kp.xy[:, 25:67], kp.conf[:, 25:67]  # same hand order
-    return xy, conf
 
 
 def _has_nonfinite(obj) -> bool:
@@ -351,7 +338,7 @@ def load_keypoints_folder(folder):
     """``<sign>/keypoints/`` -> ``(xy (T, 133, 2), conf (T, 133), frame_ids, kind)``; kind is
     "mmpose", "sapiens" or "openpose", detected from the files. Points that were NaN / inf in
     the files have confidence 0 and xy NaN (SignObservations then flags the frame)."""
-    from dexavatar.data.detections import (DetectionFormatError, _read_json, load_mmpose_wholebody,
+    from dexavatar.io.detections import (DetectionFormatError, load_mmpose_wholebody, openpose_to_coco_wholebody,
                                            load_openpose_folder, load_sapiens_json, order_by_frame_number)
 
     folder = Path(folder)
@@ -362,13 +349,13 @@ def load_keypoints_folder(folder):
         xy, conf = openpose_to_coco_wholebody(kp)
         files, _ = order_by_frame_number([f for f in folder.glob("*_keypoints.json") if f.is_file()], folder,
                                          strip="_keypoints.json", what="OpenPose files")  # the loader's row order
-        bad = np.array([_has_nonfinite(_read_json(f).get("people")) for f in files])
+        bad = np.array([_has_nonfinite(read_json(f, DetectionFormatError, "file").get("people")) for f in files])
         return _mark_nonfinite(xy, conf, bad), conf, kp.frame_ids, "openpose"
     files = sorted(f for f in folder.glob("*.json") if f.is_file())
     if not files:
         raise DetectionFormatError(f"{folder}: no keypoint files (*.json: MMPose, Sapiens or OpenPose)")
     if len(files) == 1:
-        data = _read_json(files[0])
+        data = read_json(files[0], DetectionFormatError, "file")
         entries = data.get("instance_info") if isinstance(data, dict) else data
         mmpose = isinstance(entries, list) and (not entries or (isinstance(entries[0], dict)
                                                                and "frame_id" in entries[0]))
@@ -379,7 +366,7 @@ def load_keypoints_folder(folder):
             return _mark_nonfinite(kp.xy, kp.conf, bad), kp.conf, kp.frame_ids, "mmpose"
     kp = load_sapiens_json(folder)
     files, _ = order_by_frame_number(files, folder, what="Sapiens files")  # the loader's row order
-    bad = np.array([_has_nonfinite(_read_json(f).get("instance_info")) for f in files], bool)
+    bad = np.array([_has_nonfinite(read_json(f, DetectionFormatError, "file").get("instance_info")) for f in files], bool)
     return _mark_nonfinite(kp.xy, kp.conf, bad), kp.conf, kp.frame_ids, "sapiens"
 
 
@@ -422,7 +409,7 @@ def load_sign_folder(sign_dir, name: str | None = None, one_handed: bool | None 
     """
     import warnings
 
-    from dexavatar.data.regressors import load_hamer_folder, load_smplerx_folder
+    from dexavatar.io.regressors import load_hamer_folder, load_smplerx_folder
 
     sign_dir = Path(sign_dir)
     name = name or sign_dir.name
@@ -478,7 +465,7 @@ def load_sign_folder(sign_dir, name: str | None = None, one_handed: bool | None 
                 warnings.warn(f"sign {name!r}: no HaMeR {side} hand in frames {hamer.missing[side]}; using "
                               f"SMPLer-X's {side} hand pose there", MissingInputWarning, stacklevel=2)
     if one_handed is None and (sign_dir.parent / "signs.txt").is_file():
-        from dexavatar.data.sgnify import read_signs
+        from dexavatar.io.sgnify import read_signs
 
         one_handed = dict(read_signs(sign_dir.parent / "signs.txt")).get(name)
     try:
@@ -492,7 +479,7 @@ def load_observations(root, signs=None) -> list[SignObservations]:
     """Every sign of an SGNify-layout root (``signs.txt`` order; ``signs``: a subset by name)
     -> fitting inputs; central frames from ``segment.json``, one_handed from ``signs.txt``,
     the evaluation-only dominant hand from ``labels.json`` when present; no ground truth."""
-    from dexavatar.data.sgnify import SgnifyEvalSet
+    from dexavatar.io.sgnify import SgnifyEvalSet
 
     ev = SgnifyEvalSet(root)
     labels = _read_labels(ev.root)

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from dexavatar.io.jsonio import dumps_json
 from dexavatar.fitting.fit import FitResult, fit_vertices
 
 __all__ = ["save_fit", "load_fit", "save_fits", "write_meshes", "render_overlays"]
@@ -120,7 +121,7 @@ def save_fit(result: FitResult, folder, body_model=None, meshes: bool = False, o
             "decision": result.decision, "flags": result.flags, "stage_names": list(result.stage_names),
             "run_id": run_id or new_run_id(),
             "files": file_hashes(out, exclude=("fit.json",))}
-    (out / "fit.json").write_text(json.dumps(meta, indent=1, default=_json_default))
+    (out / "fit.json").write_text(dumps_json(meta, indent=1))
     return out
 
 
@@ -128,14 +129,6 @@ def save_fits(results, folder, body_model=None, meshes: bool = False) -> list[Pa
     return [save_fit(r, folder, body_model, meshes=meshes) for r in results]
 
 
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, float) and not np.isfinite(o):
-        return None
-    raise TypeError(type(o).__name__)
 
 
 def load_fit(sign_folder) -> FitResult:

@@ -12,7 +12,7 @@ hand     ``(2N, 15, 3)`` both hands of the hand corpus' train signers, in the ri
          convention: the left hand mirrored (:func:`~dexavatar.anatomy.mirror_hand_pose`), then
          the right hands. u: raw mocap (artefacts included); f / f+bio: rectified
          (:func:`~dexavatar.anatomy.rectify_hands` with ``load_hand_limits()``, the function
-         :func:`~dexavatar.data.cleaning.rectify_corpus` applies), or ``filtered_path``
+         :func:`~dexavatar.priors.cleaning.rectify_corpus` applies), or ``filtered_path``
          (notebook 02's rectified corpus).
 generic  ``(N, 21, 3)`` body_pose of the generic corpus (stands in for AMASS); variant "u" only.
 =======  ========================================================================================
@@ -47,18 +47,9 @@ from dexavatar.anatomy import (
 from dexavatar.priors.losses import canonical_rotvec
 from dexavatar.priors.models import KINDS, VARIANTS
 
-__all__ = ["prior_dataset", "data_hash", "DATA_PROFILES", "SPLITS", "subsample_step"]
+__all__ = ["prior_dataset", "data_hash", "SPLITS", "subsample_step"]
 
 SPLITS = ("train", "dev", "test")
-#: Subsampling of the tiny / quick / full training profiles (``prior_dataset(..., **DATA_PROFILES[p])``):
-#: quick keeps <= 8,000 train poses and <= 500 DEV / TEST poses (every k-th frame), which keeps a
-#: quick run's evaluation (full-mesh MPVPE) near a second; full keeps everything.
-DATA_PROFILES = {
-    "tiny": {"max_train_frames": 1000, "max_eval_frames": 200},
-    "quick": {"max_train_frames": 8000, "max_eval_frames": 500},
-    "fit": {"max_train_frames": 12000, "max_eval_frames": 500},
-    "full": {"max_train_frames": None, "max_eval_frames": None},
-}
 
 
 def subsample_step(n: int, max_frames: int | None) -> int:
@@ -114,14 +105,14 @@ def prior_dataset(kind: str, variant: str = "f", model=None, profile: str = "qui
 
     ``kind``: body / hand / generic; ``variant``: u / f / f+bio (f+bio uses f's data);
     ``model``: the body model (its rest geometry defines the anatomical frames);
-    ``profile`` / ``corpus_path``: the corpus (:func:`~dexavatar.data.cleaning.prepare_corpus`:
+    ``profile`` / ``corpus_path``: the corpus (:func:`~dexavatar.priors.cleaning.prepare_corpus`:
     the embedded synthetic corpus of that profile when ``corpus_path`` is empty);
     ``filtered_path``: for f, an already filtered / rectified corpus folder (train split used);
-    subsampling knobs as in the module doc (:data:`DATA_PROFILES` has the quick / full values);
+    subsampling knobs as in the module doc (``prior_data`` of :data:`dexavatar.config.PROFILES` has each profile's values);
     ``body_limits`` / ``hand_limits``: the limit tables of the filter / rectifier.
     ``train``, ``dev``, ``test``: float32 ``(N, J, 3)`` tensors; ``info``: what was done.
     """
-    from dexavatar.data.cleaning import data_label, prepare_corpus
+    from dexavatar.priors.cleaning import data_label, prepare_corpus
 
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")

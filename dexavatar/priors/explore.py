@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import torch
 
+from dexavatar.config import profile_entry
 from dexavatar import paths
 from dexavatar.priors.models import PriorConfig
 
@@ -44,7 +45,7 @@ def load_or_train_prior(config: PriorConfig, body_model, training: str = "tiny",
     from ``config`` is retrained too. The metadata's ``extra["latent_calibration"]`` records
     :func:`~dexavatar.priors.evaluation.latent_calibration` (``E|mu|²`` on TRAIN / DEV, the
     ``decode(0)`` distance to the TRAIN mean pose). Returns ``(prior, info)``."""
-    from dexavatar.priors import DATA_PROFILES, data_hash, load_checkpoint, prior_dataset, save_checkpoint, train_config, train_prior
+    from dexavatar.priors import data_hash, load_checkpoint, prior_dataset, save_checkpoint, train_config, train_prior
     from dexavatar.priors.evaluation import latent_calibration
 
     path = paths.checkpoint_path(config.name)
@@ -61,7 +62,7 @@ def load_or_train_prior(config: PriorConfig, body_model, training: str = "tiny",
         # same name, other configuration (e.g. a generic prior trained with an older KL weight): retrain
         path = paths.checkpoint_path(config.name)
     corpus = "tiny" if training == "tiny" else "quick"
-    data = prior_dataset(config.kind, config.variant, body_model, profile=corpus, **DATA_PROFILES[training])
+    data = prior_dataset(config.kind, config.variant, body_model, profile=corpus, **profile_entry(training, "prior_data"))
     result = train_prior(config, train_config(training), data, body_model, progress=progress)
     extra = {"latent_calibration": latent_calibration(result.model, data)}
     save_checkpoint(path, result.model, result.prior_config, result.train_config, data_hash(data), result.history,
@@ -71,7 +72,7 @@ def load_or_train_prior(config: PriorConfig, body_model, training: str = "tiny",
 
 def arm_pose_pair(body_model) -> tuple[torch.Tensor, torch.Tensor]:
     """Two body poses ``(21, 3)``: arms down, and hands up in signer space."""
-    from dexavatar.body_model.poses import demo_pose
+    from dexavatar.anatomy.poses import demo_pose
 
     return (demo_pose("arms_down", body_model)["body_pose"][0],
             demo_pose("signer_space", body_model)["body_pose"][0])
@@ -80,9 +81,9 @@ def arm_pose_pair(body_model) -> tuple[torch.Tensor, torch.Tensor]:
 def handshape_pair(body_model) -> tuple[torch.Tensor, torch.Tensor]:
     """Two right-hand poses ``(15, 3)``: a flat hand and a fist (anatomical handshapes)."""
     from dexavatar.anatomy import hand_angles_to_pose, hand_frames
-    from dexavatar.body_model.poses import handshape_angles
+    from dexavatar.anatomy.poses import demo_handshape_angles
 
     frames = hand_frames(body_model)
-    flat, fist = (hand_angles_to_pose(torch.as_tensor(handshape_angles(n)), "right", frames).float()
+    flat, fist = (hand_angles_to_pose(torch.as_tensor(demo_handshape_angles(n)), "right", frames).float()
                   for n in ("flat", "fist"))
     return flat, fist

@@ -49,7 +49,7 @@ from torch import nn
 
 from dexavatar.anatomy.frames import SIDES, mirror_hand_pose
 
-__all__ = ["PoseVAE", "VPoserLike", "PriorConfig", "build_prior", "sixd_to_rotmat", "mirror_rotmat",
+__all__ = ["prior_config_from_name", "PoseVAE", "VPoserLike", "PriorConfig", "build_prior", "sixd_to_rotmat", "mirror_rotmat",
            "KINDS", "VARIANTS", "DEFAULT_LATENT", "DEFAULT_WEIGHTS", "PAPER_SWEEPS", "NEGATIVE_SLOPE", "MIN_SCALE"]
 
 NEGATIVE_SLOPE = 0.01  # LeakyReLU slope (PyTorch's default, VPoser's choice)
@@ -366,3 +366,15 @@ def build_prior(config: PriorConfig) -> _Prior:
     if config.kind == "generic":
         return VPoserLike(config.latent_dim, width=config.width)
     return PoseVAE(config.num_joints, config.latent_dim, width=config.width, depth=config.depth)
+
+
+def prior_config_from_name(name: str) -> "PriorConfig":
+    """``signbposer_f+bio_z33_b1.5`` -> its PriorConfig (the inverse of :attr:`PriorConfig.name`)."""
+    kinds = {v: k for k, v in PRIOR_NAMES.items()}
+    for stem, kind in kinds.items():
+        if name.startswith(stem + "_"):
+            rest = name[len(stem) + 1:].split("_")
+            variant, latent = rest[0], int(rest[1][1:])
+            kw = {"c6": float(rest[2][1:])} if len(rest) > 2 else {}
+            return PriorConfig(kind, variant=variant, latent_dim=latent, **kw)
+    raise ValueError(f"cannot read a prior configuration from the checkpoint name {name!r}")

@@ -28,6 +28,9 @@ from pathlib import Path
 
 import torch
 
+from dexavatar.io.jsonio import write_json
+from dexavatar.config import profile_entry
+
 __all__ = ["SHIPPED_PRIORS", "shipped_dir", "shipped_manifest", "shipped_checkpoint", "train_checkpoint",
            "compare_checkpoints", "train_priors", "write_manifest"]
 
@@ -86,15 +89,15 @@ def _sha256(path: Path) -> str:
 
 def train_checkpoint(config, budget: str, body_model, path, progress: bool = False, threads: int | None = 1) -> Path:
     """Train the prior of ``config`` (PriorConfig) with the ``budget`` profile on the embedded
-    corpus (tiny corpus for ``tiny``, else quick; :data:`~dexavatar.priors.data.DATA_PROFILES`)
+    corpus (tiny corpus for ``tiny``, else quick; ``prior_data`` of :data:`dexavatar.config.PROFILES`)
     and save it to ``path`` with its configs, data hash, history and latent calibration.
     ``threads``: torch intra-op threads during training (1: the notebooks' setting, so the
     weights can be compared bit for bit on one machine; None: leave as is)."""
-    from dexavatar.priors import DATA_PROFILES, data_hash, prior_dataset, save_checkpoint, train_config, train_prior
+    from dexavatar.priors import data_hash, prior_dataset, save_checkpoint, train_config, train_prior
     from dexavatar.priors.evaluation import latent_calibration
 
     corpus = "tiny" if budget == "tiny" else "quick"
-    data = prior_dataset(config.kind, config.variant, body_model, profile=corpus, **DATA_PROFILES[budget])
+    data = prior_dataset(config.kind, config.variant, body_model, profile=corpus, **profile_entry(budget, "prior_data"))
     tc = train_config(budget, num_threads=threads) if threads else train_config(budget)
     result = train_prior(config, tc, data, body_model, progress=progress)
     # the stored train config is the profile's own (num_threads is how, not what, it trained)
@@ -153,7 +156,7 @@ def write_manifest(folder, names, threads: int | None = 1) -> Path:
     manifest["note"] = ("Prior checkpoints shipped with the kit, trained by `dexavatar train-priors` on the "
                         "embedded corpora; see dexavatar/priors/ready.py.")
     path = folder / _MANIFEST
-    path.write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    write_json(path, manifest, indent=1, sort_keys=True)
     return path
 
 
@@ -170,7 +173,7 @@ def train_priors(out=None, names=None, budget: str | None = None, body_model=Non
     shipped) and, when there is a reference, :func:`compare_checkpoints`'s fields."""
     import shutil
 
-    from dexavatar.fitting.fit import _config_from_name
+    from dexavatar.priors.models import prior_config_from_name
 
     names = list(names or SHIPPED_PRIORS)
     ref_dir = Path(reference or shipped_dir())
@@ -191,7 +194,7 @@ def train_priors(out=None, names=None, budget: str | None = None, body_model=Non
                 refs[name] = Path(tmp) / f"reference_{name}.pt"
                 shutil.copy2(src, refs[name])
         for name in names:
-            config = _config_from_name(name)
+            config = prior_config_from_name(name)
             b = budget or (ref_manifest.get(name) or {}).get("budget") or "fit"
             target = Path(tmp) / f"{name}.pt"
             train_checkpoint(config, b, body_model, target, progress=progress, threads=threads)

@@ -38,6 +38,8 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
+from dexavatar.io.jsonio import dumps_json
+from dexavatar.config import profile_entry
 from dexavatar.priors.data import subsample_step
 from dexavatar.priors.losses import TERMS, loss_context, prior_loss, skin
 from dexavatar.priors.models import PriorConfig, build_prior
@@ -77,26 +79,22 @@ class TrainConfig:
 
     @classmethod
     def quick(cls, **kw) -> "TrainConfig":
-        return cls(**{**dict(epochs=4, batch_size=128, max_train_frames=8000, max_dev_frames=1024, patience=None,
-                             profile="quick"), **kw})
+        return cls(**{**profile_entry("quick", "prior_training"), "profile": "quick", **kw})
 
     @classmethod
     def full(cls, **kw) -> "TrainConfig":
-        return cls(**{**dict(epochs=100, batch_size=256, max_train_frames=None, max_dev_frames=8192, patience=10,
-                             profile="full"), **kw})
+        return cls(**{**profile_entry("full", "prior_training"), "profile": "full", **kw})
 
     @classmethod
     def fit(cls, **kw) -> "TrainConfig":
         """The budget of the priors the fitting uses in the quick reproduce run: ~10x the quick
         budget (the quick priors' reconstruction error limits what a latent-space fit can reach)."""
-        return cls(**{**dict(epochs=12, batch_size=128, max_train_frames=12000, max_dev_frames=1024, patience=None,
-                             profile="fit"), **kw})
+        return cls(**{**profile_entry("fit", "prior_training"), "profile": "fit", **kw})
 
     @classmethod
     def tiny(cls, **kw) -> "TrainConfig":
         """A few seconds at most (tests, smoke runs)."""
-        return cls(**{**dict(epochs=2, batch_size=64, max_train_frames=512, max_dev_frames=128, patience=None,
-                             profile="tiny"), **kw})
+        return cls(**{**profile_entry("tiny", "prior_training"), "profile": "tiny", **kw})
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -279,7 +277,7 @@ def save_checkpoint(path, model, prior_config: PriorConfig, train_config: TrainC
         "extra": extra or {},
     }
     payload = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
-               "meta_json": json.dumps(meta, default=_json_default),
+               "meta_json": dumps_json(meta),
                "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}}
     # a unique temporary name per save (two trainings of one prior never write the same file),
     # then an atomic rename: a reader sees the old checkpoint or the new one, never a torn file
@@ -300,14 +298,6 @@ def save_checkpoint(path, model, prior_config: PriorConfig, train_config: TrainC
     return path
 
 
-def _json_default(o):
-    if isinstance(o, (np.generic,)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    return str(o)
 
 
 def load_checkpoint(path, expected_data_hash: str | None = None, expected_config: PriorConfig | dict | None = None,

@@ -15,7 +15,7 @@
   regressor-free initialisation, DexAvatar fit, outputs; ``dexavatar fit-video``) and
   :func:`demo_clip` (a clip rendered from the open model signing).
 
-Exports of fitted meshes (OBJ sequences, animated glTF) live in :mod:`dexavatar.export`.
+Exports of fitted meshes (OBJ sequences, animated glTF) live in :mod:`dexavatar.io.meshes`.
 Nothing here imports mediapipe or pose-format until it is used.
 """
 from __future__ import annotations

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dexavatar.data.detections import NUM_COCO_WHOLEBODY, Keypoints2D
+from dexavatar.io.detections import NUM_COCO_WHOLEBODY, Keypoints2D
 
 __all__ = [
     "DetectorUnavailable", "INSTALL_HINT", "MEDIAPIPE_POSE_NAMES", "MEDIAPIPE_HAND_NAMES",

@@ -49,8 +49,8 @@ what a CPU can do without them:
    ``losses.csv``        per-term loss history
    ``keypoints.npz``     the 2D keypoints fitted to (``xy`` (T, 133, 2), ``conf``, ``image_size``, ``fps``)
    ``init.npz``          the regressor-free initialisation (``body_pose``, hands, ``global_orient``, ``transl``)
-   ``meshes/``           ``frame_000000.obj`` ... (:func:`~dexavatar.export.export_obj_sequence`; ``export``)
-   ``avatar.glb``        the animated mesh sequence (:func:`~dexavatar.export.export_gltf`; ``export``)
+   ``meshes/``           ``frame_000000.obj`` ... (:func:`~dexavatar.io.meshes.export_obj_sequence`; ``export``)
+   ``avatar.glb``        the animated mesh sequence (:func:`~dexavatar.io.meshes.export_gltf`; ``export``)
    ``overlay.mp4``       the fit over the input, detected keypoints drawn (``videos``)
    ``side_by_side.mp4``  the overlay beside a turning 3D view (``videos``)
    ``report.json``       see :func:`fit_video`
@@ -73,6 +73,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from dexavatar.io.jsonio import write_json
 from dexavatar.video.upright import body_tilt, tilt_summary
 
 __all__ = ["VideoFit", "fit_video", "load_video_input", "fit_quality", "BAD_FIT_SHARE", "FIT_SHAPE_DEFAULT",
@@ -133,7 +134,7 @@ class VideoFit:
 
     ``result`` (:class:`~dexavatar.fitting.fit.FitResult`), ``observations`` (the
     :class:`~dexavatar.fitting.observations.SignObservations` fitted), ``keypoints``
-    (:class:`~dexavatar.data.detections.Keypoints2D`, COCO-WholeBody), ``frames``
+    (:class:`~dexavatar.io.detections.Keypoints2D`, COCO-WholeBody), ``frames``
     ((T, H, W, 3) uint8, or None for keypoint-only inputs), ``fps``, ``vertices`` (T, V, 3),
     ``faces``, ``report`` (the dict of ``report.json``), ``files`` (name -> path, empty when
     ``out`` was None), ``overlay_frames`` ((T, H, W, 3) uint8 when rendered, else None).
@@ -192,7 +193,7 @@ def _signing_pose(body_model, T: int) -> dict:
     """T frames of a two-handed signing motion: both hands in front of the chest, palms to the
     camera, fingers spread, the forearms swinging in and out in opposite phase."""
     from dexavatar.anatomy import hand_angles_to_pose, hand_frames
-    from dexavatar.body_model.poses import _rotvec
+    from dexavatar.anatomy.poses import _rotvec
     from dexavatar.body_model.skeleton import joint_index
 
     body = torch.zeros(T, 21, 3)
@@ -306,9 +307,9 @@ def _keypoints_only(path: Path) -> bool:
 
 
 def _load_keypoint_file(path: Path, image_size):
-    from dexavatar.data.detections import (Keypoints2D, load_mmpose_wholebody, load_openpose_folder,
+    from dexavatar.io.detections import (Keypoints2D, load_mmpose_wholebody, load_openpose_folder,
                                            load_sapiens_json)
-    from dexavatar.fitting.observations import openpose_to_coco_wholebody
+    from dexavatar.io.detections import openpose_to_coco_wholebody
 
     if path.suffix.lower() == ".pose":
         from dexavatar.video.pose_file import load_pose_file
@@ -327,7 +328,7 @@ def _load_keypoint_file(path: Path, image_size):
         xy, conf = openpose_to_coco_wholebody(op)
         return Keypoints2D(xy, conf, "coco_wholebody", op.image_size, str(path), op.frame_ids), None
     if path.is_file():
-        from dexavatar.data.detections import is_openpose_json, load_openpose_file
+        from dexavatar.io.detections import is_openpose_json, load_openpose_file
 
         if is_openpose_json(path):
             return load_openpose_file(path, image_size=image_size), None
@@ -360,7 +361,7 @@ def load_video_input(source, max_frames: int | None = None, stride: int = 1, ima
     Raises ValueError / FileNotFoundError with a one-line message for every input problem
     (missing path, corrupt file, no image size for keypoints, mediapipe missing).
     """
-    from dexavatar.data.detections import Keypoints2D
+    from dexavatar.io.detections import Keypoints2D
     from dexavatar.video.io import _check_args, read_frames
 
     _check_args(max_frames, stride)
@@ -394,7 +395,7 @@ def load_video_input(source, max_frames: int | None = None, stride: int = 1, ima
         kpath = Path(keypoints).expanduser()
         if not kpath.exists():
             raise FileNotFoundError(f"{kpath}: no such keypoint file")
-        from dexavatar.data.detections import is_openpose_json, load_openpose_file
+        from dexavatar.io.detections import is_openpose_json, load_openpose_file
 
         if is_openpose_json(kpath):
             kp = load_openpose_file(kpath, image_size=(W, H))
@@ -579,7 +580,7 @@ def _write_outputs(fit: VideoFit, folder: Path, body_model, export: bool, videos
     np.savez_compressed(folder / "init.npz", **{k: np.asarray(v) for k, v in fit.init.items()})
     files["init"] = folder / "init.npz"
     if export:
-        from dexavatar.export import export_gltf, export_obj_sequence
+        from dexavatar.io.meshes import export_gltf, export_obj_sequence
 
         export_obj_sequence(fit.vertices, fit.faces, folder / "meshes", progress=progress)
         files["meshes"] = folder / "meshes"
@@ -837,7 +838,6 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
                                                 progress=progress)
         report["seconds"]["total"] = round(time.perf_counter() - t_start, 3)
         return fit
-    from dexavatar.experiments.record import to_jsonable
     from dexavatar.staging import file_hashes, staged_output
 
     # built in a staging folder beside out, swapped in whole on success (an earlier run's files
@@ -849,7 +849,7 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         report["seconds"]["total"] = round(time.perf_counter() - t_start, 3)
         report["files"] = sorted([p.name for p in files.values()] + ["report.json"])
         report["file_hashes"] = file_hashes(staging)  # every file of the run (run.json aside) with its SHA-256
-        (staging / "report.json").write_text(json.dumps(to_jsonable(report), indent=1) + "\n", encoding="utf-8")
+        write_json(staging / "report.json", report, indent=1)
     fit.out = out
     fit.files = {k: out / Path(p).name for k, p in files.items()} | {"report": out / "report.json"}
     return fit

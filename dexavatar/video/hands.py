@@ -37,7 +37,7 @@ import time
 
 import numpy as np
 
-from dexavatar.data.detections import Keypoints2D
+from dexavatar.io.detections import Keypoints2D
 from dexavatar.video.detect import LEFT_HAND_START, RIGHT_HAND_START
 
 __all__ = ["recover_hands", "hands_landmarks", "wrist_in_view", "bridge_gaps", "assign_hands",

@@ -93,7 +93,7 @@ def camera_from_torso(kp2d, conf=None, image_size=None, body_model=None, betas=N
 
     Parameters
     ----------
-    kp2d : (T, 133, 2) array, or a :class:`~dexavatar.data.detections.Keypoints2D`
+    kp2d : (T, 133, 2) array, or a :class:`~dexavatar.io.detections.Keypoints2D`
         COCO-WholeBody pixel coordinates (a Keypoints2D also supplies ``conf`` and
         ``image_size``).
     conf : (T, 133) array

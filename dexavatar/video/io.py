@@ -116,7 +116,7 @@ def _read_image(path: Path, info: dict | None = None) -> np.ndarray:
 
 
 def _read_folder(folder: Path, max_frames, stride, progress, folder_fps, info=None):
-    from dexavatar.data.detections import DetectionFormatError, order_by_frame_number
+    from dexavatar.io.detections import DetectionFormatError, order_by_frame_number
 
     files = [p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES]
     if files:

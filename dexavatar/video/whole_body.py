@@ -43,6 +43,8 @@ import dataclasses
 
 import numpy as np
 
+from dexavatar.io.jsonio import write_json
+
 __all__ = ["LEG_POINTS", "LEG_CONF", "LEG_SHARE", "GENERIC_BODY_PRIOR", "MODES", "plan_body_parts",
            "whole_body_method", "whole_body_priors", "camera_from_body", "orientation_from_torso",
            "model_torso_points", "standing_pose", "standing_keypoints", "write_openpose_json"]
@@ -295,7 +297,7 @@ def standing_pose() -> dict:
     float32 axis-angle: arms lowered 55 degrees from the T-pose with the elbows bent 30, the left
     knee bent 25 degrees with its hip flexed 15 (one foot a little forward), the right hip
     abducted 8 degrees. The frames' conventions are DESIGN §3 (x = the body's left, y = up)."""
-    from dexavatar.body_model.poses import _rotvec
+    from dexavatar.anatomy.poses import _rotvec
     from dexavatar.body_model.skeleton import joint_index
 
     body = np.zeros((21, 3), np.float32)
@@ -325,7 +327,7 @@ def standing_keypoints(body_model, image_size=(600, 800), distance_m: float = 3.
 
     from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select, to_openpose
     from dexavatar.camera import project
-    from dexavatar.data.detections import Keypoints2D
+    from dexavatar.io.detections import Keypoints2D
     from dexavatar.video.initialise import video_camera
 
     W, H = int(image_size[0]), int(image_size[1])
@@ -364,5 +366,5 @@ def write_openpose_json(path, openpose: dict, keep=None) -> "Path":
         person[key] = [round(float(x), 3) for x in rows.reshape(-1)]
     person["face_keypoints_2d"] = []
     path = Path(path)
-    path.write_text(json.dumps({"version": 1.3, "people": [person]}), encoding="utf-8")
+    write_json(path, {"version": 1.3, "people": [person]}, indent=None)
     return path

@@ -16,7 +16,7 @@ from _timing import timeit
 
 def main() -> None:
     from dexavatar.body_model import load_body_model
-    from dexavatar.body_model.poses import demo_pose
+    from dexavatar.anatomy.poses import demo_pose
 
     model = load_body_model()
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, "

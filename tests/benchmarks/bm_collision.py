@@ -19,7 +19,7 @@ from _timing import timeit
 
 def main() -> None:
     from dexavatar.body_model import load_body_model
-    from dexavatar.body_model.poses import demo_pose
+    from dexavatar.anatomy.poses import demo_pose
     from dexavatar.fitting import PenetrationTerm, penetration_loss
 
     model = load_body_model()

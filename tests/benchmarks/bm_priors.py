@@ -5,7 +5,7 @@ Run: ``python tests/benchmarks/bm_priors.py`` (prints figures; asserts nothing).
 1. Training samples per second at batch 256 with the full six-term loss (mesh term through the
    body model on the 600-vertex subset, biomech term on for the sign priors), paper width 512.
 2. Wall time of one quick training run of each (``TrainConfig.quick()`` on the quick embedded
-   corpus, ``DATA_PROFILES["quick"]``), and of its DEV/TEST evaluation. The corpora are
+   corpus, ``profile_entry("quick", "prior_data")``), and of its DEV/TEST evaluation. The corpora are
    generated into the cache on first use (not timed).
 """
 from __future__ import annotations
@@ -49,8 +49,9 @@ def steps_per_second(cfg, body_model, batch: int, steps: int = 5, warmup: int = 
 
 def main() -> None:
     from dexavatar.body_model import load_body_model
+    from dexavatar.config import profile_entry
     from dexavatar.priors import (
-        DATA_PROFILES, PriorConfig, TrainConfig, eval_targets, evaluate_prior, prior_dataset, train_prior,
+        PriorConfig, TrainConfig, eval_targets, evaluate_prior, prior_dataset, train_prior,
     )
 
     model = load_body_model()
@@ -74,7 +75,7 @@ def main() -> None:
     print(f"   {tc}")
     for name, cfg in priors.items():
         t0 = time.perf_counter()
-        data = prior_dataset(cfg.kind, cfg.variant, model, profile="quick", progress=False, **DATA_PROFILES["quick"])
+        data = prior_dataset(cfg.kind, cfg.variant, model, profile="quick", progress=False, **profile_entry("quick", "prior_data"))
         t_data = time.perf_counter() - t0
         result = train_prior(cfg, tc, data, model, progress=False)
         t0 = time.perf_counter()

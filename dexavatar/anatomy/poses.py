@@ -17,7 +17,7 @@ import torch
 
 from dexavatar.body_model.skeleton import joint_index
 
-__all__ = ["DEMO_POSES", "HANDSHAPES", "demo_pose", "handshape_angles"]
+__all__ = ["DEMO_POSES", "DEMO_HANDSHAPES", "demo_pose", "demo_handshape_angles"]
 
 DEMO_POSES = ("t_pose", "signer_space", "fist", "flat_hand", "point", "arms_down", "hand_through_chest")
 
@@ -37,7 +37,7 @@ def _rotvec(*rotations: tuple[str, float]) -> np.ndarray:
 # convention of dexavatar.anatomy (bend > 0 curls towards the palm, splay > 0 towards the
 # little finger); fingers not listed stay straight.
 _CURLED = ((0.0, 0.0, 85.0), (0.0, 0.0, 95.0), (0.0, 0.0, 60.0))
-HANDSHAPES: dict[str, dict[str, tuple]] = {
+DEMO_HANDSHAPES: dict[str, dict[str, tuple]] = {
     "flat": {},
     "fist": {f: _CURLED for f in ("index", "middle", "ring", "pinky")}
     | {"thumb": ((0.0, 45.0, 35.0), (0.0, 0.0, 40.0), (0.0, 0.0, 50.0))},  # thumb across the fingers
@@ -47,13 +47,13 @@ HANDSHAPES: dict[str, dict[str, tuple]] = {
 }
 
 
-def handshape_angles(name: str) -> np.ndarray:
+def demo_handshape_angles(name: str) -> np.ndarray:
     """(15, 3) anatomical angles (degrees) of a named handshape, SMPL-X hand joint order."""
-    if name not in HANDSHAPES:
-        raise ValueError(f"unknown handshape {name!r}; choose one of {sorted(HANDSHAPES)}")
+    if name not in DEMO_HANDSHAPES:
+        raise ValueError(f"unknown handshape {name!r}; choose one of {sorted(DEMO_HANDSHAPES)}")
     out = np.zeros((15, 3))
     for i, finger in enumerate(("index", "middle", "pinky", "ring", "thumb")):
-        for k, angles in enumerate(HANDSHAPES[name].get(finger, ())):
+        for k, angles in enumerate(DEMO_HANDSHAPES[name].get(finger, ())):
             out[3 * i + k] = angles
     return out
 
@@ -95,7 +95,7 @@ def demo_pose(name: str, model=None, batch: int = 1, dtype: torch.dtype = torch.
 
         frames = hand_frames(model)
         for side, shape in zip(("left", "right"), shapes[name]):
-            hands[side] = hand_angles_to_pose(torch.as_tensor(handshape_angles(shape)), side, frames).numpy()
+            hands[side] = hand_angles_to_pose(torch.as_tensor(demo_handshape_angles(shape)), side, frames).numpy()
 
     def t(a):
         return torch.as_tensor(a, dtype=dtype).expand(batch, *a.shape).clone()

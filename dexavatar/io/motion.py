@@ -72,6 +72,8 @@ import numpy as np
 import roma
 import torch
 
+from dexavatar.body_model.model_file import smplx_hands_mean
+
 __all__ = [
     "MotionSequence",
     "load_motion",
@@ -688,27 +690,6 @@ def save_smplx_params_npz(seq: MotionSequence, path: str | Path) -> Path:
 
 
 # --- SignAvatars --------------------------------------------------------------------------
-
-
-def smplx_hands_mean(model_path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """``(hands_meanl, hands_meanr)`` (45,) each, from an SMPL-X model ``.npz`` (licensed file).
-
-    The open model's means are zero. Pass the result as ``hands_mean=`` to the SignAvatars
-    loader / writer to convert between mean-relative and flat-hand poses.
-    """
-    model_path = Path(model_path)
-    data = _read_npz(model_path, allow_pickle=False)
-    missing = [k for k in ("hands_meanl", "hands_meanr") if k not in data]
-    if missing:
-        raise ValueError(f"{model_path}: no {missing} in the model file; expected an SMPL-X model .npz "
-                         "with 'hands_meanl' and 'hands_meanr' (45,) each.")
-    out = []
-    for k in ("hands_meanl", "hands_meanr"):
-        v = np.asarray(data[k], np.float32).reshape(-1)
-        if v.shape != (45,):
-            raise ValueError(f"{model_path}: {k!r} has {v.size} values; expected 45.")
-        out.append(v)
-    return out[0], out[1]
 
 
 def load_signavatars_pkl(path: str | Path, fps: float | None = None,

@@ -3,7 +3,7 @@
 Loaders return per-sign arrays ``(T, ...)``; a frame with no result (no file, no hand of that
 side, NaN values) is never dropped: its rows are NaN, ``valid`` is False and it is listed in
 ``missing``. Every malformed file raises :class:`RegressorFormatError` (a ValueError) naming
-the file and the problem. The writers are what :mod:`dexavatar.data.eval_export` uses.
+the file and the problem. The writers are what :mod:`dexavatar.synthetic.eval_export` uses.
 
 The kit's HaMeR-style file
 --------------------------
@@ -65,6 +65,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from dexavatar.io.jsonio import read_json, write_json
 
 __all__ = [
     "RegressorFormatError", "HamerHands", "SmplerxParams", "load_hamer_folder", "write_hamer_frame",
@@ -361,17 +363,8 @@ def write_smplerx_frame(folder, frame: int, params: dict, focal, princpt, bbox=N
         m["cam_t"] = [float(v) for v in np.asarray(cam_t, np.float64).reshape(3)]
     if image_size is not None:
         m["img_size"] = [int(v) for v in image_size]
-    meta.write_text(json.dumps(m, indent=1))
+    write_json(meta, m, indent=1)
     return npz, meta
-
-
-def _read_json(path):
-    try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as e:
-        raise _fail(path, f"cannot read ({e})") from None
-    except json.JSONDecodeError as e:
-        raise _fail(path, f"not valid JSON ({e})") from None
 
 
 def _meta_vector(meta, key, n, path):
@@ -420,7 +413,7 @@ def load_smplerx_folder(folder, frame_ids=None, image_size=None) -> SmplerxParam
         best, best_area, best_meta = None, -1.0, None
         for bid, f in sorted(cands):
             mpath = mdir / f"{f.stem}.json"
-            meta = _read_json(mpath) if mpath.is_file() else None
+            meta = read_json(mpath, RegressorFormatError, "file") if mpath.is_file() else None
             if meta is not None and not isinstance(meta, dict):
                 raise _fail(mpath, f"expected a JSON object, got {type(meta).__name__}")
             area = 0.0

@@ -2,7 +2,7 @@
 
 57 signs (15 one-handed, 42 two-handed), each by a held-out synthetic signer (its own betas, not
 drawn from the corpora's streams), of one sign's motion from the body corpus generator
-(:func:`dexavatar.data.body_corpus._sequence` with one sign; one-handed signs keep the other arm at
+(:func:`dexavatar.synthetic.body_corpus.sign_sequence` with one sign; one-handed signs keep the other arm at
 rest; hands from the manual-alphabet handshapes). The central segment of ``frames_per_sign``
 frames around the sign is kept (edge frames repeated if the sequence is shorter), and a camera
 frames the upper body (pelvis to above the head) at 514 x 300, as SGNify's crops.
@@ -24,7 +24,7 @@ Per sign (``EvalSet.sign(i)``, and ``folder/signs/<name>.npz`` when ``folder`` i
 ``init_*``                 SMPLer-X-like start: ``init_betas``, ``init_body_pose``,
                            ``init_{left,right}_hand_pose`` (truth blended toward the mean pose
                            by ``regressor_bias`` + noise; the mean is the arms-down standing pose
-                           (:func:`~dexavatar.body_model.poses.demo_pose` "arms_down", the
+                           (:func:`~dexavatar.anatomy.poses.demo_pose` "arms_down", the
                            average of the everyday poses a regressor learns from) and
                            the relaxed handshape), ``init_cam_t`` (T, 3) (camera
                            translation + noise)
@@ -62,7 +62,7 @@ returns ``base`` with one corruption's severity applied; the ground truth (signe
 parameters, meshes, camera) is identical at every level for the same seed, because every random
 draw before the detector model is unchanged and the detector model draws the same numbers at
 every setting: only the detector outputs (``kp2d``, ``kp_conf``, ``occluded``) change, plus the
-frames that :func:`dexavatar.data.eval_export.render_sign_frames` renders (``render_blur_frames``,
+frames that :func:`dexavatar.synthetic.eval_export.render_sign_frames` renders (``render_blur_frames``,
 ``image_noise_std``). Level 0 is ``base`` itself; level L adds ``table[L] - table[0]`` to each
 parameter (``occlusion_tol_scale`` and the render settings are set, not added; ``occlusion`` is
 switched on for every occlusion level > 0); fractional levels interpolate linearly;
@@ -102,12 +102,15 @@ import numpy as np
 import pandas as pd
 import torch
 
-__all__ = ["EVAL_PROFILES", "EvalSetConfig", "EvalSet", "generate_eval_set", "occluded_points", "in_frame", "LHAND", "RHAND",
+from dexavatar.io.jsonio import dumps_json
+from dexavatar.config import profile_entry
+
+__all__ = ["EvalSetConfig", "EvalSet", "generate_eval_set", "occluded_points", "in_frame", "LHAND", "RHAND",
            "corrupted_config", "CORRUPTION_LEVELS", "CORRUPTION_KINDS"]
 
 LHAND = slice(91, 112)
 RHAND = slice(112, 133)
-_STREAM = 77  # a stream apart from the corpora's (corpora._STREAMS): held-out signers and signs
+_STREAM = 77  # a stream apart from the corpora's (common._STREAMS): held-out signers and signs
 
 
 #: sizes of the evaluation profiles (the synthetic stand-in for the SGNify set), the one table the
@@ -115,20 +118,15 @@ _STREAM = 77  # a stream apart from the corpora's (corpora._STREAMS): held-out s
 #: question (issue 12): enough signs for a bootstrap over signs to give intervals narrower than the
 #: differences the paper's tables report between methods, and at least 4 one-handed signs for the
 #: Hand Decision Maker and the one-handed rule; ``full`` is the released set's size.
-EVAL_PROFILES = {
-    "tiny": dict(num_signs=3, one_handed=1, frames_per_sign=4, occlusion=False),
-    "quick": dict(num_signs=16, one_handed=4, frames_per_sign=16),
-    "full": dict(),
-}
 
 
 @dataclass(frozen=True)
 class EvalSetConfig:
     """Sizes and error levels. Defaults: the full-size set (57 signs x 50 frames).
 
-    Profiles (2 CPU cores, open model, occlusion on): :meth:`tiny` (3 x 8, occlusion off, for
-    tests, ~0.2 s), :meth:`quick` (:data:`EVAL_PROFILES` ``quick``: 16 x 16) and :meth:`full` (57 x 50 =
-    2,850 frames, the real set's 2,872; ~40 s).
+    Profiles (``eval_set`` of :data:`dexavatar.config.PROFILES`; 2 CPU cores, open model):
+    :meth:`tiny` (3 x 4, occlusion off, for tests), :meth:`quick` (16 x 16) and :meth:`full`
+    (57 x 50 = 2,850 frames, the real set's 2,872; ~40 s).
     """
 
     num_signs: int = 57
@@ -163,15 +161,20 @@ class EvalSetConfig:
 
     @classmethod
     def tiny(cls, **kw) -> "EvalSetConfig":
-        return cls(**{**dict(num_signs=3, one_handed=1, frames_per_sign=8, occlusion=False), **kw})
+        return cls(**{**profile_entry("tiny", "eval_set"), **kw})
 
     @classmethod
     def quick(cls, **kw) -> "EvalSetConfig":
-        return cls(**{**EVAL_PROFILES["quick"], **kw})
+        return cls(**{**profile_entry("quick", "eval_set"), **kw})
 
     @classmethod
     def full(cls, **kw) -> "EvalSetConfig":
-        return cls(**kw)
+        return cls(**{**profile_entry("full", "eval_set"), **kw})
+
+    @classmethod
+    def profile(cls, name: str, **kw) -> "EvalSetConfig":
+        """The config of profile ``name`` (tiny / quick / full) with ``kw`` overrides."""
+        return cls(**{**profile_entry(name, "eval_set"), **kw})
 
     def __post_init__(self):
         if not 0 <= self.one_handed <= self.num_signs:
@@ -408,8 +411,9 @@ def generate_eval_set(config: EvalSetConfig | None = None, model=None, folder: s
     from dexavatar.anatomy import body_frames, hand_angles_to_pose, hand_frames
     from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, OPENPOSE_LHAND, OPENPOSE_RHAND, select
     from dexavatar.camera import project
-    from dexavatar.data.body_corpus import BodyCorpusConfig, _sequence, rest_joints
-    from dexavatar.data.hand_corpus import HANDSHAPES, handshape_angles
+    from dexavatar.synthetic.body_corpus import BodyCorpusConfig, sign_sequence
+    from dexavatar.synthetic.handshapes import HANDSHAPES, handshape_angles
+    from dexavatar.synthetic.signing_space import rest_joints
 
     if model is None:
         raise ValueError("generate_eval_set needs the body model")
@@ -422,7 +426,7 @@ def generate_eval_set(config: EvalSetConfig | None = None, model=None, folder: s
     one_mask = np.zeros(cfg.num_signs, bool)
     one_mask[order[:cfg.one_handed]] = True
     dtype = model.v_template.dtype
-    from dexavatar.body_model.poses import demo_pose
+    from dexavatar.anatomy.poses import demo_pose
 
     mean_body = demo_pose("arms_down", model)["body_pose"][0].double().numpy()
     mean_hand = {s: hand_angles_to_pose(torch.as_tensor(handshape_angles("relaxed")), s, fh).double().numpy()
@@ -437,7 +441,7 @@ def generate_eval_set(config: EvalSetConfig | None = None, model=None, folder: s
         speed = float(rng.uniform(0.8, 1.25))
         J0 = rest_joints(model, betas[None])[0]
         bcfg = BodyCorpusConfig(signs_per_sequence=1, two_handed_share=0.0 if one else 1.0, fps=cfg.fps)
-        out = _sequence(bcfg, rng, J0, dominant, speed, fb, fh, shapes)
+        out = sign_sequence(bcfg, rng, J0, dominant, speed, fb, fh, shapes)
         L = cfg.frames_per_sign
         if cfg.frames_spread > 0:
             L = max(1, int(round(L * rng.uniform(1 - cfg.frames_spread, 1 + cfg.frames_spread))))
@@ -503,5 +507,5 @@ def generate_eval_set(config: EvalSetConfig | None = None, model=None, folder: s
         manifest = {"set": "eval", "config": asdict(cfg), "signs": [
             {**s, "file": f"signs/{s['name']}.npz"} for s in signs],
             "total_frames": int(sum(s["frames"] for s in signs)), "seconds": round(result.seconds, 3)}
-        (folder / "manifest.json").write_text(json.dumps(manifest, indent=1))
+        (folder / "manifest.json").write_text(dumps_json(manifest, indent=1))
     return result

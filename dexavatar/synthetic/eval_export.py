@@ -13,8 +13,8 @@ writes the same formats the real loaders read, so the whole kit runs on it uncha
     <sign>/keypoints/<sign>.json      COCO-WholeBody detections, MMPose --save-predictions form
                                       (a list of {frame_id, instances: [{keypoints (133, 2),
                                       keypoint_scores (133,), bbox [[x1, y1, x2, y2]],
-                                      bbox_score}]}; :func:`dexavatar.data.detections.load_mmpose_wholebody`)
-    <sign>/hamer/<frame:06d>.npz      the kit's HaMeR-style file (:mod:`dexavatar.data.regressors`)
+                                      bbox_score}]}; :func:`dexavatar.io.detections.load_mmpose_wholebody`)
+    <sign>/hamer/<frame:06d>.npz      the kit's HaMeR-style file (:mod:`dexavatar.io.regressors`)
     <sign>/smplerx/smplx/<frame:05d>_0.npz, <sign>/smplerx/meta/<frame:05d>_0.json
                                       SMPLer-X-style parameters (world frame, with the kit's
                                       ``cam_R`` / ``cam_t`` / ``img_size`` meta keys)
@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
+
+from dexavatar.io.jsonio import dumps_json
 
 __all__ = ["export_eval_set", "render_sign_frames", "gt_vertices", "BACKGROUND"]
 
@@ -58,7 +60,7 @@ def gt_vertices(eval_set, i: int, model) -> np.ndarray:
 
 def _wrist_rotations(a) -> dict:
     """side -> (T, 3, 3) world rotation of the wrist joint (forward kinematics of the GT pose)."""
-    from dexavatar.data.regressors import _aa_to_mat
+    from dexavatar.io.regressors import _aa_to_mat
 
     T = len(a["body_pose"])
     local = np.concatenate([np.asarray(a["global_orient"], np.float64)[:, None],
@@ -71,7 +73,7 @@ def _wrist_rotations(a) -> dict:
 
 
 def _resolve_config(eval_set, corruption):
-    from dexavatar.data.eval_set import EvalSetConfig, corrupted_config
+    from dexavatar.synthetic.eval_set import EvalSetConfig, corrupted_config
 
     if corruption is None:
         return eval_set.config
@@ -85,8 +87,8 @@ def render_sign_frames(eval_set, i: int, model, corruption=None, background=BACK
     """(T, H, W, 3) uint8: sign ``i``'s ground-truth mesh rendered with the set's camera.
 
     ``corruption``: None (the set's own ``render_blur_frames`` / ``image_noise_std``, 0 for an
-    uncorrupted set), a ``(kind, level)`` pair (:func:`~dexavatar.data.eval_set.corrupted_config`
-    of the set's config) or an :class:`~dexavatar.data.eval_set.EvalSetConfig`. Motion blur: each
+    uncorrupted set), a ``(kind, level)`` pair (:func:`~dexavatar.synthetic.eval_set.corrupted_config`
+    of the set's config) or an :class:`~dexavatar.synthetic.eval_set.EvalSetConfig`. Motion blur: each
     frame averages renders of the mesh at sub-frame times spread over ``render_blur_frames``
     frames around it (vertices interpolated linearly between frames), i.e. blur along the image
     motion. Noise: N(0, ``image_noise_std``) grey levels, seeded by the set's seed and the sign.
@@ -150,7 +152,7 @@ def export_eval_set(eval_set, folder, model, meshes: bool = True, frames: bool =
     import trimesh
     from tqdm.auto import tqdm
 
-    from dexavatar.data.regressors import write_hamer_frame, write_smplerx_frame
+    from dexavatar.io.regressors import write_hamer_frame, write_smplerx_frame
     from dexavatar.render import save_png
 
     root = Path(folder)
@@ -160,7 +162,7 @@ def export_eval_set(eval_set, folder, model, meshes: bool = True, frames: bool =
     n_files = 0
     (root / "signs.txt").write_bytes("".join(
         f"{s['name']} {'0' if s['one_handed'] else '~0'}\r\n" for s in eval_set.signs).encode())
-    (root / "segment.json").write_text(json.dumps({s["name"]: [0, int(s["frames"])] for s in eval_set.signs},
+    (root / "segment.json").write_text(dumps_json({s["name"]: [0, int(s["frames"])] for s in eval_set.signs},
                                                   indent=1))
     labels = {}
     for s, a in zip(eval_set.signs, eval_set.arrays):
@@ -168,7 +170,7 @@ def export_eval_set(eval_set, folder, model, meshes: bool = True, frames: bool =
                              "frames": int(s["frames"]), "kind": s.get("kind"), "handshape": s.get("handshape"),
                              "betas": [float(b) for b in a["betas"]],
                              "frame_ids": [int(f) for f in a.get("frame_ids", range(s["frames"]))]}
-    (root / "labels.json").write_text(json.dumps(labels, indent=1))
+    (root / "labels.json").write_text(dumps_json(labels, indent=1))
     n_files += 3
     faces = model.faces_np
     for i in tqdm(range(len(eval_set)), desc="export", disable=not progress):
@@ -191,7 +193,7 @@ def export_eval_set(eval_set, folder, model, meshes: bool = True, frames: bool =
             n_files += T
         kdir = sdir / "keypoints"
         kdir.mkdir(parents=True, exist_ok=True)
-        (kdir / f"{name}.json").write_text(json.dumps(_mmpose_entries(a["kp2d"], a["kp_conf"], W, H)))
+        (kdir / f"{name}.json").write_text(dumps_json(_mmpose_entries(a["kp2d"], a["kp_conf"], W, H)))
         n_files += 1
         wrists = _wrist_rotations(a)
         joints = np.asarray(a["joints3d"], np.float64)

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from dexavatar.io.jsonio import dumps_json, to_jsonable
 from dexavatar import paths
 from dexavatar.anatomy import (
     HandFrames, JointLimits, filter_precision_recall, fingertip_error_mm, rectify_hands,
@@ -50,8 +51,8 @@ def prepare_corpus(kind: str, corpus_path: str = "", profile: str = "quick", mod
     ``paths.corpus_dir`` if missing or made with another config); otherwise the given folder:
     a kit corpus (with ``manifest.json``) or any folder of AMASS-style ``.npz`` files.
     """
-    from dexavatar.data.corpora import _jsonable, corpus_config, generate_corpus, load_corpus, read_manifest
-    from dexavatar.data.motion import load_motion
+    from dexavatar.synthetic.corpora import corpus_config, generate_corpus, load_corpus, read_manifest
+    from dexavatar.io.motion import load_motion
 
     if corpus_path:
         folder = Path(corpus_path).expanduser()
@@ -67,9 +68,9 @@ def prepare_corpus(kind: str, corpus_path: str = "", profile: str = "quick", mod
     config = corpus_config(kind, profile, **overrides)
     tag = profile
     if overrides:  # a config other than the profile's own gets its own folder
-        tag += "-" + hashlib.sha1(json.dumps(_jsonable(overrides), sort_keys=True).encode()).hexdigest()[:8]
+        tag += "-" + hashlib.sha1(dumps_json(overrides, sort_keys=True).encode()).hexdigest()[:8]
     folder = paths.corpus_dir(kind, tag)
-    want = json.loads(json.dumps(_jsonable(config)))
+    want = to_jsonable(config)
     try:
         current = read_manifest(folder).get("config")
     except FileNotFoundError:
@@ -95,7 +96,7 @@ def corpus_overview(folder: Path, sequences):
     """Frames per split (and per label kind) of a corpus, as a DataFrame."""
     import pandas as pd
 
-    from dexavatar.data.corpora import corpus_summary
+    from dexavatar.synthetic.corpora import corpus_summary
 
     if (Path(folder) / "manifest.json").exists():
         try:
@@ -199,7 +200,7 @@ def body_examples(result, frames: BodyFrameTable, n: int = 4, seed: int = 0) -> 
 
 
 def _write(sequences, folder: Path, kind: str, note: dict) -> Path:
-    from dexavatar.data.motion import save_amass_npz
+    from dexavatar.io.motion import save_amass_npz
 
     folder.mkdir(parents=True, exist_ok=True)
     entries = []
@@ -209,7 +210,7 @@ def _write(sequences, folder: Path, kind: str, note: dict) -> Path:
         entries.append({"file": name, "frames": len(seq), "signer": seq.meta.get("signer", ""),
                         "split": seq.meta.get("split", "")})
     manifest = {"corpus": kind, "files": entries, "frames": int(sum(e["frames"] for e in entries))} | note
-    (folder / "manifest.json").write_text(json.dumps(manifest, indent=1, default=str))
+    (folder / "manifest.json").write_text(dumps_json(manifest, indent=1))
     return folder
 
 

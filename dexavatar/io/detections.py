@@ -65,11 +65,13 @@ from pathlib import Path
 
 import numpy as np
 
+from dexavatar.io.jsonio import read_json
+
 __all__ = [
     "Keypoints2D", "DetectionFormatError", "LAYOUTS", "NUM_COCO_WHOLEBODY", "NUM_OPENPOSE",
     "COCO_WHOLEBODY_PARTS", "load_mmpose_wholebody", "load_coco_wholebody", "load_sapiens_json",
     "load_openpose_folder", "load_openpose_file", "is_openpose_json", "frame_number", "order_by_frame_number", "check_keypoint_range",
-    "OFFIMAGE_BAND",
+    "OFFIMAGE_BAND", "openpose_to_coco_wholebody",
 ]
 
 NUM_COCO_WHOLEBODY = 133
@@ -141,21 +143,6 @@ def _fail(path, problem) -> DetectionFormatError:
     return DetectionFormatError(f"{path}: {problem}")
 
 
-def _read_json(path):
-    path = Path(path)
-    if not path.is_file():
-        raise _fail(path, "no such file")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise _fail(path, f"cannot read ({e})") from None
-    try:
-        # NaN / Infinity literals are accepted by Python's json (MMPose can write them)
-        return json.loads(text)
-    except json.JSONDecodeError as e:
-        raise _fail(path, f"not valid JSON ({e})") from None
-
-
 def _as_float(values, shape, path, what):
     """Array of floats with ``shape``; None values become NaN."""
     try:
@@ -209,7 +196,7 @@ def load_mmpose_wholebody(path, image_size=None) -> Keypoints2D:
     accepted.
     """
     path = Path(path)
-    data = _read_json(path)
+    data = read_json(path, DetectionFormatError, "file")
     if isinstance(data, dict) and "instance_info" in data:
         data = data["instance_info"]
     if not isinstance(data, list):
@@ -245,7 +232,7 @@ def load_coco_wholebody(path, image_id=None) -> Keypoints2D:
     listed in ``images``.
     """
     path = Path(path)
-    data = _read_json(path)
+    data = read_json(path, DetectionFormatError, "file")
     if not isinstance(data, dict) or not isinstance(data.get("annotations"), list):
         raise _fail(path, "expected a COCO dict with an 'annotations' list")
     images = {}
@@ -373,7 +360,7 @@ def load_sapiens_json(path_or_folder, image_size=None) -> Keypoints2D:
     xy = np.zeros((len(files), k, 2))
     conf = np.zeros((len(files), k))
     for t, f in enumerate(files):
-        data = _read_json(f)
+        data = read_json(f, DetectionFormatError, "file")
         if not isinstance(data, dict) or "instance_info" not in data:
             raise _fail(f, "expected a dict with 'instance_info' (Sapiens pose output)")
         got = _best_instance(data["instance_info"], f, "instance_info", k)
@@ -403,7 +390,7 @@ def load_openpose_folder(folder, image_size=None) -> Keypoints2D:
     xy = np.zeros((len(files), k, 2))
     conf = np.zeros((len(files), k))
     for t, f in enumerate(files):
-        data = _read_json(f)
+        data = read_json(f, DetectionFormatError, "file")
         if not isinstance(data, dict) or not isinstance(data.get("people"), list):
             raise _fail(f, "expected a dict with a 'people' list (OpenPose --write_json)")
         best, best_mean = None, -np.inf
@@ -443,20 +430,34 @@ def is_openpose_json(path) -> bool:
     return isinstance(data, dict) and isinstance(data.get("people"), list)
 
 
+# OpenPose BODY25 index of each COCO-WholeBody body / foot point (0-22)
+_BODY25_TO_COCO = [0, 16, 15, 18, 17, 5, 2, 6, 3, 7, 4, 12, 9, 13, 10, 14, 11, 19, 20, 21, 22, 23, 24]
+
+
+def openpose_to_coco_wholebody(kp):
+    """:class:`Keypoints2D` in the ``openpose`` layout (67 points) ->
+    ``(xy (T, 133, 2), conf (T, 133))`` COCO-WholeBody; the 68 face points get confidence 0."""
+    T = kp.num_frames
+    xy = np.zeros((T, 133, 2), np.float32)
+    conf = np.zeros((T, 133), np.float32)
+    xy[:, :23], conf[:, :23] = kp.xy[:, _BODY25_TO_COCO], kp.conf[:, _BODY25_TO_COCO]
+    xy[:, 91:133], conf[:, 91:133] = kp.xy[:, 25:67], kp.conf[:, 25:67]  # same hand order
+    return xy, conf
+
+
 def load_openpose_file(path, image_size=None) -> Keypoints2D:
     """One OpenPose ``*_keypoints.json`` (one image / frame) -> :class:`Keypoints2D` in
     ``coco_wholebody`` (133 points, one frame).
 
     BODY25 body and feet and both 21-point hands as :func:`load_openpose_folder` +
-    :func:`dexavatar.fitting.observations.openpose_to_coco_wholebody`; the face
+    :func:`openpose_to_coco_wholebody`; the face
     (``face_keypoints_2d``, 70 points: the 68 dlib points then two pupils) goes to COCO-WholeBody's
     68 face points 23-90 (the same 68-point order), the pupils dropped. With several people, the
     one with the highest mean confidence over body and hands; none: confidence 0 everywhere.
     """
-    from dexavatar.fitting.observations import openpose_to_coco_wholebody
 
     f = Path(path)
-    data = _read_json(f)
+    data = read_json(f, DetectionFormatError, "file")
     if not isinstance(data, dict) or not isinstance(data.get("people"), list):
         raise _fail(f, "expected a dict with a 'people' list (OpenPose --write_json)")
     best, best_face, best_mean = np.zeros((NUM_OPENPOSE, 3)), np.zeros((68, 3)), -np.inf

@@ -1,37 +1,13 @@
-"""Deterministic synthetic corpora (DESIGN §5): body signing motion, fingerspelled hands, generic poses.
-
-Three generators stand in for the licensed training data of the paper:
-
-================  ======================================  ==========================================
-corpus            stands in for                           module
-================  ======================================  ==========================================
-``body``          SignAvatars / How2Sign SMPL-X fits      :mod:`dexavatar.data.body_corpus`
-``hand``          the mocap fingerspelling set            :mod:`dexavatar.data.hand_corpus`
-                  (8 signers x 93 words)
-``generic``       AMASS / CMU (VPoser-like baseline)      :mod:`dexavatar.data.generic_corpus`
-================  ======================================  ==========================================
-
-Every generator takes a frozen config dataclass (small defaults for tests; ``Config.quick()`` and
-``Config.full()`` give the two profiles), is seeded and deterministic (same config -> identical
-arrays; every signer has its own random stream, so signer ``k`` does not change when more
-signers are asked for), returns the sequences and writes them as AMASS-style ``.npz`` files
-(:func:`dexavatar.data.motion.save_amass_npz`) with a ``manifest.json``. Per-frame labels and the
-clean poses travel in each file's ``frame_data`` (``frame__*`` keys, read back by
-:func:`~dexavatar.data.motion.load_amass_npz`); nothing needs a sidecar file.
+"""What the synthetic corpora share (DESIGN §5): minimum-jerk paths, signer streams and splits,
+manifests, loading and summaries. The generators (:mod:`~dexavatar.synthetic.body_corpus`,
+:mod:`~dexavatar.synthetic.hand_corpus`, :mod:`~dexavatar.synthetic.generic_corpus`) build on it;
+:mod:`dexavatar.synthetic.corpora` is the one entry point over the three.
 
 Splits are by signer (``train`` / ``dev`` / ``test``): a DEV or TEST signer never appears in
 ``train``.
-
->>> from dexavatar.data.corpora import generate_corpus, corpus_summary
->>> result = generate_corpus("body", "quick", "results/corpora/body_quick", model=model)
->>> corpus_summary(result.folder)                    # frames per split and corruption kind
-
-This module holds what the three share (minimum-jerk paths, splits, manifests, summaries) and
-re-exports the generators (imported lazily, so ``body_corpus`` etc. may import from here).
 """
 from __future__ import annotations
 
-import importlib
 import json
 from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
@@ -39,39 +15,18 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from dexavatar.io.jsonio import to_jsonable, write_json
+
 __all__ = [
     "SPLITS", "PROFILES", "MANIFEST_NAME", "CorpusResult",
     "minimum_jerk", "minimum_jerk_path", "keyframe_trajectory", "segment_frames",
-    "assign_signer_splits", "signer_rng", "write_manifest", "read_manifest", "load_corpus",
-    "corpus_summary", "corpus_config", "generate_corpus",
-    # re-exported generators (lazy)
-    "BodyCorpusConfig", "generate_body_corpus", "CORRUPTION_KINDS", "two_bone_ik", "rest_joints",
-    "HandCorpusConfig", "generate_hand_corpus", "HANDSHAPES", "TWO_HANDED_LETTERS", "WORDS",
-    "ARTEFACT_KINDS", "handshape_angles",
-    "GenericCorpusConfig", "generate_generic_corpus",
+    "assign_signer_splits", "signer_rng", "write_manifest", "read_manifest", "load_corpus", "corpus_summary",
 ]
 
 SPLITS = ("train", "dev", "test")
 PROFILES = ("tiny", "quick", "full")
 MANIFEST_NAME = "manifest.json"
 MANIFEST_VERSION = 1
-
-_LAZY = {
-    "BodyCorpusConfig": "body_corpus", "generate_body_corpus": "body_corpus",
-    "CORRUPTION_KINDS": "body_corpus", "two_bone_ik": "body_corpus", "rest_joints": "body_corpus",
-    "HandCorpusConfig": "hand_corpus", "generate_hand_corpus": "hand_corpus", "HANDSHAPES": "hand_corpus",
-    "TWO_HANDED_LETTERS": "hand_corpus", "WORDS": "hand_corpus", "ARTEFACT_KINDS": "hand_corpus",
-    "handshape_angles": "hand_corpus",
-    "GenericCorpusConfig": "generic_corpus", "generate_generic_corpus": "generic_corpus",
-}
-
-
-def __getattr__(name: str):  # PEP 562: the generators are imported on first use
-    if name in _LAZY:
-        module = importlib.import_module(f"dexavatar.data.{_LAZY[name]}")
-        return getattr(module, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
 
 # ------------------------------------------------------------------------------------------
 # results
@@ -205,22 +160,6 @@ def assign_signer_splits(num_signers: int, num_dev: int, num_test: int, seed: in
 # ------------------------------------------------------------------------------------------
 # manifest, loading, summary
 # ------------------------------------------------------------------------------------------
-def _jsonable(o):
-    if is_dataclass(o) and not isinstance(o, type):
-        return {f.name: _jsonable(getattr(o, f.name)) for f in fields(o)}
-    if isinstance(o, dict):
-        return {str(k): _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    return o
-
-
 def write_manifest(folder: str | Path, kind: str, config, entries: Sequence[dict], label_kinds: Sequence[str],
                    extra: dict | None = None) -> dict:
     """Write ``folder/manifest.json`` and return it.
@@ -229,7 +168,7 @@ def write_manifest(folder: str | Path, kind: str, config, entries: Sequence[dict
     ``frames`` and ``labels`` (label -> frame count). Totals per split and label are added.
     """
     folder = Path(folder)
-    entries = [_jsonable(e) for e in entries]
+    entries = [to_jsonable(e) for e in entries]
     splits: dict[str, list[str]] = {s: [] for s in SPLITS}
     for e in entries:
         if e["signer"] not in splits[e["split"]]:
@@ -244,19 +183,19 @@ def write_manifest(folder: str | Path, kind: str, config, entries: Sequence[dict
     manifest = {
         "corpus": kind,
         "version": MANIFEST_VERSION,
-        "generator": f"dexavatar.data.{kind}_corpus",
-        "format": "AMASS-style SMPL-X .npz (dexavatar.data.motion.save_amass_npz); labels and clean "
+        "generator": f"dexavatar.synthetic.{kind}_corpus",
+        "format": "AMASS-style SMPL-X .npz (dexavatar.io.motion.save_amass_npz); labels and clean "
                   "poses in frame_data (frame__* keys)",
-        "config": _jsonable(config),
+        "config": to_jsonable(config),
         "label_kinds": list(label_kinds),
         "splits": {s: sorted(v) for s, v in splits.items()},
         "totals": totals,
         "files": entries,
     }
     if extra:
-        manifest.update(_jsonable(extra))
+        manifest.update(to_jsonable(extra))
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / MANIFEST_NAME).write_text(json.dumps(manifest, indent=1, sort_keys=False) + "\n")
+    write_json(folder / MANIFEST_NAME, manifest, indent=1)
     return manifest
 
 
@@ -273,7 +212,7 @@ def load_corpus(folder: str | Path, split: str | None = None) -> list:
 
     Each sequence's ``meta`` gets ``signer`` and ``split`` from the manifest.
     """
-    from dexavatar.data.motion import load_amass_npz
+    from dexavatar.io.motion import load_amass_npz
 
     folder = Path(folder)
     manifest = read_manifest(folder)
@@ -317,35 +256,3 @@ def corpus_summary(folder: str | Path):
     df.index.name = "split"
     df.attrs["corpus"] = manifest.get("corpus")
     return df
-
-
-# ------------------------------------------------------------------------------------------
-# facade
-# ------------------------------------------------------------------------------------------
-_CONFIGS = {"body": "BodyCorpusConfig", "hand": "HandCorpusConfig", "generic": "GenericCorpusConfig"}
-_GENERATORS = {"body": "generate_body_corpus", "hand": "generate_hand_corpus", "generic": "generate_generic_corpus"}
-
-
-def corpus_config(kind: str, profile: str = "quick", **overrides):
-    """The config of corpus ``kind`` (body / hand / generic) for a profile (tiny / quick / full)."""
-    if kind not in _CONFIGS:
-        raise ValueError(f"unknown corpus {kind!r}; choose one of {tuple(_CONFIGS)}")
-    if profile not in PROFILES:
-        raise ValueError(f"unknown profile {profile!r}; choose one of {PROFILES}")
-    cls = __getattr__(_CONFIGS[kind])
-    return cls(**overrides) if profile == "tiny" else getattr(cls, profile)(**overrides)
-
-
-def generate_corpus(kind: str, profile: str | Any = "quick", folder: str | Path | None = None,
-                    model=None, progress: bool = True, **overrides) -> CorpusResult:
-    """Generate corpus ``kind`` with a profile name or a config object; write it to ``folder``.
-
-    ``model``: the body model (:func:`dexavatar.body_model.load_body_model`; loaded when None).
-    """
-    config = corpus_config(kind, profile, **overrides) if isinstance(profile, str) else profile
-    if model is None:
-        from dexavatar.body_model import load_body_model
-
-        model = load_body_model()
-    return __getattr__(_GENERATORS[kind])(config, folder, model=model, progress=progress)
-

@@ -161,7 +161,7 @@ def sweep_table(runs: pd.DataFrame, kind: str, data_label: str) -> pd.DataFrame:
 def save_sweep_tables(runs: pd.DataFrame, kinds, results_dir, corpus_path: str = "",
                       corpus_profile: str = "quick") -> dict[str, pd.DataFrame]:
     """Build and save (``tables/table_S1``, ``table_S2``: CSV + Markdown) the tables of ``kinds``."""
-    from dexavatar.data.cleaning import data_label
+    from dexavatar.priors.cleaning import data_label
     from dexavatar.experiments import save_table
 
     out = {}

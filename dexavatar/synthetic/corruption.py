@@ -90,7 +90,7 @@ def level_parameters(kind: str, level) -> dict:
 
 
 def degraded_config(base, level):
-    """``base`` (an :class:`~dexavatar.data.eval_set.EvalSetConfig`) with the simulated regressors
+    """``base`` (an :class:`~dexavatar.synthetic.eval_set.EvalSetConfig`) with the simulated regressors
     degraded to ``level`` (:data:`REGRESSOR_LEVELS`). Only noise amplitudes and the blend to the
     mean change, so the ground truth and every random draw stay those of ``base``."""
     lv = _level(level)

@@ -129,7 +129,7 @@ def export_gltf(vertices, faces, path, fps: float = 25.0, name: str = "dexavatar
     primitive = {"attributes": {"POSITION": position}, "indices": indices, "mode": 4}
     mesh = {"name": name, "primitives": [primitive]}
     gltf = {
-        "asset": {"version": "2.0", "generator": "dexavatar.export"},
+        "asset": {"version": "2.0", "generator": "dexavatar.io.meshes"},
         "scene": 0, "scenes": [{"nodes": [0]}],
         "nodes": [{"name": name, "mesh": 0}],
         "meshes": [mesh],

@@ -23,7 +23,8 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from dexavatar.data.corpora import CorpusResult, assign_signer_splits, minimum_jerk, signer_rng, write_manifest
+from dexavatar.config import profile_entry
+from dexavatar.synthetic.common import CorpusResult, assign_signer_splits, minimum_jerk, signer_rng, write_manifest
 
 __all__ = ["ACTIVITIES", "EVERYDAY_RANGE", "GenericCorpusConfig", "generate_generic_corpus", "sample_key_pose"]
 
@@ -180,13 +181,11 @@ class GenericCorpusConfig:
 
     @classmethod
     def quick(cls, **kw) -> "GenericCorpusConfig":
-        return cls(**{**dict(num_subjects=20, sequences_per_subject=5, seconds_per_sequence=12.0,
-                             num_dev_subjects=2, num_test_subjects=2), **kw})
+        return cls(**{**profile_entry("quick", "generic_corpus"), **kw})
 
     @classmethod
     def full(cls, **kw) -> "GenericCorpusConfig":
-        return cls(**{**dict(num_subjects=80, sequences_per_subject=8, seconds_per_sequence=20.0,
-                             num_dev_subjects=8, num_test_subjects=8), **kw})
+        return cls(**{**profile_entry("full", "generic_corpus"), **kw})
 
     def __post_init__(self):
         if len(self.activity_weights) != len(ACTIVITIES):
@@ -241,8 +240,8 @@ def generate_generic_corpus(config: GenericCorpusConfig | None = None, folder: s
     from scipy.spatial.transform import Rotation
 
     from dexavatar.anatomy import hand_angles_to_pose, hand_frames
-    from dexavatar.data.hand_corpus import handshape_angles
-    from dexavatar.data.motion import MotionSequence, save_amass_npz
+    from dexavatar.synthetic.handshapes import handshape_angles
+    from dexavatar.io.motion import MotionSequence, save_amass_npz
 
     cfg = config or GenericCorpusConfig()
     t0 = time.perf_counter()

@@ -1,11 +1,11 @@
 """Data: pose sequences and their real-data loaders / writers, 2D detections (MMPose / COCO /
 Sapiens / OpenPose), the SGNify evaluation layout; corpora and cleaning live in submodules.
 
->>> from dexavatar.data import load_motion
+>>> from dexavatar.io import load_motion
 >>> seq = load_motion("walk_poses.npz")            # AMASS, SMPL-X params or SignAvatars
 >>> out = model(**seq.slice(0, 8).to_params(num_betas=10))   # vertices (8, V, 3)
 """
-from dexavatar.data.motion import (
+from dexavatar.io.motion import (
     AMASS_SMPLH_COLUMNS,
     AMASS_SMPLX_COLUMNS,
     SIGNAVATARS_COLUMNS,
@@ -23,10 +23,10 @@ from dexavatar.data.motion import (
     smplx_hands_mean,
 )
 
-from dexavatar.data.detections import (
+from dexavatar.io.detections import (
     Keypoints2D, load_coco_wholebody, load_mmpose_wholebody, load_openpose_folder, load_sapiens_json,
 )
-from dexavatar.data.sgnify import SgnifyEvalSet, read_segments, read_signs
+from dexavatar.io.sgnify import SgnifyEvalSet, read_segments, read_signs
 
 __all__ = [
     "Keypoints2D", "load_mmpose_wholebody", "load_coco_wholebody", "load_sapiens_json",
