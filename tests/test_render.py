@@ -181,11 +181,11 @@ def test_supersample_gives_soft_edges(rendering, sphere, camera):
 @pytest.mark.render
 def test_renderer_is_reused_and_freed(rendering, sphere, camera):
     render.render_mesh(*sphere, camera)
-    first = render._RENDERERS[(camera.width, camera.height)]
+    first = render.backend._RENDERERS[(camera.width, camera.height)]
     render.render_depth(*sphere, camera)
-    assert render._RENDERERS[(camera.width, camera.height)] is first
+    assert render.backend._RENDERERS[(camera.width, camera.height)] is first
     render.free_renderers()
-    assert not render._RENDERERS
+    assert not render.backend._RENDERERS
     assert (render.render_depth(*sphere, camera) > 0).any()
 
 
@@ -208,13 +208,13 @@ def test_turntable_frames_are_distinct(rendering):
 def test_render_input_errors(sphere, camera):
     vertices, faces = sphere
     with pytest.raises(ValueError, match=r"vertices: expected shape \(V, 3\)"):
-        render._check_mesh(vertices[:, :2], faces)
+        render.checks._check_mesh(vertices[:, :2], faces)
     with pytest.raises(ValueError, match="faces: expected indices"):
-        render._check_mesh(vertices[:10], faces)
+        render.checks._check_mesh(vertices[:10], faces)
     with pytest.raises(ValueError, match=r"colors: expected None, an RGB\(A\) colour"):
-        render._rgba_colors(np.ones((5, 3)), len(vertices))
+        render.checks._rgba_colors(np.ones((5, 3)), len(vertices))
     with pytest.raises(ValueError, match=r"expected floats in \[0, 1\]"):
-        render._rgba_colors((255.0, 0.0, 0.0), len(vertices))
+        render.checks._rgba_colors((255.0, 0.0, 0.0), len(vertices))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -49,7 +49,7 @@ def _time_ms(function, n: int = N_FRAMES) -> tuple[float, float]:
 def main() -> None:
     start = time.perf_counter()
     try:
-        render._pyrender()
+        render.backend._pyrender()
     except render.RenderUnavailable as error:
         print(error)
         return
@@ -69,7 +69,7 @@ def main() -> None:
     for width, height in SIZES:
         camera = front_camera(width=width, height=height)
         start = time.perf_counter()
-        render._renderer(width, height)
+        render.backend._renderer(width, height)
         created = (time.perf_counter() - start) * 1e3
         start = time.perf_counter()
         render.render_mesh(vertices, faces, camera)
