@@ -41,6 +41,12 @@ __all__ = [
     "project",
     "camera_to_opengl_pose",
     "focal_from_fov",
+    "body_camera",
+    "wide_camera",
+    "upper_body_camera",
+    "hand_camera",
+    "framing_camera",
+    "HAND_CLOSEUP_DIRECTION",
 ]
 
 #: Default point the front camera looks at: roughly the chest of an SMPL-X body with zero
@@ -342,3 +348,53 @@ def camera_to_opengl_pose(camera: PinholeCamera) -> np.ndarray:
     pose[:3, :3] = camera.R.T @ np.diag([1.0, -1.0, -1.0])
     pose[:3, 3] = camera.center
     return pose
+
+
+# ---------------------------------------------------------------- views of a body at the origin
+def body_camera(width: int = 360, height: int = 600) -> PinholeCamera:
+    """A front camera framing a whole standing SMPL-X body (pelvis at y ~ -0.35)."""
+    return front_camera(width=width, height=height, target=(0.0, -0.35, 0.0), extent=2.0)
+
+
+def wide_camera(width: int = 600, height: int = 520) -> PinholeCamera:
+    """Front camera framing a T-posed body including the outstretched arms."""
+    return front_camera(width=width, height=height, target=(0.0, -0.35, 0.0), extent=2.05)
+
+
+def upper_body_camera(width: int = 300, height: int = 320) -> PinholeCamera:
+    """A front camera framing the upper body and signer space of a body at the origin."""
+    return front_camera(width=width, height=height, target=(0.0, 0.05, 0.0), extent=1.25)
+
+
+def hand_camera(model, side: str = "right", pose=None, width: int = 320, height: int = 260):
+    """A camera looking down-forward at one hand (world position from the posed wrist of
+    ``model``, a :class:`~dexavatar.body_model.BodyModel`, in ``pose``: keyword parameters)."""
+    out = model(**(pose or {}))
+    J = out.joints[0].detach().numpy()
+    wrist = J[20 if side == "left" else 21]
+    tip = out.keypoints[0, 68 if side == "left" else 73].detach().numpy()
+    centre = 0.5 * (wrist + tip)
+    eye = centre + np.array([0.0, 0.22, 0.28])
+    return look_at(eye, centre, width, height, focal=focal_from_fov(height, 40.0))
+
+
+#: the hand close-ups' viewing direction (from the hand to the camera, world axes): in front of and
+#: below the hand of a T-posed arm, so the camera looks at the palm (palms face down in the T-pose)
+#: and sees the curled fingers and the thumb of a fist; the body is far outside the narrow view
+HAND_CLOSEUP_DIRECTION = (0.0, -0.8, 0.6)
+
+
+def framing_camera(points, direction, width: int = 320, height: int = 260, fill: float = 0.85,
+                   distance: float = 0.6) -> PinholeCamera:
+    """A camera ``distance`` metres from the centre of ``points``' bounding box along ``direction``,
+    looking at it, its focal length set so the projected points span ``fill`` of the image (of its
+    width or of its height, whichever they reach first)."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    centre = 0.5 * (pts.min(0) + pts.max(0))
+    d = np.asarray(direction, dtype=np.float64)
+    eye = centre + distance * d / np.linalg.norm(d)
+    unit = look_at(eye, centre, width, height, focal=1.0)
+    uv = np.asarray(project(pts, unit))
+    reach = max(np.abs(uv[:, 0] - (width - 1) / 2).max() / (width / 2),
+                np.abs(uv[:, 1] - (height - 1) / 2).max() / (height / 2))
+    return look_at(eye, centre, width, height, focal=fill / max(reach, 1e-9))

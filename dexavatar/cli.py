@@ -173,7 +173,6 @@ def _announce_prior_training(method, budget: str | None, shipped: bool = False) 
     """Say, before it starts, which priors ``fit`` must train (missing, or trained with a smaller
     budget than ``budget``), with what budget, and how to avoid it."""
     from .priors.explore import BUDGET_RANK, checkpoint_budget
-
     from .priors.models import prior_config_from_name
     from .priors.ready import shipped_checkpoint
 
@@ -200,10 +199,10 @@ def _announce_prior_training(method, budget: str | None, shipped: bool = False) 
 
 def _cmd_fit(args: argparse.Namespace) -> int:
     from .body_model import load_body_model
-    from .io.detections import check_keypoint_range
     from .fitting.fit import fit_signs, load_priors, reprojection_error
     from .fitting.methods import load_method
     from .fitting.outputs import save_fit
+    from .io.detections import check_keypoint_range
     from .staging import check_target, new_run_id, staged_output
 
     method = load_method(args.method)
@@ -271,10 +270,10 @@ _FIT_OUTPUT = ("run.json", "*/fit.json")
 
 def _read_sign_frames(sign_dir: Path, obs):
     """The sign's frames (images/<frame:06d>.png) for overlays, or None when absent."""
-    from .io.sgnify import IMAGE_EXTS
-
     import imageio.v3 as iio
     import numpy as np
+
+    from .io.sgnify import IMAGE_EXTS
 
     imgs = []
     for f in obs.frame_ids:

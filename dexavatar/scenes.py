@@ -11,12 +11,13 @@ import torch
 
 from dexavatar import camera as cam
 from dexavatar import render
-from dexavatar.body_model import joint_maps
 from dexavatar.anatomy.poses import demo_pose
+from dexavatar.body_model import joint_maps
 from dexavatar.body_model.regions import REGION_NAMES, region_labels, vertex_regions
+from dexavatar.priors.cleaning import hand_examples
 
 __all__ = [
-    "model_facts", "body_camera", "upper_body_camera", "hand_camera", "framing_camera", "hand_closeups",
+    "model_facts", "hand_closeups",
     "render_regions", "render_joint_map", "render_poses", "render_hands", "render_shapes", "render_turntable",
     "render_frames", "render_hand_comparison", "render_rectification_examples",
 ]
@@ -56,54 +57,6 @@ def model_facts(model) -> dict:
     return facts
 
 
-def body_camera(width: int = 360, height: int = 600) -> cam.PinholeCamera:
-    """A front camera framing a whole standing SMPL-X body (pelvis at y ~ -0.35)."""
-    return cam.front_camera(width=width, height=height, target=(0.0, -0.35, 0.0), extent=2.0)
-
-
-def _wide_camera(width: int = 600, height: int = 520) -> cam.PinholeCamera:
-    """Front camera framing a T-posed body including the outstretched arms."""
-    return cam.front_camera(width=width, height=height, target=(0.0, -0.35, 0.0), extent=2.05)
-
-
-def upper_body_camera(width: int = 300, height: int = 320) -> cam.PinholeCamera:
-    """A front camera framing the upper body and signer space of a body at the origin."""
-    return cam.front_camera(width=width, height=height, target=(0.0, 0.05, 0.0), extent=1.25)
-
-
-def hand_camera(model, side: str = "right", pose=None, width: int = 320, height: int = 260):
-    """A camera looking down-forward at one hand (world position from the posed wrist)."""
-    out = model(**(pose or {}))
-    J = out.joints[0].detach().numpy()
-    wrist = J[20 if side == "left" else 21]
-    tip = out.keypoints[0, 68 if side == "left" else 73].detach().numpy()
-    centre = 0.5 * (wrist + tip)
-    eye = centre + np.array([0.0, 0.22, 0.28])
-    return cam.look_at(eye, centre, width, height, focal=cam.focal_from_fov(height, 40.0))
-
-
-#: the hand close-ups' viewing direction (from the hand to the camera, world axes): in front of and
-#: below the hand of a T-posed arm, so the camera looks at the palm (palms face down in the T-pose)
-#: and sees the curled fingers and the thumb of a fist; the body is far outside the narrow view
-HAND_CLOSEUP_DIRECTION = (0.0, -0.8, 0.6)
-
-
-def framing_camera(points, direction, width: int = 320, height: int = 260, fill: float = 0.85,
-                   distance: float = 0.6) -> cam.PinholeCamera:
-    """A camera ``distance`` metres from the centre of ``points``' bounding box along ``direction``,
-    looking at it, its focal length set so the projected points span ``fill`` of the image (of its
-    width or of its height, whichever they reach first)."""
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    centre = 0.5 * (pts.min(0) + pts.max(0))
-    d = np.asarray(direction, dtype=np.float64)
-    eye = centre + distance * d / np.linalg.norm(d)
-    unit = cam.look_at(eye, centre, width, height, focal=1.0)
-    uv = np.asarray(cam.project(pts, unit))
-    reach = max(np.abs(uv[:, 0] - (width - 1) / 2).max() / (width / 2),
-                np.abs(uv[:, 1] - (height - 1) / 2).max() / (height / 2))
-    return cam.look_at(eye, centre, width, height, focal=fill / max(reach, 1e-9))
-
-
 def hand_closeups(model, names=("flat_hand", "fist", "point"), side: str = "right", width: int = 320,
                   height: int = 260) -> list[tuple]:
     """What :func:`render_hands` draws: per named pose ``(vertices, faces, camera)``.
@@ -111,7 +64,7 @@ def hand_closeups(model, names=("flat_hand", "fist", "point"), side: str = "righ
     Only the pose's handshapes are kept: the arms stay in the T-pose (the arm poses of ``fist`` /
     ``point`` put the hand in front of the hips, with the body behind it), so the hand is alone at
     the end of the outstretched arm; the camera frames that hand's vertices (the evaluation's
-    LHand / RHand region) from in front of and below its palm (:data:`HAND_CLOSEUP_DIRECTION`)."""
+    LHand / RHand region) from in front of and below its palm (:data:`cam.HAND_CLOSEUP_DIRECTION`)."""
 
     hand = vertex_regions(model)["LHand" if side == "left" else "RHand"]
     out = []
@@ -119,7 +72,7 @@ def hand_closeups(model, names=("flat_hand", "fist", "point"), side: str = "righ
         params = demo_pose(name, model)
         params["body_pose"] = torch.zeros_like(params["body_pose"])
         v, f, _ = _mesh(model, params)
-        out.append((v, f, framing_camera(v[hand], HAND_CLOSEUP_DIRECTION, width, height)))
+        out.append((v, f, cam.framing_camera(v[hand], cam.HAND_CLOSEUP_DIRECTION, width, height)))
     return out
 
 
@@ -135,8 +88,8 @@ def render_regions(model, regions=None) -> np.ndarray:
     palette = [REGION_COLORS[i] for i in range(len(names))]
     colors = render.colors_by_labels(labels, palette=palette)
     v, f, _ = _mesh(model)
-    front = render.render_mesh(v, f, _wide_camera(), vertex_colors=colors, supersample=2)
-    side = render.render_mesh(v, f, cam.orbit_camera(90.0, _wide_camera(360, 520), target=(0, -0.35, 0)),
+    front = render.render_mesh(v, f, cam.wide_camera(), vertex_colors=colors, supersample=2)
+    side = render.render_mesh(v, f, cam.orbit_camera(90.0, cam.wide_camera(360, 520), target=(0, -0.35, 0)),
                               vertex_colors=colors, supersample=2)
     legend = _legend(names, palette)
     return render.side_by_side([front, side, legend], titles=["front", "left side", "regions"])
@@ -162,7 +115,7 @@ def render_joint_map(model, layout: str = "coco_wholebody", params=None) -> np.n
     magenta, landmark vertices (nose, eyes, ears, toes, fingertips) cyan.
     """
     v, f, out = _mesh(model, params)
-    camera = _wide_camera(700, 600)
+    camera = cam.wide_camera(700, 600)
     image = render.render_mesh(v, f, camera, color=(0.85, 0.85, 0.85), background=(255, 255, 255), supersample=2)
     kp = out.keypoints[0].detach().numpy()
     if layout == "coco_wholebody":
@@ -192,7 +145,7 @@ def render_poses(model, names=("t_pose", "signer_space", "fist", "point"), betas
         if betas is not None:
             params["betas"] = torch.as_tensor(betas, dtype=torch.float32).reshape(1, -1)
         v, f, _ = _mesh(model, params)
-        camera = _wide_camera(420, 520) if name == "t_pose" else body_camera(300, 520)
+        camera = cam.wide_camera(420, 520) if name == "t_pose" else cam.body_camera(300, 520)
         images.append(render.render_mesh(v, f, camera, supersample=2))
     return render.side_by_side(images, titles=[n.replace("_", " ") for n in names])
 
@@ -211,7 +164,7 @@ def render_shapes(model, betas_list, titles=None, pose: str = "arms_down") -> np
         params = demo_pose(pose, model)
         params["betas"] = torch.as_tensor(np.asarray(betas, dtype=np.float32)).reshape(1, -1)
         v, f, _ = _mesh(model, params)
-        images.append(render.render_mesh(v, f, body_camera(300, 560), supersample=2))
+        images.append(render.render_mesh(v, f, cam.body_camera(300, 560), supersample=2))
     titles = titles or [f"betas {np.round(np.asarray(b), 1).tolist()}" for b in betas_list]
     return render.side_by_side(images, titles=titles)
 
@@ -219,7 +172,7 @@ def render_shapes(model, betas_list, titles=None, pose: str = "arms_down") -> np
 def render_turntable(model, pose: str = "signer_space", n_views: int = 12) -> list[np.ndarray]:
     """RGBA frames of a posed body seen from ``n_views`` angles around it."""
     v, f, _ = _mesh(model, demo_pose(pose, model))
-    return render.turntable(v, f, n_views=n_views, camera=body_camera(300, 520), target=(0.0, -0.35, 0.0))
+    return render.turntable(v, f, n_views=n_views, camera=cam.body_camera(300, 520), target=(0.0, -0.35, 0.0))
 
 
 def _index(params: dict, i: int) -> dict:
@@ -233,7 +186,7 @@ def render_frames(model, params: dict, titles=None, color=None) -> np.ndarray:
     for i in range(n):
         v, f, _ = _mesh(model, _index(params, int(i)))
         kwargs = {} if color is None else {"color": color}
-        images.append(render.render_mesh(v, f, upper_body_camera(), supersample=2, **kwargs))
+        images.append(render.render_mesh(v, f, cam.upper_body_camera(), supersample=2, **kwargs))
     if not images:
         raise ValueError("render_frames: no frames to render")
     return render.side_by_side(images, titles=titles, title_size=10)
@@ -244,7 +197,7 @@ def render_hand_comparison(model, side: str, poses: dict, frame: int = 0) -> np.
 
     ``poses``: label -> hand pose ``(N, 15, 3)`` (axis-angle).
     """
-    images, camera = [], hand_camera(model, side, None, 260, 220)  # one camera for every pose
+    images, camera = [], cam.hand_camera(model, side, None, 260, 220)  # one camera for every pose
     for label, pose in poses.items():
         params = {f"{side}_hand_pose": torch.as_tensor(pose[frame:frame + 1], dtype=torch.float32)}
         v, f, _ = _mesh(model, params)
@@ -255,8 +208,6 @@ def render_hand_comparison(model, side: str, poses: dict, frame: int = 0) -> np.
 def render_rectification_examples(model, rect, side: str = "right", n: int = 3) -> np.ndarray:
     """Rows of raw / rectified (/ clean) renders of the ``n`` most-corrected frames of one hand
     (``rect``: :class:`dexavatar.priors.cleaning.HandCorpusRectification`)."""
-    from dexavatar.priors.cleaning import hand_examples
-
     poses = {"raw": rect.raw[side], "rectified": rect.rectified[side]}
     if rect.clean[side] is not None:
         poses["clean"] = rect.clean[side]

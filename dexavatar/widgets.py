@@ -22,6 +22,13 @@ from typing import Sequence
 import numpy as np
 import torch
 
+from dexavatar import camera as camera_views
+from dexavatar import render
+from dexavatar.anatomy.poses import demo_pose
+from dexavatar.body_model import joint_index
+from dexavatar.fitting.fit import fit_vertices
+from dexavatar.video.overlay import overlay_frames
+
 __all__ = ["png_bytes", "mesh_figure", "MeshView", "mesh_view", "body_panel", "latent_panel", "interpolation_panel",
            "prior_warning", "frame_viewer", "fit_viewer"]
 
@@ -77,21 +84,17 @@ class MeshView:
 
 def mesh_view(body_model, pose: str | dict = "signer_space", title: str | None = None) -> MeshView:
     """An inline, rotatable 3D view of the body in a named demo pose (or a parameter dict)."""
-    from dexavatar.anatomy.poses import demo_pose
-
     params = demo_pose(pose, body_model) if isinstance(pose, str) else pose
     name = title if title is not None else (pose.replace("_", " ") if isinstance(pose, str) else "")
     return MeshView(mesh_figure(_vertices(body_model, params), body_model.faces_np, name))
 
 
 def _render_body(body_model, params: dict, kind: str = "body") -> bytes:
-    from dexavatar import render, scenes
-
     v = _vertices(body_model, params)
     if kind == "hand":
-        camera = scenes.hand_camera(body_model, "right", None, 320, 280)
+        camera = camera_views.hand_camera(body_model, "right", None, 320, 280)
     else:
-        camera = scenes.body_camera(320, 520)
+        camera = camera_views.body_camera(320, 520)
     return png_bytes(render.render_mesh(v, body_model.faces_np, camera, supersample=2))
 
 
@@ -109,8 +112,6 @@ def body_panel(body_model, pose: str = "arms_down", joints: Sequence[str] = PANE
     """Joint and shape sliders that re-render the body: pick a joint, turn it about x / y / z
     (degrees, added to ``pose``), move the first ``n_betas`` shape coefficients."""
     import ipywidgets as w
-    from dexavatar.body_model import joint_index
-    from dexavatar.anatomy.poses import demo_pose
 
     base = demo_pose(pose, body_model)
     n_betas = min(int(n_betas), int(getattr(body_model, "num_betas", n_betas)))
@@ -211,8 +212,6 @@ def _mesh_output(vertices, faces, title: str) -> dict:
 
 
 def _render_frame(vertices, faces, camera) -> bytes:
-    from dexavatar import render
-
     return png_bytes(render.render_mesh(vertices, faces, camera, supersample=2))
 
 
@@ -236,9 +235,7 @@ def frame_viewer(vertices, faces, overlays=None, title: str = "fit", frame: int 
         raise ValueError(f"frame_viewer: {len(overlays)} overlay images for {T} frames of vertices")
     camera = None
     if overlays is None:
-        from dexavatar import scenes
-
-        camera = scenes.framing_camera(v.reshape(-1, 3), (0.0, 0.0, 1.0), 320, 400, fill=0.9, distance=3.0)
+        camera = camera_views.framing_camera(v.reshape(-1, 3), (0.0, 0.0, 1.0), 320, 400, fill=0.9, distance=3.0)
     slider = w.IntSlider(value=int(frame) % T, min=0, max=T - 1, step=1, description="frame",
                          continuous_update=False)
     view = w.Image(format="png", layout={"width": "360px"})
@@ -268,14 +265,11 @@ def fit_viewer(fit, body_model=None, overlays=None, sign: int = 0):
     :func:`~dexavatar.experiments.fitting_runs.sign_overlays`, or one array, or None)."""
     if hasattr(fit, "overlay_frames") and hasattr(fit, "vertices"):  # a VideoFit
         if fit.overlay_frames is None:
-            from dexavatar.video.overlay import overlay_frames
-
             fit.overlay_frames = overlay_frames(fit.background(), fit.vertices, fit.faces, fit.observations.camera,
                                                 keypoints=fit.keypoints, progress=False)
         return frame_viewer(fit.vertices, fit.faces, fit.overlay_frames, title=f"{fit.name} ({fit.report['method']})")
     if body_model is None:
         raise ValueError("fit_viewer: a MethodRun's meshes need the body model (fit_viewer(run, model, overlays))")
-    from dexavatar.fitting.fit import fit_vertices
 
     label = getattr(fit, "label", "fit")
     images = overlays.get(label) if isinstance(overlays, dict) else overlays

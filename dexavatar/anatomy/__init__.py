@@ -3,17 +3,40 @@
 >>> from dexavatar.anatomy import body_frames, hand_frames, load_body_limits, filter_body
 """
 from dexavatar.anatomy.filtering import (
-    BodyFilterResult, HandRectifyResult, filter_body, filter_precision_recall, fingertip_error_mm,
-    rectify_hands, rotation_distance_deg,
+    BodyFilterResult,
+    HandRectifyResult,
+    filter_body,
+    filter_precision_recall,
+    fingertip_error_mm,
+    rectify_hands,
+    rotation_distance_deg,
 )
 from dexavatar.anatomy.frames import (
-    BODY_AXES, BODY_JOINTS, HAND_AXES, HAND_JOINTS, BodyFrames, HandFrames, body_angles_to_pose,
-    body_frames, body_pose_to_angles, hand_angles_to_pose, hand_frames, hand_pose_to_angles,
-    mirror_body_angles, mirror_hand_pose,
+    BODY_AXES,
+    BODY_JOINTS,
+    HAND_AXES,
+    HAND_JOINTS,
+    BodyFrames,
+    HandFrames,
+    body_angles_to_pose,
+    body_frames,
+    body_pose_to_angles,
+    hand_angles_to_pose,
+    hand_frames,
+    hand_pose_to_angles,
+    mirror_body_angles,
+    mirror_hand_pose,
 )
 from dexavatar.anatomy.limits import (
-    JointLimits, alternative_euler, biomech_penalty, closest_euler, effective_bounds, limit_tables, load_body_limits,
-    load_hand_limits, violations,
+    JointLimits,
+    alternative_euler,
+    biomech_penalty,
+    closest_euler,
+    effective_bounds,
+    limit_tables,
+    load_body_limits,
+    load_hand_limits,
+    violations,
 )
 
 __all__ = [

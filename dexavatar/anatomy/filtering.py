@@ -17,8 +17,14 @@ import roma
 import torch
 
 from dexavatar.anatomy.frames import (
-    BODY_AXES, BODY_JOINTS, HAND_JOINTS, BodyFrames, HandFrames, body_pose_to_angles,
-    hand_angles_to_pose, hand_pose_to_angles,
+    BODY_AXES,
+    BODY_JOINTS,
+    HAND_JOINTS,
+    BodyFrames,
+    HandFrames,
+    body_pose_to_angles,
+    hand_angles_to_pose,
+    hand_pose_to_angles,
 )
 from dexavatar.anatomy.limits import JointLimits, closest_euler, effective_bounds, violations
 

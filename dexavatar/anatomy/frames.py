@@ -53,6 +53,7 @@ import numpy as np
 import roma
 import torch
 
+from dexavatar.body_model.model_file import smplx_hands_mean
 from dexavatar.body_model.skeleton import FINGERS, joint_index
 
 __all__ = [
@@ -152,8 +153,6 @@ def hand_frames(model, convention: str = "model", relaxed=None, min_relaxed_deg:
 def _relaxed_hands(model, relaxed) -> np.ndarray:
     """(2, 15, 3) relaxed mean hand (left, right) for :func:`hand_frames` ``convention="mano"``."""
     if relaxed is None:
-        from dexavatar.body_model.model_file import smplx_hands_mean
-
         path = getattr(model, "path", None)
         means = None
         if path is not None and str(path).endswith(".npz"):
@@ -168,8 +167,6 @@ def _relaxed_hands(model, relaxed) -> np.ndarray:
                 "SMPL-X / SMPL-H model .npz (its hands_meanl / hands_meanr) or the (15, 3) right-hand mean")
         relaxed = {"left": means[0], "right": means[1]}
     elif isinstance(relaxed, (str, Path)):
-        from dexavatar.body_model.model_file import smplx_hands_mean
-
         l, r = smplx_hands_mean(relaxed)
         relaxed = {"left": l, "right": r}
     if isinstance(relaxed, dict):

@@ -15,6 +15,7 @@ import numpy as np
 import roma
 import torch
 
+from dexavatar.anatomy import hand_angles_to_pose, hand_frames
 from dexavatar.body_model.skeleton import joint_index
 
 __all__ = ["DEMO_POSES", "DEMO_HANDSHAPES", "demo_pose", "demo_handshape_angles"]
@@ -91,7 +92,6 @@ def demo_pose(name: str, model=None, batch: int = 1, dtype: torch.dtype = torch.
     if name in shapes:
         if model is None:
             raise ValueError(f"demo pose {name!r} has handshapes: pass the body model (demo_pose(name, model))")
-        from dexavatar.anatomy import hand_angles_to_pose, hand_frames
 
         frames = hand_frames(model)
         for side, shape in zip(("left", "right"), shapes[name]):

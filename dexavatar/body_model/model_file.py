@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from dexavatar import paths
+from dexavatar.body_model.open_model import build_open_model, open_model_path
 from dexavatar.body_model.skeleton import NUM_JOINTS, PARENTS
 
 __all__ = ["ModelArrays", "resolve_model_path", "read_model_file", "smplx_hands_mean", "SMPLX_SOURCE"]
@@ -53,8 +54,6 @@ class ModelArrays:
 
 def resolve_model_path(path: str | Path | None = None, build: bool = True) -> tuple[Path, str]:
     """The model file to use and its kind (``"smplx"`` or ``"open"``); see the module doc."""
-    from dexavatar.body_model.open_model import build_open_model, open_model_path
-
     if path in (None, "", "open"):
         path = paths.smplx_model_from_env()
     if path is None:

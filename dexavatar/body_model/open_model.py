@@ -37,7 +37,6 @@ from pathlib import Path
 
 import numpy as np
 
-from dexavatar.io.jsonio import dumps_json
 from dexavatar import paths
 from dexavatar.body_model.skeleton import (
     JOINT_NAMES,
@@ -553,7 +552,7 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
         "sha256": digest,
         "build_seconds": round(time.time() - t0, 1),
     }
-    meta_path.write_text(dumps_json(meta, indent=1))
+    meta_path.write_text(json.dumps(meta, indent=1))
     steps.update()
     steps.close()
     return npz_path

@@ -14,8 +14,17 @@ other regions.
 - :mod:`.paper`: the published tables (Kundu et al., WACV 2026) and :func:`side_by_side`.
 """
 from .folders import EvaluationInputError, evaluate_command, evaluate_folders, read_obj_vertices
-from .metrics import (REGIONS, Evaluation, evaluate_sequences, mpjpe, mpvpe, sign_regions, to_markdown,
-                      tr_v2v, tr_v2v_sums)
+from .metrics import (
+                      REGIONS,
+                      Evaluation,
+                      evaluate_sequences,
+                      mpjpe,
+                      mpvpe,
+                      sign_regions,
+                      to_markdown,
+                      tr_v2v,
+                      tr_v2v_sums,
+)
 from .paper import PAPER_TABLES, paper_table, side_by_side
 
 __all__ = [

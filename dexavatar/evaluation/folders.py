@@ -30,9 +30,13 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .metrics import Evaluation, evaluate_sequences
-
+from dexavatar.body_model.layer import load_body_model
+from dexavatar.body_model.regions import vertex_regions
 from dexavatar.io.jsonio import write_json
+from dexavatar.io.sgnify import SgnifyEvalSet, SgnifyFormatError
+from dexavatar.staging import sha256_file
+
+from .metrics import Evaluation, evaluate_sequences
 
 __all__ = ["evaluate_folders", "evaluate_command", "main", "read_obj_vertices", "prediction_folder",
            "EvaluationInputError", "check_run_files"]
@@ -75,8 +79,6 @@ def check_run_files(pred_dir, plan: dict) -> list[str]:
     a mesh not listed in its sign's ``fit.json`` ``files``, or changed since (SHA-256), and a
     sign whose ``run_id`` differs from ``pred_dir/run.json``'s. Folders without ``fit.json``
     (meshes from elsewhere) and ``fit.json`` files without a ``files`` list are not checked."""
-    from dexavatar.staging import sha256_file
-
     pred_dir = Path(pred_dir)
     problems = []
     run_id = None
@@ -142,8 +144,6 @@ class _MeshSequences(Mapping):
 
 
 def _resolve_model(model):
-    from dexavatar.body_model.layer import load_body_model
-
     if model is None:
         return load_body_model()
     if isinstance(model, (str, Path)):
@@ -167,9 +167,6 @@ def evaluate_folders(pred_dir, gt_dir, model=None, dominant: str = "right", allo
     model's raises naming the file, both counts and the fix. Only meshes are compared (no
     joints), so the result has the region TR-V2V columns and MPVPE, not MPJPE.
     """
-    from dexavatar.body_model.regions import vertex_regions
-    from dexavatar.io.sgnify import SgnifyEvalSet
-
     pred_dir, gt_dir = Path(pred_dir), Path(gt_dir)
     if not pred_dir.is_dir():
         raise EvaluationInputError(f"prediction folder {pred_dir} does not exist")
@@ -250,8 +247,6 @@ def evaluate_command(pred_dir, gt_dir, out=None, model_path=None, dominant: str 
 
     Returns 0, or 2 after printing one ``error: ...`` line (stderr) for invalid input.
     """
-    from dexavatar.io.sgnify import SgnifyFormatError
-
     try:
         result = evaluate_folders(pred_dir, gt_dir, model=model_path, dominant=dominant,
                                   allow_missing=allow_missing)

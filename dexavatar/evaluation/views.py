@@ -5,6 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from dexavatar.evaluation.metrics import REGIONS, sign_regions, tr_v2v_sums
+from dexavatar.render import side_by_side, turntable
+
 __all__ = ["per_frame_errors", "plot_per_frame_errors", "method_overlay_strip", "result_turntable",
            "plot_method_bars", "plot_robustness", "plot_detection_quality"]
 
@@ -13,8 +16,6 @@ def per_frame_errors(vertices: dict, gt: np.ndarray, regions: dict, one_handed: 
                      dominant: str = "right") -> pd.DataFrame:
     """TR-V2V per frame (mm): ``vertices`` = {label: (T, V, 3)}, ``gt`` (T, V, 3); one row per
     (method, frame), a column per region."""
-    from dexavatar.evaluation.metrics import REGIONS, sign_regions, tr_v2v_sums
-
     idx = sign_regions(regions, one_handed, dominant)
     rows = []
     for label, v in vertices.items():
@@ -42,8 +43,6 @@ def plot_per_frame_errors(df: pd.DataFrame, regions=("UBody(-F)", "LHand", "RHan
 
 def method_overlay_strip(images: dict, frames=(0, -1), pad: int = 4):
     """A grid: one row per label of ``images`` ({label: (T, H, W, 3)}), the chosen frames as columns."""
-    from dexavatar.render import side_by_side
-
     rows = []
     for label, imgs in images.items():
         idx = [f % len(imgs) for f in frames]
@@ -55,8 +54,6 @@ def method_overlay_strip(images: dict, frames=(0, -1), pad: int = 4):
 
 def result_turntable(vertices: np.ndarray, faces, n_views: int = 12):
     """Turntable views of one fitted frame ``vertices (V, 3)``."""
-    from dexavatar.render import turntable
-
     return turntable(vertices, faces, n_views=n_views)
 
 

@@ -13,8 +13,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from .record import (load_metrics, record_metrics, save_animation, save_figure, save_image,
-                     save_table, to_jsonable)
+from .record import load_metrics, record_metrics, save_animation, save_figure, save_image, save_table, to_jsonable
 
 _LAZY = {
     "load_params": "params",

@@ -19,15 +19,38 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from dexavatar.io.jsonio import write_json
 from dexavatar import paths
+from dexavatar.io.jsonio import write_json
 
 __all__ = ["EvalSource", "synthetic_source", "real_source", "run_method", "run_methods", "compare_methods", "MethodRun",
            "fit_unit", "fit_chunks", "FIT_CHUNK_SIGNS", "train_missing_priors",
            "decision_report", "hand_decision_metrics", "sign_frames", "sign_overlays", "sign_errors",
            "evaluate_results", "stage_trace", "orientation_errors"]
 
+from dexavatar.body_model.regions import vertex_regions
 from dexavatar.config import profile_entry  # noqa: E402  (the one profile table)
+from dexavatar.evaluation import evaluate_sequences
+from dexavatar.evaluation.folders import read_obj_vertices
+from dexavatar.evaluation.views import per_frame_errors
+from dexavatar.experiments.cluster import run_units
+from dexavatar.fitting.fit import FitResult, fit_signs, fit_vertices, load_priors
+from dexavatar.fitting.hand_decision import (
+    HandClassifier,
+    decide_hand,
+    decision_accuracy,
+    hand_features,
+    released_rule,
+    resolve,
+    track_rule,
+)
+from dexavatar.fitting.methods import Method, load_method
+from dexavatar.fitting.observations import eval_set_observations, load_observations
+from dexavatar.fitting.outputs import load_fit, render_overlays, save_fit
+from dexavatar.io.sgnify import SgnifyEvalSet
+from dexavatar.priors.explore import load_or_train_prior, needs_training
+from dexavatar.priors.models import prior_config_from_name
+from dexavatar.synthetic.eval_export import render_sign_frames
+from dexavatar.synthetic.eval_set import EvalSetConfig, corrupted_config, generate_eval_set
 
 
 @dataclass
@@ -65,10 +88,6 @@ def _hash(obj) -> str:
 def synthetic_source(profile="quick", model=None, corruption: tuple | None = None, **overrides) -> EvalSource:
     """The embedded evaluation set of ``profile`` (``eval_set`` of :data:`dexavatar.config.PROFILES`) with ``overrides`` of
     :class:`~dexavatar.synthetic.eval_set.EvalSetConfig` fields, optionally ``corruption = (kind, level)``."""
-    from dexavatar.synthetic.eval_set import EvalSetConfig, corrupted_config, generate_eval_set
-    from dexavatar.fitting.fit import FitResult, fit_vertices
-    from dexavatar.fitting.observations import eval_set_observations
-
     if model is None:
         raise ValueError("synthetic_source needs the body model")
     cfg = EvalSetConfig(**{**profile_entry(profile, "eval_set"), **overrides})
@@ -92,10 +111,6 @@ def synthetic_source(profile="quick", model=None, corruption: tuple | None = Non
 def real_source(root, model=None) -> EvalSource:
     """A real SGNify-layout folder with detector outputs (``keypoints/``, ``smplerx/``,
     optional ``hamer/`` per sign) and ``gt_meshes/``."""
-    from dexavatar.io.sgnify import SgnifyEvalSet
-    from dexavatar.evaluation.folders import read_obj_vertices
-    from dexavatar.fitting.observations import load_observations
-
     root = Path(root)
     obs = load_observations(root)
     sg = SgnifyEvalSet(root)
@@ -135,10 +150,6 @@ def _prior_files(method) -> list:
 
 
 def evaluate_results(results, source: EvalSource, model):
-    from dexavatar.body_model.regions import vertex_regions
-    from dexavatar.evaluation import evaluate_sequences
-    from dexavatar.fitting.fit import fit_vertices
-
     regions = vertex_regions(model)
     preds = {r.name: fit_vertices(r, model) for r in results}
     gts = {o.name: source.gt(i) for i, o in enumerate(source.observations)}
@@ -178,14 +189,9 @@ class _Plan:
 
 def _plan(method, source: EvalSource, model, reuse: bool, priors, train_if_missing, chunk_signs: int,
           overrides: dict) -> _Plan:
-    from dexavatar.fitting.methods import Method, load_method
-    from dexavatar.fitting.outputs import load_fit
-
     m = method if isinstance(method, Method) else load_method(method, **overrides)
     spec = {k: v for k, v in m.to_dict().items() if k not in ("name", "source", "label", "description")}
     if priors is None and m.kind != "init_only" and (train_if_missing or _prior_files(m)):
-        from dexavatar.fitting.fit import load_priors
-
         # loads them, or trains missing / weaker ones and saves them first: the key sees the result
         priors = load_priors(m, model, train_if_missing)
     chunks = _chunks(len(source.observations), chunk_signs) if m.kind != "init_only" else [
@@ -222,7 +228,6 @@ def fit_unit(observations, method, threads: int, model=None, priors=None) -> lis
     so a worker computes exactly what the caller would). Runs on Dask workers."""
     import torch
 
-    from dexavatar.fitting.fit import fit_signs
 
     if torch.get_num_threads() != threads:
         torch.set_num_threads(threads)
@@ -238,8 +243,6 @@ def train_prior_unit(name: str, budget: str, threads: int, model=None) -> bytes:
 
     import torch
 
-    from dexavatar.priors.models import prior_config_from_name
-    from dexavatar.priors.explore import load_or_train_prior
 
     if torch.get_num_threads() != threads:
         torch.set_num_threads(threads)
@@ -255,10 +258,6 @@ def train_missing_priors(methods, model, budget: str | None, scheduler: str | No
     them under ``results/checkpoints``; the names trained."""
     import torch
 
-    from dexavatar.experiments.cluster import run_units
-    from dexavatar.priors.models import prior_config_from_name
-    from dexavatar.fitting.methods import Method, load_method
-    from dexavatar.priors.explore import needs_training
 
     if not budget:
         return []
@@ -292,7 +291,6 @@ def fit_chunks(observations, method, model, priors: dict | None = None, schedule
     FitResult per sign, in order (what ``dexavatar fit`` runs over a large folder)."""
     import torch
 
-    from dexavatar.experiments.cluster import run_units
 
     obs = list(observations)
     chunks = _chunks(len(obs), chunk_signs)
@@ -307,9 +305,6 @@ def _fit_plans(plans: list[_Plan], source: EvalSource, model, progress: bool, sc
     them at once), writing each chunk's fits as it finishes."""
     import torch
 
-    from dexavatar.experiments.cluster import run_units
-    from dexavatar.fitting.fit import fit_signs
-    from dexavatar.fitting.outputs import save_fit
 
     units, where = [], []
     for pi, p in enumerate(plans):
@@ -426,9 +421,6 @@ def decision_report(source: EvalSource) -> dict:
     ``track_rule``, with ``track_rule_by``: which step decided each sign, and ``track_frames``),
     and the SGNify-style classifier's one- vs two-handed accuracy over all signs (leave-one-out,
     when there are at least 4 signs of which some of each class)."""
-    from dexavatar.fitting.hand_decision import (HandClassifier, decision_accuracy, hand_features, released_rule,
-                                                 resolve, track_rule)
-
     pairs = list(zip(source.observations, source.signs))
     one = [(o, s) for o, s in pairs if s["one_handed"]]
     truth = [s["dominant"] for _, s in one]
@@ -461,9 +453,6 @@ def hand_decision_metrics(source: EvalSource, method="dexavatar") -> dict:
     ``hand_decision_wrong`` (names of the signs it got wrong) and, for comparison,
     ``hand_decision_released_accuracy`` (the released rule on the fitted frames).
     :func:`~dexavatar.experiments.report.build_report` fails a check below 90 %."""
-    from dexavatar.fitting.hand_decision import decide_hand, released_rule, resolve
-    from dexavatar.fitting.methods import Method, load_method
-
     m = method if isinstance(method, Method) else load_method(method)
     rule = m.decision
     one = [(o, s) for o, s in zip(source.observations, source.signs) if s["one_handed"] and s.get("dominant")]
@@ -485,7 +474,6 @@ def sign_frames(source: EvalSource, i: int, model, corruption=None):
     camera (what a video of the signer would show), or None for a real source without images."""
     if source.eval_set is None:
         return None
-    from dexavatar.synthetic.eval_export import render_sign_frames
 
     j = source.info.get("indices", list(range(len(source.observations))))[i]
     return render_sign_frames(source.eval_set, j, model, corruption=corruption)
@@ -493,9 +481,6 @@ def sign_frames(source: EvalSource, i: int, model, corruption=None):
 
 def sign_overlays(runs: dict, source: EvalSource, i: int, model, frames=None) -> dict:
     """{method label: (T, H, W, 3)} the fits of sign ``i`` over its frames, detections drawn."""
-    from dexavatar.fitting.fit import fit_vertices
-    from dexavatar.fitting.outputs import render_overlays
-
     obs = source.observations[i]
     return {r.label: render_overlays(fit_vertices(r.results[i], model), model.faces_np, obs.camera, frames, obs.kp2d,
                                      obs.conf) for r in runs.values()}
@@ -503,10 +488,6 @@ def sign_overlays(runs: dict, source: EvalSource, i: int, model, frames=None) ->
 
 def sign_errors(runs: dict, source: EvalSource, i: int, model) -> pd.DataFrame:
     """Per-frame TR-V2V (mm) of sign ``i`` for every run (:func:`~dexavatar.evaluation.views.per_frame_errors`)."""
-    from dexavatar.body_model.regions import vertex_regions
-    from dexavatar.fitting.fit import fit_vertices
-    from dexavatar.evaluation.views import per_frame_errors
-
     s = source.signs[i]
     verts = {r.label: fit_vertices(r.results[i], model) for r in runs.values()}
     return per_frame_errors(verts, source.gt(i), vertex_regions(model), s["one_handed"], s["dominant"])
@@ -538,8 +519,6 @@ def stage_trace(results, source: EvalSource, model=None, within_deg: float = 30.
     evaluation protocol's one-handed rule, :func:`evaluate_results`) and the global-orientation
     error to the ground truth: ``orient_median_deg`` and ``orient_within_<within_deg>``
     (share of frames; NaN for a source without true parameters). ``model``: the body model."""
-    from dexavatar.fitting.fit import FitResult
-
     if model is None:
         raise ValueError("stage_trace needs the body model (pass model=...)")
     if isinstance(results, MethodRun) or (isinstance(results, list) and results and isinstance(results[0], FitResult)):

@@ -21,6 +21,7 @@ from typing import Any, Mapping, Sequence
 
 from dexavatar import paths
 from dexavatar.io.jsonio import to_jsonable, write_json
+from dexavatar.render import save_video
 
 __all__ = [
     "METRICS_FILE",
@@ -126,8 +127,8 @@ def save_figure(fig: Any, results_dir: str | Path, name: str, dpi: int = 120, cl
 
 def save_image(image: Any, results_dir: str | Path, name: str) -> Path:
     """Save an ``(H, W, 3|4) uint8`` image (e.g. a render) as ``results_dir/figures/NAME.png``."""
-    from PIL import Image
     import numpy as np
+    from PIL import Image
 
     path = Path(results_dir) / "figures" / f"{_stem(name, ['.png'])}.png"
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -137,8 +138,6 @@ def save_image(image: Any, results_dir: str | Path, name: str) -> Path:
 
 def save_animation(frames: Sequence[Any], results_dir: str | Path, name: str, fps: float = 8.0) -> Path:
     """Save frames (each ``(H, W, 3|4) uint8``) as ``results_dir/figures/NAME.gif`` (or .mp4)."""
-    from dexavatar.render import save_video
-
     stem = _stem(name, [".gif", ".mp4"])
     suffix = ".mp4" if str(name).lower().endswith(".mp4") else ".gif"
     return save_video(frames, Path(results_dir) / "figures" / f"{stem}{suffix}", fps=fps)

@@ -20,11 +20,13 @@ from pathlib import Path
 
 import pandas as pd
 
+from dexavatar.evaluation.bootstrap import INTERVAL_METHOD, paired_region_difference, verdict
+
 from .. import paths
+from .provenance import fmt_duration, git_info
 from .record import portable
 from .runner import discover_notebooks
 from .scan import git_ignored
-from .provenance import fmt_duration, git_info
 
 __all__ = ["build_report", "check_orderings", "check_hand_decision", "HAND_DECISION_MIN_ACCURACY", "read_kit_table",
            "read_per_sign", "parse_interval", "ORDERING_CLAIMS", "TABLE_FILES", "VERDICT_WORDS", "REPORT_FILE",
@@ -177,8 +179,6 @@ def _means_only(comps, tables) -> tuple[list, list]:
 
 
 def _paired(comps, per_sign) -> tuple[list, list, int]:
-    from dexavatar.evaluation.bootstrap import paired_region_difference, verdict
-
     verdicts, details, signs = [], [], 0
     for region, ta, ra, na, tb, rb, nb in comps:
         a, b = _method_signs(per_sign[ta], ra), _method_signs(per_sign[tb], rb)
@@ -407,7 +407,6 @@ def build_report(results_root=None, profile: str | None = "quick") -> Path:
               ""]
 
     # orderings
-    from dexavatar.evaluation.bootstrap import INTERVAL_METHOD
 
     tables, per_sign = {}, {}
     for key, (nb, stem) in TABLE_FILES.items():

@@ -19,7 +19,12 @@ from dexavatar.experiments.provenance import fmt_duration, git_info, now_iso
 from dexavatar.experiments.record import markdown_table, write_json
 from dexavatar.experiments.report import build_report
 from dexavatar.experiments.runner import (
-    RunRecord, _default_params_file, _order_key, discover_notebooks, resolve_notebook, run_notebook,
+    RunRecord,
+    _default_params_file,
+    _order_key,
+    discover_notebooks,
+    resolve_notebook,
+    run_notebook,
 )
 
 __all__ = ["reproduce", "format_summary", "load_summary", "SUMMARY_STEM"]

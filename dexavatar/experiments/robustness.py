@@ -36,8 +36,24 @@ from dataclasses import asdict
 import numpy as np
 import pandas as pd
 
-from dexavatar.config import profile_entry
 from dexavatar import paths
+from dexavatar.config import profile_entry
+from dexavatar.evaluation.bootstrap import region_interval
+from dexavatar.experiments.fitting_runs import EvalSource, sign_frames
+from dexavatar.experiments.tables import ALL_REGIONS, evaluation_source, method_overlays, method_table
+from dexavatar.fitting.fit import FitResult, fit_vertices
+from dexavatar.fitting.observations import SignObservations, from_eval_set
+from dexavatar.render import draw_keypoints, side_by_side
+from dexavatar.synthetic.corruption import (
+    IMAGE_LEVELS,
+    REGRESSOR_LEVELS,
+    corrupt_frames,
+    degraded_config,
+    level_parameters,
+)
+from dexavatar.synthetic.eval_export import render_sign_frames
+from dexavatar.synthetic.eval_set import CORRUPTION_LEVELS, EvalSetConfig, generate_eval_set
+from dexavatar.video.detect import detect_holistic
 
 __all__ = ["robustness_study", "robustness_summary", "robustness_panels", "robustness_fit_panels",
            "detection_metrics", "detection_table", "detection_monotone", "image_source", "image_sources",
@@ -61,7 +77,6 @@ def _hash(obj) -> str:
 def _base_config(eval_profile: str, num_signs: int = 0, frames_per_sign: int = 0, **extra):
     """The profile's evaluation config with the study's sizes (0 = the profile's), keeping the
     profile's share of one-handed signs (at least one), as :func:`~dexavatar.experiments.tables.evaluation_source`."""
-    from dexavatar.synthetic.eval_set import EvalSetConfig
     prof = profile_entry(eval_profile, "eval_set")
     over = {}
     if num_signs:
@@ -211,8 +226,6 @@ def _detections_dir():
 def _detect(frames_by_sign: list, progress: bool = False) -> tuple[list, float]:
     """MediaPipe on every frame of every sign (one Holistic instance, static images):
     per sign ``(kp2d (T, 133, 2), conf (T, 133))``, and the seconds taken."""
-    from dexavatar.video.detect import detect_holistic
-
     allf = np.concatenate(frames_by_sign)
     t0 = time.perf_counter()
     kp = detect_holistic(allf, model_complexity=DETECTOR["model_complexity"], progress=progress,
@@ -248,15 +261,11 @@ class _Renders:
 
     def __call__(self, i: int) -> np.ndarray:
         if i not in self._frames:
-            from dexavatar.synthetic.eval_export import render_sign_frames
-
             self._frames[i] = render_sign_frames(self.eval_set, i, self.model, corruption=None)
         return self._frames[i]
 
 
 def _corrupted(eval_set, renders, i: int, kind: str, level) -> np.ndarray:
-    from dexavatar.synthetic.corruption import corrupt_frames
-
     frames = renders(i)
     if not level:
         return frames
@@ -268,8 +277,6 @@ def _image_detections(eval_set, renders, kind: str, level, cache: bool = True, p
     """Per sign ``(kp2d, conf)`` detected on the corrupted frames, and ``{"seconds", "frames",
     "cached", "file"}`` (cached under :func:`_detections_dir` by the config, kind, level,
     detector and :data:`_VERSION`)."""
-    from dexavatar.synthetic.corruption import level_parameters
-
     k = "clean" if not level else kind
     spec = {"eval": asdict(eval_set.config), "kind": k, "level": float(level),
             "params": level_parameters(kind, level) if level else {}, "detector": DETECTOR,
@@ -298,9 +305,6 @@ def image_sources(model, kinds=("blur", "occlusion", "noise"), levels=(0, 1, 2, 
                   num_signs: int = 0, frames_per_sign: int = 0, cache: bool = True, progress: bool = False) -> dict:
     """``{(kind, level): EvalSource}``: the synthetic set with keypoints detected on corrupted
     renders (module doc). Level 0 (the clean renders) is one source shared by every kind."""
-    from dexavatar.synthetic.eval_set import generate_eval_set
-    from dexavatar.synthetic.corruption import IMAGE_LEVELS, degraded_config
-
     for kind in kinds:
         if kind not in IMAGE_LEVELS:
             raise ValueError(f"unknown image corruption {kind!r}; expected one of {tuple(IMAGE_LEVELS)}")
@@ -328,12 +332,6 @@ def image_source(model, kind: str, level, eval_profile: str = "quick", num_signs
     """One :class:`~dexavatar.experiments.fitting_runs.EvalSource` of the image study (module
     doc): ``kind`` at ``level`` (0: the clean renders). ``base`` / ``clean`` / ``degraded`` /
     ``renders`` let :func:`image_sources` share the sets and renders between levels."""
-    from dexavatar.synthetic.eval_set import generate_eval_set
-    from dexavatar.synthetic.corruption import degraded_config, level_parameters
-    from dexavatar.experiments.fitting_runs import EvalSource
-    from dexavatar.fitting.fit import FitResult, fit_vertices
-    from dexavatar.fitting.observations import SignObservations, from_eval_set
-
     base = base or _base_config(eval_profile, num_signs, frames_per_sign, occlusion=False)
     clean = clean or generate_eval_set(base, model)
     degraded = degraded or (clean if not level else generate_eval_set(degraded_config(base, level), model))
@@ -379,15 +377,12 @@ def source_frames(src, i: int, model) -> np.ndarray | None:
         kind, level = src.info["corruption"]
         renders = src.info.get("renders") or _Renders(src.eval_set, model)
         return _corrupted(src.eval_set, renders, i, kind, level)
-    from dexavatar.experiments.fitting_runs import sign_frames
 
     return sign_frames(src, i, model)
 
 
 # ------------------------------------------------------------------------------------------ study
 def _intervals(run, regions) -> dict:
-    from dexavatar.evaluation.bootstrap import region_interval
-
     out = {}
     for r in regions:
         if r in run.evaluation.per_sign and f"n_{r}" in run.evaluation.per_sign:
@@ -412,8 +407,6 @@ def robustness_study(presets, model, kinds=("blur", "occlusion", "noise"), level
     of every level are built, so the detection metrics cover all of them). Level 0 is the
     uncorrupted set, the same for every kind (fitted once, then reused). A real ``source``
     cannot be corrupted: only level 0 is scored on it (once, as kind ``none``)."""
-    from dexavatar.experiments.tables import ALL_REGIONS, evaluation_source, method_table
-
     if corruption_source not in CORRUPTION_SOURCES:
         raise ValueError(f"corruption_source must be one of {CORRUPTION_SOURCES}, got {corruption_source!r}")
     levels = sorted({int(lv) for lv in levels})
@@ -475,8 +468,6 @@ _COLOURS = {"body": (40, 200, 40), "left": (40, 90, 255), "right": (240, 40, 40)
 
 
 def _draw_detections(image, kp2d, conf):
-    from dexavatar.render import draw_keypoints
-
     img = draw_keypoints(image, kp2d[BODY], conf[BODY], color=_COLOURS["body"], radius=3, min_conf=BODY_MIN_CONF)
     for side, sl in HANDS.items():
         img = draw_keypoints(img, kp2d[sl], conf[sl], color=_COLOURS[side], radius=2, min_conf=HAND_MIN_CONF)
@@ -487,8 +478,6 @@ def robustness_panels(runs_by: dict, sources: dict, model, sign: int = 0, frame=
     """``{kind: image}``: one frame of sign ``sign`` (default its middle frame) at every level of
     each kind, corrupted as the study corrupted it, with the detections the fits saw drawn on it
     (body green, left hand blue, right hand red; titles: level, 2D error of that frame, hands found)."""
-    from dexavatar.render import side_by_side
-
     out = {}
     kinds = list(dict.fromkeys(k for k, _ in sources))
     for kind in kinds:
@@ -517,8 +506,6 @@ def robustness_panels(runs_by: dict, sources: dict, model, sign: int = 0, frame=
 def robustness_fit_panels(runs_by: dict, sources: dict, model, sign: int = 0, n_frames: int = 3) -> dict:
     """``{kind: image}``: sign ``sign`` at the highest fitted level of each kind, its corrupted
     frames with the detections, and every method's fit over them."""
-    from dexavatar.experiments.tables import method_overlays
-
     out = {}
     for kind in dict.fromkeys(k for k, _ in runs_by):
         level = max(lv for k, lv in runs_by if k == kind)
@@ -537,9 +524,6 @@ def robustness_metrics(robust: pd.DataFrame, summary: pd.DataFrame, det: pd.Data
     :func:`detection_monotone`), the long TR-V2V table with intervals (``robustness``) and its
     summary, and MediaPipe's measured seconds per frame (``detect_s_per_frame``: NaN when every
     detection came from the cache; ``detect_s_per_frame_when_run``: what the cached ones cost)."""
-    from dexavatar.synthetic.eval_set import CORRUPTION_LEVELS
-    from dexavatar.synthetic.corruption import IMAGE_LEVELS, REGRESSOR_LEVELS
-
     first = next(iter(sources.values()))
     by_kind: dict = {}
     for r in det.to_dict(orient="records"):

@@ -24,7 +24,6 @@ root as working directory.
 """
 from __future__ import annotations
 
-
 import os
 import platform
 import shutil
@@ -39,9 +38,11 @@ from typing import Any, Mapping, Sequence
 
 from jupyter_client.manager import AsyncKernelManager
 
+from dexavatar.experiments.html import export_html
+
 from .. import paths
-from .params import check_param_types, check_params, expand_dotted, load_params, merge_params, notebook_parameters
 from ..staging import staged_output
+from .params import check_param_types, check_params, expand_dotted, load_params, merge_params, notebook_parameters
 from .provenance import git_info, now_iso, package_versions
 from .record import load_metrics, to_jsonable, write_json
 
@@ -230,8 +231,6 @@ def prepare_params(
 
 
 def _export_html(executed: Path, html_path: Path) -> None:
-    from .html import export_html  # images inline with alt text, no machine paths (issue 14)
-
     export_html(executed, html_path)
 
 

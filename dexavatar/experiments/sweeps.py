@@ -8,12 +8,18 @@ biomech constant {0.5, 1.5, 2.5}.
 """
 from __future__ import annotations
 
-from dexavatar.priors.models import PriorConfig
-
 from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
+
+from dexavatar import paths
+from dexavatar.experiments import save_table
+from dexavatar.experiments.cluster import SCHEDULER_ENV, run_units
+from dexavatar.experiments.runner import run_notebook
+from dexavatar.paths import scoped_env
+from dexavatar.priors.cleaning import data_label
+from dexavatar.priors.models import DEFAULT_LATENT, PriorConfig
 
 __all__ = ["SWEEP_GRIDS", "SweepRun", "sweep_runs", "grid_runs", "run_sweep", "sweep_unit", "sweep_table",
            "save_sweep_tables", "PAPER_NOTE", "TABLE_NAMES"]
@@ -61,8 +67,6 @@ def one_factor_runs(kind: str, latents, variants, biomech_weights) -> list[Sweep
     """A one-factor-at-a-time design around the paper's default (f+bio, default latent, c6 = 1.5):
     every latent size at the default, every biomech constant at the default latent, every other
     variant at the default latent — 7 runs instead of the full grid's 15."""
-    from dexavatar.priors.models import DEFAULT_LATENT
-
     L0, w0 = DEFAULT_LATENT[kind], 1.5
     runs = [SweepRun(kind, "f+bio", int(L), w0) for L in latents]
     runs += [SweepRun(kind, "f+bio", L0, float(w)) for w in biomech_weights if float(w) != w0]
@@ -100,9 +104,6 @@ def run_sweep(runs: list[SweepRun], results_dir: str | Path, base: dict | None =
     ``runs``. The configurations are independent units: they run where ``scheduler`` says
     (:mod:`dexavatar.experiments.cluster`; by default a LocalCluster, one configuration per
     worker at a time), each in its own kernel, with the same numbers as one after another."""
-    from dexavatar import paths
-    from dexavatar.experiments.cluster import run_units
-
     root = Path(results_dir).resolve() / "runs"
     units = [(run, dict(base or {}), str(root), str(paths.results_root().resolve())) for run in runs]
     return pd.DataFrame(run_units(sweep_unit, units, scheduler=scheduler, progress=progress, desc="sweep"))
@@ -111,17 +112,12 @@ def run_sweep(runs: list[SweepRun], results_dir: str | Path, base: dict | None =
 def sweep_unit(run: SweepRun, base: dict, root: str, results_root: str) -> dict:
     """One sweep configuration: notebook 03 into ``root/<run name>/`` (checkpoint under
     ``<results_root>/checkpoints/sweeps/``); its table row. Runs on Dask workers too."""
-    from dexavatar.experiments.cluster import SCHEDULER_ENV
-    from dexavatar.paths import scoped_env
-
     # the sweep's kernel reads the caller's results root, and never waits on the cluster running it
     with scoped_env({"DEXAVATAR_RESULTS": results_root, SCHEDULER_ENV: "serial"}):
         return _sweep_row(run, base, root)
 
 
 def _sweep_row(run: SweepRun, base: dict, root: str) -> dict:
-    from dexavatar.experiments.runner import run_notebook
-
     # sweep checkpoints live under checkpoints/sweeps/ (canonical names there), apart from the
     # priors the fitting uses (checkpoints/NAME.pt, trained with the fitting budget)
     cfg = PriorConfig(run.kind, run.variant, latent_dim=run.latent_dim, c6=run.biomech_weight)
@@ -161,9 +157,6 @@ def sweep_table(runs: pd.DataFrame, kind: str, data_label: str) -> pd.DataFrame:
 def save_sweep_tables(runs: pd.DataFrame, kinds, results_dir, corpus_path: str = "",
                       corpus_profile: str = "quick") -> dict[str, pd.DataFrame]:
     """Build and save (``tables/table_S1``, ``table_S2``: CSV + Markdown) the tables of ``kinds``."""
-    from dexavatar.priors.cleaning import data_label
-    from dexavatar.experiments import save_table
-
     out = {}
     for kind in kinds:
         table = sweep_table(runs, kind, data_label(kind, corpus_path, corpus_profile))

@@ -26,12 +26,21 @@ import numpy as np
 import pandas as pd
 
 from dexavatar.config import profile_entry
+from dexavatar.evaluation.bootstrap import INTERVAL_METHOD, format_interval, region_interval
+from dexavatar.evaluation.paper import side_by_side
+from dexavatar.evaluation.views import method_overlay_strip
+from dexavatar.experiments.fitting_runs import (
+    compare_methods,
+    real_source,
+    sign_frames,
+    sign_overlays,
+    synthetic_source,
+)
 
 __all__ = ["TABLE1_PRESETS", "TABLE2_PRESETS", "TABLE3_PRESETS", "TABLES3_PRESETS", "ROBUSTNESS_PRESETS",
            "ALL_REGIONS", "PAPER_ROWS", "evaluation_source", "kit_label", "fit_options", "method_table", "beside_paper",
            "interval_columns", "run_intervals", "per_sign_table", "interval_metrics", "table_metrics", "check_table",
-           "method_overlays", "robustness_study", "robustness_panels", "robustness_summary", "robustness_fit_panels",
-           "robustness_metrics", "detection_table", "detection_monotone", "source_size"]
+           "method_overlays", "source_size"]
 
 TABLE1_PRESETS = ["init_only", "smplifyx", "eva_like", "dexavatar"]
 TABLE2_PRESETS = ["dexavatar_bp_u", "dexavatar_bp_f", "dexavatar_bp_f_bio", "dexavatar_no_biomech"]
@@ -57,8 +66,6 @@ def evaluation_source(model, source: str = "", eval_profile: str = "quick", corr
     """The real SGNify-layout folder ``source`` or, when empty, the embedded synthetic set of
     ``eval_profile`` with :class:`~dexavatar.synthetic.eval_set.EvalSetConfig` ``overrides`` (sizes:
     ``num_signs``, ``frames_per_sign``; None values are ignored) and optional ``corruption``."""
-    from dexavatar.experiments.fitting_runs import real_source, synthetic_source
-
     if source:
         if corruption is not None and corruption[1]:
             raise ValueError("corruptions act on the synthetic set's detector model; a real source cannot be "
@@ -99,8 +106,6 @@ def run_intervals(runs: dict, regions=ALL_REGIONS, **kw) -> pd.DataFrame:
     ``runs`` (``{name: MethodRun}``): indexed by method label, columns ``<region> lo`` and
     ``<region> hi`` (:func:`interval_columns`) per region; ``kw`` go to
     :func:`~dexavatar.evaluation.bootstrap.region_interval` (``n_boot``, ``seed``, ``level``)."""
-    from dexavatar.evaluation.bootstrap import region_interval
-
     rows = {}
     for run in runs.values():
         row = {}
@@ -119,8 +124,6 @@ def method_table(presets, src, model, reuse: bool = True, lbfgs_iterations: int 
     region in mm, MPVPE, seconds per frame, whether the fits were reused, then the 95 %
     bootstrap interval over signs of every region, columns ``<region> lo`` / ``<region> hi``:
     :func:`run_intervals`) and the runs."""
-    from dexavatar.experiments.fitting_runs import compare_methods
-
     table, runs = compare_methods(list(presets), src, model, reuse=reuse, progress=progress,
                                   **fit_options(lbfgs_iterations, prior_training))
     cols = [c for c in ALL_REGIONS if c in table] + [c for c in table if c not in ALL_REGIONS]
@@ -154,9 +157,6 @@ def beside_paper(table: pd.DataFrame, paper_name: str, src=None, rename: dict | 
     paper's row names, default :data:`PAPER_ROWS`). Reset index: columns ``method``, ``source``, the
     regions. Where ``table`` has a region's interval columns (:func:`method_table`) the kit's
     cells read ``"mean [lo, hi]"`` (``digits`` decimals); the paper's stay plain numbers."""
-    from dexavatar.evaluation.bootstrap import format_interval
-    from dexavatar.evaluation.paper import side_by_side
-
     kit = table.rename(index=PAPER_ROWS.get(paper_name, {}) if rename is None else rename)
     label = kit_label(src) if src is not None else "kit"
     out = side_by_side(kit, paper_name, label)
@@ -174,8 +174,6 @@ def beside_paper(table: pd.DataFrame, paper_name: str, src=None, rename: dict | 
 def interval_metrics(table: pd.DataFrame, regions=ALL_REGIONS) -> dict:
     """``{method: {region: {"mean", "lo", "hi"}}}`` of a :func:`method_table` table (the regions
     that have interval columns), for ``metrics.json``."""
-    from dexavatar.evaluation.bootstrap import INTERVAL_METHOD
-
     out = {}
     for i, row in table.iterrows():
         cells = {}
@@ -209,9 +207,6 @@ def method_overlays(runs: dict, src, model, sign: int = 0, frames=None, n_frames
     """One image: a row per run of ``runs`` (its fit drawn over the frames of ``sign``, with
     the detections), plus the plain frames first when the source has images; ``n_frames``
     columns spread over the sign."""
-    from dexavatar.experiments.fitting_runs import sign_frames, sign_overlays
-    from dexavatar.evaluation.views import method_overlay_strip
-
     sign = int(sign) % len(src.observations)
     if frames is None:
         frames = sign_frames(src, sign, model, corruption=corruption)

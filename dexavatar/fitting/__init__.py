@@ -7,15 +7,32 @@ the Hand Decision Maker. (The staged optimiser and the method presets come next.
 - :mod:`.hand_decision`: the released wrist-motion rule and a small SGNify-style classifier.
 """
 from dexavatar.fitting.collision import (
-    ADJACENT_PARTS, BODY_PARTS, PenetrationTerm, face_parts, find_collisions, part_pairs,
+    ADJACENT_PARTS,
+    BODY_PARTS,
+    PenetrationTerm,
+    face_parts,
+    find_collisions,
+    part_pairs,
     penetration_loss,
 )
 from dexavatar.fitting.hand_decision import (
-    Decision, HandClassifier, decision_accuracy, hand_features, released_rule, resolve,
+    Decision,
+    HandClassifier,
+    decision_accuracy,
+    hand_features,
+    released_rule,
+    resolve,
 )
 from dexavatar.fitting.objective import (
-    body_biomech_loss, gmof, hand_biomech_loss, joint_loss, joint_weights, latent_prior_loss,
-    model_keypoints_2d, previous_frames, temporal_loss,
+    body_biomech_loss,
+    gmof,
+    hand_biomech_loss,
+    joint_loss,
+    joint_weights,
+    latent_prior_loss,
+    model_keypoints_2d,
+    previous_frames,
+    temporal_loss,
 )
 
 __all__ = [

@@ -51,9 +51,35 @@ import numpy as np
 import pandas as pd
 import torch
 
+from dexavatar import paths
+from dexavatar.anatomy import (
+    body_frames,
+    hand_angles_to_pose,
+    hand_frames,
+    load_body_limits,
+    load_hand_limits,
+)
+from dexavatar.anatomy.poses import demo_handshape_angles
+from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
+from dexavatar.camera import project
+from dexavatar.fitting.collision import PenetrationTerm, penetration_loss
+from dexavatar.fitting.hand_decision import decide_hand, resolve
+from dexavatar.fitting.lbfgs import BatchedLBFGS
 from dexavatar.fitting.methods import Method, load_method
-from dexavatar.priors.models import prior_config_from_name
+from dexavatar.fitting.objective import (
+    COCO_LEFT_HAND,
+    COCO_RIGHT_HAND,
+    body_biomech_loss,
+    gmof,
+    hand_biomech_loss,
+    joint_weights,
+    temporal_loss,
+)
 from dexavatar.fitting.observations import SignObservations
+from dexavatar.priors import load_checkpoint
+from dexavatar.priors.explore import BUDGET_RANK, checkpoint_budget, load_or_train_prior
+from dexavatar.priors.models import prior_config_from_name
+from dexavatar.priors.ready import announce, shipped_checkpoint
 
 __all__ = ["FitResult", "fit_signs", "fit_sign", "load_priors", "fit_vertices", "TERMS", "FIT_FLAGS",
            "reprojection_error", "reprojection_errors"]
@@ -119,10 +145,6 @@ def load_priors(method: Method, body_model=None, train_if_missing: str | None = 
     same configuration and a budget of at least ``train_if_missing``, and say so once (stderr).
     The notebooks keep the default False: a reproduce run trains its own.
     """
-    from dexavatar import paths
-    from dexavatar.priors import load_checkpoint
-    from dexavatar.priors.explore import BUDGET_RANK, checkpoint_budget, load_or_train_prior
-
     out = {}
     for part in ("body", "hand"):
         name = getattr(method, f"{part}_prior")
@@ -132,8 +154,6 @@ def load_priors(method: Method, body_model=None, train_if_missing: str | None = 
         path = paths.checkpoint_path(name)
         ready = None
         if shipped:
-            from dexavatar.priors.ready import announce, shipped_checkpoint
-
             have = path.exists()
             weaker = (have and train_if_missing is not None
                       and BUDGET_RANK.get(checkpoint_budget(path) or "tiny", 0) < BUDGET_RANK[train_if_missing])
@@ -160,16 +180,11 @@ def load_priors(method: Method, body_model=None, train_if_missing: str | None = 
 
 # ----------------------------------------------------------------------------------- helpers
 def _relaxed_hands(body_model) -> dict:
-    from dexavatar.anatomy import hand_angles_to_pose, hand_frames
-    from dexavatar.anatomy.poses import demo_handshape_angles
-
     fh = hand_frames(body_model)
     return {s: hand_angles_to_pose(torch.as_tensor(demo_handshape_angles("relaxed")), s, fh).float() for s in ("left", "right")}
 
 
 def _coco_groups():
-    from dexavatar.fitting.objective import COCO_LEFT_HAND, COCO_RIGHT_HAND
-
     # SMPLify-X's code weights every OpenPose keypoint 1 and its face weights scale only the face
     # contour (COCO 23-90): nose, eyes and ears (COCO 0-4) are body points there, so they are here.
     face = np.zeros(133, bool)
@@ -188,8 +203,6 @@ def _decide(obs: SignObservations, method: Method) -> dict:
     the track rule decided), ``frames`` (how many frames the decider saw) and ``scores``.
     ``decision: released`` sees the fitted frames (``kp2d``, as the released code); ``track``
     sees the sign's whole detected track (:meth:`SignObservations.decision_input`)."""
-    from dexavatar.fitting.hand_decision import decide_hand, resolve
-
     out = {"one_handed": bool(obs.one_handed), "truth": obs.dominant, "used": None, "rule": None}
     if not obs.one_handed or method.one_handed == "off":
         return out
@@ -217,8 +230,6 @@ class _Batch:
     """Constants of one batch of elements (each one frame of one sign)."""
 
     def __init__(self, rows, obs_list, decisions, method, relaxed, dtype):
-        from dexavatar.fitting.objective import joint_weights
-
         self.rows = rows  # list of (sign index, frame)
         B = len(rows)
         g = lambda f: torch.as_tensor(np.stack([f(obs_list[s], t) for s, t in rows]), dtype=dtype)  # noqa: E731
@@ -258,8 +269,6 @@ class _Batch:
 # ----------------------------------------------------------------------------------- the fit
 class _Fitter:
     def __init__(self, method: Method, body_model, priors: dict, progress: bool):
-        from dexavatar.anatomy import body_frames, hand_frames, load_body_limits, load_hand_limits
-
         self.m = method
         self.model = body_model
         self.priors = priors
@@ -272,8 +281,6 @@ class _Fitter:
         self.groups = {k: torch.as_tensor(v) for k, v in (("body", body), ("hands", hands), ("face", face))}
         self.pen = None
         if any(s["collision"] > 0 for s in method.stages):
-            from dexavatar.fitting.collision import PenetrationTerm
-
             self.pen = PenetrationTerm(body_model, max_pairs=method.penetration["max_pairs"])
         self.faces = torch.as_tensor(np.asarray(body_model.faces_np, np.int64))
 
@@ -312,9 +319,6 @@ class _Fitter:
 
     # -- loss ------------------------------------------------------------------------------
     def terms(self, v: dict, b: _Batch, w: dict, pairs=None) -> tuple[dict, dict]:
-        from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
-        from dexavatar.fitting.objective import body_biomech_loss, gmof, hand_biomech_loss, temporal_loss
-
         m = self.m
         p = self.decode(v)
         out = self.model(global_orient=p["global_orient"], body_pose=p["body_pose"], left_hand_pose=p["left_hand_pose"],
@@ -361,8 +365,6 @@ class _Fitter:
                              if w["hand_biomech"] > 0 else zero)
         T["shape"] = (w["shape"] ** 2 * v["betas"].square().sum(-1)) if "betas" in m.free else zero
         if pairs is not None:
-            from dexavatar.fitting.collision import penetration_loss
-
             unit = float(m.penetration["unit_m"])
             T["collision"] = w["collision"] * penetration_loss(out.vertices, pairs[1], pairs[2]) / unit ** 2
         else:
@@ -373,16 +375,12 @@ class _Fitter:
     def _hand_init(self, r: torch.Tensor) -> torch.Tensor:
         """Init supervision of one hand: ``(B, 15, 3)`` pose residual -> ``(B,)``; L1, or
         Geman-McClure per coordinate when the preset's ``hand_init_sigma`` is > 0."""
-        from dexavatar.fitting.objective import gmof
-
         sigma = float(self.m.hand_init_sigma)
         return (gmof(r, sigma) if sigma > 0 else r.abs()).flatten(1).sum(-1)
 
     # -- camera / orientation initialisation ------------------------------------------------
     def _torso_keypoints(self, v: dict, pts: torch.Tensor):
         """Model keypoints ``(B, P, 3)`` (world) of the COCO points ``pts`` for the variables ``v``."""
-        from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
-
         p = self.decode(v)
         out = self.model(global_orient=p["global_orient"], body_pose=p["body_pose"], left_hand_pose=p["left_hand_pose"],
                          right_hand_pose=p["right_hand_pose"], betas=p["betas"], transl=p["transl"])
@@ -406,8 +404,6 @@ class _Fitter:
            detections' confidences) plus ``depth_weight`` x (depth change)² (SMPLify-X's depth
            term, metres). Elements with fewer than 2 usable points keep the regressor's values.
         """
-        from dexavatar.fitting.objective import gmof
-
         ci = self.m.camera_init
         pts = torch.as_tensor([int(i) for i in ci["points"]], dtype=torch.long)
         # confidences alone: the torso is seen whatever the fit's masks (lower body off, the
@@ -514,8 +510,6 @@ class _Fitter:
             state = {"evals": 0, "pairs": None}
             lb = m.lbfgs
             if lb.get("optimizer", "batched") == "batched":
-                from dexavatar.fitting.lbfgs import BatchedLBFGS
-
                 opt = BatchedLBFGS(params, lr=lb["lr"], max_iter=int(lb["iterations"]), tolerance_grad=lb["tolerance_grad"],
                                    tolerance_change=lb["tolerance_change"], history_size=int(lb["history_size"]))
             else:
@@ -770,9 +764,6 @@ def reprojection_errors(result: FitResult, observations: SignObservations, body_
     > ``min_conf`` (COCO-WholeBody points the model provides), for ``all``, ``body`` and ``hands``:
     per frame (``(T,)`` arrays, NaN where a frame has no such point) and ``mean_<group>`` over
     every point of the sign."""
-    from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
-    from dexavatar.camera import project
-
     _, kp = fit_vertices(result, body_model, keypoints=True)
     uv, valid = select(project(kp.astype(np.float64), observations.camera), COCO_WHOLEBODY)
     err = np.linalg.norm(uv - observations.kp2d, axis=-1)

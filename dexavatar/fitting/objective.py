@@ -27,7 +27,12 @@ from functools import lru_cache
 import torch
 
 from dexavatar.anatomy import (
-    BodyFrames, HandFrames, biomech_penalty, body_pose_to_angles, hand_pose_to_angles, load_body_limits,
+    BodyFrames,
+    HandFrames,
+    biomech_penalty,
+    body_pose_to_angles,
+    hand_pose_to_angles,
+    load_body_limits,
     load_hand_limits,
 )
 from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select

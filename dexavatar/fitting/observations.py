@@ -50,7 +50,18 @@ from pathlib import Path
 
 import numpy as np
 
+from dexavatar.camera import PinholeCamera
+from dexavatar.io.detections import (
+    DetectionFormatError,
+    load_mmpose_wholebody,
+    load_openpose_folder,
+    load_sapiens_json,
+    openpose_to_coco_wholebody,
+    order_by_frame_number,
+)
 from dexavatar.io.jsonio import read_json
+from dexavatar.io.regressors import load_hamer_folder, load_smplerx_folder
+from dexavatar.io.sgnify import SgnifyEvalSet, read_signs
 
 __all__ = ["SignObservations", "from_eval_set", "eval_set_observations", "INPUT_FLAGS", "load_sign_folder",
            "load_observations", "load_keypoints_folder", "ObservationFormatError",
@@ -255,8 +266,6 @@ def from_eval_set(eval_set, i: int, hands_from: str = "hamer") -> SignObservatio
     it becomes the initial body translation (module doc). ``hands_from``: "hamer" attaches the
     HaMeR-like hand poses as ``hands``; "none" leaves them out.
     """
-    from dexavatar.camera import PinholeCamera
-
     a, s = eval_set.sign(i), eval_set.signs[i]
     cam = eval_set.camera(i)
     t_frames = np.asarray(a["init_cam_t"], np.float64)
@@ -338,9 +347,6 @@ def load_keypoints_folder(folder):
     """``<sign>/keypoints/`` -> ``(xy (T, 133, 2), conf (T, 133), frame_ids, kind)``; kind is
     "mmpose", "sapiens" or "openpose", detected from the files. Points that were NaN / inf in
     the files have confidence 0 and xy NaN (SignObservations then flags the frame)."""
-    from dexavatar.io.detections import (DetectionFormatError, load_mmpose_wholebody, openpose_to_coco_wholebody,
-                                           load_openpose_folder, load_sapiens_json, order_by_frame_number)
-
     folder = Path(folder)
     if not folder.is_dir():
         raise DetectionFormatError(f"{folder}: no keypoints folder")
@@ -409,7 +415,6 @@ def load_sign_folder(sign_dir, name: str | None = None, one_handed: bool | None 
     """
     import warnings
 
-    from dexavatar.io.regressors import load_hamer_folder, load_smplerx_folder
 
     sign_dir = Path(sign_dir)
     name = name or sign_dir.name
@@ -465,8 +470,6 @@ def load_sign_folder(sign_dir, name: str | None = None, one_handed: bool | None 
                 warnings.warn(f"sign {name!r}: no HaMeR {side} hand in frames {hamer.missing[side]}; using "
                               f"SMPLer-X's {side} hand pose there", MissingInputWarning, stacklevel=2)
     if one_handed is None and (sign_dir.parent / "signs.txt").is_file():
-        from dexavatar.io.sgnify import read_signs
-
         one_handed = dict(read_signs(sign_dir.parent / "signs.txt")).get(name)
     try:
         return SignObservations(name, xy, conf, smpl.camera, init, one_handed=one_handed, dominant=dominant,
@@ -479,8 +482,6 @@ def load_observations(root, signs=None) -> list[SignObservations]:
     """Every sign of an SGNify-layout root (``signs.txt`` order; ``signs``: a subset by name)
     -> fitting inputs; central frames from ``segment.json``, one_handed from ``signs.txt``,
     the evaluation-only dominant hand from ``labels.json`` when present; no ground truth."""
-    from dexavatar.io.sgnify import SgnifyEvalSet
-
     ev = SgnifyEvalSet(root)
     labels = _read_labels(ev.root)
     out = []

@@ -24,8 +24,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from dexavatar.io.jsonio import dumps_json
+from dexavatar.camera import PinholeCamera
 from dexavatar.fitting.fit import FitResult, fit_vertices
+from dexavatar.io.jsonio import dumps_json
+from dexavatar.render import draw_keypoints, overlay, render_mesh, save_png
+from dexavatar.staging import file_hashes, new_run_id
 
 __all__ = ["save_fit", "load_fit", "save_fits", "write_meshes", "render_overlays"]
 
@@ -61,8 +64,6 @@ def write_meshes(vertices: np.ndarray, faces: np.ndarray, folder, frame_ids=None
 def render_overlays(vertices, faces, camera, frames=None, keypoints=None, conf=None, alpha: float = 0.75):
     """The fit rendered with its camera over ``frames (T, H, W, 3)`` (white when None), detected
     keypoints (``(T, 133, 2)``, confident ones) drawn on top. Returns ``(T, H, W, 3)`` uint8."""
-    from dexavatar.render import draw_keypoints, overlay, render_mesh
-
     T = len(vertices)
     out = []
     for t in range(T):
@@ -85,8 +86,6 @@ def save_fit(result: FitResult, folder, body_model=None, meshes: bool = False, o
     The sign folder ends holding this fit only: outputs of an earlier fit there (``meshes/``,
     ``overlays/``, ``losses.csv``) are removed first, and ``fit.json`` (written last) lists every
     file with its SHA-256."""
-    from dexavatar.staging import file_hashes, new_run_id
-
     if (meshes or overlays) and body_model is None:
         raise ValueError("save_fit: meshes / overlays need the body model")
     out = Path(folder) / result.name
@@ -109,8 +108,6 @@ def save_fit(result: FitResult, folder, body_model=None, meshes: bool = False, o
         if meshes:
             write_meshes(verts, body_model.faces_np, out / "meshes")
         if overlays:
-            from dexavatar.render import save_png
-
             kp = conf = None
             if observations is not None:
                 kp, conf = observations.kp2d, observations.conf
@@ -133,8 +130,6 @@ def save_fits(results, folder, body_model=None, meshes: bool = False) -> list[Pa
 
 def load_fit(sign_folder) -> FitResult:
     """Read back what :func:`save_fit` wrote (``folder/<sign>``)."""
-    from dexavatar.camera import PinholeCamera
-
     folder = Path(sign_folder)
     path = folder / "params.npz"
     if not path.exists():

@@ -5,6 +5,13 @@ Sapiens / OpenPose), the SGNify evaluation layout; corpora and cleaning live in 
 >>> seq = load_motion("walk_poses.npz")            # AMASS, SMPL-X params or SignAvatars
 >>> out = model(**seq.slice(0, 8).to_params(num_betas=10))   # vertices (8, V, 3)
 """
+from dexavatar.io.detections import (
+    Keypoints2D,
+    load_coco_wholebody,
+    load_mmpose_wholebody,
+    load_openpose_folder,
+    load_sapiens_json,
+)
 from dexavatar.io.motion import (
     AMASS_SMPLH_COLUMNS,
     AMASS_SMPLX_COLUMNS,
@@ -21,10 +28,6 @@ from dexavatar.io.motion import (
     save_signavatars_pkl,
     save_smplx_params_npz,
     smplx_hands_mean,
-)
-
-from dexavatar.io.detections import (
-    Keypoints2D, load_coco_wholebody, load_mmpose_wholebody, load_openpose_folder, load_sapiens_json,
 )
 from dexavatar.io.sgnify import SgnifyEvalSet, read_segments, read_signs
 

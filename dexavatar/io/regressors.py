@@ -59,13 +59,13 @@ focal length and principal point over the frames (SMPLer-X's vary with the perso
 """
 from __future__ import annotations
 
-import json
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from dexavatar.camera import PinholeCamera
 from dexavatar.io.jsonio import read_json, write_json
 
 __all__ = [
@@ -382,8 +382,6 @@ def load_smplerx_folder(folder, frame_ids=None, image_size=None) -> SmplerxParam
     """A SMPLer-X output folder (``smplx/`` + ``meta/``, or the npz and json files side by side)
     -> :class:`SmplerxParams` (module doc). ``frame_ids`` as in :func:`load_hamer_folder`;
     ``image_size`` (W, H) when the meta files do not record it."""
-    from dexavatar.camera import PinholeCamera
-
     folder = Path(folder)
     if not folder.is_dir():
         raise _fail(folder, "not a folder")

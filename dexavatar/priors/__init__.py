@@ -14,19 +14,50 @@ Modules: :mod:`~dexavatar.priors.models` (networks, :class:`PriorConfig`),
 """
 from dexavatar.priors.data import data_hash, prior_dataset, subsample_step
 from dexavatar.priors.evaluation import (
-    eval_targets, eval_vertex_ids, evaluate_for_report, evaluate_prior, reconstruction_errors, sample_violation_rate,
+    eval_targets,
+    eval_vertex_ids,
+    evaluate_for_report,
+    evaluate_prior,
+    reconstruction_errors,
+    sample_violation_rate,
     skin_targets,
 )
 from dexavatar.priors.losses import (
-    MESH_UNIT, TERMS, LossContext, biomech_term, canonical_rotvec, kl_term, loss_context, mesh_term,
-    mesh_vertex_ids, orth_term, prior_loss, recon_term, skin, weight_l2_term,
+    MESH_UNIT,
+    TERMS,
+    LossContext,
+    biomech_term,
+    canonical_rotvec,
+    kl_term,
+    loss_context,
+    mesh_term,
+    mesh_vertex_ids,
+    orth_term,
+    prior_loss,
+    recon_term,
+    skin,
+    weight_l2_term,
 )
 from dexavatar.priors.models import (
-    DEFAULT_LATENT, DEFAULT_WEIGHTS, KINDS, PAPER_SWEEPS, VARIANTS, PoseVAE, PriorConfig, VPoserLike, build_prior,
-    mirror_rotmat, sixd_to_rotmat,
+    DEFAULT_LATENT,
+    DEFAULT_WEIGHTS,
+    KINDS,
+    PAPER_SWEEPS,
+    VARIANTS,
+    PoseVAE,
+    PriorConfig,
+    VPoserLike,
+    build_prior,
+    mirror_rotmat,
+    sixd_to_rotmat,
 )
 from dexavatar.priors.training import (
-    TrainConfig, TrainResult, load_checkpoint, save_checkpoint, train_config, train_prior,
+    TrainConfig,
+    TrainResult,
+    load_checkpoint,
+    save_checkpoint,
+    train_config,
+    train_prior,
 )
 
 __all__ = [

@@ -16,18 +16,29 @@ distance to the clean poses) are NaN for unlabelled real data.
 from __future__ import annotations
 
 import hashlib
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from dexavatar.io.jsonio import dumps_json, to_jsonable
 from dexavatar import paths
 from dexavatar.anatomy import (
-    HandFrames, JointLimits, filter_precision_recall, fingertip_error_mm, rectify_hands,
+    HandFrames,
+    JointLimits,
+    filter_precision_recall,
+    fingertip_error_mm,
+    rectify_hands,
     rotation_distance_deg,
+)
+from dexavatar.io.jsonio import dumps_json, to_jsonable
+from dexavatar.io.motion import load_motion, save_amass_npz
+from dexavatar.synthetic.corpora import (
+    corpus_config,
+    corpus_summary,
+    generate_corpus,
+    load_corpus,
+    read_manifest,
 )
 
 __all__ = [
@@ -51,9 +62,6 @@ def prepare_corpus(kind: str, corpus_path: str = "", profile: str = "quick", mod
     ``paths.corpus_dir`` if missing or made with another config); otherwise the given folder:
     a kit corpus (with ``manifest.json``) or any folder of AMASS-style ``.npz`` files.
     """
-    from dexavatar.synthetic.corpora import corpus_config, generate_corpus, load_corpus, read_manifest
-    from dexavatar.io.motion import load_motion
-
     if corpus_path:
         folder = Path(corpus_path).expanduser()
         if not folder.is_dir():
@@ -96,7 +104,6 @@ def corpus_overview(folder: Path, sequences):
     """Frames per split (and per label kind) of a corpus, as a DataFrame."""
     import pandas as pd
 
-    from dexavatar.synthetic.corpora import corpus_summary
 
     if (Path(folder) / "manifest.json").exists():
         try:
@@ -200,8 +207,6 @@ def body_examples(result, frames: BodyFrameTable, n: int = 4, seed: int = 0) -> 
 
 
 def _write(sequences, folder: Path, kind: str, note: dict) -> Path:
-    from dexavatar.io.motion import save_amass_npz
-
     folder.mkdir(parents=True, exist_ok=True)
     entries = []
     for i, seq in enumerate(sequences):

@@ -42,8 +42,16 @@ import numpy as np
 import torch
 
 from dexavatar.anatomy import (
-    body_frames, filter_body, hand_frames, load_body_limits, load_hand_limits, mirror_hand_pose, rectify_hands,
+    body_frames,
+    filter_body,
+    hand_frames,
+    load_body_limits,
+    load_hand_limits,
+    mirror_hand_pose,
+    rectify_hands,
 )
+from dexavatar.body_model import load_body_model
+from dexavatar.priors.cleaning import data_label, prepare_corpus
 from dexavatar.priors.losses import canonical_rotvec
 from dexavatar.priors.models import KINDS, VARIANTS
 
@@ -112,8 +120,6 @@ def prior_dataset(kind: str, variant: str = "f", model=None, profile: str = "qui
     ``body_limits`` / ``hand_limits``: the limit tables of the filter / rectifier.
     ``train``, ``dev``, ``test``: float32 ``(N, J, 3)`` tensors; ``info``: what was done.
     """
-    from dexavatar.priors.cleaning import data_label, prepare_corpus
-
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     if variant not in VARIANTS:
@@ -121,8 +127,6 @@ def prior_dataset(kind: str, variant: str = "f", model=None, profile: str = "qui
     if kind == "generic" and variant != "u":
         raise ValueError(f"the generic corpus has no filtered variant; variant must be 'u', got {variant!r}")
     if model is None:
-        from dexavatar.body_model import load_body_model
-
         model = load_body_model()
     filtered = variant != "u"
     folder, seqs = prepare_corpus(kind, corpus_path, profile, model, progress=progress)

@@ -20,9 +20,17 @@ import numpy as np
 import torch
 
 from dexavatar.anatomy import (
-    body_frames, body_pose_to_angles, closest_euler, hand_frames, hand_pose_to_angles, load_body_limits,
-    load_hand_limits, violations,
+    body_frames,
+    body_pose_to_angles,
+    closest_euler,
+    hand_frames,
+    hand_pose_to_angles,
+    load_body_limits,
+    load_hand_limits,
+    violations,
 )
+from dexavatar.body_model.regions import vertex_regions
+from dexavatar.priors.data import prior_dataset
 from dexavatar.priors.losses import pose_key
 
 __all__ = ["BODY_EVAL_JOINTS", "HAND_EVAL_JOINTS", "eval_vertex_ids", "skin_targets", "reconstruction_errors",
@@ -41,7 +49,6 @@ def eval_vertex_ids(body_model, kind: str) -> torch.Tensor | None:
     """The MPVPE vertices: the right-hand region (hand), None = all vertices (body / generic)."""
     if kind != "hand":
         return None
-    from dexavatar.body_model.regions import vertex_regions
 
     return torch.as_tensor(np.flatnonzero(vertex_regions(body_model)["RHand"]), dtype=torch.long)
 
@@ -165,8 +172,6 @@ def evaluate_for_report(model, kind: str, data: dict, body_model, profile: str =
     baseline is scored on the same poses as SignBPoser."""
     out = evaluate_prior(model, data, kind, body_model, seed=seed)
     if kind == "generic":
-        from dexavatar.priors.data import prior_dataset
-
         sign = prior_dataset("body", "f", body_model, profile=profile, corpus_path=corpus_path, **(data_profile or {}))
         out |= {f"sign_{k}": v for k, v in evaluate_prior(model, sign, "generic", body_model, seed=seed).items()}
     return out

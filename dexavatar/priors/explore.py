@@ -4,8 +4,19 @@ from __future__ import annotations
 
 import torch
 
-from dexavatar.config import profile_entry
 from dexavatar import paths
+from dexavatar.anatomy import hand_angles_to_pose, hand_frames
+from dexavatar.anatomy.poses import demo_handshape_angles, demo_pose
+from dexavatar.config import profile_entry
+from dexavatar.priors import (
+    data_hash,
+    load_checkpoint,
+    prior_dataset,
+    save_checkpoint,
+    train_config,
+    train_prior,
+)
+from dexavatar.priors.evaluation import latent_calibration
 from dexavatar.priors.models import PriorConfig
 
 __all__ = ["BUDGET_RANK", "checkpoint_budget", "needs_training", "load_or_train_prior", "arm_pose_pair", "handshape_pair"]
@@ -17,8 +28,6 @@ BUDGET_RANK = {"tiny": 0, "quick": 1, "fit": 2, "full": 3}
 
 def checkpoint_budget(path) -> str | None:
     """The training profile a checkpoint was trained with (None if unknown)."""
-    from dexavatar.priors import load_checkpoint
-
     _, _, meta = load_checkpoint(path)
     tc = meta.get("train_config")
     return getattr(tc, "profile", None) if tc is not None else None
@@ -27,8 +36,6 @@ def checkpoint_budget(path) -> str | None:
 def needs_training(config: PriorConfig, at_least: str) -> bool:
     """Whether :func:`load_or_train_prior` with ``at_least`` would train ``config`` now: its
     checkpoint is missing, was trained with a weaker budget, or holds another configuration."""
-    from dexavatar.priors import load_checkpoint
-
     path = paths.checkpoint_path(config.name)
     if not path.exists() or BUDGET_RANK.get(checkpoint_budget(path) or "tiny", 0) < BUDGET_RANK[at_least]:
         return True
@@ -45,9 +52,6 @@ def load_or_train_prior(config: PriorConfig, body_model, training: str = "tiny",
     from ``config`` is retrained too. The metadata's ``extra["latent_calibration"]`` records
     :func:`~dexavatar.priors.evaluation.latent_calibration` (``E|mu|²`` on TRAIN / DEV, the
     ``decode(0)`` distance to the TRAIN mean pose). Returns ``(prior, info)``."""
-    from dexavatar.priors import data_hash, load_checkpoint, prior_dataset, save_checkpoint, train_config, train_prior
-    from dexavatar.priors.evaluation import latent_calibration
-
     path = paths.checkpoint_path(config.name)
     sweep = paths.checkpoint_path(f"sweeps/{config.name}")
     if at_least is None and not path.exists() and sweep.exists():
@@ -72,17 +76,12 @@ def load_or_train_prior(config: PriorConfig, body_model, training: str = "tiny",
 
 def arm_pose_pair(body_model) -> tuple[torch.Tensor, torch.Tensor]:
     """Two body poses ``(21, 3)``: arms down, and hands up in signer space."""
-    from dexavatar.anatomy.poses import demo_pose
-
     return (demo_pose("arms_down", body_model)["body_pose"][0],
             demo_pose("signer_space", body_model)["body_pose"][0])
 
 
 def handshape_pair(body_model) -> tuple[torch.Tensor, torch.Tensor]:
     """Two right-hand poses ``(15, 3)``: a flat hand and a fist (anatomical handshapes)."""
-    from dexavatar.anatomy import hand_angles_to_pose, hand_frames
-    from dexavatar.anatomy.poses import demo_handshape_angles
-
     frames = hand_frames(body_model)
     flat, fist = (hand_angles_to_pose(torch.as_tensor(demo_handshape_angles(n)), "right", frames).float()
                   for n in ("flat", "fist"))

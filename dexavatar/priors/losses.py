@@ -48,9 +48,15 @@ import torch
 from torch import nn
 
 from dexavatar.anatomy import (
-    biomech_penalty, body_frames, body_pose_to_angles, hand_frames, hand_pose_to_angles, load_body_limits,
+    biomech_penalty,
+    body_frames,
+    body_pose_to_angles,
+    hand_frames,
+    hand_pose_to_angles,
+    load_body_limits,
     load_hand_limits,
 )
+from dexavatar.body_model.regions import vertex_regions
 from dexavatar.priors.models import PriorConfig
 
 __all__ = [
@@ -89,8 +95,6 @@ def mesh_vertex_ids(body_model, kind: str, num: int = 600, seed: int = 0) -> tor
     whole body (body / generic) or of the right-hand region (hand); ``num = 0`` or a region no
     larger than ``num``: the whole region."""
     if kind == "hand":
-        from dexavatar.body_model.regions import vertex_regions
-
         region = np.flatnonzero(vertex_regions(body_model)["RHand"])
     else:
         region = np.arange(body_model.num_vertices)

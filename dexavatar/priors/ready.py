@@ -26,10 +26,20 @@ import sys
 import tempfile
 from pathlib import Path
 
-import torch
-
-from dexavatar.io.jsonio import write_json
+from dexavatar.body_model import load_body_model
 from dexavatar.config import profile_entry
+from dexavatar.io.jsonio import write_json
+from dexavatar.priors import (
+    data_hash,
+    load_checkpoint,
+    prior_dataset,
+    save_checkpoint,
+    train_config,
+    train_prior,
+)
+from dexavatar.priors.evaluation import latent_calibration
+from dexavatar.priors.explore import BUDGET_RANK
+from dexavatar.priors.models import prior_config_from_name
 
 __all__ = ["SHIPPED_PRIORS", "shipped_dir", "shipped_manifest", "shipped_checkpoint", "train_checkpoint",
            "compare_checkpoints", "train_priors", "write_manifest"]
@@ -57,8 +67,6 @@ def shipped_checkpoint(name: str, at_least: str | None = None, config=None, fold
     """The shipped checkpoint of prior ``name``, or None when the kit ships none, it was trained
     with a weaker budget than ``at_least`` (tiny < quick < fit < full), or its configuration
     differs from ``config`` (a :class:`~dexavatar.priors.models.PriorConfig`)."""
-    from dexavatar.priors.explore import BUDGET_RANK
-
     folder = Path(folder or shipped_dir())
     entry = shipped_manifest(folder)["priors"].get(name)
     if entry is None or not (folder / entry["file"]).is_file():
@@ -93,9 +101,6 @@ def train_checkpoint(config, budget: str, body_model, path, progress: bool = Fal
     and save it to ``path`` with its configs, data hash, history and latent calibration.
     ``threads``: torch intra-op threads during training (1: the notebooks' setting, so the
     weights can be compared bit for bit on one machine; None: leave as is)."""
-    from dexavatar.priors import data_hash, prior_dataset, save_checkpoint, train_config, train_prior
-    from dexavatar.priors.evaluation import latent_calibration
-
     corpus = "tiny" if budget == "tiny" else "quick"
     data = prior_dataset(config.kind, config.variant, body_model, profile=corpus, **profile_entry(budget, "prior_data"))
     tc = train_config(budget, num_threads=threads) if threads else train_config(budget)
@@ -113,8 +118,6 @@ def compare_checkpoints(reference, candidate, atol: float = 0.0) -> dict:
     "max_abs_weight_diff": float, "prior_config", "train_config", "data_hash", "weights"}`` (each
     of the last four ``"same"`` or ``"differs"``; weights are the same when every tensor has the
     same shape and ``max |a - b| <= atol``)."""
-    from dexavatar.priors import load_checkpoint
-
     ma, ca, meta_a = load_checkpoint(reference)
     mb, cb, meta_b = load_checkpoint(candidate)
     tca = meta_a["train_config"].to_dict() if meta_a.get("train_config") else None
@@ -138,8 +141,6 @@ def compare_checkpoints(reference, candidate, atol: float = 0.0) -> dict:
 
 def write_manifest(folder, names, threads: int | None = 1) -> Path:
     """(Re)write ``folder/manifest.json`` for the checkpoints ``folder/NAME.pt`` of ``names``."""
-    from dexavatar.priors import load_checkpoint
-
     folder = Path(folder)
     manifest = shipped_manifest(folder)
     manifest.setdefault("priors", {})
@@ -173,14 +174,11 @@ def train_priors(out=None, names=None, budget: str | None = None, body_model=Non
     shipped) and, when there is a reference, :func:`compare_checkpoints`'s fields."""
     import shutil
 
-    from dexavatar.priors.models import prior_config_from_name
 
     names = list(names or SHIPPED_PRIORS)
     ref_dir = Path(reference or shipped_dir())
     ref_manifest = shipped_manifest(ref_dir)["priors"]
     if body_model is None:
-        from dexavatar.body_model import load_body_model
-
         body_model = load_body_model()
     out_dir = None if check else Path(out or shipped_dir())
     reports = []

@@ -33,13 +33,12 @@ import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from dexavatar.io.jsonio import dumps_json
 from dexavatar.config import profile_entry
+from dexavatar.io.jsonio import dumps_json
 from dexavatar.priors.data import subsample_step
 from dexavatar.priors.losses import TERMS, loss_context, prior_loss, skin
 from dexavatar.priors.models import PriorConfig, build_prior

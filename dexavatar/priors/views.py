@@ -9,6 +9,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from dexavatar import camera as camera_views
+from dexavatar import render
+
 __all__ = ["plot_history", "render_reconstructions", "render_samples", "render_traversal",
            "render_interpolation", "pick_poses"]
 
@@ -41,14 +44,12 @@ def _params(kind: str, pose: torch.Tensor) -> dict:
 
 
 def _render_poses(body_model, kind: str, poses: torch.Tensor, titles=None):
-    from dexavatar import render, scenes
-
     images = []
     for i in range(len(poses)):
         params = _params(kind, poses[i:i + 1])
         out = body_model(**params)
         v = out.vertices[0].detach().numpy()
-        camera = scenes.hand_camera(body_model, "right", None, 220, 190) if kind == "hand" else scenes.upper_body_camera(240, 260)
+        camera = camera_views.hand_camera(body_model, "right", None, 220, 190) if kind == "hand" else camera_views.upper_body_camera(240, 260)
         images.append(render.render_mesh(v, body_model.faces_np, camera, supersample=2))
     return render.side_by_side(images, titles=titles, title_size=10)
 
@@ -63,8 +64,6 @@ def pick_poses(poses: torch.Tensor, n: int, seed: int = 0) -> torch.Tensor:
 @torch.no_grad()
 def render_reconstructions(prior, poses: torch.Tensor, kind: str, body_model) -> np.ndarray:
     """Two rows: the input poses and their reconstructions (posterior mean, decoded)."""
-    from dexavatar import render
-
     prior.eval()
     recon = prior.decode(prior.encode(poses).mean)["pose"]
     top = _render_poses(body_model, kind, poses, [f"input {i}" for i in range(len(poses))])

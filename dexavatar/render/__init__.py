@@ -22,11 +22,24 @@ from __future__ import annotations
 # the backend sets PYOPENGL_PLATFORM before anything can import OpenGL: keep it first
 from dexavatar.render.backend import RenderUnavailable, free_renderers  # isort: skip
 from dexavatar.render.compose import (
-    colorbar_image, colors_by_labels, colors_by_scalar, draw_keypoints, overlay, side_by_side, with_colorbar,
+    colorbar_image,
+    colors_by_labels,
+    colors_by_scalar,
+    draw_keypoints,
+    overlay,
+    side_by_side,
+    with_colorbar,
 )
 from dexavatar.render.files import save_gif, save_png, save_video
 from dexavatar.render.scene import (
-    SKIN_COLOR, Z_FAR, Z_NEAR, render_depth, render_mesh, render_meshes, rendering_available, visible_points,
+    SKIN_COLOR,
+    Z_FAR,
+    Z_NEAR,
+    render_depth,
+    render_mesh,
+    render_meshes,
+    rendering_available,
+    visible_points,
 )
 from dexavatar.render.views import turntable
 

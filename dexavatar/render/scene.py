@@ -9,7 +9,13 @@ import numpy as np
 from dexavatar.camera import PinholeCamera, camera_to_opengl_pose, world_to_camera
 from dexavatar.render.backend import RenderUnavailable, _free, _pyrender, _renderer, _unavailable
 from dexavatar.render.checks import (
-    SKIN_COLOR, _check_mesh, _numpy, _rgb255, _rgba_colors, _srgb_to_linear, _vertex_normals,
+    SKIN_COLOR,
+    _check_mesh,
+    _numpy,
+    _rgb255,
+    _rgba_colors,
+    _srgb_to_linear,
+    _vertex_normals,
 )
 from dexavatar.render.compose import _to_rgb, overlay
 

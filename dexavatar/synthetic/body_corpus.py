@@ -52,16 +52,46 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from dexavatar.config import profile_entry
+from dexavatar.anatomy import (
+    body_angles_to_pose,
+    body_frames,
+    body_pose_to_angles,
+    filter_body,
+    hand_angles_to_pose,
+    hand_frames,
+    load_body_limits,
+)
 from dexavatar.body_model.skeleton import joint_index
+from dexavatar.config import profile_entry
+from dexavatar.io.motion import MotionSequence, save_amass_npz
+from dexavatar.synthetic.common import (
+    CorpusResult,
+    assign_signer_splits,
+    keyframe_trajectory,
+    segment_frames,
+    signer_rng,
+    write_manifest,
+)
 from dexavatar.synthetic.handshapes import HANDSHAPES, handshape_angles
 from dexavatar.synthetic.signing_space import (
-    ADDUCTION_SIGN, ANATOMY_ROWS, CONTACT_LOCATIONS, ELEVATION_SIGN, NEUTRAL_LOCATIONS, OPEN_ARM_LENGTH, SIDE_SIGN, SWIVEL_MARGIN, SYMMETRIC_LOCATIONS, arm_length,
-    arm_poses, axis_angle_matrix, local_to_body_pose, matrix_to_rotvec,
-    rest_joints, rotvec_to_matrix, signer_location, unit,
-)
-from dexavatar.synthetic.common import (
-    CorpusResult, assign_signer_splits, keyframe_trajectory, segment_frames, signer_rng, write_manifest,
+    ADDUCTION_SIGN,
+    ANATOMY_ROWS,
+    CONTACT_LOCATIONS,
+    ELEVATION_SIGN,
+    NEUTRAL_LOCATIONS,
+    OPEN_ARM_LENGTH,
+    SIDE_SIGN,
+    SWIVEL_MARGIN,
+    SYMMETRIC_LOCATIONS,
+    arm_length,
+    arm_poses,
+    axis_angle_matrix,
+    local_to_body_pose,
+    matrix_to_rotvec,
+    rest_joints,
+    rotvec_to_matrix,
+    signer_location,
+    unit,
 )
 
 __all__ = ["CORRUPTION_KINDS", "BodyCorpusConfig", "generate_body_corpus", "corrupt_body_pose", "sign_sequence"]
@@ -152,8 +182,6 @@ def corrupt_body_pose(clean: np.ndarray, rng: np.random.Generator, rate: float, 
     See the module doc for the kinds. Only the joints a corruption changes are rewritten; every
     other value (and every clean frame) stays bit-identical to ``clean``.
     """
-    from dexavatar.anatomy import body_angles_to_pose, body_pose_to_angles
-
     T = clean.shape[0]
     pose = clean.copy()
     label = np.full(T, "", dtype="<U13")
@@ -261,8 +289,6 @@ def _fit_swivels(J0, keys, sides, frames_body, limits=None) -> None:
     """Per key and arm, move the elbow swivel to the nearest value (5-degree steps, +-60) whose
     pose keeps that arm inside the released range of motion and the signer-space rule, as clean
     signing does (in place; the key keeps its swivel when it already complies)."""
-    from dexavatar.anatomy import filter_body
-
     limits = limits or _released_limits()
     K, C = len(keys), len(_SWIVEL_OFFSETS)
     Fw = {"left": frames_body.rotations[4].double().numpy(), "right": frames_body.rotations[5].double().numpy()}
@@ -292,8 +318,6 @@ def _repair_swivels(arms, swivels, J0, sway, traj, sides, frames_body, Fw, fps):
     brings the run's frames back (the median of the per-frame best) is applied over the run and
     blended in and out over ~0.2 s with minimum-jerk ramps. Returns (swivels, changed).
     """
-    from dexavatar.anatomy import filter_body
-
     limits = _released_limits(SWIVEL_MARGIN / 2)
     rules = filter_body(local_to_body_pose(arms.local), frames_body, limits).rules
     T = arms.local.shape[0]
@@ -347,7 +371,6 @@ def _released_limits(margin: float = SWIVEL_MARGIN):
     """The released body bounds shrunk by ``margin`` degrees on every side (cached)."""
     import dataclasses
 
-    from dexavatar.anatomy import load_body_limits
 
     if margin not in _LIMITS_CACHE:
         lim = load_body_limits("released")
@@ -379,8 +402,6 @@ def _hand_angles(shape: str, rng) -> np.ndarray:
 
 def sign_sequence(cfg: BodyCorpusConfig, rng, J0, dominant, speed, frames_body, frames_hand, shapes):
     """One signed sequence: clean pose dict + per-frame annotations."""
-    from dexavatar.anatomy import hand_angles_to_pose
-
     fps = cfg.fps
     other = "left" if dominant == "right" else "right"
     sides = (dominant, other)
@@ -467,9 +488,6 @@ def generate_body_corpus(config: BodyCorpusConfig | None = None, folder: str | P
     Files: ``folder/<split>/<signer>/<signer>_seqNN.npz`` + ``folder/manifest.json``.
     ``model``: the body model (rest joints per signer's betas, anatomical frames).
     """
-    from dexavatar.anatomy import body_frames, hand_frames
-    from dexavatar.io.motion import MotionSequence, save_amass_npz
-
     cfg = config or BodyCorpusConfig()
     t0 = time.perf_counter()
     folder = Path(folder) if folder is not None else None

@@ -9,13 +9,14 @@ Splits are by signer (``train`` / ``dev`` / ``test``): a DEV or TEST signer neve
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
 from dexavatar.io.jsonio import to_jsonable, write_json
+from dexavatar.io.motion import load_amass_npz
 
 __all__ = [
     "SPLITS", "PROFILES", "MANIFEST_NAME", "CorpusResult",
@@ -212,8 +213,6 @@ def load_corpus(folder: str | Path, split: str | None = None) -> list:
 
     Each sequence's ``meta`` gets ``signer`` and ``split`` from the manifest.
     """
-    from dexavatar.io.motion import load_amass_npz
-
     folder = Path(folder)
     manifest = read_manifest(folder)
     out = []

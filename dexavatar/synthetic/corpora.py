@@ -38,8 +38,20 @@ from dexavatar.body_model import load_body_model
 from dexavatar.config import profile_entry
 from dexavatar.synthetic.body_corpus import CORRUPTION_KINDS, BodyCorpusConfig, generate_body_corpus
 from dexavatar.synthetic.common import (
-    MANIFEST_NAME, PROFILES, SPLITS, CorpusResult, assign_signer_splits, corpus_summary, keyframe_trajectory,
-    load_corpus, minimum_jerk, minimum_jerk_path, read_manifest, segment_frames, signer_rng, write_manifest,
+    MANIFEST_NAME,
+    PROFILES,
+    SPLITS,
+    CorpusResult,
+    assign_signer_splits,
+    corpus_summary,
+    keyframe_trajectory,
+    load_corpus,
+    minimum_jerk,
+    minimum_jerk_path,
+    read_manifest,
+    segment_frames,
+    signer_rng,
+    write_manifest,
 )
 from dexavatar.synthetic.generic_corpus import GenericCorpusConfig, generate_generic_corpus
 from dexavatar.synthetic.hand_corpus import ARTEFACT_KINDS, WORDS, HandCorpusConfig, generate_hand_corpus

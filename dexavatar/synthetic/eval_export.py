@@ -30,13 +30,15 @@ averaging renders of the mesh moved along its motion; ``image_noise_std``: Gauss
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from dexavatar.io.jsonio import dumps_json
+from dexavatar.io.regressors import _aa_to_mat, write_hamer_frame, write_smplerx_frame
+from dexavatar.render import render_mesh, save_png
+from dexavatar.synthetic.eval_set import EvalSetConfig, corrupted_config
 
 __all__ = ["export_eval_set", "render_sign_frames", "gt_vertices", "BACKGROUND"]
 
@@ -60,8 +62,6 @@ def gt_vertices(eval_set, i: int, model) -> np.ndarray:
 
 def _wrist_rotations(a) -> dict:
     """side -> (T, 3, 3) world rotation of the wrist joint (forward kinematics of the GT pose)."""
-    from dexavatar.io.regressors import _aa_to_mat
-
     T = len(a["body_pose"])
     local = np.concatenate([np.asarray(a["global_orient"], np.float64)[:, None],
                             np.asarray(a["body_pose"], np.float64)], axis=1)  # (T, 22, 3)
@@ -73,8 +73,6 @@ def _wrist_rotations(a) -> dict:
 
 
 def _resolve_config(eval_set, corruption):
-    from dexavatar.synthetic.eval_set import EvalSetConfig, corrupted_config
-
     if corruption is None:
         return eval_set.config
     if isinstance(corruption, EvalSetConfig):
@@ -93,8 +91,6 @@ def render_sign_frames(eval_set, i: int, model, corruption=None, background=BACK
     frames around it (vertices interpolated linearly between frames), i.e. blur along the image
     motion. Noise: N(0, ``image_noise_std``) grey levels, seeded by the set's seed and the sign.
     """
-    from dexavatar.render import render_mesh
-
     cfg = _resolve_config(eval_set, corruption)
     verts = gt_vertices(eval_set, i, model)
     faces = model.faces_np
@@ -152,8 +148,6 @@ def export_eval_set(eval_set, folder, model, meshes: bool = True, frames: bool =
     import trimesh
     from tqdm.auto import tqdm
 
-    from dexavatar.io.regressors import write_hamer_frame, write_smplerx_frame
-    from dexavatar.render import save_png
 
     root = Path(folder)
     root.mkdir(parents=True, exist_ok=True)

@@ -93,7 +93,6 @@ frames): larger keypoint noise everywhere and more confidence drops.
 """
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -102,8 +101,16 @@ import numpy as np
 import pandas as pd
 import torch
 
-from dexavatar.io.jsonio import dumps_json
+from dexavatar.anatomy import body_frames, hand_angles_to_pose, hand_frames
+from dexavatar.anatomy.poses import demo_pose
+from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, OPENPOSE_LHAND, OPENPOSE_RHAND, select
+from dexavatar.camera import PinholeCamera, front_camera, project, world_to_camera
 from dexavatar.config import profile_entry
+from dexavatar.io.jsonio import dumps_json
+from dexavatar.render import render_depth
+from dexavatar.synthetic.body_corpus import BodyCorpusConfig, sign_sequence
+from dexavatar.synthetic.handshapes import HANDSHAPES, handshape_angles
+from dexavatar.synthetic.signing_space import rest_joints
 
 __all__ = ["EvalSetConfig", "EvalSet", "generate_eval_set", "occluded_points", "in_frame", "LHAND", "RHAND",
            "corrupted_config", "CORRUPTION_LEVELS", "CORRUPTION_KINDS"]
@@ -211,8 +218,6 @@ class EvalSet:
         return self.arrays[i]
 
     def camera(self, i: int):
-        from dexavatar.camera import PinholeCamera
-
         a = self.arrays[i]
         K = a["camera_K"]
         return PinholeCamera(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]),
@@ -243,8 +248,6 @@ def _central(frames_sign: np.ndarray, T: int, L: int) -> np.ndarray:
 
 def _upper_body_camera(joints: np.ndarray, width: int, height: int):
     """A front camera framing pelvis to above the head (the SGNify crop above the pelvis)."""
-    from dexavatar.camera import front_camera
-
     pelvis, head = joints[:, 0].mean(0), joints[:, 15].mean(0)
     top, bottom = head[1] + 0.15, pelvis[1] - 0.02
     target = (float(pelvis[0]), float(0.5 * (top + bottom)), float(pelvis[2]))
@@ -340,9 +343,6 @@ def in_frame(uv, width: int, height: int) -> np.ndarray:
 def occluded_points(vertices, faces, points, camera, tolerance=_DEPTH_TOL) -> np.ndarray:
     """(T, K) bool: points inside the image that lie behind the rendered surface by more than
     ``tolerance`` (per point, metres: how deep the keypoint sits under the skin)."""
-    from dexavatar.camera import world_to_camera
-    from dexavatar.render import render_depth
-
     out = []
     tol = np.broadcast_to(np.asarray(tolerance, np.float64), (points.shape[1],))
     for v, p in zip(vertices, points):
@@ -372,9 +372,6 @@ def _track_detections(cfg: EvalSetConfig, i: int, model, seq: dict, betas, keep,
     30 fps, and each frame takes the nearest rendered frame's occlusion) and detected with
     :func:`_detections` drawing from the stream ``[seed, _STREAM, 2, i]``, which no other array of
     the set uses."""
-    from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
-    from dexavatar.camera import project
-
     N = len(seq["body_pose"])
     dtype = model.v_template.dtype
     with torch.no_grad():
@@ -408,12 +405,6 @@ def generate_eval_set(config: EvalSetConfig | None = None, model=None, folder: s
     """Generate the evaluation set (see the module doc); write it to ``folder`` when given."""
     from tqdm.auto import tqdm
 
-    from dexavatar.anatomy import body_frames, hand_angles_to_pose, hand_frames
-    from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, OPENPOSE_LHAND, OPENPOSE_RHAND, select
-    from dexavatar.camera import project
-    from dexavatar.synthetic.body_corpus import BodyCorpusConfig, sign_sequence
-    from dexavatar.synthetic.handshapes import HANDSHAPES, handshape_angles
-    from dexavatar.synthetic.signing_space import rest_joints
 
     if model is None:
         raise ValueError("generate_eval_set needs the body model")
@@ -426,7 +417,6 @@ def generate_eval_set(config: EvalSetConfig | None = None, model=None, folder: s
     one_mask = np.zeros(cfg.num_signs, bool)
     one_mask[order[:cfg.one_handed]] = True
     dtype = model.v_template.dtype
-    from dexavatar.anatomy.poses import demo_pose
 
     mean_body = demo_pose("arms_down", model)["body_pose"][0].double().numpy()
     mean_hand = {s: hand_angles_to_pose(torch.as_tensor(handshape_angles("relaxed")), s, fh).double().numpy()

@@ -23,8 +23,11 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from dexavatar.anatomy import hand_angles_to_pose, hand_frames
 from dexavatar.config import profile_entry
+from dexavatar.io.motion import MotionSequence, save_amass_npz
 from dexavatar.synthetic.common import CorpusResult, assign_signer_splits, minimum_jerk, signer_rng, write_manifest
+from dexavatar.synthetic.handshapes import handshape_angles
 
 __all__ = ["ACTIVITIES", "EVERYDAY_RANGE", "GenericCorpusConfig", "generate_generic_corpus", "sample_key_pose"]
 
@@ -239,9 +242,6 @@ def generate_generic_corpus(config: GenericCorpusConfig | None = None, folder: s
     """
     from scipy.spatial.transform import Rotation
 
-    from dexavatar.anatomy import hand_angles_to_pose, hand_frames
-    from dexavatar.synthetic.handshapes import handshape_angles
-    from dexavatar.io.motion import MotionSequence, save_amass_npz
 
     cfg = config or GenericCorpusConfig()
     t0 = time.perf_counter()

@@ -55,13 +55,26 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from dexavatar.anatomy import body_frames, hand_angles_to_pose, hand_frames, load_hand_limits
 from dexavatar.config import profile_entry
+from dexavatar.io.motion import MotionSequence, save_amass_npz
+from dexavatar.synthetic.common import (
+    CorpusResult,
+    assign_signer_splits,
+    keyframe_trajectory,
+    segment_frames,
+    signer_rng,
+    write_manifest,
+)
 from dexavatar.synthetic.handshapes import LETTER_WRIST, SPELL_WRIST, TWO_HANDED_LETTERS, handshape_angles
 from dexavatar.synthetic.signing_space import (
-    OPEN_ARM_LENGTH, SIDE_SIGN, arm_length, arm_poses, local_to_body_pose, rest_joints, signer_location,
-)
-from dexavatar.synthetic.common import (
-    CorpusResult, assign_signer_splits, keyframe_trajectory, segment_frames, signer_rng, write_manifest,
+    OPEN_ARM_LENGTH,
+    SIDE_SIGN,
+    arm_length,
+    arm_poses,
+    local_to_body_pose,
+    rest_joints,
+    signer_location,
 )
 
 __all__ = [
@@ -138,8 +151,6 @@ class HandCorpusConfig:
 
 
 def _kit_bounds():
-    from dexavatar.anatomy import load_hand_limits
-
     lim = load_hand_limits("kit")
     return np.asarray(lim.lo, dtype=np.float64), np.asarray(lim.hi, dtype=np.float64)
 
@@ -350,9 +361,6 @@ def generate_hand_corpus(config: HandCorpusConfig | None = None, folder: str | P
 
     Files: ``folder/<split>/<signer>/<signer>_<WORD>.npz`` + ``folder/manifest.json``.
     """
-    from dexavatar.anatomy import body_frames, hand_angles_to_pose, hand_frames
-    from dexavatar.io.motion import MotionSequence, save_amass_npz
-
     cfg = config or HandCorpusConfig()
     t0 = time.perf_counter()
     folder = Path(folder) if folder is not None else None

@@ -20,12 +20,12 @@ Nothing here imports mediapipe or pose-format until it is used.
 """
 from __future__ import annotations
 
-from dexavatar.video.io import VideoInputError, read_frames, write_video
 from dexavatar.video.detect import DetectorUnavailable, detect_holistic, holistic_landmarks, holistic_to_coco
-from dexavatar.video.pose_file import load_pose_file
-from dexavatar.video.initialise import camera_from_torso, default_focal, video_camera
-from dexavatar.video.overlay import overlay_video, side_by_side_video
 from dexavatar.video.fit_video import VideoFit, demo_clip, fit_video
+from dexavatar.video.initialise import camera_from_torso, default_focal, video_camera
+from dexavatar.video.io import VideoInputError, read_frames, write_video
+from dexavatar.video.overlay import overlay_video, side_by_side_video
+from dexavatar.video.pose_file import load_pose_file
 
 __all__ = [
     "VideoInputError", "read_frames", "write_video",

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from dexavatar.io.detections import NUM_COCO_WHOLEBODY, Keypoints2D
+from dexavatar.video.io import read_frames
 
 __all__ = [
     "DetectorUnavailable", "INSTALL_HINT", "MEDIAPIPE_POSE_NAMES", "MEDIAPIPE_HAND_NAMES",
@@ -102,8 +103,6 @@ def _check_complexity(mp, model_complexity):
 
 def _as_frames(frames):
     if isinstance(frames, (str, Path)):
-        from dexavatar.video.io import read_frames
-
         frames, _ = read_frames(frames)
     if isinstance(frames, np.ndarray) and frames.ndim == 3:
         frames = frames[None]

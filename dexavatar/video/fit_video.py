@@ -64,8 +64,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import shutil
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -73,8 +71,44 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from dexavatar.anatomy import hand_angles_to_pose, hand_frames
+from dexavatar.anatomy.poses import _rotvec
+from dexavatar.body_model import load_body_model
+from dexavatar.body_model.skeleton import joint_index
+from dexavatar.camera import front_camera, project
+from dexavatar.fitting.fit import fit_signs, fit_vertices, load_priors, reprojection_errors
+from dexavatar.fitting.methods import load_method
+from dexavatar.fitting.observations import SignObservations
+from dexavatar.fitting.outputs import save_fit
+from dexavatar.io.detections import (
+    Keypoints2D,
+    is_openpose_json,
+    load_mmpose_wholebody,
+    load_openpose_file,
+    load_openpose_folder,
+    load_sapiens_json,
+    openpose_to_coco_wholebody,
+)
 from dexavatar.io.jsonio import write_json
-from dexavatar.video.upright import body_tilt, tilt_summary
+from dexavatar.io.meshes import export_gltf, export_obj_sequence
+from dexavatar.render import render_mesh, rendering_available, save_video, side_by_side
+from dexavatar.staging import check_target, file_hashes, staged_output
+from dexavatar.video.detect import DetectorUnavailable, detect_holistic
+from dexavatar.video.hands import recover_hands
+from dexavatar.video.initialise import _running_median, camera_from_torso
+from dexavatar.video.io import IMAGE_SUFFIXES, _check_args, read_frames
+from dexavatar.video.overlay import overlay_frames, side_by_side_video
+from dexavatar.video.pose_file import _read, load_pose_file
+from dexavatar.video.shape import fit_clip_shape
+from dexavatar.video.upright import ORIENT_SIGMA_DEG, body_tilt, fit_orientation, tilt_summary
+from dexavatar.video.whole_body import (
+    LEG_CONF,
+    camera_from_body,
+    orientation_from_torso,
+    plan_body_parts,
+    whole_body_method,
+    whole_body_priors,
+)
 
 __all__ = ["VideoFit", "fit_video", "load_video_input", "fit_quality", "BAD_FIT_SHARE", "FIT_SHAPE_DEFAULT",
            "plot_hand_detection", "initialise", "demo_clip", "per_frame_reprojection",
@@ -192,10 +226,6 @@ class VideoFit:
 def _signing_pose(body_model, T: int) -> dict:
     """T frames of a two-handed signing motion: both hands in front of the chest, palms to the
     camera, fingers spread, the forearms swinging in and out in opposite phase."""
-    from dexavatar.anatomy import hand_angles_to_pose, hand_frames
-    from dexavatar.anatomy.poses import _rotvec
-    from dexavatar.body_model.skeleton import joint_index
-
     body = torch.zeros(T, 21, 3)
     for t in range(T):
         phase = np.sin(2 * np.pi * t / max(T, 1))
@@ -254,12 +284,7 @@ def demo_clip(path, body_model=None, frames: int = 8, size=(384, 288), fps: floa
     -------
     Path, or ``(Path, truth)``.
     """
-    from dexavatar.camera import front_camera, project
-    from dexavatar.render import render_mesh, save_video
-
     if body_model is None:
-        from dexavatar.body_model import load_body_model
-
         body_model = load_body_model()
     T = int(frames)
     if T < 1:
@@ -298,8 +323,6 @@ def _keypoints_only(path: Path) -> bool:
     if path.is_file():
         return path.suffix.lower() in KEYPOINT_SUFFIXES
     if path.is_dir():
-        from dexavatar.video.io import IMAGE_SUFFIXES
-
         has_json = any(p.suffix.lower() == ".json" for p in path.iterdir() if p.is_file())
         has_images = any(p.suffix.lower() in IMAGE_SUFFIXES for p in path.iterdir() if p.is_file())
         return has_json and not has_images
@@ -307,18 +330,10 @@ def _keypoints_only(path: Path) -> bool:
 
 
 def _load_keypoint_file(path: Path, image_size):
-    from dexavatar.io.detections import (Keypoints2D, load_mmpose_wholebody, load_openpose_folder,
-                                           load_sapiens_json)
-    from dexavatar.io.detections import openpose_to_coco_wholebody
-
     if path.suffix.lower() == ".pose":
-        from dexavatar.video.pose_file import load_pose_file
-
         kp = load_pose_file(path, image_size=image_size)
         fps = None
         try:
-            from dexavatar.video.pose_file import _read
-
             fps = float(_read(path).body.fps) or None
         except Exception:
             pass
@@ -328,8 +343,6 @@ def _load_keypoint_file(path: Path, image_size):
         xy, conf = openpose_to_coco_wholebody(op)
         return Keypoints2D(xy, conf, "coco_wholebody", op.image_size, str(path), op.frame_ids), None
     if path.is_file():
-        from dexavatar.io.detections import is_openpose_json, load_openpose_file
-
         if is_openpose_json(path):
             return load_openpose_file(path, image_size=image_size), None
         try:
@@ -361,9 +374,6 @@ def load_video_input(source, max_frames: int | None = None, stride: int = 1, ima
     Raises ValueError / FileNotFoundError with a one-line message for every input problem
     (missing path, corrupt file, no image size for keypoints, mediapipe missing).
     """
-    from dexavatar.io.detections import Keypoints2D
-    from dexavatar.video.io import _check_args, read_frames
-
     _check_args(max_frames, stride)
     path = Path(source).expanduser()
     if not path.exists():
@@ -395,7 +405,6 @@ def load_video_input(source, max_frames: int | None = None, stride: int = 1, ima
         kpath = Path(keypoints).expanduser()
         if not kpath.exists():
             raise FileNotFoundError(f"{kpath}: no such keypoint file")
-        from dexavatar.io.detections import is_openpose_json, load_openpose_file
 
         if is_openpose_json(kpath):
             kp = load_openpose_file(kpath, image_size=(W, H))
@@ -411,14 +420,11 @@ def load_video_input(source, max_frames: int | None = None, stride: int = 1, ima
         return {"frames": frames, "keypoints": kp, "fps": float(fps or rate), "kind": f"{kind}+keypoints",
                 "seconds_read": t1 - t0, "seconds_detect": 0.0, "orientation": info.get("orientation"),
                 "hands": None}
-    from dexavatar.video.detect import DetectorUnavailable, detect_holistic
 
     try:
         kp, raw = detect_holistic(frames, progress=progress, return_raw=True, static_image_mode=len(frames) == 1)
         hands = None
         if hand_fallback:
-            from dexavatar.video.hands import recover_hands
-
             kp, hands = recover_hands(frames, kp, raw, progress=progress)
     except DetectorUnavailable as e:
         raise ValueError(str(e)) from None
@@ -455,17 +461,9 @@ def initialise(keypoints, body_model, priors: dict, method=None, progress: bool 
     ``min(hip_conf, LEG_CONF)``, and the body step fits the leg points too; ``info["camera"]``
     says where each frame's depth came from.
     """
-    from dexavatar.fitting.fit import fit_signs
-    from dexavatar.fitting.methods import load_method
-    from dexavatar.fitting.observations import SignObservations
-    from dexavatar.video.initialise import _running_median, camera_from_torso
-    from dexavatar.video.upright import ORIENT_SIGMA_DEG, fit_orientation
-
     T = keypoints.num_frames
     start_orient, camera_info = None, None
     if lower_body:
-        from dexavatar.video.whole_body import LEG_CONF, camera_from_body, orientation_from_torso
-
         hip_conf = min(float(hip_conf), LEG_CONF)
         camera, transl, camera_info = camera_from_body(keypoints, body_model, min_conf=_MIN_CONF, hip_conf=hip_conf)
         start_orient = orientation_from_torso(keypoints, min_conf=_MIN_CONF, hip_conf=hip_conf)
@@ -516,8 +514,6 @@ def initialise(keypoints, body_model, priors: dict, method=None, progress: bool 
 def per_frame_reprojection(result, observations, body_model, min_conf: float = _MIN_CONF) -> dict:
     """Per-frame and clip-mean pixel errors to the detections with confidence > ``min_conf``
     (:func:`~dexavatar.fitting.fit.reprojection_errors`)."""
-    from dexavatar.fitting.fit import reprojection_errors
-
     return reprojection_errors(result, observations, body_model, min_conf)
 
 
@@ -552,8 +548,6 @@ _VIDEO_OUTPUT = ("run.json", "report.json")
 def _check_out(out) -> Path | None:
     """``out`` as a Path (None stays None), refused early when it is a file or a folder holding
     files that are not an earlier fit-video run (:func:`dexavatar.staging.check_target`)."""
-    from dexavatar.staging import check_target
-
     if out is None:
         return None
     out = Path(out).expanduser()
@@ -562,10 +556,6 @@ def _check_out(out) -> Path | None:
 
 
 def _write_outputs(fit: VideoFit, folder: Path, body_model, export: bool, videos: bool, progress: bool) -> dict:
-    from dexavatar.fitting.outputs import save_fit
-    from dexavatar.video.overlay import overlay_frames, side_by_side_video
-    from dexavatar.render import save_video
-
     files = {}
     res = fit.result
     sign_dir = save_fit(res, folder, body_model)  # folder/<name>/params.npz, fit.json, losses.csv
@@ -580,8 +570,6 @@ def _write_outputs(fit: VideoFit, folder: Path, body_model, export: bool, videos
     np.savez_compressed(folder / "init.npz", **{k: np.asarray(v) for k, v in fit.init.items()})
     files["init"] = folder / "init.npz"
     if export:
-        from dexavatar.io.meshes import export_gltf, export_obj_sequence
-
         export_obj_sequence(fit.vertices, fit.faces, folder / "meshes", progress=progress)
         files["meshes"] = folder / "meshes"
         files["glb"] = export_gltf(fit.vertices, fit.faces, folder / "avatar.glb", fps=fit.fps)
@@ -728,14 +716,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         Missing or unreadable input, no person in any frame, mediapipe not installed,
         rendering unavailable with ``videos=True``, an unknown method; nothing is written then.
     """
-    from dexavatar.fitting.fit import fit_signs, fit_vertices, load_priors
-    from dexavatar.fitting.methods import load_method
-    from dexavatar.fitting.observations import SignObservations
-
     out = _check_out(out)
     if videos and out is not None:
-        from dexavatar.render import rendering_available
-
         if not rendering_available():
             raise ValueError("rendering the overlay videos needs off-screen OpenGL (OSMesa), which is not "
                              "available here; install the render extra, or pass videos=False (--no-videos)")
@@ -761,15 +743,12 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     if not shoulders.any():
         raise ValueError(f"{source}: no frame of {T} shows a shoulder confidently (confidence >= {_MIN_CONF}); "
                          f"the camera is placed from the torso, so the upper body must be in the image")
-    from dexavatar.video.whole_body import plan_body_parts, whole_body_method, whole_body_priors
 
     parts = plan_body_parts(kp, whole_body)
     prior_note, own_prior = None, method.body_prior
     if parts["legs"]:
         method, prior_note = whole_body_method(method)
     if body_model is None:
-        from dexavatar.body_model import load_body_model
-
         body_model = load_body_model()
     if priors is None:
         priors = load_priors(method, body_model, train_if_missing=train_if_missing, progress=progress,
@@ -782,8 +761,6 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
                                     lower_body=parts["legs"])
     shape_info = {"enabled": False}
     if FIT_SHAPE_DEFAULT if fit_shape is None else fit_shape:
-        from dexavatar.video.shape import fit_clip_shape
-
         betas, updated, shape_info = fit_clip_shape(kp, init, camera, body_model, min_conf=_MIN_CONF)
         shape_info = {"enabled": True, **shape_info}
         init = dict(init, betas=betas, transl=updated["transl"])
@@ -832,13 +809,10 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
                    np.asarray(body_model.faces_np), report, init=init)
     if out is None:
         if videos:
-            from dexavatar.video.overlay import overlay_frames
-
             fit.overlay_frames = overlay_frames(fit.background(), vertices, fit.faces, camera, keypoints=kp,
                                                 progress=progress)
         report["seconds"]["total"] = round(time.perf_counter() - t_start, 3)
         return fit
-    from dexavatar.staging import file_hashes, staged_output
 
     # built in a staging folder beside out, swapped in whole on success (an earlier run's files
     # never survive beside the new ones); out is untouched when anything fails
@@ -890,12 +864,8 @@ def _with_schedule(method, schedule: str | None, window: int | None, keep_iterat
 # ---------------------------------------------------------------------------- notebook views
 def overlay_strip(fit: VideoFit, n: int = 6, height: int | None = None) -> np.ndarray:
     """``n`` evenly spaced overlay frames side by side (titled with the frame number), uint8."""
-    from dexavatar.render import side_by_side
-
     images = fit.overlay_frames
     if images is None:
-        from dexavatar.video.overlay import overlay_frames
-
         images = fit.overlay_frames = overlay_frames(fit.background(), fit.vertices, fit.faces,
                                                      fit.observations.camera, keypoints=fit.keypoints,
                                                      progress=False)

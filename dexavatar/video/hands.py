@@ -38,7 +38,7 @@ import time
 import numpy as np
 
 from dexavatar.io.detections import Keypoints2D
-from dexavatar.video.detect import LEFT_HAND_START, RIGHT_HAND_START
+from dexavatar.video.detect import LEFT_HAND_START, RIGHT_HAND_START, DetectorUnavailable, _mediapipe
 
 __all__ = ["recover_hands", "hands_landmarks", "wrist_in_view", "bridge_gaps", "assign_hands",
            "MAX_BRIDGE_GAP", "BRIDGE_CONF", "FALLBACK_CONF", "CROP_SIZE", "CROP_SCALE", "ASSIGN_RADIUS"]
@@ -62,8 +62,6 @@ _POSE_HAND = {"left": (15, 17, 19, 21), "right": (16, 18, 20, 22)}
 
 
 def _hands_model(max_num_hands=2, min_detection_confidence=0.5):
-    from dexavatar.video.detect import DetectorUnavailable, _mediapipe
-
     _mediapipe()
     try:
         from mediapipe.python.solutions import hands

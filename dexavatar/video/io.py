@@ -33,6 +33,9 @@ from pathlib import Path
 
 import numpy as np
 
+from dexavatar.io.detections import DetectionFormatError, order_by_frame_number
+from dexavatar.render import save_video
+
 __all__ = ["VideoInputError", "IMAGE_SUFFIXES", "EXIF_ORIENTATION", "read_frames", "write_video",
            "image_orientation", "video_rotation"]
 
@@ -116,8 +119,6 @@ def _read_image(path: Path, info: dict | None = None) -> np.ndarray:
 
 
 def _read_folder(folder: Path, max_frames, stride, progress, folder_fps, info=None):
-    from dexavatar.io.detections import DetectionFormatError, order_by_frame_number
-
     files = [p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES]
     if files:
         try:
@@ -303,8 +304,6 @@ def write_video(frames, path, fps: float = 25.0) -> Path:
 
     Thin wrapper over :func:`dexavatar.render.save_video` (odd sizes are padded by one pixel).
     """
-    from dexavatar.render import save_video
-
     if len(frames) == 0:
         raise ValueError(f"write_video: no frames to write to {path}")
     return save_video(list(frames) if not isinstance(frames, np.ndarray) else frames, path, fps=fps)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from dexavatar.camera import PinholeCamera, look_at, orbit_camera
+from dexavatar.render import draw_keypoints, overlay, render_mesh, save_video, side_by_side
 
 __all__ = ["overlay_frames", "overlay_video", "side_by_side_video"]
 
@@ -49,8 +50,6 @@ def _keypoint_arrays(keypoints, T):
 
 
 def _draw(image, xy, conf, min_conf):
-    from dexavatar.render import draw_keypoints
-
     K = xy.shape[0]
     if K == 133:  # COCO-WholeBody: body+feet+face red, left hand green, right hand blue
         parts = ((slice(0, 91), _BODY_COLOR, 3.0), (slice(91, 112), _LEFT_COLOR, 2.0), (slice(112, 133), _RIGHT_COLOR, 2.0))
@@ -72,8 +71,6 @@ def _iter(n, desc, progress):
 def overlay_frames(frames, vertices, faces, camera: PinholeCamera, keypoints=None, alpha: float = 0.7,
                    min_conf: float = 0.3, progress: bool = True, desc: str = "overlay") -> np.ndarray:
     """(T, H, W, 3) uint8: each frame with its mesh rendered over it (and keypoints drawn)."""
-    from dexavatar.render import overlay, render_mesh
-
     frames, vertices, faces = _check(frames, vertices, faces, camera)
     kps = _keypoint_arrays(keypoints, len(frames))
     out = np.empty_like(frames)
@@ -109,8 +106,6 @@ def overlay_video(frames, vertices, faces, camera: PinholeCamera, path, fps: flo
     progress : bool
         tqdm progress bar.
     """
-    from dexavatar.render import save_video
-
     images = overlay_frames(frames, vertices, faces, camera, keypoints, alpha, min_conf, progress)
     return save_video(images, path, fps=fps)
 
@@ -125,8 +120,6 @@ def side_by_side_video(frames, vertices, faces, camera: PinholeCamera, path, fps
     (:func:`dexavatar.camera.orbit_camera`) by ``360 · turns · t / T`` degrees at
     frame ``t`` (toward the body's left first), on a white background.
     """
-    from dexavatar.render import overlay, render_mesh, save_video, side_by_side
-
     frames, vertices, faces = _check(frames, vertices, faces, camera)
     kps = _keypoint_arrays(keypoints, len(frames))
     lo, hi = vertices.min(axis=(0, 1)), vertices.max(axis=(0, 1))

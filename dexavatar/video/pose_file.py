@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from dexavatar.io.detections import NUM_COCO_WHOLEBODY, DetectionFormatError, Keypoints2D
-from dexavatar.video.detect import (INSTALL_HINT, LEFT_HAND_START, POSE33_TO_COCO, RIGHT_HAND_START)
+from dexavatar.video.detect import INSTALL_HINT, LEFT_HAND_START, POSE33_TO_COCO, RIGHT_HAND_START
 
 __all__ = ["load_pose_file", "HOLISTIC_COMPONENTS", "OPENPOSE_COMPONENTS", "BODY25_TO_COCO"]
 

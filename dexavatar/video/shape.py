@@ -28,6 +28,9 @@ import time
 import numpy as np
 import torch
 
+from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
+from dexavatar.camera import project
+
 __all__ = ["fit_clip_shape", "SHAPE_POINTS", "model_height"]
 
 #: COCO-WholeBody body points used for the shape (0-16)
@@ -73,9 +76,6 @@ def fit_clip_shape(keypoints, init: dict, camera, body_model, iterations: int = 
         ``error_px_before`` / ``error_px_after`` (mean over the points used), ``height_m`` of the
         mean shape and of the fitted one, ``betas``, the weights, ``iterations``, ``seconds``.
     """
-    from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
-    from dexavatar.camera import project
-
     t0 = time.perf_counter()
     dtype = body_model.v_template.dtype
     H = float(camera.height)

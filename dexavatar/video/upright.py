@@ -32,6 +32,9 @@ import numpy as np
 import roma
 import torch
 
+from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
+from dexavatar.fitting.objective import gmof
+
 __all__ = ["trunk_rotation", "body_tilt", "tilt_summary", "orientation_prior", "fit_orientation",
            "ORIENT_SIGMA_DEG", "TORSO_POINTS", "HIP_POINTS"]
 
@@ -212,9 +215,6 @@ def fit_orientation(keypoints, conf, camera, body_model, transl, body_pose=None,
     ValueError
         Inconsistent shapes.
     """
-    from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
-    from dexavatar.fitting.objective import gmof
-
     xy = np.asarray(keypoints, np.float64)
     cf = np.asarray(conf, np.float64)
     if xy.ndim != 3 or xy.shape[1:] != (133, 2) or cf.shape != xy.shape[:2]:

@@ -40,10 +40,18 @@ their observations keep ``lower_body=False`` (:class:`~dexavatar.fitting.observa
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 
+from dexavatar.anatomy.poses import _rotvec
+from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select, to_openpose
+from dexavatar.body_model.skeleton import joint_index
+from dexavatar.camera import project
+from dexavatar.fitting.fit import load_priors
+from dexavatar.io.detections import Keypoints2D
 from dexavatar.io.jsonio import write_json
+from dexavatar.video.initialise import _fill, _running_median, camera_from_torso, video_camera
 
 __all__ = ["LEG_POINTS", "LEG_CONF", "LEG_SHARE", "GENERIC_BODY_PRIOR", "MODES", "plan_body_parts",
            "whole_body_method", "whole_body_priors", "camera_from_body", "orientation_from_torso",
@@ -187,8 +195,6 @@ def camera_from_body(keypoints, body_model, betas=None, min_conf: float = 0.3, h
         From :func:`~dexavatar.video.initialise.camera_from_torso` when no frame has usable
         shoulders.
     """
-    from dexavatar.video.initialise import _fill, _running_median, camera_from_torso
-
     camera, transl_upper = camera_from_torso(keypoints, body_model=body_model, betas=betas, min_conf=min_conf,
                                              window=window)
     xy = np.asarray(keypoints.xy, np.float64)
@@ -284,8 +290,6 @@ def whole_body_priors(method, priors: dict | None, body_model, train_if_missing:
     elif not method.body_prior:
         body = None
     else:
-        from dexavatar.fitting.fit import load_priors
-
         body = load_priors(dataclasses.replace(method, options={**method.options, "hand_prior": ""}), body_model,
                            train_if_missing=train_if_missing, progress=progress)["body"]
     return {**priors, "body": body}
@@ -297,9 +301,6 @@ def standing_pose() -> dict:
     float32 axis-angle: arms lowered 55 degrees from the T-pose with the elbows bent 30, the left
     knee bent 25 degrees with its hip flexed 15 (one foot a little forward), the right hip
     abducted 8 degrees. The frames' conventions are DESIGN §3 (x = the body's left, y = up)."""
-    from dexavatar.anatomy.poses import _rotvec
-    from dexavatar.body_model.skeleton import joint_index
-
     body = np.zeros((21, 3), np.float32)
     for joint, rot in (("left_shoulder", (("z", -55.0),)), ("right_shoulder", (("z", 55.0),)),
                        ("left_elbow", (("y", -30.0),)), ("right_elbow", (("y", 30.0),)),
@@ -325,10 +326,6 @@ def standing_keypoints(body_model, image_size=(600, 800), distance_m: float = 3.
     import torch
     from scipy.spatial.transform import Rotation
 
-    from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select, to_openpose
-    from dexavatar.camera import project
-    from dexavatar.io.detections import Keypoints2D
-    from dexavatar.video.initialise import video_camera
 
     W, H = int(image_size[0]), int(image_size[1])
     camera = video_camera((W, H))
@@ -350,11 +347,10 @@ def standing_keypoints(body_model, image_size=(600, 800), distance_m: float = 3.
             "params": {"global_orient": orient, "body_pose": pose[None], "transl": transl.astype(np.float32)}}
 
 
-def write_openpose_json(path, openpose: dict, keep=None) -> "Path":
+def write_openpose_json(path, openpose: dict, keep=None) -> Path:
     """Write one OpenPose ``*_keypoints.json`` (one person: BODY25 + both hands, ``(N, 3)`` rows of
     x, y, confidence) as :func:`standing_keypoints` returns them; ``keep`` (optional dict part ->
     (N,) bool) zeroes the points not kept (x = y = confidence = 0, OpenPose's 'not detected')."""
-    import json
     from pathlib import Path
 
     person = {}
