@@ -3,12 +3,40 @@ from __future__ import annotations
 
 import json
 
+import pandas as pd
 import pytest
 
 from dexavatar.experiments.runner import run_notebook
 from dexavatar.render import rendering_available
 
 pytestmark = pytest.mark.slow
+
+# A tiny-budget hand prior's reconstruction error over the mean pose's (the TRAIN split's rotation mean
+# per joint predicting every DEV / TEST pose, :func:`_mean_pose_errors`), measured with OMP_NUM_THREADS=1:
+# 03 (f+bio, latent 8) MPJPE 7.9 / 7.7 mm vs 12.4 / 13.0 (0.64 / 0.59), MPVPE 11.6 / 11.1 vs 18.6 / 20.1
+# (0.62 / 0.55); 04 (u and f, latent 6) MPJPE 7.7 / 7.7 vs 12.4 (0.62). An untrained prior: 16.3 (1.31).
+PRIOR_VS_MEAN_POSE = 0.8
+# share of samples out of the joint limits: 03 0.142, 04 0.063 / 0.063; an untrained prior 0.998 / 1.0
+PRIOR_VIOLATION_MAX = 0.3
+
+
+def _mean_pose_errors(kind: str, variant: str, corpus_profile: str, training: str) -> dict:
+    """``<split>_mpjpe_mm`` / ``<split>_mpvpe_mm`` (DEV, TEST) of predicting every pose by the TRAIN
+    split's mean pose, on the data notebook 03 builds for the prior (a prior that learned only the mean)."""
+    from dexavatar.body_model import load_body_model
+    from dexavatar.priors import DATA_PROFILES, prior_dataset, skin_targets
+    from dexavatar.priors.evaluation import mean_pose
+
+    model = load_body_model()
+    data = prior_dataset(kind, variant, model, profile=corpus_profile, **DATA_PROFILES[training])
+    mean = mean_pose(data["train"])
+    out = {}
+    for split in ("dev", "test"):
+        truth = skin_targets(data[split], kind, model)
+        pred = skin_targets(mean.expand(len(data[split]), -1, -1), kind, model)
+        for key, what in (("mpjpe_mm", "joints"), ("mpvpe_mm", "vertices")):
+            out[f"{split}_{key}"] = 1000.0 * float((pred[what] - truth[what]).norm(dim=-1).mean())
+    return out
 
 
 @pytest.mark.skipif(not rendering_available(), reason="needs OSMesa (apt-get install -y libosmesa6)")
@@ -72,30 +100,66 @@ def test_03_train_prior(tmp_path, open_model_path, monkeypatch):
     m = json.loads((tmp_path / "03_train_prior" / "metrics.json").read_text())
     assert m["prior"] == "signhposer_f+bio_z8_b1.5"
     assert (tmp_path / "checkpoints" / "signhposer_f+bio_z8_b1.5.pt").exists()
-    for key in ("dev_mpjpe_mm", "dev_mpvpe_mm", "test_mpjpe_mm", "test_mpvpe_mm"):
-        assert 0 < m[key] < 200, key
-    assert 0.0 <= m["sample_violation_rate"] <= 1.0
+    mean = _mean_pose_errors("hand", "f+bio", "tiny", "tiny")
+    for key in ("dev_mpjpe_mm", "dev_mpvpe_mm", "test_mpjpe_mm", "test_mpvpe_mm"):  # better than the mean pose
+        assert 0 < m[key] < PRIOR_VS_MEAN_POSE * mean[key], (key, m[key], mean[key])
+    assert m["samples"] == 1000 and 0 <= m["sample_violation_rate"] < PRIOR_VIOLATION_MAX, m["sample_violation_rate"]
     assert (tmp_path / "03_train_prior" / "figures" / "loss_curves.png").exists()
 
 
-def test_04_prior_sweeps_and_10_explore(tmp_path, open_model_path, monkeypatch):
-    monkeypatch.setenv("DEXAVATAR_RESULTS", str(tmp_path))
-    record = run_notebook("04_prior_sweeps", results_root=tmp_path, progress=False,
-                          overrides={"kinds": ["hand"], "latents_hand": [6], "variants": ["u", "f"],
-                                     "corpus_profile": "tiny", "training": "tiny"})
+SWEEP = {"kinds": ["hand"], "latents_hand": [6], "variants": ["u", "f"], "corpus_profile": "tiny", "training": "tiny"}
+
+
+@pytest.fixture(scope="module")
+def sweep_run(tmp_path_factory, open_model_path):
+    """Notebook 04 run once into a results tree of the module's (10 explores its checkpoints):
+    ``(root, record)``."""
+    root = tmp_path_factory.mktemp("results")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("DEXAVATAR_RESULTS", str(root))  # the checkpoints go to the tree too
+        return root, run_notebook("04_prior_sweeps", results_root=root, progress=False, overrides=SWEEP)
+
+
+def test_04_prior_sweeps(sweep_run):
+    root, record = sweep_run
     assert record.ok, record.error
-    out = tmp_path / "04_prior_sweeps"
+    out = root / "04_prior_sweeps"
     table = (out / "tables" / "table_S2.csv").read_text().splitlines()
     assert len(table) == 3 and "DEV MPJPE" in table[0]  # header + u + f
     assert json.loads((out / "metrics.json").read_text())["failed"] == 0
-    assert (tmp_path / "checkpoints" / "sweeps" / "signhposer_f_z6.pt").exists()
-    record = run_notebook("10_explore_priors", results_root=tmp_path, progress=False,
+    assert (root / "checkpoints" / "sweeps" / "signhposer_f_z6.pt").exists()
+    rows = pd.read_csv(out / "tables" / "table_S2.csv")
+    assert list(rows["variant"]) == ["u", "f"] and set(rows["latent"]) == {6}, rows
+    for _, row in rows.iterrows():  # each prior better than the mean pose of its data, few impossible samples
+        mean = _mean_pose_errors("hand", row["variant"], "tiny", "tiny")
+        for col, key in (("DEV MPJPE", "dev_mpjpe_mm"), ("DEV MPVPE", "dev_mpvpe_mm"), ("TEST MPJPE", "test_mpjpe_mm"),
+                         ("TEST MPVPE", "test_mpvpe_mm")):
+            assert 0 < row[col] < PRIOR_VS_MEAN_POSE * mean[key], (row["variant"], col, row[col], mean[key])
+        assert 0 <= row["samples out of bounds"] < PRIOR_VIOLATION_MAX, row
+
+
+def test_10_explore_priors(sweep_run, monkeypatch):
+    root, record = sweep_run
+    if not record.ok:
+        pytest.skip("notebook 04_prior_sweeps, whose hand prior 10 explores, failed "
+                    "(test_04_prior_sweeps has the error)")
+    monkeypatch.setenv("DEXAVATAR_RESULTS", str(root))
+    record = run_notebook("10_explore_priors", results_root=root, progress=False,
                           overrides={"hand_variant": "f", "hand_latent": 6, "body_latent": 5, "n_samples": 2,
                                      "traverse_dims": [0]})
     assert record.ok, record.error
-    m = json.loads((tmp_path / "10_explore_priors" / "metrics.json").read_text())
+    m = json.loads((root / "10_explore_priors" / "metrics.json").read_text())
     assert m["hand_prior"]["trained_here"] is False and m["body_prior"]["trained_here"] is True
-    assert (tmp_path / "10_explore_priors" / "figures" / "handshape_interpolation.png").exists()
+    assert m["hand_prior"]["name"] == "signhposer_f_z6" and m["body_prior"]["name"] == "signbposer_f_z5", m
+    assert m["hand_prior"]["checkpoint"] == str(root / "checkpoints" / "sweeps" / "signhposer_f_z6.pt"), m  # 04's
+    assert (root / "10_explore_priors" / "figures" / "handshape_interpolation.png").exists()
+
+
+# 05 on the tiny set's one-handed sign 2 (4 frames; TR-V2V mm, measured with OMP_NUM_THREADS=1)
+INIT_BAND = (10.0, 100.0)  # init-only UBody(-F): 53.3 (sign 0: 64.3; the tiny 2 x 3 set of 06: 38.4)
+# the prior-free 5-iteration fit over init-only: UBody(-F) 29.5 / 53.3 (0.55), RHand 4.1 / 13.9 (0.29);
+# on the stage trace's 3 signs UBody(-F) 36.2 / 54.2 (0.67)
+QUICKFIT_VS_INIT = 1.0
 
 
 def test_05_fit_sign(tmp_path, open_model_path, monkeypatch):
@@ -105,15 +169,22 @@ def test_05_fit_sign(tmp_path, open_model_path, monkeypatch):
     preset.write_text("base: dexavatar\nlabel: quickfit\nbody_prior: ''\nhand_prior: ''\nlatent_init: encode\n"
                       "lbfgs: {iterations: 5}\n")
     record = run_notebook("05_fit_sign", results_root=tmp_path, progress=False,
-                          overrides={"eval_profile": "tiny", "methods": ["init_only", str(preset)],
+                          overrides={"eval_profile": "tiny", "sign": 2, "methods": ["init_only", str(preset)],
                                      "trace_methods": ["init_only", str(preset)], "turntable_views": 2})
     assert record.ok, record.error
     out = tmp_path / "05_fit_sign"
     m = json.loads((out / "metrics.json").read_text())
+    assert m["sign"] == {"name": "E002_one_D", "one_handed": True, "dominant": "right"}  # tiny's one-handed sign
     assert set(m["methods"]) == {"init-only", "quickfit"}
-    for row in m["methods"].values():
-        assert 0 < row["UBody(-F)"] < 500
-    assert m["decision"]["quickfit"]["one_handed"] in (True, False)
+    init, fit = m["methods"]["init-only"], m["methods"]["quickfit"]
+    assert INIT_BAND[0] < init["UBody(-F)"] < INIT_BAND[1], init
+    assert fit["UBody(-F)"] < QUICKFIT_VS_INIT * init["UBody(-F)"], (fit, init)
+    assert 0 < fit["RHand"] < QUICKFIT_VS_INIT * init["RHand"], (fit, init)
+    assert fit["LHand"] is None and init["LHand"] is None  # a one-handed sign: only the dominant hand is scored
+    # the Hand Decision Maker (quickfit: the track rule) names the dominant hand; init-only decides nothing
+    assert m["decision"]["quickfit"]["one_handed"] is True, m["decision"]
+    assert m["decision"]["quickfit"]["used"] == "right", m["decision"]
+    assert m["decision"]["init-only"]["used"] is None, m["decision"]
     for name in ("overlays", "loss_curves", "per_frame_error"):
         assert (out / "figures" / f"{name}.png").exists(), name
     executed = json.loads((out / "05_fit_sign.ipynb").read_text(encoding="utf-8"))  # the frame slider ran (widget output)
@@ -126,5 +197,7 @@ def test_05_fit_sign(tmp_path, open_model_path, monkeypatch):
     assert ("init-only", "final") in trace
     start, end = trace[("quickfit", "start")], trace[("quickfit", "stage 3")]
     assert end["UBody(-F)"] < start["UBody(-F)"] + 5.0  # a 5-iteration fit from the regressor's pose: no blow-up
-    assert 0 <= end["orient_median_deg"] < 30
+    assert end["UBody(-F)"] < QUICKFIT_VS_INIT * trace[("init-only", "final")]["UBody(-F)"], (end, trace)
+    # the orientation is not free (the preset's free: body, hands): it stays the regressor's, exact on this set
+    assert end["orient_median_deg"] < 1.0 and end["orient_within_30"] == 1.0, end
     assert (out / "figures" / "stage_trace.png").exists()
