@@ -24,11 +24,12 @@ def _mean_pose_errors(kind: str, variant: str, corpus_profile: str, training: st
     """``<split>_mpjpe_mm`` / ``<split>_mpvpe_mm`` (DEV, TEST) of predicting every pose by the TRAIN
     split's mean pose, on the data notebook 03 builds for the prior (a prior that learned only the mean)."""
     from dexavatar.body_model import load_body_model
-    from dexavatar.priors import DATA_PROFILES, prior_dataset, skin_targets
+    from dexavatar.config import profile_entry
+    from dexavatar.priors import prior_dataset, skin_targets
     from dexavatar.priors.evaluation import mean_pose
 
     model = load_body_model()
-    data = prior_dataset(kind, variant, model, profile=corpus_profile, **DATA_PROFILES[training])
+    data = prior_dataset(kind, variant, model, profile=corpus_profile, **profile_entry(training, "prior_data"))
     mean = mean_pose(data["train"])
     out = {}
     for split in ("dev", "test"):
