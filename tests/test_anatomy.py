@@ -7,7 +7,7 @@ import torch
 
 from conftest import assert_close
 from dexavatar.anatomy import (
-    BODY_JOINTS, HAND_JOINTS, alternative_euler, biomech_penalty, body_angles_to_pose, body_frames,
+    ARM_JOINT_NAMES, HAND_JOINTS, alternative_euler, biomech_penalty, body_angles_to_pose, body_frames,
     body_pose_to_angles, filter_body, filter_precision_recall, hand_angles_to_pose, hand_frames,
     hand_pose_to_angles, limit_tables, load_body_limits, load_hand_limits, mirror_hand_pose,
     rectify_hands, violations,
@@ -124,12 +124,12 @@ def test_limit_tables_load_with_sources():
     assert {"kit", "manotorch", "known", "clinical"} <= set(tables["hand"])
     for name in tables["body"]:
         t = load_body_limits(name)
-        assert t.source and np.all(t.lo <= t.hi) and t.joints == BODY_JOINTS
+        assert t.source and np.all(t.lo <= t.hi) and t.joints == ARM_JOINT_NAMES
     for name in tables["hand"]:
         t = load_hand_limits(name)
         assert t.source and np.all(t.lo <= t.hi) and t.joints == HAND_JOINTS
     released = load_body_limits()
-    assert released.lo[BODY_JOINTS.index("left_elbow")].tolist() == [-120, -160, -140]  # DESIGN §4.2
+    assert released.lo[ARM_JOINT_NAMES.index("left_elbow")].tolist() == [-120, -160, -140]  # DESIGN §4.2
     with pytest.raises(FileNotFoundError, match="available"):
         load_body_limits("nonexistent")
 
@@ -137,7 +137,7 @@ def test_limit_tables_load_with_sources():
 def test_clinical_body_table_obeys_the_mirror_rule():
     t = load_body_limits("clinical")
     for part in ("shoulder", "elbow", "wrist"):
-        L, R = BODY_JOINTS.index(f"left_{part}"), BODY_JOINTS.index(f"right_{part}")
+        L, R = ARM_JOINT_NAMES.index(f"left_{part}"), ARM_JOINT_NAMES.index(f"right_{part}")
         assert t.lo[L, 0] == t.lo[R, 0] and t.hi[L, 0] == t.hi[R, 0]
         assert np.all(t.lo[L, 1:] == -t.hi[R, 1:]) and np.all(t.hi[L, 1:] == -t.lo[R, 1:])
 
@@ -171,7 +171,7 @@ def test_body_filter_keeps_t_pose_and_signing_rest_pose(body_model64, bf):
 
 def _arm(bf, joint, angles):
     a = torch.zeros(1, 6, 3, dtype=torch.float64)
-    a[0, BODY_JOINTS.index(joint)] = torch.tensor(angles, dtype=torch.float64)
+    a[0, ARM_JOINT_NAMES.index(joint)] = torch.tensor(angles, dtype=torch.float64)
     return body_angles_to_pose(a, bf)
 
 

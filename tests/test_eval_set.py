@@ -163,7 +163,7 @@ def test_frames_spread(body_model):
 
 
 # ------------------------------------------------------------------------------ corruptions
-from dexavatar.synthetic.eval_set import CORRUPTION_KINDS, corrupted_config  # noqa: E402
+from dexavatar.synthetic.eval_set import ROBUSTNESS_KINDS, corrupted_config  # noqa: E402
 
 _GT = ("betas", "global_orient", "transl", "body_pose", "left_hand_pose", "right_hand_pose", "joints3d",
        "gt_kp2d", "kp_valid", "in_frame", "frame_ids", "camera_K", "camera_R", "camera_t")
@@ -177,7 +177,7 @@ def _kp_error(es):
 def test_corrupted_config_levels():
     base = EvalSetConfig.tiny()
     assert corrupted_config(base, "blur", 0) is base
-    for kind in CORRUPTION_KINDS:
+    for kind in ROBUSTNESS_KINDS:
         cfg = corrupted_config(base, kind, 3)
         assert cfg.seed == base.seed and cfg.num_signs == base.num_signs
     assert corrupted_config(base, "occlusion", 1).occlusion

@@ -11,7 +11,7 @@ import pytest
 
 from dexavatar.evaluation import (REGIONS, EvaluationInputError, evaluate_command, evaluate_folders,
                                   evaluate_sequences, mpjpe, mpvpe, paper_table, read_obj_vertices,
-                                  side_by_side, sign_regions, tr_v2v, tr_v2v_sums)
+                                  with_paper_rows, sign_regions, tr_v2v, tr_v2v_sums)
 from dexavatar.evaluation.paper import PAPER_TABLES
 
 
@@ -308,7 +308,7 @@ def test_paper_tables_and_side_by_side():
     import pandas as pd
 
     kit = pd.DataFrame({"UBody(-F)": [1.0], "LHand": [2.0], "RHand": [3.0], "MPVPE": [4.0]}, index=["DexAvatar"])
-    both = side_by_side(kit, "table1")
+    both = with_paper_rows(kit, "table1")
     assert list(both.columns) == ["source", "UBody(-F)", "LHand", "RHand"]
     assert (both["source"] == "paper").sum() == 9
     mine = both[both["source"] == "kit (embedded synthetic data)"]

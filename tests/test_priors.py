@@ -17,7 +17,7 @@ from dexavatar.anatomy import (
     load_hand_limits, mirror_hand_pose, violations,
 )
 from dexavatar.priors import (
-    DEFAULT_WEIGHTS, TERMS, PoseVAE, PriorConfig, TrainConfig, VPoserLike, biomech_term, build_prior,
+    DEFAULT_WEIGHTS, PRIOR_TERMS, PoseVAE, PriorConfig, TrainConfig, VPoserLike, biomech_term, build_prior,
     canonical_rotvec, data_hash, evaluate_prior, kl_term, load_checkpoint, loss_context, mesh_term,
     mesh_vertex_ids, mirror_rotmat, orth_term, prior_dataset, prior_loss, recon_term, reconstruction_errors,
     sample_violation_rate, save_checkpoint, train_prior, weight_l2_term,
@@ -195,8 +195,8 @@ def test_prior_loss_terms_and_gradients(body_model):
         batch = canonical_rotvec(torch.randn(6, J, 3) * 0.3)
         batch[0] = 0.0  # the rest pose: rotvec / Euler gradients must stay finite at identity
         total, terms = prior_loss(model, batch, cfg, body_model, sample=False)
-        assert set(terms) == {*TERMS, "total"}
-        weighted = sum(w * float(terms[k]) for k, w in zip(TERMS, cfg.weights) if k != "biomech" or cfg.use_biomech)
+        assert set(terms) == {*PRIOR_TERMS, "total"}
+        weighted = sum(w * float(terms[k]) for k, w in zip(PRIOR_TERMS, cfg.weights) if k != "biomech" or cfg.use_biomech)
         assert math.isclose(float(total.detach()), weighted, rel_tol=1e-5)
         total.backward()
         grads = [p.grad for p in model.parameters() if p.grad is not None]

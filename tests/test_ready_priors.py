@@ -92,7 +92,7 @@ def test_compare_checkpoints_same_and_differs(body_model, tmp_path):
     cfg = prior_config_from_name(name)
     ref = tmp_path / "ref"
     ready.train_checkpoint(cfg, "tiny", body_model, ref / f"{name}.pt")
-    ready.write_manifest(ref, [name])
+    ready.write_shipped_manifest(ref, [name])
     reports = ready.train_priors(names=[name], reference=ref, check=True, body_model=body_model, progress=False)
     (r,) = reports
     assert r["verdict"] == "same", r

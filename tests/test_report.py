@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dexavatar.evaluation.paper import paper_table, side_by_side
+from dexavatar.evaluation.paper import paper_table, with_paper_rows
 from dexavatar.experiments.record import record_metrics, save_table
 from dexavatar.experiments.report import build_report, check_orderings, read_kit_table
 
@@ -75,10 +75,10 @@ def tree(tmp_path):
     synth = "embedded synthetic evaluation set (8 signs x 10 frames, profile quick); not the SGNify set"
     kit1 = pd.DataFrame({"UBody(-F)": [60.0, 45.0, 30.0], "LHand": [20.0, 15.0, 12.0], "RHand": [19.0, 14.0, 11.0]},
                         index=["SMPLify-X", "EVA*-like", "DexAvatar"])
-    t1 = side_by_side(kit1, "table1", "kit (embedded synthetic data)").reset_index()
+    t1 = with_paper_rows(kit1, "table1", "kit (embedded synthetic data)").reset_index()
     kit2 = pd.DataFrame({"FBody": [40.0, 41.0, 42.0], "UBody": [30.0, 29.0, 28.0], "UBody(-H)": [20.0, 19.0, 18.0],
                          "UBody(-F)": [35.0, 34.0, 33.0]}, index=["BP_u", "BP_f", "BP_f+bio"])
-    t2 = side_by_side(kit2, "table2", "kit (embedded synthetic data)").reset_index()
+    t2 = with_paper_rows(kit2, "table2", "kit (embedded synthetic data)").reset_index()
     _notebook(tmp_path, "00_body_model", "open model", 12.0, figures=["regions"])
     _notebook(tmp_path, "06_main_table", synth, 150.0, tables=[("table1", t1)], figures=["table1_bars", "overlays"])
     _notebook(tmp_path, "07_ablation_body_prior", "real data: /data/sgnify", 200.0, tables=[("table2", t2)])

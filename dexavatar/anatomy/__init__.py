@@ -12,8 +12,8 @@ from dexavatar.anatomy.filtering import (
     rotation_distance_deg,
 )
 from dexavatar.anatomy.frames import (
+    ARM_JOINT_NAMES,
     BODY_AXES,
-    BODY_JOINTS,
     HAND_AXES,
     HAND_JOINTS,
     BodyFrames,
@@ -40,7 +40,7 @@ from dexavatar.anatomy.limits import (
 )
 
 __all__ = [
-    "BODY_AXES", "BODY_JOINTS", "HAND_AXES", "HAND_JOINTS", "BodyFrames", "HandFrames",
+    "BODY_AXES", "ARM_JOINT_NAMES", "HAND_AXES", "HAND_JOINTS", "BodyFrames", "HandFrames",
     "body_frames", "hand_frames", "body_pose_to_angles", "body_angles_to_pose",
     "hand_pose_to_angles", "hand_angles_to_pose", "mirror_hand_pose", "mirror_body_angles",
     "JointLimits", "load_body_limits", "load_hand_limits", "limit_tables", "violations",

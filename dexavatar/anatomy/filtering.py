@@ -17,8 +17,8 @@ import roma
 import torch
 
 from dexavatar.anatomy.frames import (
+    ARM_JOINT_NAMES,
     BODY_AXES,
-    BODY_JOINTS,
     HAND_JOINTS,
     BodyFrames,
     HandFrames,
@@ -73,12 +73,12 @@ def filter_body(body_pose, frames: BodyFrames, limits: JointLimits,
     angles = closest_euler(body_pose_to_angles(safe, frames).double(), limits)
     excess = violations(angles, limits).numpy() != 0.0  # (T, 6, 3)
     cols: dict[str, np.ndarray] = {}
-    for j, joint in enumerate(BODY_JOINTS):
+    for j, joint in enumerate(ARM_JOINT_NAMES):
         for a, axis in enumerate(BODY_AXES):
             cols[f"{joint}.{axis}"] = excess[:, j, a]
     y = angles[..., 1].numpy()
     for side in ("left", "right"):
-        j = BODY_JOINTS.index(f"{side}_shoulder")
+        j = ARM_JOINT_NAMES.index(f"{side}_shoulder")
         adduction = _SIGN[side] * y[:, j]  # > 0 towards the chest, < 0 behind the torso
         cols[f"signer_space.{side}_behind_torso"] = adduction < 0.0
         cols[f"signer_space.{side}_adduction"] = adduction > max_adduction

@@ -54,20 +54,19 @@ import roma
 import torch
 
 from dexavatar.body_model.model_file import smplx_hands_mean
-from dexavatar.body_model.skeleton import FINGERS, joint_index
+from dexavatar.body_model.skeleton import FINGERS, SIDES, joint_index
 
 __all__ = [
-    "BODY_JOINTS", "BODY_AXES", "HAND_JOINTS", "HAND_AXES", "SIDES",
+    "ARM_JOINT_NAMES", "BODY_AXES", "HAND_JOINTS", "HAND_AXES", "SIDES",
     "BodyFrames", "HandFrames", "body_frames", "hand_frames",
     "body_pose_to_angles", "body_angles_to_pose", "hand_pose_to_angles", "hand_angles_to_pose",
     "mirror_hand_pose", "mirror_body_angles",
 ]
 
-BODY_JOINTS = ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist")
+ARM_JOINT_NAMES = ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist")
 BODY_AXES = ("X", "Y", "Z")
 HAND_JOINTS = tuple(f"{finger}{k}" for finger in FINGERS for k in (1, 2, 3))  # SMPL-X hand order
 HAND_AXES = ("twist", "splay", "bend")
-SIDES = ("left", "right")
 
 _BODY_CHILD = {"shoulder": "elbow", "elbow": "wrist", "wrist": "middle1"}
 _TIP = {"thumb": "thumb", "index": "index", "middle": "middle", "ring": "ring", "pinky": "pinky"}
@@ -121,7 +120,7 @@ def body_frames(model, mode: str = "geometric") -> BodyFrames:
         raise ValueError(f"mode must be 'geometric' or 'raw', got {mode!r}")
     J, _, _ = _rest_points(model)
     rots = []
-    for name in BODY_JOINTS:
+    for name in ARM_JOINT_NAMES:
         side, part = name.split("_")
         if mode == "raw":
             rots.append(np.eye(3))
@@ -248,11 +247,11 @@ def _tensor(x, like: torch.Tensor | None = None) -> torch.Tensor:
     return torch.as_tensor(np.asarray(x), dtype=like.dtype if like is not None else torch.float32)
 
 
-_BODY_IDX = [joint_index(n) - 1 for n in BODY_JOINTS]  # indices into body_pose (21 joints)
+_BODY_IDX = [joint_index(n) - 1 for n in ARM_JOINT_NAMES]  # indices into body_pose (21 joints)
 
 
 def body_pose_to_angles(body_pose, frames: BodyFrames) -> torch.Tensor:
-    """``body_pose (..., 21, 3)`` axis-angle -> ``(..., 6, 3)`` XYZ Euler degrees of :data:`BODY_JOINTS`."""
+    """``body_pose (..., 21, 3)`` axis-angle -> ``(..., 6, 3)`` XYZ Euler degrees of :data:`ARM_JOINT_NAMES`."""
     body_pose = _tensor(body_pose, frames.rotations)
     if body_pose.shape[-2:] != (21, 3):
         raise ValueError(f"body_pose must have shape (..., 21, 3), got {tuple(body_pose.shape)}")

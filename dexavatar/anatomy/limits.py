@@ -18,7 +18,7 @@ import torch
 import yaml
 
 from dexavatar import paths
-from dexavatar.anatomy.frames import BODY_AXES, BODY_JOINTS, HAND_AXES, HAND_JOINTS
+from dexavatar.anatomy.frames import ARM_JOINT_NAMES, BODY_AXES, HAND_AXES, HAND_JOINTS
 
 __all__ = ["JointLimits", "load_body_limits", "load_hand_limits", "limit_tables", "violations",
            "biomech_penalty", "effective_bounds", "alternative_euler", "closest_euler"]
@@ -86,8 +86,8 @@ def _load(kind: str, name_or_path: str | Path, joints: tuple[str, ...], axes: tu
 
 
 def load_body_limits(name_or_path: str | Path = "released") -> JointLimits:
-    """Bounds of :data:`~dexavatar.anatomy.frames.BODY_JOINTS` (intrinsic XYZ Euler, degrees)."""
-    return _load("body", name_or_path, BODY_JOINTS, BODY_AXES)
+    """Bounds of :data:`~dexavatar.anatomy.frames.ARM_JOINT_NAMES` (intrinsic XYZ Euler, degrees)."""
+    return _load("body", name_or_path, ARM_JOINT_NAMES, BODY_AXES)
 
 
 def load_hand_limits(name_or_path: str | Path = "kit") -> JointLimits:

@@ -7,7 +7,7 @@ hand, each hand index1–3, middle1–3, pinky1–3, ring1–3, thumb1–3. ``bo
 from __future__ import annotations
 
 __all__ = [
-    "JOINT_NAMES", "NUM_JOINTS", "PARENTS", "NUM_BODY_JOINTS", "NUM_HAND_JOINTS",
+    "JOINT_NAMES", "NUM_JOINTS", "PARENTS", "SIDES", "NUM_BODY_JOINTS", "NUM_HAND_JOINTS",
     "BODY_JOINTS", "LEFT_HAND_JOINTS", "RIGHT_HAND_JOINTS", "FINGERS", "joint_index",
 ]
 
@@ -21,6 +21,8 @@ JOINT_NAMES: list[str] = [
     *[f"left_{n}" for n in _HAND], *[f"right_{n}" for n in _HAND],
 ]
 NUM_JOINTS = len(JOINT_NAMES)  # 55
+#: the two sides, in the kit's order everywhere (left first, as SMPL-X orders its joints)
+SIDES = ("left", "right")
 
 PARENTS: list[int] = [
     -1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 15, 15, 15,

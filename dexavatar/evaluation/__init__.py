@@ -11,7 +11,7 @@ other regions.
   :func:`evaluate_sequences` -> :class:`Evaluation` (arrays in memory).
 - :mod:`.folders`: :func:`evaluate_folders` (prediction .obj folders vs an SGNify folder) and
   :func:`evaluate_command` (the ``dexavatar evaluate`` command).
-- :mod:`.paper`: the published tables (Kundu et al., WACV 2026) and :func:`side_by_side`.
+- :mod:`.paper`: the published tables (Kundu et al., WACV 2026) and :func:`with_paper_rows`.
 """
 from .folders import EvaluationInputError, evaluate_command, evaluate_folders, read_obj_vertices
 from .metrics import (
@@ -25,10 +25,10 @@ from .metrics import (
                       tr_v2v,
                       tr_v2v_sums,
 )
-from .paper import PAPER_TABLES, paper_table, side_by_side
+from .paper import PAPER_TABLES, paper_table, with_paper_rows
 
 __all__ = [
     "REGIONS", "sign_regions", "tr_v2v_sums", "tr_v2v", "mpjpe", "mpvpe", "Evaluation", "evaluate_sequences",
     "to_markdown", "evaluate_folders", "evaluate_command", "read_obj_vertices", "EvaluationInputError",
-    "PAPER_TABLES", "paper_table", "side_by_side",
+    "PAPER_TABLES", "paper_table", "with_paper_rows",
 ]

@@ -5,14 +5,14 @@ Priors*, WACV 2026 - Table 1 (comparison with prior methods), Table 2 (body-prio
 Table 3 (hand-prior ablation) and Supplementary Table S3 (hand-prior ablation with a VPoser body
 prior). All values are TR-V2V in mm on the SGNify evaluation set (57 signs, 2,872 central frames).
 
-These are the paper's numbers, never the kit's: :func:`side_by_side` puts the kit's rows beside
+These are the paper's numbers, never the kit's: :func:`with_paper_rows` puts the kit's rows beside
 them with a ``source`` column so the two cannot be confused.
 """
 from __future__ import annotations
 
 import pandas as pd
 
-__all__ = ["PAPER_SOURCE", "PAPER_TABLES", "paper_table", "side_by_side"]
+__all__ = ["PAPER_SOURCE", "PAPER_TABLES", "paper_table", "with_paper_rows"]
 
 PAPER_SOURCE = "Kundu et al., WACV 2026"
 
@@ -72,7 +72,7 @@ def paper_table(name: str) -> pd.DataFrame:
     return df
 
 
-def side_by_side(kit: pd.DataFrame, name: str, label: str = "kit (embedded synthetic data)") -> pd.DataFrame:
+def with_paper_rows(kit: pd.DataFrame, name: str, label: str = "kit (embedded synthetic data)") -> pd.DataFrame:
     """The paper's rows, then the kit's rows, with a first column ``source`` (``"paper"`` /
     ``label``). ``kit``: index = method name, columns including the table's regions (others are
     dropped; a missing region column is NaN). Index ``method`` (a method may appear twice, once

@@ -27,7 +27,7 @@ import pandas as pd
 
 from dexavatar.config import profile_entry
 from dexavatar.evaluation.bootstrap import INTERVAL_METHOD, format_interval, region_interval
-from dexavatar.evaluation.paper import side_by_side
+from dexavatar.evaluation.paper import with_paper_rows
 from dexavatar.evaluation.views import method_overlay_strip
 from dexavatar.experiments.fitting_runs import (
     compare_methods,
@@ -159,7 +159,7 @@ def beside_paper(table: pd.DataFrame, paper_name: str, src=None, rename: dict | 
     cells read ``"mean [lo, hi]"`` (``digits`` decimals); the paper's stay plain numbers."""
     kit = table.rename(index=PAPER_ROWS.get(paper_name, {}) if rename is None else rename)
     label = kit_label(src) if src is not None else "kit"
-    out = side_by_side(kit, paper_name, label)
+    out = with_paper_rows(kit, paper_name, label)
     mine = (out["source"] == label).to_numpy()
     for r in [c for c in out.columns if c != "source"]:
         lo, hi = interval_columns(r)

@@ -81,11 +81,11 @@ from dexavatar.priors.explore import BUDGET_RANK, checkpoint_budget, load_or_tra
 from dexavatar.priors.models import prior_config_from_name
 from dexavatar.priors.ready import announce, shipped_checkpoint
 
-__all__ = ["FitResult", "fit_signs", "fit_sign", "load_priors", "fit_vertices", "TERMS", "FIT_FLAGS",
+__all__ = ["FitResult", "fit_signs", "fit_sign", "load_priors", "fit_vertices", "FIT_TERMS", "FIT_FLAGS",
            "reprojection_error", "reprojection_errors"]
 
 #: loss terms recorded in the histories (weighted, per element)
-TERMS = ("total", "data", "init", "body_prior", "hand_prior", "temporal", "collision", "body_biomech",
+FIT_TERMS = ("total", "data", "init", "body_prior", "hand_prior", "temporal", "collision", "body_biomech",
          "hand_biomech", "shape")
 #: flags a fit can add to a frame (besides the input flags of SignObservations.input_flags)
 FIT_FLAGS = ("nonfinite_loss", "reset_nonfinite", "optimizer_error")
@@ -101,7 +101,7 @@ class FitResult:
     ``params``: ``betas (10,)`` or ``(T, 10)``, ``global_orient``/``transl (T, 3)``, ``body_pose
     (T, 21, 3)``, ``left_hand_pose``/``right_hand_pose (T, 15, 3)`` (numpy float32); ``latents``:
     ``body``/``left``/``right`` ``(T, L)`` where a prior was used; ``flags``: per frame, a list of
-    input / fit flags; ``history``: one row per loss evaluation (frame, stage, step, :data:`TERMS`);
+    input / fit flags; ``history``: one row per loss evaluation (frame, stage, step, :data:`FIT_TERMS`);
     ``decision``: the Hand Decision Maker's verdict; ``seconds``: this sign's share of the time.
     ``stage_params``: the parameters (each dict like ``params``, ``(T, ...)`` arrays) at the start
     (index 0, before any stage) and at the end of every stage, named by ``stage_names``
@@ -369,7 +369,7 @@ class _Fitter:
             T["collision"] = w["collision"] * penetration_loss(out.vertices, pairs[1], pairs[2]) / unit ** 2
         else:
             T["collision"] = zero
-        T["total"] = sum(T[k] for k in TERMS if k != "total")
+        T["total"] = sum(T[k] for k in FIT_TERMS if k != "total")
         return T, p
 
     def _hand_init(self, r: torch.Tensor) -> torch.Tensor:
@@ -445,7 +445,7 @@ class _Fitter:
         gate = good.to(self.dtype)
         scale = 1000.0 / b.H
         state = {"evals": 0}
-        zeros = torch.zeros(len(b.rows), len(TERMS), dtype=self.dtype)
+        zeros = torch.zeros(len(b.rows), len(FIT_TERMS), dtype=self.dtype)
 
         def closure():
             opt.zero_grad()
@@ -460,8 +460,8 @@ class _Fitter:
                 if x.grad is not None:
                     x.grad.copy_(torch.nan_to_num(x.grad, nan=0.0, posinf=0.0, neginf=0.0))
             rec = zeros.clone()
-            rec[:, TERMS.index("total")] = total.detach()
-            rec[:, TERMS.index("data")] = (gate * data).detach()
+            rec[:, FIT_TERMS.index("total")] = total.detach()
+            rec[:, FIT_TERMS.index("data")] = (gate * data).detach()
             history.append((-1, state["evals"], rec.numpy()))
             state["evals"] += 1
             return loss
@@ -546,7 +546,7 @@ class _Fitter:
                 if bad.any():
                     for i in torch.nonzero(bad).flatten().tolist():
                         flags[i].add("nonfinite_loss")
-                history.append((si, state["evals"], torch.stack([T[k].detach() for k in TERMS], -1).numpy().copy()))
+                history.append((si, state["evals"], torch.stack([T[k].detach() for k in FIT_TERMS], -1).numpy().copy()))
                 state["evals"] += 1
                 state["sum"] = loss
                 return total.detach()  # per element (BatchedLBFGS); torch's LBFGS gets the sum
@@ -718,7 +718,7 @@ def fit_signs(observations, method, body_model, priors: dict | None = None, prog
         if "betas" not in method.free:
             params["betas"] = o.init["betas"].copy()
         flags = [sorted(set(fi) | set(ff)) for fi, ff in zip(o.input_flags(), fit_flags[s])]
-        hist = pd.DataFrame(hist_rows[s], columns=["frame", "stage", "step", *TERMS])
+        hist = pd.DataFrame(hist_rows[s], columns=["frame", "stage", "step", *FIT_TERMS])
         sp = stage_params[s]
         if "betas" not in method.free:
             for d in sp:

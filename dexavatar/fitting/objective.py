@@ -37,6 +37,7 @@ from dexavatar.anatomy import (
 )
 from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
 from dexavatar.camera import project
+from dexavatar.io.detections import NUM_COCO_WHOLEBODY
 
 __all__ = [
     "NUM_COCO_WHOLEBODY", "COCO_LOWER_BODY", "COCO_FACE", "COCO_LEFT_HAND", "COCO_RIGHT_HAND",
@@ -44,7 +45,6 @@ __all__ = [
     "temporal_loss", "previous_frames", "body_biomech_loss", "hand_biomech_loss", "model_keypoints_2d",
 ]
 
-NUM_COCO_WHOLEBODY = 133
 #: COCO-WholeBody indices of the lower body: hips, knees, ankles (11-16) and feet (17-22)
 COCO_LOWER_BODY = tuple(range(11, 23))
 #: the 68 face landmarks (the model keypoints cannot provide them: ``valid`` is False there)

@@ -65,6 +65,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dexavatar.body_model.skeleton import SIDES
 from dexavatar.camera import PinholeCamera
 from dexavatar.io.jsonio import read_json, write_json
 
@@ -74,7 +75,6 @@ __all__ = [
     "fill_missing", "SMPLERX_KEYS", "HAMER_KEYS",
 ]
 
-SIDES = ("left", "right")
 _M = np.diag([-1.0, 1.0, 1.0])
 #: SMPLer-X npz keys -> per-frame shape in the loaded arrays
 SMPLERX_KEYS = {"global_orient": (3,), "body_pose": (21, 3), "left_hand_pose": (15, 3),

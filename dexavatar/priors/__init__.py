@@ -24,7 +24,7 @@ from dexavatar.priors.evaluation import (
 )
 from dexavatar.priors.losses import (
     MESH_UNIT,
-    TERMS,
+    PRIOR_TERMS,
     LossContext,
     biomech_term,
     canonical_rotvec,
@@ -63,7 +63,7 @@ from dexavatar.priors.training import (
 __all__ = [
     "PoseVAE", "VPoserLike", "PriorConfig", "build_prior", "sixd_to_rotmat", "mirror_rotmat", "KINDS", "VARIANTS",
     "DEFAULT_LATENT", "DEFAULT_WEIGHTS", "PAPER_SWEEPS",
-    "TERMS", "MESH_UNIT", "LossContext", "loss_context", "mesh_vertex_ids", "skin", "canonical_rotvec",
+    "PRIOR_TERMS", "MESH_UNIT", "LossContext", "loss_context", "mesh_vertex_ids", "skin", "canonical_rotvec",
     "kl_term", "recon_term", "mesh_term", "orth_term", "weight_l2_term", "biomech_term", "prior_loss",
     "prior_dataset", "data_hash", "subsample_step",
     "TrainConfig", "TrainResult", "train_config", "train_prior", "save_checkpoint", "load_checkpoint",

@@ -31,6 +31,7 @@ from dexavatar.anatomy import (
     rectify_hands,
     rotation_distance_deg,
 )
+from dexavatar.body_model.skeleton import SIDES
 from dexavatar.io.jsonio import dumps_json, to_jsonable
 from dexavatar.io.motion import load_motion, save_amass_npz
 from dexavatar.synthetic.corpora import (
@@ -48,7 +49,6 @@ __all__ = [
     "hand_examples", "hand_distance_samples", "data_label", "headline", "violation_groups",
 ]
 
-SIDES = ("left", "right")
 
 
 # ------------------------------------------------------------------------------------------

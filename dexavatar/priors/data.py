@@ -54,10 +54,10 @@ from dexavatar.body_model import load_body_model
 from dexavatar.priors.cleaning import data_label, prepare_corpus
 from dexavatar.priors.losses import canonical_rotvec
 from dexavatar.priors.models import KINDS, VARIANTS
+from dexavatar.synthetic.common import SPLITS
 
 __all__ = ["prior_dataset", "data_hash", "SPLITS", "subsample_step"]
 
-SPLITS = ("train", "dev", "test")
 
 
 def subsample_step(n: int, max_frames: int | None) -> int:

@@ -60,12 +60,12 @@ from dexavatar.body_model.regions import vertex_regions
 from dexavatar.priors.models import PriorConfig
 
 __all__ = [
-    "TERMS", "MESH_UNIT", "LossContext", "loss_context", "mesh_vertex_ids", "pose_key", "skin",
+    "PRIOR_TERMS", "MESH_UNIT", "LossContext", "loss_context", "mesh_vertex_ids", "pose_key", "skin",
     "canonical_rotvec", "kl_term", "recon_term", "mesh_term", "orth_term", "weight_l2_term",
     "biomech_term", "prior_loss",
 ]
 
-TERMS = ("kl", "recon", "mesh", "orth", "l2", "biomech")  # in the order of c1..c6
+PRIOR_TERMS = ("kl", "recon", "mesh", "orth", "l2", "biomech")  # in the order of c1..c6
 MESH_UNIT = 100.0  # metres -> centimetres for the mesh term
 
 
@@ -185,7 +185,7 @@ def prior_loss(model, batch: torch.Tensor, config: PriorConfig, body_model, cont
     ``context``: :func:`loss_context` (built when None; build it once per run). ``target_vertices
     (B, K, 3)``: the batch's subset vertices (skinned here, without gradient, when None).
     ``sample``: reparameterised z (training) or the posterior mean (deterministic evaluation).
-    Returns ``(total, terms)``: ``terms`` holds the six unweighted terms (:data:`TERMS`) and
+    Returns ``(total, terms)``: ``terms`` holds the six unweighted terms (:data:`PRIOR_TERMS`) and
     ``total`` as detached scalars.
     """
     if context is None:
@@ -208,8 +208,8 @@ def prior_loss(model, batch: torch.Tensor, config: PriorConfig, body_model, cont
     else:
         with torch.no_grad():
             terms["biomech"] = biomech_term(out["pose"].detach(), context)
-    c = dict(zip(TERMS, config.weights))
-    total = sum(c[k] * terms[k] for k in TERMS if k != "biomech")
+    c = dict(zip(PRIOR_TERMS, config.weights))
+    total = sum(c[k] * terms[k] for k in PRIOR_TERMS if k != "biomech")
     if config.use_biomech:
         total = total + c["biomech"] * terms["biomech"]
     logged = {k: v.detach() for k, v in terms.items()}

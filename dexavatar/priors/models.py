@@ -265,7 +265,7 @@ DEFAULT_WEIGHTS = {
 PAPER_SWEEPS = {"body": {"latent_dim": (31, 32, 33)}, "hand": {"latent_dim": (22, 23, 24)},
                 "biomech_constant": (0.5, 1.5, 2.5), "variant": VARIANTS}
 DEFAULT_LIMITS = {"body": "released", "hand": "kit", "generic": "released"}
-NUM_JOINTS = {"body": 21, "hand": 15, "generic": 21}
+POSE_JOINTS = {"body": 21, "hand": 15, "generic": 21}
 PRIOR_NAMES = {"body": "signbposer", "hand": "signhposer", "generic": "vposer_like"}
 
 
@@ -332,7 +332,7 @@ class PriorConfig:
 
     @property
     def num_joints(self) -> int:
-        return NUM_JOINTS[self.kind]
+        return POSE_JOINTS[self.kind]
 
     @property
     def weights(self) -> tuple[float, ...]:

@@ -42,7 +42,7 @@ from dexavatar.priors.explore import BUDGET_RANK
 from dexavatar.priors.models import prior_config_from_name
 
 __all__ = ["SHIPPED_PRIORS", "shipped_dir", "shipped_manifest", "shipped_checkpoint", "train_checkpoint",
-           "compare_checkpoints", "train_priors", "write_manifest"]
+           "compare_checkpoints", "train_priors", "write_shipped_manifest"]
 
 #: the priors of the ``dexavatar`` preset (the default of ``fit`` and ``fit-video``)
 SHIPPED_PRIORS = ("signbposer_f+bio_z33_b1.5", "signhposer_f+bio_z23_b1.5")
@@ -139,7 +139,7 @@ def compare_checkpoints(reference, candidate, atol: float = 0.0) -> dict:
     return out
 
 
-def write_manifest(folder, names, threads: int | None = 1) -> Path:
+def write_shipped_manifest(folder, names, threads: int | None = 1) -> Path:
     """(Re)write ``folder/manifest.json`` for the checkpoints ``folder/NAME.pt`` of ``names``."""
     folder = Path(folder)
     manifest = shipped_manifest(folder)
@@ -208,5 +208,5 @@ def train_priors(out=None, names=None, budget: str | None = None, body_model=Non
                 rep["path"] = str(out_dir / f"{name}.pt")
             reports.append(rep)
         if out_dir is not None:
-            write_manifest(out_dir, names, threads=threads)
+            write_shipped_manifest(out_dir, names, threads=threads)
     return reports

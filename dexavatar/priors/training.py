@@ -40,7 +40,7 @@ from tqdm.auto import tqdm
 from dexavatar.config import profile_entry
 from dexavatar.io.jsonio import dumps_json
 from dexavatar.priors.data import subsample_step
-from dexavatar.priors.losses import TERMS, loss_context, prior_loss, skin
+from dexavatar.priors.losses import PRIOR_TERMS, loss_context, prior_loss, skin
 from dexavatar.priors.models import PriorConfig, build_prior
 
 __all__ = ["TrainConfig", "TrainResult", "train_config", "train_prior", "save_checkpoint", "load_checkpoint",
@@ -117,7 +117,7 @@ class TrainResult:
     """A trained prior (``model``, in eval mode) and how it got there.
 
     ``history``: one row per epoch, columns ``epoch``, ``train_<term>`` / ``dev_<term>`` for
-    every term of :data:`~dexavatar.priors.losses.TERMS` and ``total`` (unweighted terms,
+    every term of :data:`~dexavatar.priors.losses.PRIOR_TERMS` and ``total`` (unweighted terms,
     weighted total), ``seconds`` (cumulative). ``seconds``: wall time of the whole call;
     ``samples_per_s``: training poses per second of the optimisation steps alone.
     """
@@ -149,7 +149,7 @@ def _chunks(n: int, size: int):
 
 
 def _evaluate_loss(model, poses, targets, cfg, body_model, ctx, batch_size) -> dict:
-    sums = {k: 0.0 for k in (*TERMS, "total")}
+    sums = {k: 0.0 for k in (*PRIOR_TERMS, "total")}
     model.eval()
     with torch.no_grad():
         for a, b in _chunks(len(poses), batch_size):
@@ -201,7 +201,7 @@ def train_prior(prior_config: PriorConfig, train_config: TrainConfig, data: dict
             for epoch in range(1, tc.epochs + 1):
                 model.train()
                 perm = torch.randperm(n, generator=gen)
-                sums = {k: 0.0 for k in (*TERMS, "total")}
+                sums = {k: 0.0 for k in (*PRIOR_TERMS, "total")}
                 epoch_seen = 0
                 t0 = time.perf_counter()
                 for a, b in _chunks(n, tc.batch_size):

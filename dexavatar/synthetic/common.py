@@ -15,17 +15,19 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from dexavatar.config import PROFILES
 from dexavatar.io.jsonio import to_jsonable, write_json
 from dexavatar.io.motion import load_amass_npz
 
 __all__ = [
-    "SPLITS", "PROFILES", "MANIFEST_NAME", "CorpusResult",
+    "SPLITS", "CORPUS_PROFILES", "MANIFEST_NAME", "CorpusResult",
     "minimum_jerk", "minimum_jerk_path", "keyframe_trajectory", "segment_frames",
     "assign_signer_splits", "signer_rng", "write_manifest", "read_manifest", "load_corpus", "corpus_summary",
 ]
 
 SPLITS = ("train", "dev", "test")
-PROFILES = ("tiny", "quick", "full")
+#: the profiles that size the corpora (``body_corpus`` etc. of :data:`dexavatar.config.PROFILES`)
+CORPUS_PROFILES = tuple(p for p, entries in PROFILES.items() if "body_corpus" in entries)
 MANIFEST_NAME = "manifest.json"
 MANIFEST_VERSION = 1
 

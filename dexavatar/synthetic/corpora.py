@@ -38,8 +38,8 @@ from dexavatar.body_model import load_body_model
 from dexavatar.config import profile_entry
 from dexavatar.synthetic.body_corpus import CORRUPTION_KINDS, BodyCorpusConfig, generate_body_corpus
 from dexavatar.synthetic.common import (
+    CORPUS_PROFILES,
     MANIFEST_NAME,
-    PROFILES,
     SPLITS,
     CorpusResult,
     assign_signer_splits,
@@ -59,7 +59,7 @@ from dexavatar.synthetic.handshapes import HANDSHAPES, TWO_HANDED_LETTERS, hands
 from dexavatar.synthetic.signing_space import rest_joints, two_bone_ik
 
 __all__ = [
-    "SPLITS", "PROFILES", "MANIFEST_NAME", "CorpusResult",
+    "SPLITS", "CORPUS_PROFILES", "MANIFEST_NAME", "CorpusResult",
     "minimum_jerk", "minimum_jerk_path", "keyframe_trajectory", "segment_frames",
     "assign_signer_splits", "signer_rng", "write_manifest", "read_manifest", "load_corpus",
     "corpus_summary", "corpus_config", "generate_corpus",
@@ -82,8 +82,8 @@ def corpus_config(kind: str, profile: str = "quick", **overrides):
     """The config of corpus ``kind`` (body / hand / generic) for a profile (tiny / quick / full)."""
     if kind not in _CONFIGS:
         raise ValueError(f"unknown corpus {kind!r}; choose one of {tuple(_CONFIGS)}")
-    if profile not in PROFILES:
-        raise ValueError(f"unknown profile {profile!r}; choose one of {PROFILES}")
+    if profile not in CORPUS_PROFILES:
+        raise ValueError(f"unknown profile {profile!r}; choose one of {CORPUS_PROFILES}")
     return _CONFIGS[kind](**{**profile_entry(profile, f"{kind}_corpus"), **overrides})
 
 

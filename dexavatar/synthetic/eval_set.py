@@ -113,7 +113,7 @@ from dexavatar.synthetic.handshapes import HANDSHAPES, handshape_angles
 from dexavatar.synthetic.signing_space import rest_joints
 
 __all__ = ["EvalSetConfig", "EvalSet", "generate_eval_set", "occluded_points", "in_frame", "LHAND", "RHAND",
-           "corrupted_config", "CORRUPTION_LEVELS", "CORRUPTION_KINDS"]
+           "corrupted_config", "CORRUPTION_LEVELS", "ROBUSTNESS_KINDS"]
 
 LHAND = slice(91, 112)
 RHAND = slice(112, 133)
@@ -302,7 +302,7 @@ CORRUPTION_LEVELS = {
     "noise": {"image_noise_std": (0.0, 10.0, 20.0, 40.0), "kp_noise_px": (2.0, 3.0, 4.5, 7.0),
               "hand_noise_px": (1.5, 2.5, 4.0, 6.0), "conf_drop": (0.03, 0.06, 0.10, 0.15)},
 }
-CORRUPTION_KINDS = tuple(CORRUPTION_LEVELS)
+ROBUSTNESS_KINDS = tuple(CORRUPTION_LEVELS)
 _SET_NOT_ADDED = {"occlusion_tol_scale", "render_blur_frames", "image_noise_std"}
 _PROBABILITIES = {"occluded_conf", "occluded_miss", "conf_drop"}
 
@@ -314,7 +314,7 @@ def corrupted_config(base: EvalSetConfig, kind: str, level: int | float) -> Eval
     from dataclasses import replace
 
     if kind not in CORRUPTION_LEVELS:
-        raise ValueError(f"unknown corruption kind {kind!r}; expected one of {CORRUPTION_KINDS}")
+        raise ValueError(f"unknown corruption kind {kind!r}; expected one of {ROBUSTNESS_KINDS}")
     top = len(next(iter(CORRUPTION_LEVELS[kind].values()))) - 1
     level = float(level)
     if not 0.0 <= level <= top:

@@ -16,12 +16,12 @@ from scipy.spatial.transform import Rotation
 
 from dexavatar.body_model.skeleton import PARENTS
 
-NUM_BODY_JOINTS = 22  # pelvis + body_pose joints 1..21
+NUM_CHAIN_JOINTS = 22  # pelvis + body_pose joints 1..21
 SPINE_JOINTS = (3, 6, 9)
 NECK_JOINT, HEAD_JOINT = 12, 15
 ARM_JOINTS = {"left": (13, 16, 18, 20), "right": (14, 17, 19, 21)}  # collar, shoulder, elbow, wrist
 SIDE_SIGN = {"left": 1.0, "right": -1.0}  # +x is the body's left
-ANATOMY_ROWS = {"left": (0, 2, 4), "right": (1, 3, 5)}  # shoulder, elbow, wrist rows of anatomy.BODY_JOINTS
+ANATOMY_ROWS = {"left": (0, 2, 4), "right": (1, 3, 5)}  # shoulder, elbow, wrist rows of anatomy.ARM_JOINT_NAMES
 MIRROR = {"left": np.array([1.0, -1.0, -1.0]), "right": np.array([1.0, 1.0, 1.0])}
 ADDUCTION_SIGN = {"left": -1.0, "right": 1.0}  # anatomical y: adduction / elbow flexion sign (DESIGN §4.2)
 ELEVATION_SIGN = {"left": 1.0, "right": -1.0}  # anatomical z: shoulder elevation (arm raised) sign
@@ -120,10 +120,10 @@ def forward_kinematics(J0: np.ndarray, local: np.ndarray) -> tuple[np.ndarray, n
     """
     T = local.shape[0]
     Rw = np.empty_like(local)
-    Pw = np.empty((T, NUM_BODY_JOINTS, 3))
+    Pw = np.empty((T, NUM_CHAIN_JOINTS, 3))
     Rw[:, 0] = local[:, 0]
     Pw[:, 0] = J0[0]
-    for j in range(1, NUM_BODY_JOINTS):
+    for j in range(1, NUM_CHAIN_JOINTS):
         p = PARENTS[j]
         Rw[:, j] = Rw[:, p] @ local[:, j]
         Pw[:, j] = Pw[:, p] + np.einsum("tab,b->ta", Rw[:, p], J0[j] - J0[p])
@@ -221,7 +221,7 @@ def arm_poses(J0, sway, targets, swivel, pronation, wrist, wrist_frames, dominan
     (DESIGN §4.2 mirror rule: y and z negated), so equal numbers give mirror-image arms.
     """
     T = sway.shape[0]
-    local = np.broadcast_to(np.eye(3), (T, NUM_BODY_JOINTS, 3, 3)).copy()
+    local = np.broadcast_to(np.eye(3), (T, NUM_CHAIN_JOINTS, 3, 3)).copy()
     for j, joint in enumerate((*SPINE_JOINTS, NECK_JOINT, HEAD_JOINT)):
         local[:, joint] = euler_matrix(sway[:, j])
     Rw, Pw = forward_kinematics(J0, local)
