@@ -23,6 +23,8 @@ ITER = {"lbfgs": {"iterations": 3}, "latent_init": "encode"}
 #: betas of the open model for a signer 20 % taller than the mean at the mean shoulder width
 #: (found by a grid search over the first two components: height x1.200, shoulder width x1.001)
 TALL_BETAS = np.array([2.9, 3.2, 0, 0, 0, 0, 0, 0, 0, 0], np.float32)
+#: the shape test's view: portrait, the whole body (head to ankles) in the image
+WHOLE_BODY_VIEW = {"size": (288, 384), "target": (0.0, -0.1, 0.0), "extent": 2.4}
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +32,9 @@ def env(tiny_prior_env):
     return tiny_prior_env
 
 
-def _render_frames(body_model, T=4, betas=None):
+def _render_frames(body_model, T=4, betas=None, size=(384, 288), target=(0.0, 0.3, 0.0), extent=1.3):
+    """T frames of demo_clip's signing motion rendered losslessly; ``truth["uv"]`` is for the
+    default (upper-body) view only."""
     from dexavatar.video.fit_video import demo_clip
 
     import tempfile
@@ -41,7 +45,7 @@ def _render_frames(body_model, T=4, betas=None):
     from dexavatar.camera import front_camera
     from dexavatar.render import render_mesh
 
-    camera = front_camera(384, 288, target=(0.0, 0.3, 0.0), extent=1.3)
+    camera = front_camera(*size, target=target, extent=extent)
     frames = np.stack([render_mesh(v, body_model.faces_np, camera, background=(70, 90, 110))[..., :3]
                        for v in truth["vertices"]])
     return frames, truth
@@ -173,8 +177,8 @@ def test_image_with_openpose_json(env, rendered, body_model, tmp_path):
     r = fit.report
     assert r["input"] == "image+keypoints" and r["frames"] == 1 and r["hands"] is None
     # bounds for the tiny priors, which cannot bend the fingers far from their mean (test_fit_video's
-    # MAX_REPROJ caveat); measured with the shape fit on: body 35.8, hands 241.7, all 168.9 px (off: body
-    # 84.5, hands 113.1, all 103.0 px: on one image the mean shape leaves the body far off)
+    # MAX_REPROJ caveat); measured with the shape fit on: body 26.1, hands 16.6, all 19.9 px (off: body
+    # 22.3, hands 28.4, all 26.2 px; the fit-budget priors: on 5.61 / 1.53 / 2.97, off 6.58 / 2.33 / 3.83)
     assert r["reprojection_px"]["body"] < 45.0 and r["reprojection_px"]["hands"] < 300.0, r["reprojection_px"]
     assert r["fit_quality"]["bad_fit"] == (r["fit_quality"]["reprojection_share_of_height"]["all"] > 0.05)
     files = {p.name for p in (tmp_path / "out").iterdir()}
@@ -260,29 +264,88 @@ def test_hands_fallback_finds_masked_hands(rendered):
 
 
 # ------------------------------------------------------------------------- the signer's proportions
+@pytest.fixture(scope="module")
+def whole_env(env, body_model):
+    """The module's tiny priors plus the generic body prior whole-body fits use (test_whole_body.py)."""
+    from dexavatar.fitting.fit import load_priors
+    from dexavatar.fitting.methods import load_method
+
+    generic = load_priors(load_method("dexavatar_vposer_hp_f_bio"), body_model, train_if_missing="tiny")["body"]
+    return {**env, "priors": {**env["priors"], "whole_body": generic}}
+
+
 @needs_render
 @needs_mediapipe
-@pytest.mark.xfail(strict=True, reason="issue 19, measured: the shape stage lowers its error (39.5 -> 7.5 px) "
-                   "but the fitted height stays at the mean (1.685 m vs 1.690): the per-frame pose and depth "
-                   "absorb the proportions; fit_shape is off by default for this reason")
-def test_tall_signer_shape(env, body_model, tmp_path):
-    """A signer 20 % taller than the mean (same shoulder width): the clip shape fit makes the
-    avatar taller and lowers the reprojection error against the mean shape."""
+def test_tall_signer_shape(whole_env, body_model, tmp_path):
+    """A signer 20 % taller than the mean (same shoulder-joint width), filmed whole: the clip shape
+    fit makes the avatar taller (taller than the mean signer's fit in the same view, which stays
+    under the line) and lowers the body reprojection error against the mean shape.
+
+    The legs are in view because the height is not observable from the upper body alone
+    (:func:`test_upper_body_height_not_observable`). The body reprojection is compared within the
+    shape stage (the same joint fit of pose and depth, with ``betas`` free or held at the mean):
+    after it, the tiny priors' fit is what decides the error (measured, tall clip, body px, mean
+    shape -> fitted shape: 21.6 -> 23.0 at 3 iterations, 36.6 -> 40.5 at 10, where more iterations
+    alone move the mean-shape fit by 15 px). Measured (tiny priors, ITER): tall 1.060x the mean-shape height, the
+    mean signer 1.025x; the stage's body error 7.42 px with the mean shape, 6.92 with the fitted
+    one. With the fit-budget priors (10 iterations): 1.087x / 1.033x, and the fit's body error
+    9.54 px with the mean shape, 7.89 with the fitted one.
+    """
     from dexavatar.video.fit_video import fit_video
     from dexavatar.video.io import write_video
     from dexavatar.video.shape import model_height
 
-    assert model_height(body_model, TALL_BETAS) / model_height(body_model, np.zeros(10)) == pytest.approx(1.2, abs=0.01)
-    frames, truth = _render_frames(body_model, 4, betas=TALL_BETAS)
-    write_video(frames, tmp_path / "tall.mp4", fps=10)
-    kw = dict(body_model=body_model, priors=env["priors"], progress=False, videos=False, export=False,
+    h0 = model_height(body_model, np.zeros(10))
+    assert model_height(body_model, TALL_BETAS) / h0 == pytest.approx(1.2, abs=0.01)
+    for label, betas in (("tall", TALL_BETAS), ("mean", None)):
+        frames, _ = _render_frames(body_model, 4, betas=betas, **WHOLE_BODY_VIEW)
+        write_video(frames, tmp_path / f"{label}.mp4", fps=10)
+    kw = dict(body_model=body_model, priors=whole_env["priors"], progress=False, videos=False, export=False,
               method_overrides=ITER)
     mean = fit_video(tmp_path / "tall.mp4", fit_shape=False, **kw)
     shaped = fit_video(tmp_path / "tall.mp4", fit_shape=True, **kw)
-    s = shaped.report["shape"]
+    other = fit_video(tmp_path / "mean.mp4", fit_shape=True, **kw)
+    s, s_other = shaped.report["shape"], other.report["shape"]
+    assert shaped.report["body_parts"] == ["upper", "legs"], shaped.report["body_parts_reason"]
     assert s["enabled"] and not mean.report["shape"]["enabled"]
-    assert s["height_m"] > 1.05 * s["height_m_mean_shape"], s
+    assert s["height_m_mean_shape"] == pytest.approx(h0, abs=1e-3)
+    assert s["height_m"] > 1.05 * h0, s
+    assert s_other["height_m"] < 1.05 * h0, s_other  # the mean signer is not made tall
+    assert s["height_m"] - s_other["height_m"] > 0.02 * h0, (s, s_other)
     assert s["error_px_after"] < s["error_px_before"], s
+    assert s["error_px_after"] < s["error_px_mean_shape"], s  # body reprojection: fitted vs mean shape
     assert np.allclose(shaped.result.params["betas"], s["betas"], atol=1e-4)  # the fit held the clip's shape
-    rm, rs = mean.report["reprojection_px"], shaped.report["reprojection_px"]
-    assert rs["body"] < rm["body"], f"body reprojection with the fitted shape {rs['body']} vs mean shape {rm['body']}"
+
+
+@needs_render
+@needs_mediapipe
+def test_upper_body_height_not_observable(rendered, body_model):
+    """Why the shape test films the legs. In the signing clips' upper-body framing, MediaPipe's
+    points on the tall signer (head, shoulders, elbows, wrists) are those on the mean signer scaled
+    up (by ~1.14, as a mean signer nearer the camera would be), to within less than the detector's
+    own scatter about the true model's keypoints; no fit can tell the two apart by more than that
+    scatter, and the clip shape fit gives both about the same height (1.057x / 1.073x the mean
+    shape with the tiny priors, 1.047x / 1.054x with the fit-budget ones, measured). MediaPipe
+    puts the mean signer's shoulders 13 % inside its shoulder joints and the tall one's 4 %, so the
+    "same shoulder width" of TALL_BETAS is not what it sees.
+    Measured: scale 1.13-1.14, residual after it 1.2-2.3 px RMS per frame, scatter 4.2-4.7 px per axis.
+    """
+    from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
+    from dexavatar.video.detect import detect_holistic
+
+    pts = list(range(11))  # the mean signer's hips are below the image
+    tall_frames, tall_truth = _render_frames(body_model, 4, betas=TALL_BETAS)
+    mean_frames, mean_truth = rendered
+    tall, mean = detect_holistic(tall_frames, progress=False), detect_holistic(mean_frames, progress=False)
+    assert (tall.conf[:, pts] > 0.5).all() and (mean.conf[:, pts] > 0.5).all()
+    scatter = []
+    for kp, truth in ((tall, tall_truth), (mean, mean_truth)):
+        uv = select(torch.as_tensor(truth["uv"]), COCO_WHOLEBODY)[0].numpy()[:, pts]
+        scatter.append(float(np.sqrt(np.square(kp.xy[:, pts] - uv).mean())))  # per axis
+    for t in range(4):
+        x, y = mean.xy[t, pts].astype(np.float64), tall.xy[t, pts].astype(np.float64)
+        xc, yc = x - x.mean(0), y - y.mean(0)
+        scale = float((xc * yc).sum() / (xc * xc).sum())
+        residual = float(np.sqrt(np.square(scale * xc - yc).sum(-1).mean()))  # 2D RMS, px
+        assert scale > 1.1, scale
+        assert residual < min(scatter), (t, scale, residual, scatter)

@@ -105,12 +105,15 @@ _MIN_CONF = 0.3
 #: the fits of the rendered test clips with the fit-budget priors reach 1.6 % (4.5 px of 288);
 #: a photo read on its side (EXIF ignored) gave 30 % (issue 19).
 BAD_FIT_SHARE = 0.05
-#: fit_video's default for the clip shape fit (``fit_shape=None``). Off, from measurement (issue 19):
-#: on the 6-frame demo clip (mean shape, fit-budget priors, 10 iterations) it lowered the error a
-#: little (all 3.74 -> 3.49 px, body 7.44 -> 6.79, hands 2.77 -> 2.62; height 1.705 m, true 1.690);
-#: on a real 41-frame ASL clip (4 iterations) it raised it (all 10.2 -> 13.2 px, hands 7.8 -> 12.0;
-#: body 18.0 -> 17.2); on a rendered signer 20 % taller (tiny priors) the shape stage's own error fell
-#: 39.5 -> 7.5 px but the fitted height stayed at the mean (1.685 m): the pose and depth absorb it.
+#: fit_video's default for the clip shape fit (``fit_shape=None``). Off, from measurement (issue 19,
+#: :mod:`dexavatar.video.shape`'s weighting, the stage's pose and translation handed to the fit;
+#: all / body / hands px, mean shape -> fitted): with the fit-budget priors (10 iterations) it
+#: lowers the error of rendered 4-frame clips (upper body: signer 20 % taller 6.61 -> 6.23 /
+#: 8.96 -> 7.71 / 5.88 -> 5.77, mean signer 4.98 -> 4.61 / 7.21 -> 7.28 / 4.39 -> 3.91; whole body
+#: 5.25 -> 4.49, 2.62 -> 2.48) and of the real 41-frame ASL clip (4 iterations: 16.52 -> 16.02 /
+#: 19.54 -> 16.38 / 15.59 -> 15.90; 1.12x the mean height); with the tiny test priors the fits after
+#: it get worse (upper body, tall: body 40.7 -> 49.5). The height is observable only with the legs
+#: in view (whole body: the taller signer 1.087x, the mean one 1.033x).
 FIT_SHAPE_DEFAULT = False
 #: fit_video's schedule for temporal presets when ``schedule=None`` (preset keys ``schedule`` /
 #: ``window``, :mod:`dexavatar.fitting.methods`), with ``iterations``: LBFGS iterations a stage of
@@ -671,7 +674,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         frame and on a wrist crop, and short gaps bridged (:mod:`dexavatar.video.hands`).
     fit_shape : bool, optional
         Fit one body shape (betas) for the whole clip with the camera depth, between the
-        initialisation and the fit (:func:`dexavatar.video.shape.fit_clip_shape`); the fit holds it.
+        initialisation and the fit (:func:`dexavatar.video.shape.fit_clip_shape`); the fit holds it
+        and starts from the stage's pose and translation.
         None: :data:`FIT_SHAPE_DEFAULT`. No method preset frees the shape, so the paper-protocol
         runs (``fit_signs`` on the evaluation sets) never do this.
     bad_fit_share : float
@@ -783,9 +787,10 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     if FIT_SHAPE_DEFAULT if fit_shape is None else fit_shape:
         from dexavatar.video.shape import fit_clip_shape
 
-        betas, updated, shape_info = fit_clip_shape(kp, init, camera, body_model, min_conf=_MIN_CONF)
+        betas, updated, shape_info = fit_clip_shape(kp, init, camera, body_model, min_conf=_MIN_CONF,
+                                                    hip_conf=info["hip_conf"])
         shape_info = {"enabled": True, **shape_info}
-        init = dict(init, betas=betas, transl=updated["transl"])
+        init = dict(init, betas=betas, transl=updated["transl"], body_pose=updated["body_pose"])
     name = name or Path(str(source)).stem or "video"
     obs = SignObservations(name, kp.xy, kp.conf, camera, init, one_handed=one_handed,
                            hands=info["hands"], frame_ids=np.asarray(kp.frame_ids), lower_body=parts["legs"])
