@@ -68,7 +68,8 @@ def test_load_priors_takes_the_shipped_ones_and_says_so_once(tmp_path, monkeypat
 
 def test_fit_video_without_checkpoints_starts_without_training(body_model, tmp_path, monkeypatch, capsys):
     from dexavatar.render import rendering_available
-    from dexavatar.video.fit_video import demo_clip, fit_video
+    from dexavatar.video.fit_video import fit_video
+    from dexavatar.video.demo import demo_clip
 
     if not rendering_available():
         pytest.skip("needs off-screen rendering for the demo clip")

@@ -35,7 +35,7 @@ def env(tiny_prior_env):
 def _render_frames(body_model, T=4, betas=None, size=(384, 288), target=(0.0, 0.3, 0.0), extent=1.3):
     """T frames of demo_clip's signing motion rendered losslessly; ``truth["uv"]`` is for the
     default (upper-body) view only."""
-    from dexavatar.video.fit_video import demo_clip
+    from dexavatar.video.demo import demo_clip
 
     import tempfile
     from pathlib import Path

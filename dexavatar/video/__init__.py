@@ -11,17 +11,20 @@
 - :mod:`~dexavatar.video.whole_body`: whole-body input (issue 18): when the hips and legs are
   used (:func:`plan_body_parts`), the camera from the torso's width and height, the generic prior.
 - :mod:`~dexavatar.video.overlay`: :func:`overlay_video` and :func:`side_by_side_video`.
+- :mod:`~dexavatar.video.inputs`: :func:`load_video_input` (a video, images, or keypoints only).
 - :mod:`~dexavatar.video.fit_video`: :func:`fit_video` (the whole pipeline: input, detection,
-  regressor-free initialisation, DexAvatar fit, outputs; ``dexavatar fit-video``) and
-  :func:`demo_clip` (a clip rendered from the open model signing).
+  regressor-free initialisation, DexAvatar fit, outputs; ``dexavatar fit-video``).
+- :mod:`~dexavatar.video.demo`: :func:`demo_clip` (a clip rendered from the open model signing).
+- :mod:`~dexavatar.video.views`: the figures of notebook 11.
 
 Exports of fitted meshes (OBJ sequences, animated glTF) live in :mod:`dexavatar.io.meshes`.
 Nothing here imports mediapipe or pose-format until it is used.
 """
 from __future__ import annotations
 
+from dexavatar.video.demo import demo_clip
 from dexavatar.video.detect import DetectorUnavailable, detect_holistic, holistic_landmarks, holistic_to_coco
-from dexavatar.video.fit_video import VideoFit, demo_clip, fit_video
+from dexavatar.video.fit_video import VideoFit, fit_video
 from dexavatar.video.initialise import camera_from_torso, default_focal, video_camera
 from dexavatar.video.io import VideoInputError, read_frames, write_video
 from dexavatar.video.overlay import overlay_video, side_by_side_video

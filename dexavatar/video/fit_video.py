@@ -62,7 +62,6 @@ spread, the arms moving), so that everything runs on a fresh machine with nothin
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import time
 from dataclasses import dataclass, field
@@ -71,34 +70,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dexavatar.anatomy import hand_angles_to_pose, hand_frames
-from dexavatar.anatomy.poses import _rotvec
 from dexavatar.body_model import load_body_model
-from dexavatar.body_model.skeleton import joint_index
-from dexavatar.camera import front_camera, project
 from dexavatar.fitting.fit import fit_signs, fit_vertices, load_priors, reprojection_errors
 from dexavatar.fitting.methods import load_method
 from dexavatar.fitting.observations import SignObservations
 from dexavatar.fitting.outputs import save_fit
-from dexavatar.io.detections import (
-    Keypoints2D,
-    is_openpose_json,
-    load_mmpose_wholebody,
-    load_openpose_file,
-    load_openpose_folder,
-    load_sapiens_json,
-    openpose_to_coco_wholebody,
-)
 from dexavatar.io.jsonio import write_json
 from dexavatar.io.meshes import export_gltf, export_obj_sequence
-from dexavatar.render import render_mesh, rendering_available, save_video, side_by_side
+from dexavatar.render import rendering_available, save_video
 from dexavatar.staging import check_target, file_hashes, staged_output
-from dexavatar.video.detect import DetectorUnavailable, detect_holistic
-from dexavatar.video.hands import recover_hands
 from dexavatar.video.initialise import _running_median, camera_from_torso
-from dexavatar.video.io import IMAGE_SUFFIXES, _check_args, read_frames
+from dexavatar.video.inputs import load_video_input
 from dexavatar.video.overlay import overlay_frames, side_by_side_video
-from dexavatar.video.pose_file import _read, load_pose_file
 from dexavatar.video.shape import fit_clip_shape
 from dexavatar.video.upright import ORIENT_SIGMA_DEG, body_tilt, fit_orientation, tilt_summary
 from dexavatar.video.whole_body import (
@@ -110,9 +93,8 @@ from dexavatar.video.whole_body import (
     whole_body_priors,
 )
 
-__all__ = ["VideoFit", "fit_video", "load_video_input", "fit_quality", "BAD_FIT_SHARE", "FIT_SHAPE_DEFAULT",
-           "plot_hand_detection", "initialise", "demo_clip", "per_frame_reprojection",
-           "BODY_INIT_OVERRIDES", "KEYPOINT_SUFFIXES", "VIDEO_SCHEDULE_DEFAULT", "overlay_strip", "plot_reprojection", "plot_losses"]
+__all__ = ["VideoFit", "fit_video", "fit_quality", "BAD_FIT_SHARE", "FIT_SHAPE_DEFAULT", "initialise",
+           "per_frame_reprojection", "BODY_INIT_OVERRIDES", "VIDEO_SCHEDULE_DEFAULT"]
 
 #: Overrides of the DexAvatar preset for the body initialisation (one stage: data on the torso /
 #: arm / face points + the body latent prior; body latent and translation free, the global
@@ -133,7 +115,6 @@ BODY_INIT_OVERRIDES = {
                 "hand_joints": [0.0], "face_joints": [1.0], "collision": [0.0], "shape": [0.0],
                 "temporal": [0.0], "body_biomech": [0.0], "hand_biomech": [0.0]},
 }
-KEYPOINT_SUFFIXES = (".pose", ".json")
 _MIN_CONF = 0.3
 #: a fit whose mean reprojection error (all points, confidence > 0.3) exceeds this share of the
 #: image height is flagged ``bad_fit`` in report.json and warned about on the command line. 5 %:
@@ -226,218 +207,6 @@ class VideoFit:
 
 
 # ------------------------------------------------------------------------------- the demo clip
-def _signing_pose(body_model, T: int) -> dict:
-    """T frames of a two-handed signing motion: both hands in front of the chest, palms to the
-    camera, fingers spread, the forearms swinging in and out in opposite phase."""
-    body = torch.zeros(T, 21, 3)
-    for t in range(T):
-        phase = np.sin(2 * np.pi * t / max(T, 1))
-        for joint, rot in (("left_shoulder", (("z", 25.0 + 10 * phase),)),
-                           ("left_elbow", (("z", 80.0 - 15 * phase),)),
-                           ("left_wrist", (("x", -90.0),)),
-                           ("right_shoulder", (("z", -25.0 + 10 * phase),)),
-                           ("right_elbow", (("z", -80.0 - 15 * phase),)),
-                           ("right_wrist", (("x", -90.0),))):
-            body[t, joint_index(joint) - 1] = torch.as_tensor(_rotvec(*rot), dtype=torch.float32)
-    splay = {"index": -12.0, "middle": 0.0, "pinky": 20.0, "ring": 10.0, "thumb": -20.0}
-    angles = np.zeros((15, 3))
-    for i, finger in enumerate(("index", "middle", "pinky", "ring", "thumb")):
-        angles[3 * i, 1] = splay[finger]
-    frames = hand_frames(body_model)
-    hands = {s: hand_angles_to_pose(torch.as_tensor(angles), s, frames).float()[None].expand(T, 15, 3)
-             for s in ("left", "right")}
-    return {"body_pose": body, "left_hand_pose": hands["left"], "right_hand_pose": hands["right"]}
-
-
-def demo_clip(path, body_model=None, frames: int = 8, size=(384, 288), fps: float = 10.0,
-              background=(70, 90, 110), return_truth: bool = False, tilt_deg: float = 0.0,
-              tilt_axis=(0.0, 0.0, 1.0), betas=None):
-    """Render a short clip of the body model signing and write it as a video (.mp4 / .gif).
-
-    The model faces the camera, both hands raised in front of the chest (palms to the camera,
-    fingers spread), the forearms swinging in opposite phase and the body swaying a little.
-    ``tilt_deg`` leans the whole body (global orientation, about the pelvis) by that angle about
-    ``tilt_axis`` (world; the default, the camera's viewing axis, leans it sideways in the image,
-    a positive angle to the image left; ``(1, 0, 0)`` pitches it toward the camera).
-    Needs off-screen rendering (OSMesa); nothing is downloaded.
-
-    Parameters
-    ----------
-    path : str or Path
-        Output video.
-    body_model : BodyModel, optional
-        Default: :func:`dexavatar.body_model.load_body_model` (the open model).
-    frames : int
-        Number of frames.
-    size : (W, H)
-        Image size in pixels.
-    fps : float
-    background : RGB
-    return_truth : bool
-        Also return ``{"camera", "vertices" (T, V, 3), "keypoints" (T, 76, 3), "uv" (T, 76, 2),
-        "params"}`` (``params`` holds ``global_orient`` (T, 3) too).
-    tilt_deg : float
-        Lean of the whole body from upright, degrees (0: upright, facing the camera).
-    tilt_axis : (3,) array-like
-        World axis of the lean (normalised here).
-    betas : (10,) array-like, optional
-        Body shape of the signer (default: the mean shape).
-
-    Returns
-    -------
-    Path, or ``(Path, truth)``.
-    """
-    if body_model is None:
-        body_model = load_body_model()
-    T = int(frames)
-    if T < 1:
-        raise ValueError(f"demo_clip: frames must be >= 1, got {frames!r}")
-    W, H = int(size[0]), int(size[1])
-    camera = front_camera(W, H, target=(0.0, 0.3, 0.0), extent=1.3)
-    pose = _signing_pose(body_model, T)
-    transl = torch.tensor([[0.03 * np.sin(2 * np.pi * t / max(T, 1)), 0.0, 0.0] for t in range(T)],
-                          dtype=torch.float32)
-    axis = np.asarray(tilt_axis, np.float64).reshape(3)
-    if not np.isfinite(axis).all() or np.linalg.norm(axis) < 1e-9 or not np.isfinite(float(tilt_deg)):
-        raise ValueError(f"demo_clip: tilt_axis must be a non-zero 3-vector and tilt_deg finite, got {tilt_axis!r}, {tilt_deg!r}")
-    orient = torch.as_tensor(np.radians(float(tilt_deg)) * axis / np.linalg.norm(axis), dtype=torch.float32)
-    global_orient = orient[None].expand(T, 3).contiguous()
-    shape = {}
-    if betas is not None:
-        shape["betas"] = torch.as_tensor(np.asarray(betas, np.float32).reshape(1, -1)).expand(T, -1).contiguous()
-    with torch.no_grad():
-        out = body_model(**pose, global_orient=global_orient, transl=transl, **shape)
-    vertices = out.vertices.numpy()
-    images = np.stack([render_mesh(v, body_model.faces_np, camera, background=background)[..., :3] for v in vertices])
-    path = Path(path)
-    save_video(images, path, fps=fps)
-    if not return_truth:
-        return path
-    kp = out.keypoints.numpy()
-    return path, {"camera": camera, "vertices": vertices, "keypoints": kp, "uv": project(kp, camera),
-                  "params": {k: v.numpy() for k, v in pose.items()} | {"transl": transl.numpy(),
-                                                                        "global_orient": global_orient.numpy(),
-                                                                        "betas": (np.zeros(10, np.float32) if betas is None
-                                                                                  else np.asarray(betas, np.float32))}}
-
-
-# ------------------------------------------------------------------------------------- input
-def _keypoints_only(path: Path) -> bool:
-    if path.is_file():
-        return path.suffix.lower() in KEYPOINT_SUFFIXES
-    if path.is_dir():
-        has_json = any(p.suffix.lower() == ".json" for p in path.iterdir() if p.is_file())
-        has_images = any(p.suffix.lower() in IMAGE_SUFFIXES for p in path.iterdir() if p.is_file())
-        return has_json and not has_images
-    return False
-
-
-def _load_keypoint_file(path: Path, image_size):
-    if path.suffix.lower() == ".pose":
-        kp = load_pose_file(path, image_size=image_size)
-        fps = None
-        try:
-            fps = float(_read(path).body.fps) or None
-        except Exception:
-            pass
-        return kp, fps
-    if path.is_dir() and any(path.glob("*_keypoints.json")):
-        op = load_openpose_folder(path, image_size=image_size)
-        xy, conf = openpose_to_coco_wholebody(op)
-        return Keypoints2D(xy, conf, "coco_wholebody", op.image_size, str(path), op.frame_ids), None
-    if path.is_file():
-        if is_openpose_json(path):
-            return load_openpose_file(path, image_size=image_size), None
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-            raise ValueError(f"{path}: not a readable JSON file ({type(e).__name__}: {e})") from None
-        if isinstance(data, list) or (isinstance(data, dict) and "instance_info" in data and
-                                      isinstance(data["instance_info"], list) and data["instance_info"]
-                                      and "frame_id" in data["instance_info"][0]):
-            return load_mmpose_wholebody(path, image_size=image_size), None
-    return load_sapiens_json(path, image_size=image_size), None
-
-
-def load_video_input(source, max_frames: int | None = None, stride: int = 1, image_size=None,
-                     fps: float | None = None, progress: bool = True, keypoints=None,
-                     hand_fallback: bool = True) -> dict:
-    """Read ``source`` and detect (or load) its COCO-WholeBody keypoints.
-
-    ``source`` may be one image (.jpg, .png, ...: a one-frame video, its EXIF orientation
-    applied; MediaPipe runs in its still-image mode), and ``keypoints`` a keypoint file for the
-    frames instead of MediaPipe (an OpenPose ``*_keypoints.json`` for one image, or any keypoint
-    input fit_video reads, with as many frames). ``hand_fallback``: MediaPipe Hands where
-    Holistic found no hand (:func:`dexavatar.video.hands.recover_hands`).
-
-    Returns ``{"frames": (T, H, W, 3) uint8 or None, "keypoints": Keypoints2D (image_size set),
-    "fps", "kind": "video" | "frames" | "image" | "keypoints" | "image+keypoints",
-    "seconds_read", "seconds_detect", "orientation" (the input's orientation metadata, or None),
-    "hands" (the fallback's report, or None)}``.
-    Raises ValueError / FileNotFoundError with a one-line message for every input problem
-    (missing path, corrupt file, no image size for keypoints, mediapipe missing).
-    """
-    _check_args(max_frames, stride)
-    path = Path(source).expanduser()
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such file or folder; pass a video file (.mp4, .mov, ...), a folder "
-                                f"of frames, a .pose file or a folder of keypoint JSON files")
-    if image_size is not None:
-        image_size = (int(image_size[0]), int(image_size[1]))
-    t0 = time.perf_counter()
-    if keypoints is None and _keypoints_only(path):
-        kp, file_fps = _load_keypoint_file(path, image_size)
-        if image_size is not None:
-            kp.image_size = image_size
-        if kp.image_size is None:
-            raise ValueError(f"{path}: the keypoint file does not record the image size; give it "
-                             f"(fit_video(..., image_size=(W, H)) or --image-size WxH)")
-        keep = np.arange(kp.num_frames)[::stride]
-        if max_frames is not None:
-            keep = keep[:max_frames]
-        kp = Keypoints2D(kp.xy[keep], kp.conf[keep], kp.layout, kp.image_size, kp.source,
-                         [kp.frame_ids[i] for i in keep])
-        rate = float(fps or file_fps or 25.0) / (1 if fps else stride)
-        return {"frames": None, "keypoints": kp, "fps": rate, "kind": "keypoints",
-                "seconds_read": time.perf_counter() - t0, "seconds_detect": 0.0, "orientation": None, "hands": None}
-    frames, rate, info = read_frames(path, max_frames=max_frames, stride=stride, progress=progress, return_info=True)
-    kind = info["kind"]
-    t1 = time.perf_counter()
-    H, W = frames.shape[1:3]
-    if keypoints is not None:
-        kpath = Path(keypoints).expanduser()
-        if not kpath.exists():
-            raise FileNotFoundError(f"{kpath}: no such keypoint file")
-
-        if is_openpose_json(kpath):
-            kp = load_openpose_file(kpath, image_size=(W, H))
-        else:
-            kp, _ = _load_keypoint_file(kpath, (W, H))
-        if kp.image_size is not None and tuple(kp.image_size) != (W, H):
-            raise ValueError(f"{kpath}: the keypoints are for a {kp.image_size[0]}x{kp.image_size[1]} image, "
-                             f"{path} is {W}x{H} (after its orientation metadata); pass the matching image")
-        kp.image_size = (W, H)
-        if kp.num_frames != len(frames):
-            raise ValueError(f"{kpath}: {kp.num_frames} keypoint frames for the {len(frames)} frames of {path}")
-        kp.source = str(kpath)
-        return {"frames": frames, "keypoints": kp, "fps": float(fps or rate), "kind": f"{kind}+keypoints",
-                "seconds_read": t1 - t0, "seconds_detect": 0.0, "orientation": info.get("orientation"),
-                "hands": None}
-
-    try:
-        kp, raw = detect_holistic(frames, progress=progress, return_raw=True, static_image_mode=len(frames) == 1)
-        hands = None
-        if hand_fallback:
-            kp, hands = recover_hands(frames, kp, raw, progress=progress)
-    except DetectorUnavailable as e:
-        raise ValueError(str(e)) from None
-    kp.source = str(path)
-    return {"frames": frames, "keypoints": kp, "fps": float(fps or rate), "kind": kind,
-            "seconds_read": t1 - t0, "seconds_detect": time.perf_counter() - t1,
-            "orientation": info.get("orientation"), "hands": hands}
-
-
-# ------------------------------------------------------------------------------ initialisation
 def initialise(keypoints, body_model, priors: dict, method=None, progress: bool = False,
                orientation_sigma_deg: dict | None = None, hip_conf: float = 0.6,
                orientation_window: int = 5, lower_body: bool = False) -> tuple[dict, object, dict]:
@@ -867,90 +636,3 @@ def _with_schedule(method, schedule: str | None, window: int | None, keep_iterat
 
 
 # ---------------------------------------------------------------------------- notebook views
-def overlay_strip(fit: VideoFit, n: int = 6, height: int | None = None) -> np.ndarray:
-    """``n`` evenly spaced overlay frames side by side (titled with the frame number), uint8."""
-    images = fit.overlay_frames
-    if images is None:
-        images = fit.overlay_frames = overlay_frames(fit.background(), fit.vertices, fit.faces,
-                                                     fit.observations.camera, keypoints=fit.keypoints,
-                                                     progress=False)
-    idx = np.unique(np.linspace(0, len(images) - 1, max(1, min(n, len(images)))).round().astype(int))
-    picks = [images[i] for i in idx]
-    if height is not None and picks[0].shape[0] != height:
-        from PIL import Image
-
-        w = int(round(picks[0].shape[1] * height / picks[0].shape[0]))
-        picks = [np.asarray(Image.fromarray(p).resize((w, height))) for p in picks]
-    return side_by_side(picks, titles=[f"frame {i}" for i in idx])
-
-
-def plot_reprojection(fit: VideoFit):
-    """Per-frame mean reprojection error (px; body, hands, all) with the flagged frames marked."""
-    import matplotlib.pyplot as plt
-
-    rep = fit.report["per_frame_reprojection_px"]
-    fig, ax = plt.subplots(figsize=(7, 3))
-    t = np.arange(fit.num_frames)
-    for key, style in (("all", "-k"), ("body", "-r"), ("hands", "-b")):
-        ax.plot(t, [np.nan if v is None else v for v in rep[key]], style, marker=".", label=key)
-    for f in fit.report["frames_without_person"]:
-        ax.axvspan(f - 0.5, f + 0.5, color="0.85", lw=0)
-    ax.set_xlabel("frame")
-    ax.set_ylabel("reprojection error (px)")
-    ax.set_title("mean distance to the detected keypoints (conf > 0.3); grey: no person")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
-
-
-def plot_hand_detection(fit: VideoFit):
-    """Per hand, which step found it in each frame (Holistic, MediaPipe Hands on the frame or on
-    the wrist crop, bridged, missing), with the detection rates before / after the fallback."""
-    import matplotlib.pyplot as plt
-
-    hands = fit.report.get("hands")
-    fig, ax = plt.subplots(figsize=(7, 1.9))
-    if not hands:
-        ax.text(0.5, 0.5, "no hand fallback in this fit (keypoint input, or hand_fallback=False)", ha="center")
-        ax.set_axis_off()
-        return fig
-    colours = {"holistic": "tab:green", "hands_full": "tab:blue", "hands_crop": "tab:purple", "bridged": "tab:orange",
-               None: "0.85"}
-    for row, side in enumerate(("left", "right")):
-        for t, by in enumerate(hands["found_by"][side]):
-            ax.barh(row, 1, left=t - 0.5, color=colours[by], edgecolor="none")
-    rate = hands["detection_rate"]
-    ax.set_yticks([0, 1], [f"{s} hand: {100 * rate['holistic'][s]:.0f} % -> {100 * rate['after_bridging'][s]:.0f} %"
-                           for s in ("left", "right")])
-    ax.set_xlabel("frame")
-    ax.set_xlim(-0.5, hands["frames"] - 0.5)
-    handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in colours.values()]
-    ax.legend(handles, ["Holistic", "Hands (frame)", "Hands (wrist crop)", "bridged", "missing"], fontsize=7,
-              ncol=5, loc="upper center", bbox_to_anchor=(0.5, 1.45), frameon=False)
-    fig.tight_layout()
-    return fig
-
-
-def plot_losses(fit: VideoFit, terms=("total", "data", "init", "body_prior", "hand_prior", "temporal", "collision")):
-    """Loss curves of the fit: each term over the LBFGS evaluations, summed over frames per
-    (stage, step), log scale."""
-    import matplotlib.pyplot as plt
-
-    h = fit.result.history
-    fig, ax = plt.subplots(figsize=(7, 3.2))
-    if h is None or h.empty:
-        ax.text(0.5, 0.5, "no loss history", ha="center")
-        return fig
-    g = h.groupby(["stage", "step"], sort=True)[[c for c in terms if c in h.columns]].mean().reset_index()
-    x = np.arange(len(g))
-    for term in terms:
-        if term in g and (g[term] > 0).any():
-            ax.plot(x, g[term].clip(lower=1e-6), label=term)
-    for s in g["stage"].unique()[1:]:
-        ax.axvline(int(np.flatnonzero(g["stage"].to_numpy() == s)[0]), color="0.7", ls="--", lw=0.8)
-    ax.set_yscale("log")
-    ax.set_xlabel("LBFGS evaluation (stages split by dashes; mean over frames)")
-    ax.set_ylabel("weighted loss")
-    ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    return fig

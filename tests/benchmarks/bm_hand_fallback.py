@@ -27,7 +27,7 @@ def main(argv=None) -> int:
     if args.video:
         frames, _ = read_frames(args.video, max_frames=args.frames, progress=False)
     else:
-        from dexavatar.video.fit_video import demo_clip
+        from dexavatar.video.demo import demo_clip
 
         with tempfile.TemporaryDirectory() as d:
             path = demo_clip(Path(d) / "clip.mp4", frames=args.frames)
