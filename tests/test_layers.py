@@ -172,3 +172,22 @@ def test_layer_list_is_in_the_readme(what):
     readme = (ROOT.parent / "README.md").read_text(encoding="utf-8")
     order = " < ".join(name for name, _ in LAYERS)
     assert order in readme, f"README should give the layer order: {order}"
+
+
+def test_public_names_are_unique():
+    """A public name (function, class, constant) is defined in one module only, so a name says
+    where it lives (``main``: the entry point of each command-line module)."""
+    defined: dict[str, list[str]] = defaultdict(list)
+    for name, path in _modules().items():
+        for node in ast.parse(path.read_text(encoding="utf-8")).body:
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                names = [node.name]
+            elif isinstance(node, ast.Assign):
+                names = [t.id for t in node.targets if isinstance(t, ast.Name)]
+            elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+                names = [node.target.id]
+            else:
+                names = []
+            defined.update({n: defined[n] + [name] for n in names if not n.startswith("_") and n != "main"})
+    clashes = {n: ms for n, ms in defined.items() if len(ms) > 1}
+    assert not clashes, clashes
