@@ -24,6 +24,10 @@ from typing import Any, Sequence
 
 from . import paths
 
+# Each command imports the modules it needs when it runs (the only first-party imports inside
+# functions in the library, tests/test_layers.py): `dexavatar --help` and a mistyped command
+# answer at once instead of after importing torch, smplx and papermill.
+
 __all__ = ["main", "build_parser", "parse_set"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130

@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+# the command imports the video pipeline when it runs (as dexavatar.cli does: `--help` stays fast)
+
 __all__ = ["add_parser", "run", "parse_image_size"]
 
 
