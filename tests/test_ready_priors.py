@@ -13,13 +13,17 @@ from dexavatar.priors.ready import SHIPPED_PRIORS, compare_checkpoints, shipped_
 
 def _no_training(monkeypatch):
     """Any prior training fails the test."""
+    import dexavatar.experiments.fitting_runs as fitting_runs
+    import dexavatar.fitting.fit as fit_module
     import dexavatar.priors as priors_pkg
     import dexavatar.priors.explore as explore
 
     def boom(*a, **k):
         raise AssertionError("a prior was trained; the shipped one should have been used")
 
-    monkeypatch.setattr(explore, "load_or_train_prior", boom)
+    for module in (explore, fit_module, fitting_runs):  # every module that calls it (imported at module level)
+        monkeypatch.setattr(module, "load_or_train_prior", boom)
+    monkeypatch.setattr(explore, "train_prior", boom)
     monkeypatch.setattr(priors_pkg, "train_prior", boom)
     monkeypatch.setattr(ready, "train_checkpoint", boom)
 
