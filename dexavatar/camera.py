@@ -224,6 +224,9 @@ def front_camera(width: int = 514, height: int = 300, focal: float | None = None
 
 def _rotation_y(angle_deg: float) -> np.ndarray:
     """(3, 3) rotation by ``angle_deg`` about world +y (right-handed: +z turns toward +x)."""
+    # Written out, not roma: roma.euler_to_rotmat("y", ...) (and dexavatar.rotations') goes through
+    # a quaternion and differs in float32 for 22 of 861 orbit angles checked, which would move the
+    # committed orbit views and overlays by a bit; kept for their bit-identity.
     a = math.radians(angle_deg)
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])

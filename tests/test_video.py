@@ -32,14 +32,14 @@ BACKGROUND = (70, 90, 110)
 def _hands_up_pose(model):
     """Left hand raised high (image right), right hand low and out; palms to the camera, fingers spread."""
     from dexavatar.anatomy import hand_angles_to_pose, hand_frames
-    from dexavatar.anatomy.poses import _rotvec
+    from dexavatar.anatomy.poses import axis_rotations
     from dexavatar.body_model.skeleton import joint_index
 
     body = torch.zeros(1, 21, 3)
     for joint, rot in (("left_shoulder", (("z", 20.0),)), ("left_elbow", (("z", 80.0),)),
                        ("left_wrist", (("x", -90.0),)), ("right_shoulder", (("z", 60.0),)),
                        ("right_elbow", (("z", -90.0),)), ("right_wrist", (("x", -90.0),))):
-        body[0, joint_index(joint) - 1] = torch.as_tensor(_rotvec(*rot), dtype=torch.float32)
+        body[0, joint_index(joint) - 1] = torch.as_tensor(axis_rotations(*rot), dtype=torch.float32)
     splay = {"index": -12.0, "middle": 0.0, "pinky": 20.0, "ring": 10.0, "thumb": -20.0}
     angles = np.zeros((15, 3))
     for i, finger in enumerate(("index", "middle", "pinky", "ring", "thumb")):

@@ -110,6 +110,10 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Minimal rotation (3, 3) taking unit vector a onto unit vector b."""
+    # Kept by hand, not roma: roma has no rotation between two directions, and the roma
+    # formulation (rotvec_to_rotmat of the unit a x b times atan2(|a x b|, a . b)) changes float32
+    # entries of body_frames (two near-zero ones of the open model's frames), which reach the
+    # corpora, the shipped priors and the committed numbers; kept for their bit-identity.
     v, c = np.cross(a, b), float(np.dot(a, b))
     vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
     return np.eye(3) + vx + vx @ vx / (1.0 + c)

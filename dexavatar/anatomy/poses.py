@@ -12,26 +12,26 @@ local frame is aligned with the world (x left, y up, z forward):
 from __future__ import annotations
 
 import numpy as np
-import roma
 import torch
 
 from dexavatar.anatomy import hand_angles_to_pose, hand_frames
 from dexavatar.body_model.skeleton import joint_index
+from dexavatar.rotations import rotmat_to_rotvec, rotvec_to_rotmat
 
-__all__ = ["DEMO_POSES", "DEMO_HANDSHAPES", "demo_pose", "demo_handshape_angles"]
+__all__ = ["DEMO_POSES", "DEMO_HANDSHAPES", "demo_pose", "demo_handshape_angles", "axis_rotations"]
 
 DEMO_POSES = ("t_pose", "signer_space", "fist", "flat_hand", "point", "arms_down", "hand_through_chest")
 
 
-def _rotvec(*rotations: tuple[str, float]) -> np.ndarray:
-    """Compose world-axis rotations (applied right to left, like matrices) into a rotation vector."""
+def axis_rotations(*rotations: tuple[str, float]) -> np.ndarray:
+    """Rotation vector (3,) float64 of rotations about the rest frame's axes, ``(axis, degrees)``
+    pairs composed like matrices (``axis_rotations(("y", a), ("z", b))`` is R_y(a) R_z(b))."""
     R = np.eye(3)
     for axis, deg in rotations:
-        a = {"x": 0, "y": 1, "z": 2}[axis]
         v = np.zeros(3)
-        v[a] = np.radians(deg)
-        R = R @ roma.rotvec_to_rotmat(torch.as_tensor(v)).numpy()
-    return roma.rotmat_to_rotvec(torch.as_tensor(R)).numpy()
+        v[{"x": 0, "y": 1, "z": 2}[axis]] = np.radians(deg)
+        R = R @ rotvec_to_rotmat(v)
+    return rotmat_to_rotvec(R)
 
 
 # Handshapes as anatomical (twist, splay, bend) degrees per finger and joint (1, 2, 3), in the
@@ -76,16 +76,16 @@ def demo_pose(name: str, model=None, batch: int = 1, dtype: torch.dtype = torch.
         # arms lowered; for signing, upper arms forward and forearms up to the chest
         down = 72.0 if name == "arms_down" else 65.0
         fwd = 0.0 if name == "arms_down" else 28.0
-        set_joint("left_shoulder", _rotvec(("y", -fwd), ("z", -down)))
-        set_joint("right_shoulder", _rotvec(("y", fwd), ("z", down)))
+        set_joint("left_shoulder", axis_rotations(("y", -fwd), ("z", -down)))
+        set_joint("right_shoulder", axis_rotations(("y", fwd), ("z", down)))
         if name != "arms_down":
-            set_joint("left_elbow", _rotvec(("y", -100.0)))
-            set_joint("right_elbow", _rotvec(("y", 100.0)))
-            set_joint("left_wrist", _rotvec(("x", -20.0)))
-            set_joint("right_wrist", _rotvec(("x", -20.0)))
+            set_joint("left_elbow", axis_rotations(("y", -100.0)))
+            set_joint("right_elbow", axis_rotations(("y", 100.0)))
+            set_joint("left_wrist", axis_rotations(("x", -20.0)))
+            set_joint("right_wrist", axis_rotations(("x", -20.0)))
     if name == "hand_through_chest":  # an impossible pose: the right forearm and hand inside the torso
-        set_joint("right_shoulder", _rotvec(("y", 60.0), ("z", 80.0)))
-        set_joint("right_elbow", _rotvec(("y", 140.0)))
+        set_joint("right_shoulder", axis_rotations(("y", 60.0), ("z", 80.0)))
+        set_joint("right_elbow", axis_rotations(("y", 140.0)))
     shapes = {"fist": ("fist", "fist"), "point": ("flat", "point"), "signer_space": ("relaxed", "relaxed"),
               "hand_through_chest": ("relaxed", "relaxed")}
     hands = {"left": np.zeros((15, 3)), "right": np.zeros((15, 3))}

@@ -135,6 +135,9 @@ def _normalize(v: np.ndarray) -> np.ndarray:
 
 def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Minimal rotations taking unit directions ``a`` (S, 3) onto ``b`` (S, 3) -> (S, 3, 3)."""
+    # Kept by hand, not roma: roma has no rotation between two directions, and this builds the
+    # open model (every corpus, prior and committed number depends on its arrays); a roma
+    # formulation (rotvec_to_rotmat of a x b scaled to atan2(|a x b|, a . b)) is not bit-identical.
     a, b = _normalize(a), _normalize(np.broadcast_to(b, a.shape))
     v = np.cross(a, b)
     c = np.sum(a * b, axis=-1)

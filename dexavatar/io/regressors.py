@@ -67,6 +67,7 @@ import numpy as np
 
 from dexavatar.camera import PinholeCamera
 from dexavatar.io.jsonio import read_json, write_json
+from dexavatar.rotations import rotmat_to_rotvec, rotvec_to_rotmat
 
 __all__ = [
     "RegressorFormatError", "HamerHands", "SmplerxParams", "load_hamer_folder", "write_hamer_frame",
@@ -106,20 +107,6 @@ def mirror_axis_angle(aa):
 def mirror_rotation(R):
     """M R M with M = diag(-1, 1, 1): the same rotation seen in the mirror."""
     return _M @ np.asarray(R, np.float64) @ _M
-
-
-def _aa_to_mat(aa):
-    from scipy.spatial.transform import Rotation
-
-    aa = np.asarray(aa, np.float64)
-    return Rotation.from_rotvec(aa.reshape(-1, 3)).as_matrix().reshape(*aa.shape[:-1], 3, 3)
-
-
-def _mat_to_aa(R):
-    from scipy.spatial.transform import Rotation
-
-    R = np.asarray(R, np.float64)
-    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(*R.shape[:-2], 3)
 
 
 def fill_missing(values, valid):
@@ -215,7 +202,7 @@ def write_hamer_frame(path, hands, focal: float, image_size) -> Path:
             kp3d = kp3d * np.array([-1.0, 1.0, 1.0])
         rows["is_right"].append(float(right))
         rows["pred_mano_params.global_orient"].append(R[None])
-        rows["pred_mano_params.hand_pose"].append(_aa_to_mat(pose))
+        rows["pred_mano_params.hand_pose"].append(rotvec_to_rotmat(pose))
         rows["pred_mano_params.betas"].append(np.asarray(h.get("betas", np.zeros(10)), np.float64).reshape(10))
         rows["pred_keypoints_3d"].append(kp3d)
         rows["pred_keypoints_2d"].append(np.asarray(h["kp2d"], np.float64).reshape(21, 2))
@@ -285,7 +272,7 @@ def load_hamer_folder(folder, frame_ids=None) -> HamerHands:
             k3 = vals["pred_keypoints_3d"]
             if side == "left":
                 R, Rp, k3 = mirror_rotation(R), mirror_rotation(Rp), k3 * np.array([-1.0, 1.0, 1.0])
-            pose[side][t] = _mat_to_aa(Rp)
+            pose[side][t] = rotmat_to_rotvec(Rp)
             orient[side][t] = R
             betas[side][t] = vals["pred_mano_params.betas"]
             kp2d[side][t] = vals["pred_keypoints_2d"]

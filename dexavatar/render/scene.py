@@ -69,6 +69,9 @@ def _light_pose(camera_pose: np.ndarray, up_deg: float, right_deg: float) -> np.
     pyrender's lights shine along their node's -z; the camera's -z is the viewing direction,
     so the camera pose itself is a light from the camera, which we tilt and pan.
     """
+    # Written out, not roma: roma.euler_to_rotmat("YX", (right_deg, -up_deg)) (and
+    # dexavatar.rotations') differs from pan @ tilt in float32 (one entry, third light), which
+    # would change rendered pixels (the evaluation set's frames, committed figures); kept for that.
     a, b = np.radians(-up_deg), np.radians(right_deg)
     tilt = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
     pan = np.array([[np.cos(b), 0, np.sin(b)], [0, 1, 0], [-np.sin(b), 0, np.cos(b)]])

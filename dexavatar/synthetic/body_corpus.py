@@ -64,6 +64,7 @@ from dexavatar.anatomy import (
 from dexavatar.body_model.skeleton import joint_index
 from dexavatar.config import profile_entry
 from dexavatar.io.motion import MotionSequence, save_amass_npz
+from dexavatar.rotations import axis_angle_to_rotmat, rotmat_to_rotvec, rotvec_to_rotmat
 from dexavatar.synthetic.common import (
     CorpusResult,
     assign_signer_splits,
@@ -85,11 +86,8 @@ from dexavatar.synthetic.signing_space import (
     SYMMETRIC_LOCATIONS,
     arm_length,
     arm_poses,
-    axis_angle_matrix,
     local_to_body_pose,
-    matrix_to_rotvec,
     rest_joints,
-    rotvec_to_matrix,
     signer_location,
     unit,
 )
@@ -232,12 +230,12 @@ def corrupt_body_pose(clean: np.ndarray, rng: np.random.Generator, rate: float, 
             axis = unit(J0[joint_index(f"{side}_{b}")] - J0[joint_index(f"{side}_{a}")])
             j = sh if which == "shoulder" else el
             phi = np.radians(rng.choice([-1.0, 1.0]) * rng.uniform(100.0, 170.0))
-            pose[fr, j] = matrix_to_rotvec(rotvec_to_matrix(clean[fr, j]) @ axis_angle_matrix(axis, phi))
+            pose[fr, j] = rotmat_to_rotvec(rotvec_to_rotmat(clean[fr, j]) @ axis_angle_to_rotmat(axis, phi))
             main = j
         elif kind == "jitter":
             axis = unit(rng.normal(size=3))
-            R = axis_angle_matrix(axis, np.radians(rng.uniform(40.0, 120.0)))
-            pose[fr, main] = matrix_to_rotvec(R @ rotvec_to_matrix(clean[fr, main]))
+            R = axis_angle_to_rotmat(axis, np.radians(rng.uniform(40.0, 120.0)))
+            pose[fr, main] = rotmat_to_rotvec(R @ rotvec_to_rotmat(clean[fr, main]))
         label[fr] = kind
         side_lab[fr] = 0 if side == "left" else 1
         joint_lab[fr] = main

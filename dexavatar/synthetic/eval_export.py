@@ -36,8 +36,9 @@ import numpy as np
 import torch
 
 from dexavatar.io.jsonio import dumps_json
-from dexavatar.io.regressors import _aa_to_mat, write_hamer_frame, write_smplerx_frame
+from dexavatar.io.regressors import write_hamer_frame, write_smplerx_frame
 from dexavatar.render import render_mesh, save_png
+from dexavatar.rotations import rotvec_to_rotmat
 from dexavatar.synthetic.eval_set import EvalSetConfig, corrupted_config
 
 __all__ = ["export_eval_set", "render_sign_frames", "gt_vertices", "BACKGROUND"]
@@ -65,7 +66,7 @@ def _wrist_rotations(a) -> dict:
     T = len(a["body_pose"])
     local = np.concatenate([np.asarray(a["global_orient"], np.float64)[:, None],
                             np.asarray(a["body_pose"], np.float64)], axis=1)  # (T, 22, 3)
-    Rl = _aa_to_mat(local)
+    Rl = rotvec_to_rotmat(local)
     G = np.zeros((T, 22, 3, 3))
     for j in range(22):
         G[:, j] = Rl[:, j] if _PARENTS[j] < 0 else G[:, _PARENTS[j]] @ Rl[:, j]

@@ -26,6 +26,7 @@ from tqdm.auto import tqdm
 from dexavatar.anatomy import hand_angles_to_pose, hand_frames
 from dexavatar.config import profile_entry
 from dexavatar.io.motion import MotionSequence, save_amass_npz
+from dexavatar.rotations import euler_to_rotmat, euler_to_rotvec
 from dexavatar.synthetic.common import CorpusResult, assign_signer_splits, minimum_jerk, signer_rng, write_manifest
 from dexavatar.synthetic.handshapes import handshape_angles
 
@@ -240,9 +241,6 @@ def generate_generic_corpus(config: GenericCorpusConfig | None = None, folder: s
 
     Files: ``folder/<split>/<subject>/<subject>_seqNN.npz`` + ``folder/manifest.json``.
     """
-    from scipy.spatial.transform import Rotation
-
-
     cfg = config or GenericCorpusConfig()
     t0 = time.perf_counter()
     folder = Path(folder) if folder is not None else None
@@ -258,17 +256,17 @@ def generate_generic_corpus(config: GenericCorpusConfig | None = None, folder: s
             rng = signer_rng(cfg.seed, "generic", i, q + 1)
             euler, curl, fwd, labels = _sequence(cfg, rng)
             T = len(euler)
-            body_pose = Rotation.from_euler("XYZ", euler.reshape(-1, 3), degrees=True).as_rotvec().reshape(T, 21, 3)
+            body_pose = euler_to_rotvec("XYZ", euler.reshape(-1, 3)).reshape(T, 21, 3)
             yaw = rng.uniform(-180, 180) + np.cumsum(rng.normal(0, 0.3, T))  # slow heading drift
-            go = Rotation.from_euler("y", yaw[:, None], degrees=True)
-            heading = go.apply(np.array([0.0, 0.0, 1.0]))
+            heading = euler_to_rotmat("y", yaw[:, None]) @ np.array([0.0, 0.0, 1.0])
+            global_orient = euler_to_rotvec("y", yaw[:, None])
             transl = np.cumsum(np.concatenate([[0.0], np.diff(fwd)])[:, None] * heading, axis=0)
             noise = rng.normal(0, 2.0, (2, 15, 3)) * np.array([0.2, 0.5, 1.0])
             hands = {s: hand_angles_to_pose(torch.as_tensor(relaxed[None] * curl[:, None, None] + noise[k]), s, fh)
                      .double().numpy() for k, s in enumerate(("left", "right"))}
             rel = f"{splits[i]}/{sid}/{sid}_seq{q:02d}.npz"
             seq = MotionSequence(
-                global_orient=go.as_rotvec().astype(np.float32), body_pose=body_pose.astype(np.float32),
+                global_orient=global_orient.astype(np.float32), body_pose=body_pose.astype(np.float32),
                 left_hand_pose=hands["left"], right_hand_pose=hands["right"],
                 jaw_pose=np.zeros((T, 3), np.float32), transl=transl.astype(np.float32),
                 betas=betas.astype(np.float32), fps=cfg.fps, gender="neutral", source=rel, layout="smplx",

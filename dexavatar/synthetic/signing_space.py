@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from scipy.spatial.transform import Rotation
 
 from dexavatar.body_model.skeleton import PARENTS
+from dexavatar.rotations import axis_angle_to_rotmat, euler_to_rotmat, rotmat_to_rotvec
 
 NUM_BODY_JOINTS = 22  # pelvis + body_pose joints 1..21
 SPINE_JOINTS = (3, 6, 9)
@@ -82,34 +82,6 @@ def arm_length(J0, side):
 # ------------------------------------------------------------------------------------------
 def unit(v, eps=1e-12):
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), eps)
-
-
-def axis_angle_matrix(axis, angle):
-    """Rodrigues: rotation matrices (..., 3, 3) about unit ``axis`` (..., 3) by ``angle`` (...) radians."""
-    axis = np.broadcast_to(axis, np.broadcast_shapes(np.shape(axis), np.shape(angle) + (3,)))
-    angle = np.asarray(angle, dtype=np.float64)
-    K = np.zeros(axis.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2] = -axis[..., 2], axis[..., 1]
-    K[..., 1, 0], K[..., 1, 2] = axis[..., 2], -axis[..., 0]
-    K[..., 2, 0], K[..., 2, 1] = -axis[..., 1], axis[..., 0]
-    s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
-    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
-
-
-def euler_matrix(deg):
-    """Intrinsic XYZ Euler degrees (..., 3) -> rotation matrices (..., 3, 3) (R = Rx Ry Rz)."""
-    deg = np.asarray(deg, dtype=np.float64)
-    return Rotation.from_euler("XYZ", deg.reshape(-1, 3), degrees=True).as_matrix().reshape(deg.shape[:-1] + (3, 3))
-
-
-def matrix_to_rotvec(R):
-    R = np.asarray(R, dtype=np.float64)
-    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))
-
-
-def rotvec_to_matrix(rotvec):
-    rotvec = np.asarray(rotvec, dtype=np.float64)
-    return Rotation.from_rotvec(rotvec.reshape(-1, 3)).as_matrix().reshape(rotvec.shape[:-1] + (3, 3))
 
 
 def forward_kinematics(J0: np.ndarray, local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -187,7 +159,7 @@ def two_bone_ik(shoulder, target, upper, fore, parent_rot, swivel_dir, side: str
     rho, phi = np.hypot(p, r), np.arctan2(r, p)
     C = np.sum(a_l * v_l, -1)
     delta = np.arccos(np.clip(C / rho, -1.0, 1.0)) - phi
-    R_el = axis_angle_matrix(h0, delta)
+    R_el = axis_angle_to_rotmat(h0, delta)
     w_d = np.einsum("tab,b->ta", R_el, fore)
     e2 = unit(w_d - np.sum(w_d * a0, -1, keepdims=True) * a0)
     f2 = unit(v_l - np.sum(v_l * a_l, -1, keepdims=True) * a_l)
@@ -223,7 +195,7 @@ def arm_poses(J0, sway, targets, swivel, pronation, wrist, wrist_frames, dominan
     T = sway.shape[0]
     local = np.broadcast_to(np.eye(3), (T, NUM_BODY_JOINTS, 3, 3)).copy()
     for j, joint in enumerate((*SPINE_JOINTS, NECK_JOINT, HEAD_JOINT)):
-        local[:, joint] = euler_matrix(sway[:, j])
+        local[:, joint] = euler_to_rotmat("XYZ", sway[:, j])
     Rw, Pw = forward_kinematics(J0, local)
     reached = np.zeros((T, 2, 3))
     for s_i, side in enumerate(("left", "right")):
@@ -236,13 +208,13 @@ def arm_poses(J0, sway, targets, swivel, pronation, wrist, wrist_frames, dominan
         S = Pw[:, collar] + np.einsum("tab,b->ta", parent, J0[sh] - J0[collar])
         u = unit(tgt - S)
         psi = np.radians(swivel[side]) * s
-        n = base * np.cos(psi)[:, None] + np.cross(u, base) * np.sin(psi)[:, None]
+        n = np.einsum("tab,tb->ta", axis_angle_to_rotmat(u, psi), base)  # base turned about the reach line
         R_sh, R_el, W, _ = two_bone_ik(S, tgt, J0[el] - J0[sh], J0[wr] - J0[el], parent, n, side)
         w_axis = unit(J0[wr] - J0[el])
-        R_el = R_el @ axis_angle_matrix(w_axis, s * np.radians(pronation[side]))
+        R_el = R_el @ axis_angle_to_rotmat(w_axis, s * np.radians(pronation[side]))
         F = wrist_frames[side]
         local[:, sh], local[:, el] = R_sh, R_el
-        local[:, wr] = F @ euler_matrix(np.asarray(wrist[side]) * MIRROR[side]) @ F.T
+        local[:, wr] = F @ euler_to_rotmat("XYZ", np.asarray(wrist[side]) * MIRROR[side]) @ F.T
         reached[:, s_i] = W
     Rw, Pw = forward_kinematics(J0, local)
     return ArmPoses(local=local, targets=reached, world_rot=Rw, world_pos=Pw)
@@ -250,4 +222,4 @@ def arm_poses(J0, sway, targets, swivel, pronation, wrist, wrist_frames, dominan
 
 def local_to_body_pose(local: np.ndarray) -> np.ndarray:
     """(T, 22, 3, 3) local rotations -> body_pose (T, 21, 3) axis-angle (joints 1..21)."""
-    return matrix_to_rotvec(local[:, 1:])
+    return rotmat_to_rotvec(local[:, 1:])

@@ -72,7 +72,7 @@ import numpy as np
 import torch
 
 from dexavatar.anatomy import hand_angles_to_pose, hand_frames
-from dexavatar.anatomy.poses import _rotvec
+from dexavatar.anatomy.poses import axis_rotations
 from dexavatar.body_model import load_body_model
 from dexavatar.body_model.skeleton import joint_index
 from dexavatar.camera import front_camera, project
@@ -235,7 +235,7 @@ def _signing_pose(body_model, T: int) -> dict:
                            ("right_shoulder", (("z", -25.0 + 10 * phase),)),
                            ("right_elbow", (("z", -80.0 - 15 * phase),)),
                            ("right_wrist", (("x", -90.0),))):
-            body[t, joint_index(joint) - 1] = torch.as_tensor(_rotvec(*rot), dtype=torch.float32)
+            body[t, joint_index(joint) - 1] = torch.as_tensor(axis_rotations(*rot), dtype=torch.float32)
     splay = {"index": -12.0, "middle": 0.0, "pinky": 20.0, "ring": 10.0, "thumb": -20.0}
     angles = np.zeros((15, 3))
     for i, finger in enumerate(("index", "middle", "pinky", "ring", "thumb")):

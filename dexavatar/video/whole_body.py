@@ -44,13 +44,14 @@ from pathlib import Path
 
 import numpy as np
 
-from dexavatar.anatomy.poses import _rotvec
+from dexavatar.anatomy.poses import axis_rotations
 from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select, to_openpose
 from dexavatar.body_model.skeleton import joint_index
 from dexavatar.camera import project
 from dexavatar.fitting.fit import load_priors
 from dexavatar.io.detections import Keypoints2D
 from dexavatar.io.jsonio import write_json
+from dexavatar.rotations import rotvec_composition
 from dexavatar.video.initialise import _fill, _running_median, camera_from_torso, video_camera
 
 __all__ = ["LEG_POINTS", "LEG_CONF", "LEG_SHARE", "GENERIC_BODY_PRIOR", "MODES", "plan_body_parts",
@@ -250,8 +251,6 @@ def orientation_from_torso(keypoints, min_conf: float = 0.3, hip_conf: float = L
     seen from behind: a half turn about the (rolled) up axis is added. Frames without both
     shoulders and both hips get 0 (upright, facing the camera).
     """
-    from scipy.spatial.transform import Rotation
-
     xy = np.asarray(keypoints.xy, np.float64)
     conf = np.nan_to_num(np.asarray(keypoints.conf, np.float64))
     T = len(xy)
@@ -264,14 +263,12 @@ def orientation_from_torso(keypoints, min_conf: float = 0.3, hip_conf: float = L
         if np.linalg.norm(u) < 1e-6:
             continue
         roll = np.arctan2(-u[0], -u[1])
-        rot = Rotation.from_rotvec([0.0, 0.0, roll])
         # the body's left-right axis in the image, unrolled: + means the left on the image right
         lr = (xy[t, _LSH] - xy[t, _RSH]) + (xy[t, _LHIP] - xy[t, _RHIP])
         c, s = np.cos(-roll), np.sin(-roll)
         lr_x = c * lr[0] + s * lr[1]  # rotation by -roll in image coordinates (rows down)
-        if lr_x < 0:
-            rot = rot * Rotation.from_rotvec([0.0, np.pi, 0.0])
-        out[t] = rot.as_rotvec()
+        turn = [[0.0, 0.0, roll]] + ([[0.0, np.pi, 0.0]] if lr_x < 0 else [])
+        out[t] = rotvec_composition(turn)
     return out.astype(np.float32)
 
 
@@ -306,7 +303,7 @@ def standing_pose() -> dict:
                        ("left_elbow", (("y", -30.0),)), ("right_elbow", (("y", 30.0),)),
                        ("left_hip", (("x", -15.0),)), ("left_knee", (("x", 25.0),)),
                        ("right_hip", (("z", -8.0),))):
-        body[joint_index(joint) - 1] = np.asarray(_rotvec(*rot), np.float32)
+        body[joint_index(joint) - 1] = np.asarray(axis_rotations(*rot), np.float32)
     return {"body_pose": body}
 
 
@@ -324,14 +321,12 @@ def standing_keypoints(body_model, image_size=(600, 800), distance_m: float = 3.
     "transl" (1, 3)}, "uv": (1, 76, 2) model keypoints in pixels}``.
     """
     import torch
-    from scipy.spatial.transform import Rotation
-
 
     W, H = int(image_size[0]), int(image_size[1])
     camera = video_camera((W, H))
     pose = standing_pose()["body_pose"] if body_pose is None else np.asarray(body_pose, np.float32)
-    rot = Rotation.from_rotvec([0.0, 0.0, np.radians(roll_deg)]) * Rotation.from_rotvec([0.0, np.radians(yaw_deg), 0.0])
-    orient = rot.as_rotvec().astype(np.float32)[None]
+    turn = [[0.0, 0.0, np.radians(roll_deg)], [0.0, np.radians(yaw_deg), 0.0]]  # roll after yaw
+    orient = rotvec_composition(turn).astype(np.float32)[None]
     dtype = body_model.v_template.dtype
     with torch.no_grad():
         rest = body_model(body_pose=torch.zeros(1, 21, 3, dtype=dtype), vertices=False).keypoints[0, 0].double().numpy()
