@@ -555,7 +555,7 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
         "sha256": digest,
         "build_seconds": round(time.time() - t0, 1),
     }
-    meta_path.write_text(json.dumps(meta, indent=1))
+    meta_path.write_text(json.dumps(meta, indent=1))  # plain types; io.jsonio is a layer above body_model
     steps.update()
     steps.close()
     return npz_path

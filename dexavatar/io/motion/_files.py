@@ -171,6 +171,8 @@ def _write_npz(path: Path, arrays: dict, meta: dict, frame_data: dict) -> None:
         np.savez(fh, **out)
 
 
+# not dexavatar.io.jsonio.to_jsonable: that one stringifies what it does not know, and a motion
+# file's meta must round-trip, so an unserialisable entry is refused (the ValueError above)
 def _json_default(o):
     if isinstance(o, np.generic):
         return o.item()
