@@ -213,7 +213,7 @@ def staged_output(target, overwrite: bool = False, what: str = "output folder", 
             shutil.rmtree(stage, ignore_errors=True)
             raise
         marker = {"run_id": run_id, "kind": kind, "files": file_hashes(stage, exclude=(MARKER,))}
-        atomic_write(stage / MARKER, json.dumps(marker, indent=1) + "\n")
+        atomic_write(stage / MARKER, json.dumps(marker, indent=1) + "\n")  # plain strings; io.jsonio is a layer above
         normalize_modes(stage)
         _swap(stage, target)
 
