@@ -15,11 +15,11 @@ from __future__ import annotations
 import copy
 import re
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 import yaml
 
-__all__ = ["PROFILES", "RUN_PROFILES", "profile_entry", "YamlLoader", "read_yaml", "parse_value",
+__all__ = ["PROFILES", "RUN_PROFILES", "profile_entry", "ProfiledConfig", "YamlLoader", "read_yaml", "parse_value",
            "merge_params", "expand_dotted"]
 
 #: One row per profile, one entry per thing a profile sizes (keyword arguments of that thing's
@@ -84,6 +84,30 @@ def profile_entry(profile: str, what: str) -> dict:
         have = [p for p in PROFILES if what in PROFILES[p]]
         raise ValueError(f"unknown {what.replace('_', ' ')} profile {profile!r}; choose one of {tuple(have)}")
     return copy.deepcopy(PROFILES[profile][what])
+
+
+class ProfiledConfig:
+    """Mixin of the config dataclasses a profile sizes: ``Config.from_profile("quick", **overrides)``
+    (and the shorthands ``tiny`` / ``quick`` / ``full``) build the config from its entry
+    ``PROFILE_ENTRY`` of :data:`PROFILES`, overrides on top."""
+
+    PROFILE_ENTRY: ClassVar[str]
+
+    @classmethod
+    def from_profile(cls, name: str, **overrides):
+        return cls(**{**profile_entry(name, cls.PROFILE_ENTRY), **overrides})
+
+    @classmethod
+    def tiny(cls, **overrides):
+        return cls.from_profile("tiny", **overrides)
+
+    @classmethod
+    def quick(cls, **overrides):
+        return cls.from_profile("quick", **overrides)
+
+    @classmethod
+    def full(cls, **overrides):
+        return cls.from_profile("full", **overrides)
 
 
 class YamlLoader(yaml.SafeLoader):

@@ -28,7 +28,6 @@ __all__ = ["EvalSource", "synthetic_source", "real_source", "run_method", "run_m
            "evaluate_results", "stage_trace", "orientation_errors"]
 
 from dexavatar.body_model.regions import vertex_regions
-from dexavatar.config import profile_entry  # noqa: E402  (the one profile table)
 from dexavatar.evaluation import evaluate_sequences
 from dexavatar.evaluation.folders import read_obj_vertices
 from dexavatar.evaluation.views import per_frame_errors
@@ -90,7 +89,7 @@ def synthetic_source(profile="quick", model=None, corruption: tuple | None = Non
     :class:`~dexavatar.synthetic.eval_set.EvalSetConfig` fields, optionally ``corruption = (kind, level)``."""
     if model is None:
         raise ValueError("synthetic_source needs the body model")
-    cfg = EvalSetConfig(**{**profile_entry(profile, "eval_set"), **overrides})
+    cfg = EvalSetConfig.from_profile(profile, **overrides)
     if corruption is not None and corruption[1]:
         cfg = corrupted_config(cfg, corruption[0], corruption[1])
     es = generate_eval_set(cfg, model)

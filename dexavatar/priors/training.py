@@ -37,7 +37,7 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from dexavatar.config import profile_entry
+from dexavatar.config import ProfiledConfig
 from dexavatar.io.jsonio import dumps_json
 from dexavatar.priors.data import subsample_step
 from dexavatar.priors.losses import PRIOR_TERMS, loss_context, prior_loss, skin
@@ -51,13 +51,15 @@ CHECKPOINT_VERSION = 1
 
 
 @dataclass(frozen=True)
-class TrainConfig:
+class TrainConfig(ProfiledConfig):
     """Optimiser and budget of one training run (see the module doc for the profiles).
 
     ``patience``: None = a fixed budget of ``epochs``; otherwise stop after ``patience`` epochs
     without a DEV-loss improvement larger than ``min_delta`` and keep the best epoch's weights.
     ``max_train_frames`` / ``max_dev_frames``: every k-th pose beyond these (None = all).
     """
+
+    PROFILE_ENTRY = "prior_training"
 
     epochs: int = 4
     batch_size: int = 128
@@ -77,23 +79,15 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.patience must be None or >= 1, got {self.patience}")
 
     @classmethod
-    def quick(cls, **kw) -> "TrainConfig":
-        return cls(**{**profile_entry("quick", "prior_training"), "profile": "quick", **kw})
+    def from_profile(cls, name: str, **overrides) -> "TrainConfig":
+        """The budget of ``name`` (tiny / quick / fit / full), recorded in ``profile``. ``fit``: the
+        priors the fitting uses in the quick reproduce run, ~10x the quick budget (the quick priors'
+        reconstruction error limits what a latent-space fit can reach)."""
+        return super().from_profile(name, **{"profile": name, **overrides})
 
     @classmethod
-    def full(cls, **kw) -> "TrainConfig":
-        return cls(**{**profile_entry("full", "prior_training"), "profile": "full", **kw})
-
-    @classmethod
-    def fit(cls, **kw) -> "TrainConfig":
-        """The budget of the priors the fitting uses in the quick reproduce run: ~10x the quick
-        budget (the quick priors' reconstruction error limits what a latent-space fit can reach)."""
-        return cls(**{**profile_entry("fit", "prior_training"), "profile": "fit", **kw})
-
-    @classmethod
-    def tiny(cls, **kw) -> "TrainConfig":
-        """A few seconds at most (tests, smoke runs)."""
-        return cls(**{**profile_entry("tiny", "prior_training"), "profile": "tiny", **kw})
+    def fit(cls, **overrides) -> "TrainConfig":
+        return cls.from_profile("fit", **overrides)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -105,11 +99,8 @@ class TrainConfig:
 
 
 def train_config(profile: str = "quick", **overrides) -> TrainConfig:
-    """The :class:`TrainConfig` of a profile name (tiny / quick / full) with overrides."""
-    makers = {"tiny": TrainConfig.tiny, "quick": TrainConfig.quick, "fit": TrainConfig.fit, "full": TrainConfig.full}
-    if profile not in makers:
-        raise ValueError(f"unknown training profile {profile!r}; choose one of {tuple(makers)}")
-    return makers[profile](**overrides)
+    """The :class:`TrainConfig` of a profile name (tiny / quick / fit / full) with overrides."""
+    return TrainConfig.from_profile(profile, **overrides)
 
 
 @dataclass

@@ -62,7 +62,7 @@ from dexavatar.anatomy import (
     load_body_limits,
 )
 from dexavatar.body_model.skeleton import joint_index
-from dexavatar.config import profile_entry
+from dexavatar.config import ProfiledConfig
 from dexavatar.io.motion import MotionSequence, save_amass_npz
 from dexavatar.rotations import axis_angle_to_rotmat, rotmat_to_rotvec, rotvec_to_rotmat
 from dexavatar.synthetic.common import (
@@ -100,13 +100,15 @@ CORRUPTION_KINDS = ("over_elevated", "behind_torso", "outstretched", "over_twist
 # config
 # ------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class BodyCorpusConfig:
+class BodyCorpusConfig(ProfiledConfig):
     """Sizes and knobs of the body corpus. Defaults: a tiny corpus for tests.
 
     Profiles: :meth:`quick` (40 signers x 3 sequences x 8 signs: 120 files, ~38 k frames at
     30 fps, ~20 s on 2 cores, 62 MB) and :meth:`full` (160 x 4 x 10: 640 files, ~240 k frames,
     ~2-3 min, 390 MB). The defaults (4 x 1 x 3, ~600 frames) are for tests.
     """
+
+    PROFILE_ENTRY = "body_corpus"
 
     num_signers: int = 4
     sequences_per_signer: int = 1
@@ -126,14 +128,6 @@ class BodyCorpusConfig:
     speed_range: tuple[float, float] = (0.8, 1.25)
     swivel_range: float = 20.0  # +- degrees about the default elbow direction, per hold
     handshapes: bool = True
-
-    @classmethod
-    def quick(cls, **kw) -> "BodyCorpusConfig":
-        return cls(**{**profile_entry("quick", "body_corpus"), **kw})
-
-    @classmethod
-    def full(cls, **kw) -> "BodyCorpusConfig":
-        return cls(**{**profile_entry("full", "body_corpus"), **kw})
 
     def __post_init__(self):
         unknown = set(self.corruption_kinds) - set(CORRUPTION_KINDS)

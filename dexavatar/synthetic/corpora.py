@@ -35,7 +35,6 @@ from pathlib import Path
 from typing import Any
 
 from dexavatar.body_model import load_body_model
-from dexavatar.config import profile_entry
 from dexavatar.synthetic.body_corpus import CORRUPTION_KINDS, BodyCorpusConfig, generate_body_corpus
 from dexavatar.synthetic.common import (
     CORPUS_PROFILES,
@@ -84,7 +83,7 @@ def corpus_config(kind: str, profile: str = "quick", **overrides):
         raise ValueError(f"unknown corpus {kind!r}; choose one of {tuple(_CONFIGS)}")
     if profile not in CORPUS_PROFILES:
         raise ValueError(f"unknown profile {profile!r}; choose one of {CORPUS_PROFILES}")
-    return _CONFIGS[kind](**{**profile_entry(profile, f"{kind}_corpus"), **overrides})
+    return _CONFIGS[kind].from_profile(profile, **overrides)
 
 
 def generate_corpus(kind: str, profile: str | Any = "quick", folder: str | Path | None = None,

@@ -105,7 +105,7 @@ from dexavatar.anatomy import body_frames, hand_angles_to_pose, hand_frames
 from dexavatar.anatomy.poses import demo_pose
 from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, OPENPOSE_LHAND, OPENPOSE_RHAND, select
 from dexavatar.camera import PinholeCamera, front_camera, project, world_to_camera
-from dexavatar.config import profile_entry
+from dexavatar.config import ProfiledConfig
 from dexavatar.io.jsonio import dumps_json
 from dexavatar.render import render_depth
 from dexavatar.synthetic.body_corpus import BodyCorpusConfig, sign_sequence
@@ -128,13 +128,15 @@ _STREAM = 77  # a stream apart from the corpora's (common._STREAMS): held-out si
 
 
 @dataclass(frozen=True)
-class EvalSetConfig:
+class EvalSetConfig(ProfiledConfig):
     """Sizes and error levels. Defaults: the full-size set (57 signs x 50 frames).
 
     Profiles (``eval_set`` of :data:`dexavatar.config.PROFILES`; 2 CPU cores, open model):
     :meth:`tiny` (3 x 4, occlusion off, for tests), :meth:`quick` (16 x 16) and :meth:`full`
     (57 x 50 = 2,850 frames, the real set's 2,872; ~40 s).
     """
+
+    PROFILE_ENTRY = "eval_set"
 
     num_signs: int = 57
     one_handed: int = 15
@@ -165,23 +167,6 @@ class EvalSetConfig:
     occlusion_tol_scale: float = 1.0   # x _DEPTH_TOL (smaller: more points count as hidden)
     render_blur_frames: float = 0.0    # rendered frames: motion blur over this many frames
     image_noise_std: float = 0.0       # rendered frames: Gaussian noise sigma, grey levels (0-255)
-
-    @classmethod
-    def tiny(cls, **kw) -> "EvalSetConfig":
-        return cls(**{**profile_entry("tiny", "eval_set"), **kw})
-
-    @classmethod
-    def quick(cls, **kw) -> "EvalSetConfig":
-        return cls(**{**profile_entry("quick", "eval_set"), **kw})
-
-    @classmethod
-    def full(cls, **kw) -> "EvalSetConfig":
-        return cls(**{**profile_entry("full", "eval_set"), **kw})
-
-    @classmethod
-    def profile(cls, name: str, **kw) -> "EvalSetConfig":
-        """The config of profile ``name`` (tiny / quick / full) with ``kw`` overrides."""
-        return cls(**{**profile_entry(name, "eval_set"), **kw})
 
     def __post_init__(self):
         if not 0 <= self.one_handed <= self.num_signs:

@@ -24,7 +24,7 @@ import torch
 from tqdm.auto import tqdm
 
 from dexavatar.anatomy import hand_angles_to_pose, hand_frames
-from dexavatar.config import profile_entry
+from dexavatar.config import ProfiledConfig
 from dexavatar.io.motion import MotionSequence, save_amass_npz
 from dexavatar.rotations import euler_to_rotmat, euler_to_rotvec
 from dexavatar.synthetic.common import CorpusResult, assign_signer_splits, minimum_jerk, signer_rng, write_manifest
@@ -166,12 +166,14 @@ def _walk(rng, n: int, fps: float, start_phase: float):
 
 
 @dataclass(frozen=True)
-class GenericCorpusConfig:
+class GenericCorpusConfig(ProfiledConfig):
     """Sizes of the generic corpus. Defaults: tiny (3 subjects x 2 sequences x 6 s, for tests).
 
     Profiles: :meth:`quick` (20 x 5 x 12 s = 36 k frames at 30 fps, ~2 s, 48 MB) and :meth:`full`
     (80 x 8 x 20 s = 384 k frames, ~25 s, 510 MB).
     """
+
+    PROFILE_ENTRY = "generic_corpus"
 
     num_subjects: int = 3
     sequences_per_subject: int = 2
@@ -182,14 +184,6 @@ class GenericCorpusConfig:
     fps: float = 30.0
     betas_std: float = 0.8
     activity_weights: tuple[float, ...] = (1.0, 1.5, 1.0, 1.0, 1.5, 1.0, 1.5)
-
-    @classmethod
-    def quick(cls, **kw) -> "GenericCorpusConfig":
-        return cls(**{**profile_entry("quick", "generic_corpus"), **kw})
-
-    @classmethod
-    def full(cls, **kw) -> "GenericCorpusConfig":
-        return cls(**{**profile_entry("full", "generic_corpus"), **kw})
 
     def __post_init__(self):
         if len(self.activity_weights) != len(ACTIVITIES):

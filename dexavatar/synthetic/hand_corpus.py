@@ -56,7 +56,7 @@ import torch
 from tqdm.auto import tqdm
 
 from dexavatar.anatomy import body_frames, hand_angles_to_pose, hand_frames, load_hand_limits
-from dexavatar.config import profile_entry
+from dexavatar.config import ProfiledConfig
 from dexavatar.io.motion import MotionSequence, save_amass_npz
 from dexavatar.synthetic.common import (
     CorpusResult,
@@ -110,13 +110,15 @@ def word_letters(word: str, two_handed: bool) -> list[str]:
 # config
 # ------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class HandCorpusConfig:
+class HandCorpusConfig(ProfiledConfig):
     """Sizes and knobs of the hand corpus. Defaults: tiny (8 signers x 3 words, for tests).
 
     Profiles: :meth:`quick` (8 signers x 40 words: 320 files, ~49 k frames at 60 fps, ~6 s,
     120 MB) and :meth:`full` (8 signers x 93 words, the size of the mocap set: 744 files,
     ~117 k frames, ~15 s, 285 MB). Fewer words than 93 are an evenly spaced subset of :data:`WORDS`.
     """
+
+    PROFILE_ENTRY = "hand_corpus"
 
     num_signers: int = 8
     num_words: int = 3
@@ -134,14 +136,6 @@ class HandCorpusConfig:
     # artefact events per second per hand
     artefact_rates: tuple[float, ...] = (0.25, 0.1, 0.2, 0.15, 0.15)
     jitter_sigma: tuple[float, float] = (2.0, 5.0)
-
-    @classmethod
-    def quick(cls, **kw) -> "HandCorpusConfig":
-        return cls(**{**profile_entry("quick", "hand_corpus"), **kw})
-
-    @classmethod
-    def full(cls, **kw) -> "HandCorpusConfig":
-        return cls(**{**profile_entry("full", "hand_corpus"), **kw})
 
     def __post_init__(self):
         if not 1 <= self.num_words <= len(WORDS):
