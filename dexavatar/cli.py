@@ -135,8 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="training budget of a prior checkpoint that is missing or was trained with a smaller "
                           "budget (default: fit, minutes per prior on a CPU)")
     _scheduler_arg(fit)
-    fit.add_argument("--chunk-signs", type=int, default=8, metavar="N",
-                     help="signs per fit unit (default 8): the units run in parallel on --scheduler")
+    fit.add_argument("--chunk-signs", type=int, default=None, metavar="N",
+                     help="signs per fit unit, fitted as one batch (default: the kit's FIT_CHUNK_SIGNS, 16); "
+                          "the units run in parallel on --scheduler")
     fit.add_argument("--no-shipped-priors", action="store_true",
                      help="train a missing prior instead of using the one shipped with the kit")
     fit.add_argument("--offimage-keypoints", default="error", choices=["error", "drop"],
@@ -246,10 +247,10 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     with staged_output(out, overwrite=args.overwrite, what="--out", kind="fit", run_id=run_id,
                        recognise=_FIT_OUTPUT) as stage:
         if len(obs) > 1:  # chunks of signs, on the scheduler (--scheduler; serial, LocalCluster, address)
-            from .experiments.fitting_runs import fit_chunks
+            from .experiments.fitting_runs import FIT_CHUNK_SIGNS, fit_chunks
 
             results = fit_chunks(obs, method, model, priors=priors, scheduler=args.scheduler,
-                                 chunk_signs=args.chunk_signs, progress=not args.no_progress)
+                                 chunk_signs=args.chunk_signs or FIT_CHUNK_SIGNS, progress=not args.no_progress)
         else:
             results = fit_signs(obs, method, model, priors=priors, progress=not args.no_progress)
         lines = []

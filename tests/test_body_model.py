@@ -69,6 +69,32 @@ def test_kinematic_tree_is_smplx(body_model):
     assert ref.parents.tolist() == PARENTS
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_level_wise_chain_is_smplx_bit_for_bit(dtype):
+    """The layer composes the kinematic chain one tree level at a time; smplx does it joint by
+    joint. Same products, so the same bits; the gradients agree to rounding (a parent's gradient
+    sums its children's contributions in another order)."""
+    import roma
+    from smplx.lbs import batch_rigid_transform
+
+    from dexavatar.body_model.layer import kinematic_levels, rigid_transforms
+
+    g = torch.Generator().manual_seed(3)
+    rot = roma.rotvec_to_rotmat(0.5 * torch.randn(6, 55, 3, generator=g, dtype=dtype)).requires_grad_()
+    joints = torch.randn(6, 55, 3, generator=g, dtype=dtype)
+    tree = kinematic_levels(torch.as_tensor(PARENTS))
+    assert len(tree.levels) == 11 and sorted(torch.cat(tree.levels).tolist()) == list(range(55))
+    ours = rigid_transforms(rot, joints, tree)
+    theirs = batch_rigid_transform(rot, joints, torch.as_tensor(PARENTS), dtype=dtype)
+    assert torch.equal(ours[0], theirs[0]) and torch.equal(ours[1], theirs[1])
+    g1, = torch.autograd.grad(ours[1].square().sum(), rot)
+    g2, = torch.autograd.grad(theirs[1].square().sum(), rot)
+    scale = float(g2.abs().max())  # rounding relative to the largest gradient (sums cancel)
+    assert_close(g1, g2, atol=(1e-6 if dtype == torch.float32 else 1e-13) * scale, what="gradient")
+    with pytest.raises(ValueError, match="parent before its child"):
+        kinematic_levels(torch.as_tensor([-1, 2, 0]))
+
+
 def test_t_pose_geometry(body_model64):
     out = body_model64()
     J = out.joints[0].numpy()

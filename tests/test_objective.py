@@ -12,7 +12,7 @@ from dexavatar.anatomy import HAND_JOINTS, BodyFrames, HandFrames, load_body_lim
 from dexavatar.body_model.joint_maps import COCO_WHOLEBODY
 from dexavatar.camera import front_camera, project
 from dexavatar.fitting.objective import (
-    body_biomech_loss, gmof, hand_biomech_loss, joint_loss, joint_weights, latent_prior_loss,
+    body_biomech_loss, gmof, hand_biomech_loss, hands_biomech_loss, joint_loss, joint_weights, latent_prior_loss,
     model_keypoints_2d, previous_frames, temporal_loss,
 )
 
@@ -252,6 +252,24 @@ def test_hand_biomech_zero_inside_grows_outside_and_gradcheck(side):
     assert last == pytest.approx(math.radians(40) ** 2, rel=1e-6)
     x = bad[:1].clone().requires_grad_(True)
     assert torch.autograd.gradcheck(lambda p: hand_biomech_loss(p, side, HF, limits), (x,))
+
+
+@pytest.mark.parametrize("mode", ["squared", "linear_mean"])
+def test_both_hands_in_one_pass_equal_the_two_sides(body_model, mode):
+    """hands_biomech_loss (the fit's one pass) is the sum of the two one-hand terms, in real
+    (model) frames where the left hand's mirroring matters, values and gradients."""
+    from dexavatar.anatomy import hand_frames
+
+    frames, limits = hand_frames(body_model), load_hand_limits()
+    g = _gen(4)
+    left = (0.8 * torch.randn(5, 15, 3, generator=g)).requires_grad_()
+    right = (0.8 * torch.randn(5, 15, 3, generator=g)).requires_grad_()
+    two = hand_biomech_loss(left, "left", frames, limits, mode) + hand_biomech_loss(right, "right", frames, limits, mode)
+    one = hands_biomech_loss(left, right, frames, limits, mode)
+    assert one.shape == (5,) and bool((two > 0).all())
+    assert_close(one, two, atol=1e-6, what="loss")
+    for a, b in zip(torch.autograd.grad(one.sum(), [left, right]), torch.autograd.grad(two.sum(), [left, right])):
+        assert_close(a, b, atol=1e-6, what="gradient")
 
 
 # ---------------------------------------------------------------------------------------------

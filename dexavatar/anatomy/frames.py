@@ -59,7 +59,8 @@ from dexavatar.body_model.skeleton import FINGERS, SIDES, joint_index
 __all__ = [
     "ARM_JOINT_NAMES", "BODY_AXES", "HAND_JOINTS", "HAND_AXES", "SIDES",
     "BodyFrames", "HandFrames", "body_frames", "hand_frames",
-    "body_pose_to_angles", "body_angles_to_pose", "hand_pose_to_angles", "hand_angles_to_pose",
+    "body_pose_to_angles", "body_angles_to_pose", "hand_pose_to_angles", "hands_pose_to_angles",
+    "hand_angles_to_pose",
     "mirror_hand_pose", "mirror_body_angles",
 ]
 
@@ -286,6 +287,21 @@ def hand_pose_to_angles(hand_pose, side: str, frames: HandFrames) -> torch.Tenso
         raise ValueError(f"{side} hand pose must have shape (..., 15, 3), got {tuple(hand_pose.shape)}")
     angles = _to_anatomical(hand_pose, F)
     return angles * _MIRROR.to(angles) if side == "left" else angles
+
+
+def hands_pose_to_angles(left_pose, right_pose, frames: HandFrames) -> torch.Tensor:
+    """Both hands at once: ``(..., 15, 3)`` each -> ``(2, ..., 15, 3)`` degrees (left, right).
+
+    The same numbers as two :func:`hand_pose_to_angles` calls, in one pass of tensor operations
+    (a fit evaluates it hundreds of times on small batches, where the per-call overhead counts).
+    """
+    pose = torch.stack([_tensor(left_pose, frames.rotations), _tensor(right_pose, frames.rotations)])
+    if pose.shape[-2:] != (15, 3):
+        raise ValueError(f"hand poses must have shape (..., 15, 3), got {tuple(pose.shape[1:])}")
+    F = frames.rotations.reshape(2, *([1] * (pose.ndim - 3)), 15, 3, 3)
+    angles = _to_anatomical(pose, F)
+    mirror = torch.stack([_MIRROR, torch.ones(3)]).to(angles).reshape(2, *([1] * (pose.ndim - 2)), 3)
+    return angles * mirror
 
 
 def hand_angles_to_pose(angles, side: str, frames: HandFrames) -> torch.Tensor:

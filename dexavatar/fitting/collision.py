@@ -125,20 +125,29 @@ def _bvh(v: np.ndarray, f: np.ndarray):
 _GROUPS: dict = {}
 
 
-def _group_index(lab: np.ndarray) -> tuple:
-    """Triangles ordered by group (stable: ascending ids within a group), the groups and where
-    each starts / ends in that order; cached for the last few label arrays (the fit's one)."""
-    key = (lab.shape, hash(lab.tobytes()))
+def _group_index(lab: np.ndarray, F: np.ndarray) -> tuple:
+    """Per group: its triangles (ascending ids), and the vertices they use, in one order with the
+    starts of each group's run (for ``reduceat``); cached for the last few (labels, faces) pairs
+    (the fit's one)."""
+    key = (lab.shape, hash(lab.tobytes()), hash(F.tobytes()))
     hit = _GROUPS.get(key)
     if hit is None:
-        order = np.argsort(lab, kind="stable")
-        groups, starts = np.unique(lab[order], return_index=True)
-        ends = np.append(starts[1:], len(lab))
-        hit = (order, groups, starts, ends)
+        groups = np.unique(lab)
+        tris = {int(g): np.flatnonzero(lab == g) for g in groups}
+        verts = [np.unique(F[tris[int(g)]]) for g in groups]
+        vorder = np.concatenate(verts)
+        vstarts = np.cumsum([0] + [len(x) for x in verts[:-1]])
+        hit = (groups, tris, vorder, vstarts)
         if len(_GROUPS) > 8:
             _GROUPS.clear()
         _GROUPS[key] = hit
     return hit
+
+
+def _touching(lo: np.ndarray, hi: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray:
+    """Which boxes ``(n, 3)`` lo / hi touch the box ``box_lo`` / ``box_hi`` ``(3,)``: (n,) bool."""
+    return ((lo[:, 0] <= box_hi[0]) & (lo[:, 1] <= box_hi[1]) & (lo[:, 2] <= box_hi[2])
+            & (hi[:, 0] >= box_lo[0]) & (hi[:, 1] >= box_lo[1]) & (hi[:, 2] >= box_lo[2]))
 
 
 def find_collisions(vertices, faces, face_labels=None, candidate_pairs=None,
@@ -166,15 +175,12 @@ def find_collisions(vertices, faces, face_labels=None, candidate_pairs=None,
         face_labels = np.zeros(len(F), dtype=np.int64)
         candidate_pairs = [(0, 0)]
     lab = _np(face_labels, np.int64)
-    order, groups, starts, ends = _group_index(lab)
+    groups, tris, vorder, vstarts = _group_index(lab, F)
     if candidate_pairs is None:
         candidate_pairs = [(int(a), int(b)) for i, a in enumerate(groups) for b in groups[i + 1:]]
-    span = {int(g): (int(s0), int(s1)) for g, s0, s1 in zip(groups, starts, ends)}
-    idx = {g: order[s0:s1] for g, (s0, s1) in span.items()}  # each group's triangles, ascending
-    Fo = F[order]  # grouped; the boxes elementwise over the 3 corners (faster than a reduce over axis 1)
-    c0, c1, c2 = v[Fo[:, 0]], v[Fo[:, 1]], v[Fo[:, 2]]
-    tlo, thi = np.minimum(np.minimum(c0, c1), c2), np.maximum(np.maximum(c0, c1), c2)  # (F, 3) per triangle
-    glo, ghi = np.minimum.reduceat(tlo, starts, axis=0), np.maximum.reduceat(thi, starts, axis=0)
+    # a group's box is the box of the vertices its triangles use: no per-triangle boxes yet
+    vg = v[vorder]
+    glo, ghi = np.minimum.reduceat(vg, vstarts, axis=0), np.maximum.reduceat(vg, vstarts, axis=0)
     pos = {int(g): k for k, g in enumerate(groups)}
     cand = [(int(a), int(b)) for a, b in candidate_pairs if a in pos and b in pos]
     if not cand:
@@ -182,18 +188,33 @@ def find_collisions(vertices, faces, face_labels=None, candidate_pairs=None,
     ka, kb = np.array([pos[a] for a, _ in cand]), np.array([pos[b] for _, b in cand])
     olo, ohi = np.maximum(glo[ka], glo[kb]), np.minimum(ghi[ka], ghi[kb])  # the boxes' overlaps (C, 3)
     overlapping = np.flatnonzero((olo <= ohi).all(axis=1))
+    boxes: dict = {}  # group -> its triangles' boxes (lo, hi), each (n, 3); only the groups needed
+
+    def tri_boxes(g):
+        if g not in boxes:
+            t = F[tris[g]]
+            c0, c1, c2 = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]  # elementwise: faster than a reduce over axis 1
+            boxes[g] = (np.minimum(np.minimum(c0, c1), c2), np.maximum(np.maximum(c0, c1), c2))
+        return boxes[g]
 
     found = []
     for c in overlapping.tolist():  # only the part pairs whose boxes overlap
         (a, b), blo, bhi = cand[c], olo[c], ohi[c]
         # crop both parts to the triangles touching the boxes' overlap: small trees to build
-        sub = []
+        sub, lh = [], []
         for g in (a, b):
-            s0, s1 = span[g]
-            l, h = tlo[s0:s1], thi[s0:s1]
-            keep = ((l[:, 0] <= bhi[0]) & (l[:, 1] <= bhi[1]) & (l[:, 2] <= bhi[2])
-                    & (h[:, 0] >= blo[0]) & (h[:, 1] >= blo[1]) & (h[:, 2] >= blo[2]))
-            sub.append(idx[g][keep])
+            l, h = tri_boxes(g)
+            keep = _touching(l, h, blo, bhi)
+            sub.append(tris[g][keep])
+            lh.append((l[keep], h[keep]))
+        # then each crop to the box of the other crop (a triangle outside it meets none of the
+        # other's triangles): about 40 % fewer triangles to build trees of, the same pairs
+        for k in (0, 1):
+            if len(sub[0]) == 0 or len(sub[1]) == 0:
+                break
+            (l, h), (lo_, hi_) = lh[k], lh[1 - k]
+            keep = _touching(l, h, lo_.min(axis=0), hi_.max(axis=0))
+            sub[k], lh[k] = sub[k][keep], (l[keep], h[keep])
         if len(sub[0]) == 0 or len(sub[1]) == 0:
             continue
         oa, ob = (_bvh(v, F[ii].astype(np.int32)) for ii in sub)
@@ -260,27 +281,45 @@ def penetration_loss(vertices: torch.Tensor, faces, pairs, max_depth: float | No
     squeeze = vertices.ndim == 2
     if squeeze:
         vertices = vertices[None]
+    B, V = vertices.shape[:2]
     F = torch.as_tensor(_np(faces, np.int64), device=vertices.device)
-    if isinstance(pairs, (list, tuple)):
-        if len(pairs) != vertices.shape[0]:
-            raise ValueError(f"{len(pairs)} pair arrays for a batch of {vertices.shape[0]}")
-        out = torch.stack([penetration_loss(vertices[i], F, pr, max_depth, margin, reduction) for i, pr in enumerate(pairs)])
-        return out[0] if squeeze else out
-    pr = torch.as_tensor(_np(pairs, np.int64), device=vertices.device).reshape(-1, 2)
+    if isinstance(pairs, (list, tuple)):  # per element: one flat list of (element, pair)
+        if len(pairs) != B:
+            raise ValueError(f"{len(pairs)} pair arrays for a batch of {B}")
+        prs = [torch.as_tensor(_np(p, np.int64), device=vertices.device).reshape(-1, 2) for p in pairs]
+        elem = torch.cat([torch.full((len(p),), i, dtype=torch.long, device=vertices.device) for i, p in enumerate(prs)])
+        pr = torch.cat(prs)
+    else:
+        pr = torch.as_tensor(_np(pairs, np.int64), device=vertices.device).reshape(-1, 2)
+        elem = None
     if pr.shape[0] == 0:
         out = (vertices * 0.0).sum(dim=(-1, -2))
         return out[0] if squeeze else out
     ia, ib = F[pr[:, 0]], F[pr[:, 1]]  # (P, 3) vertex ids
-    ta, tb = vertices[:, ia], vertices[:, ib]  # (B, P, 3, 3)
+    if elem is None:  # the same pairs in every element: (B, P, 3, 3)
+        ta, tb = vertices[:, ia], vertices[:, ib]
+    else:             # each pair in its own element: (1, P, 3, 3)
+        ta, tb = vertices[elem[:, None], ia][None], vertices[elem[:, None], ib][None]
     da = _one_way(ta, tb, max_depth, margin)  # depths of a's vertices behind b
     db = _one_way(tb, ta, max_depth, margin)
     # each intruding vertex counts once, with its largest depth over the pairs it is in
     ids = torch.cat([ia.reshape(-1), ib.reshape(-1)])
-    dep = torch.cat([da.reshape(da.shape[0], -1), db.reshape(db.shape[0], -1)], dim=1)  # (B, 6P)
-    per_vertex = vertices.new_zeros(vertices.shape[0], vertices.shape[1])
-    per_vertex = per_vertex.scatter_reduce(1, ids.expand(dep.shape[0], -1), dep, reduce="amax", include_self=True)
+    dep = torch.cat([da.reshape(da.shape[0], -1), db.reshape(db.shape[0], -1)], dim=1)  # (B or 1, 6P)
+    if elem is None:
+        per_vertex = vertices.new_zeros(B, V).scatter_reduce(1, ids.expand(B, -1), dep, reduce="amax", include_self=True)
+    else:  # element e's vertex v at e * V + v
+        flat = torch.cat([elem.repeat_interleave(3), elem.repeat_interleave(3)]) * V + ids
+        per_vertex = vertices.new_zeros(B * V).scatter_reduce(0, flat, dep[0], reduce="amax",
+                                                              include_self=True).reshape(B, V)
     sq = per_vertex ** 2
-    out = sq.sum(-1) if reduction == "sum" else sq.sum(-1) / torch.unique(ids).numel()
+    if reduction == "sum":
+        out = sq.sum(-1)
+    elif elem is None:
+        out = sq.sum(-1) / torch.unique(ids).numel()
+    else:  # each element over its own intruding-candidate vertices
+        count = torch.zeros(B * V, dtype=torch.bool, device=vertices.device)
+        count[flat] = True
+        out = sq.sum(-1) / count.reshape(B, V).sum(-1).clamp(min=1)
     return out[0] if squeeze else out
 
 

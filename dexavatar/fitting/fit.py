@@ -71,7 +71,7 @@ from dexavatar.fitting.objective import (
     COCO_RIGHT_HAND,
     body_biomech_loss,
     gmof,
-    hand_biomech_loss,
+    hands_biomech_loss,
     joint_weights,
     temporal_loss,
 )
@@ -360,8 +360,8 @@ class _Fitter:
             T["temporal"] = zero
         T["body_biomech"] = (w["body_biomech"] * body_biomech_loss(bp_, self.fb, self.body_limits, mode=m.biomech_mode)
                              if w["body_biomech"] > 0 else zero)
-        T["hand_biomech"] = (w["hand_biomech"] * sum(hand_biomech_loss(p[f"{s}_hand_pose"], s, self.fh, self.hand_limits,
-                                                                       mode=m.biomech_mode) for s in ("left", "right"))
+        T["hand_biomech"] = (w["hand_biomech"] * hands_biomech_loss(p["left_hand_pose"], p["right_hand_pose"], self.fh,
+                                                                    self.hand_limits, mode=m.biomech_mode)
                              if w["hand_biomech"] > 0 else zero)
         T["shape"] = (w["shape"] ** 2 * v["betas"].square().sum(-1)) if "betas" in m.free else zero
         if pairs is not None:

@@ -32,6 +32,7 @@ from dexavatar.anatomy import (
     biomech_penalty,
     body_pose_to_angles,
     hand_pose_to_angles,
+    hands_pose_to_angles,
     load_body_limits,
     load_hand_limits,
 )
@@ -42,7 +43,8 @@ from dexavatar.io.detections import NUM_COCO_WHOLEBODY
 __all__ = [
     "NUM_COCO_WHOLEBODY", "COCO_LOWER_BODY", "COCO_FACE", "COCO_LEFT_HAND", "COCO_RIGHT_HAND",
     "COCO_LEFT_ARM", "COCO_RIGHT_ARM", "gmof", "joint_weights", "joint_loss", "latent_prior_loss",
-    "temporal_loss", "previous_frames", "body_biomech_loss", "hand_biomech_loss", "model_keypoints_2d",
+    "temporal_loss", "previous_frames", "body_biomech_loss", "hand_biomech_loss", "hands_biomech_loss",
+    "model_keypoints_2d",
 ]
 
 #: COCO-WholeBody indices of the lower body: hips, knees, ankles (11-16) and feet (17-22)
@@ -247,6 +249,16 @@ def hand_biomech_loss(hand_pose: torch.Tensor, side: str, frames: HandFrames, li
     """
     limits = _default_limits("hand") if limits is None else limits
     return biomech_penalty(hand_pose_to_angles(hand_pose, side, frames), limits, mode=mode, reduce="none")
+
+
+def hands_biomech_loss(left_pose: torch.Tensor, right_pose: torch.Tensor, frames: HandFrames, limits=None,
+                       mode: str = "squared") -> torch.Tensor:
+    """Both hands' bio-mechanical terms summed, ``(B, 15, 3)`` each -> ``(B,)``: the same numbers
+    as ``hand_biomech_loss(left, "left", ...) + hand_biomech_loss(right, "right", ...)``, in one
+    pass (:func:`~dexavatar.anatomy.frames.hands_pose_to_angles`)."""
+    limits = _default_limits("hand") if limits is None else limits
+    per_side = biomech_penalty(hands_pose_to_angles(left_pose, right_pose, frames), limits, mode=mode, reduce="none")
+    return per_side[0] + per_side[1]
 
 
 def model_keypoints_2d(keypoints: torch.Tensor, camera) -> tuple[torch.Tensor, torch.Tensor]:
