@@ -167,3 +167,62 @@ def test_batched_term(body_model, term):
     moved = np.unique(body_model.faces.numpy()[np.isin(lab, [names.index(n) for n in ("torso", "right_forearm", "right_hand")])])
     g = v.grad[1].abs().sum(-1).numpy()
     assert g[np.setdiff1d(np.arange(len(g)), moved)].max() == 0 and g.max() > 0
+
+
+def _uncropped_pairs(v, f, lab, candidate_pairs):
+    """Reference detection: whole parts against whole parts with fcl, no box crops."""
+    found = []
+    for a, b in candidate_pairs:
+        ia, ib = np.flatnonzero(lab == a), np.flatnonzero(lab == b)
+        objs = []
+        for ii in (ia, ib):
+            m = fcl.BVHModel()
+            m.beginModel(len(v), len(ii))
+            m.addSubModel(np.ascontiguousarray(v, np.float64), np.ascontiguousarray(f[ii], np.int32))
+            m.endModel()
+            objs.append(fcl.CollisionObject(m, fcl.Transform()))
+        res = fcl.CollisionResult()
+        fcl.collide(*objs, fcl.CollisionRequest(num_max_contacts=100000, enable_contact=True), res)
+        found += [(ia[c.b1], ib[c.b2]) for c in res.contacts]
+    if not found:
+        return np.zeros((0, 2), np.int64)
+    p = np.sort(np.asarray(found, np.int64), axis=1)
+    share = (f[p[:, 0]][:, :, None] == f[p[:, 1]][:, None, :]).any(axis=(1, 2))
+    return np.unique(p[~share], axis=0)
+
+
+def test_box_crops_find_the_same_pairs_as_whole_parts(body_model, term):
+    """The crops (to the parts' box overlap, then to each other's box) lose no pair."""
+    g = torch.Generator().manual_seed(2)
+    p = demo_pose("hand_through_chest", body_model)
+    poses = [p["body_pose"]] + [p["body_pose"] + 0.15 * torch.randn(1, 21, 3, generator=g) for _ in range(2)]
+    faces = body_model.faces.numpy()
+    total = 0
+    for body in poses:
+        v = body_model(**{**p, "body_pose": body}).vertices[0].detach().numpy().astype(np.float64)
+        ours = find_collisions(v, faces, term.face_labels, term.candidate_pairs)
+        ref = _uncropped_pairs(v, faces, term.face_labels, term.candidate_pairs)
+        assert np.array_equal(ours, ref)
+        total += len(ref)
+    assert total > 20  # the poses do collide
+
+
+@pytest.mark.parametrize("reduction", ["sum", "mean"])
+def test_penalty_over_per_element_pairs_is_each_element_alone(body_model, term, reduction):
+    """penetration_loss with one pair array per element (one pass over the batch) gives each
+    element what it gives alone, values and gradients; an element without pairs gives 0."""
+    p0, p1 = demo_pose("t_pose", body_model), demo_pose("hand_through_chest", body_model)
+    g = torch.Generator().manual_seed(5)
+    body = torch.cat([p1["body_pose"], p0["body_pose"], p1["body_pose"] + 0.1 * torch.randn(1, 21, 3, generator=g)])
+    p = {k: torch.cat([p1[k], p0[k], p1[k]]) for k in p0 if k != "body_pose"}
+    v = body_model(**p, body_pose=body).vertices.detach().requires_grad_(True)
+    pairs = term.detect(v)
+    assert len(pairs[0]) > 0 and len(pairs[1]) == 0 and len(pairs[2]) > 0
+    batched = penetration_loss(v, body_model.faces, pairs, reduction=reduction)
+    grad, = torch.autograd.grad(batched.sum(), v)
+    for i in range(3):
+        vi = v[i].detach().clone().requires_grad_(True)
+        alone = penetration_loss(vi, body_model.faces, pairs[i], reduction=reduction)
+        gi, = torch.autograd.grad(alone, vi)
+        assert torch.equal(batched[i], alone) and torch.equal(grad[i], gi)
+    assert float(batched[1].detach()) == 0.0 and float(batched[0].detach()) > 0

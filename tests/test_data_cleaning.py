@@ -5,7 +5,6 @@ import json
 
 import numpy as np
 import pytest
-import torch
 
 from dexavatar.anatomy import body_frames, filter_body, hand_frames, load_body_limits, load_hand_limits
 from dexavatar.priors import cleaning
@@ -61,3 +60,37 @@ def test_rectified_corpus_round_trip(tmp_path, body_model):
     assert np.allclose(back[1].right_hand_pose, rect.rectified["right"][12:], atol=1e-6)
     with pytest.raises(ValueError, match="no clean"):
         cleaning.hand_distance_samples(rect, "right")
+
+
+def test_embedded_corpus_cache_is_keyed_by_the_generator(tmp_path, monkeypatch, body_model):
+    """A cached embedded corpus is reused only when its config and the generator fingerprint
+    (code, limit tables, body model, library versions) both match; otherwise it is remade."""
+    from dexavatar.synthetic.common import generator_fingerprint
+
+    monkeypatch.setenv("DEXAVATAR_CACHE", str(tmp_path))
+    made = []
+    real = cleaning.generate_corpus
+    monkeypatch.setattr(cleaning, "generate_corpus", lambda *a, **k: made.append(a[0]) or real(*a, **k))
+    folder, seqs = cleaning.prepare_corpus("hand", profile="tiny", model=body_model, progress=False)
+    assert made == ["hand"] and len(seqs) > 0
+    record = json.loads((folder / "generator.json").read_text())
+    assert record["fingerprint"] == generator_fingerprint(body_model)
+    cleaning.prepare_corpus("hand", profile="tiny", model=body_model, progress=False)
+    assert made == ["hand"]  # same config, same generator: reused
+    (folder / "generator.json").write_text(json.dumps({"fingerprint": "made by older code"}))
+    cleaning.prepare_corpus("hand", profile="tiny", model=body_model, progress=False)
+    assert made == ["hand", "hand"]  # another generator: remade
+    (folder / "generator.json").unlink()
+    cleaning.prepare_corpus("hand", profile="tiny", model=body_model, progress=False)
+    assert len(made) == 3  # a cache from before the record existed: remade
+
+
+def test_generator_fingerprint_sees_the_body_model(body_model):
+    import copy
+
+    from dexavatar.synthetic.common import generator_fingerprint
+
+    other = copy.deepcopy(body_model)
+    other.v_template[0, 0] += 1e-3
+    assert generator_fingerprint(other) != generator_fingerprint(body_model)
+    assert generator_fingerprint(copy.deepcopy(body_model)) == generator_fingerprint(body_model)

@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from dexavatar.anatomy.poses import demo_pose
 from dexavatar.fitting.fit import fit_signs
 from dexavatar.fitting.methods import load_method
-from dexavatar.fitting.observations import SignObservations
 
 from test_fit import _camera, _observations
 

@@ -230,7 +230,6 @@ def _obs(window_xy, window_conf, track_xy=None, track_conf=None, one_handed=True
     from dexavatar.camera import PinholeCamera
     from dexavatar.fitting.observations import SignObservations
 
-    T = len(window_xy)
     cam = PinholeCamera(500.0, 500.0, 257.0, 150.0, 514, 300, np.eye(3), np.array([0.0, 0.0, 3.0]))
     tr = None if track_xy is None else {"kp2d": track_xy, "conf": track_conf}
     return SignObservations("S", window_xy, window_conf, cam, {"betas": np.zeros(10)}, one_handed=one_handed,

@@ -6,7 +6,6 @@ spread, palms to the camera), no file from ../shared is read.
 from __future__ import annotations
 
 import importlib.util
-import json
 
 import numpy as np
 import pytest

@@ -20,9 +20,11 @@ forearm-hand, torso-thigh, thigh-shin, shin-foot), whose triangles touch or cros
 in any pose, are skipped, and so is a part against itself (no finger-finger or within-torso
 collisions; self-contact within a hand is not penalised). Triangle pairs sharing a vertex are
 dropped. Part pairs whose axis-aligned bounding boxes do not overlap are skipped before any BVH is
-built; the others are cropped to the triangles touching the overlap of the two boxes and only the
-crops get a BVH (python-fcl has no refit, so trees are rebuilt each call; the crops are small:
-about 10 ms a call on the posed open model, 2 CPU cores).
+built; the others are cropped to the triangles touching the overlap of the two boxes, each crop
+then to the box of the other, and only the crops get a BVH (python-fcl has no refit, so trees are
+rebuilt each call; the crops are small). Measured on 384 meshes a DexAvatar fit detected on (open
+model, one thread, idle): 4.4 ms a mesh, 1.7 trees of about 400 triangles built per mesh (before
+the second crop: 4.8 ms, 2.9 trees).
 
 Known limit of the penalty: it is local to the detected pairs (the triangles crossing the other
 surface), like SMPLify-X's, so with re-detection it measures the crossing region, not the volume
@@ -161,8 +163,9 @@ def find_collisions(vertices, faces, face_labels=None, candidate_pairs=None,
     one group, the mesh against itself as a whole (meaningful for meshes made of separate
     components: neighbouring triangles of a connected surface touch at their edges).
     Pairs of triangles sharing a vertex are always dropped. Each tested group pair is first
-    cropped to the triangles touching the overlap of the two groups' bounding boxes, and BVHs are
-    built for those crops only (python-fcl has no refit; the crops are small). ``max_contacts``
+    cropped to the triangles touching the overlap of the two groups' bounding boxes, then each
+    crop to the other crop's box, and BVHs are built for those crops only (python-fcl has no
+    refit; the crops are small). ``max_contacts``
     bounds the contacts fcl reports per group pair.
     """
     import fcl

@@ -32,12 +32,14 @@ from dexavatar.anatomy import (
     rotation_distance_deg,
 )
 from dexavatar.body_model.skeleton import SIDES
-from dexavatar.io.jsonio import dumps_json, to_jsonable
+from dexavatar.body_model import load_body_model
+from dexavatar.io.jsonio import dumps_json, read_json, to_jsonable, write_json
 from dexavatar.io.motion import load_motion, save_amass_npz
 from dexavatar.synthetic.corpora import (
     corpus_config,
     corpus_summary,
     generate_corpus,
+    generator_fingerprint,
     load_corpus,
     read_manifest,
 )
@@ -59,8 +61,10 @@ def prepare_corpus(kind: str, corpus_path: str = "", profile: str = "quick", mod
     """The corpus folder and its sequences.
 
     ``corpus_path`` empty: the embedded corpus ``kind`` of ``profile`` (generated into
-    ``paths.corpus_dir`` if missing or made with another config); otherwise the given folder:
-    a kit corpus (with ``manifest.json``) or any folder of AMASS-style ``.npz`` files.
+    ``paths.corpus_dir`` if missing, made with another config, or made by other code or for
+    another body model: ``generator.json`` there holds the
+    :func:`~dexavatar.synthetic.common.generator_fingerprint` it was made with); otherwise the
+    given folder: a kit corpus (with ``manifest.json``) or any folder of AMASS-style ``.npz`` files.
     """
     if corpus_path:
         folder = Path(corpus_path).expanduser()
@@ -78,14 +82,21 @@ def prepare_corpus(kind: str, corpus_path: str = "", profile: str = "quick", mod
     if overrides:  # a config other than the profile's own gets its own folder
         tag += "-" + hashlib.sha1(dumps_json(overrides, sort_keys=True).encode()).hexdigest()[:8]
     folder = paths.corpus_dir(kind, tag)
-    want = to_jsonable(config)
+    model = load_body_model() if model is None else model
+    want, fingerprint = to_jsonable(config), generator_fingerprint(model)
     try:
         current = read_manifest(folder).get("config")
-    except FileNotFoundError:
-        current = None
-    if current != want:
+        made_by = read_json(folder / _GENERATOR_FILE, what="corpus generator record").get("fingerprint")
+    except (FileNotFoundError, ValueError):
+        current = made_by = None
+    if current != want or made_by != fingerprint:
         generate_corpus(kind, config, folder, model=model, progress=progress)
+        write_json(folder / _GENERATOR_FILE, {"fingerprint": fingerprint, "note": "see generator_fingerprint"})
     return folder, load_corpus(folder)
+
+
+#: beside a cached corpus's manifest: the generator fingerprint it was made with
+_GENERATOR_FILE = "generator.json"
 
 
 def headline(metrics: dict) -> dict:

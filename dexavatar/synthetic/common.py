@@ -8,18 +8,22 @@ Splits are by signer (``train`` / ``dev`` / ``test``): a DEV or TEST signer neve
 """
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+import torch
 
+from dexavatar import paths
 from dexavatar.config import PROFILES
 from dexavatar.io.jsonio import to_jsonable, write_json
 from dexavatar.io.motion import load_amass_npz
 
 __all__ = [
+    "GENERATOR_SOURCES", "generator_fingerprint",
     "SPLITS", "CORPUS_PROFILES", "MANIFEST_NAME", "CorpusResult",
     "minimum_jerk", "minimum_jerk_path", "keyframe_trajectory", "segment_frames",
     "assign_signer_splits", "signer_rng", "write_manifest", "read_manifest", "load_corpus", "corpus_summary",
@@ -30,6 +34,37 @@ SPLITS = ("train", "dev", "test")
 CORPUS_PROFILES = tuple(p for p, entries in PROFILES.items() if "body_corpus" in entries)
 MANIFEST_NAME = "manifest.json"
 MANIFEST_VERSION = 1
+
+#: what the embedded corpora are computed from, besides their config: the code of these packages
+#: and modules (relative to the ``dexavatar`` package) and the limit tables in ``params/limits``
+GENERATOR_SOURCES = ("synthetic", "anatomy", "body_model", "io/motion", "rotations.py", "config.py")
+
+
+def generator_fingerprint(model) -> str:
+    """sha256 (hex) of everything an embedded corpus depends on besides its config: the source
+    of :data:`GENERATOR_SOURCES`, the joint-limit tables, the body model's rest geometry (the
+    corpora pose that model's skeleton) and the torch / numpy versions.
+
+    The corpus cache (:func:`dexavatar.priors.cleaning.prepare_corpus`) regenerates a corpus whose
+    fingerprint differs. Keying the cache by the config alone let a corpus made by older code be
+    reused without notice, so priors trained on it did not match what the code makes.
+    """
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    files = []
+    for name in GENERATOR_SOURCES:
+        p = root / name
+        files += sorted(p.rglob("*.py")) if p.is_dir() else [p]
+    files += sorted((paths.params_dir() / "limits").glob("*.yaml"))
+    for f in files:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    for key in ("v_template", "J_regressor", "lbs_weights", "parents", "shapedirs"):
+        t = getattr(model, key)
+        h.update(key.encode())
+        h.update(np.ascontiguousarray(t.detach().cpu().numpy()).tobytes())
+    h.update(f"torch {torch.__version__} numpy {np.__version__}".encode())
+    return h.hexdigest()
 
 # ------------------------------------------------------------------------------------------
 # results

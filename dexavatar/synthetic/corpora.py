@@ -43,6 +43,7 @@ from dexavatar.synthetic.common import (
     CorpusResult,
     assign_signer_splits,
     corpus_summary,
+    generator_fingerprint,
     keyframe_trajectory,
     load_corpus,
     minimum_jerk,
@@ -61,7 +62,7 @@ __all__ = [
     "SPLITS", "CORPUS_PROFILES", "MANIFEST_NAME", "CorpusResult",
     "minimum_jerk", "minimum_jerk_path", "keyframe_trajectory", "segment_frames",
     "assign_signer_splits", "signer_rng", "write_manifest", "read_manifest", "load_corpus",
-    "corpus_summary", "corpus_config", "generate_corpus",
+    "corpus_summary", "corpus_config", "generate_corpus", "generator_fingerprint",
     # re-exported from the generators
     "BodyCorpusConfig", "generate_body_corpus", "CORRUPTION_KINDS", "two_bone_ik", "rest_joints",
     "HandCorpusConfig", "generate_hand_corpus", "HANDSHAPES", "TWO_HANDED_LETTERS", "WORDS",

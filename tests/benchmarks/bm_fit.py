@@ -1,7 +1,8 @@
 """Benchmark: seconds per frame of the DexAvatar preset at the released budget (3 stages x 30
 LBFGS iterations), with and without L_pen, one sign at a time versus all signs batched.
 
-Run: ``python tests/benchmarks/bm_fit.py [--signs 8] [--frames 6]`` (prints figures; asserts nothing).
+Run: ``python tests/benchmarks/bm_fit.py [--signs 16] [--frames 6]`` (prints figures; asserts nothing).
+16 signs is one fit unit of the experiments (``FIT_CHUNK_SIGNS``): the batch the tables fit.
 Uses the prior checkpoints in ``results/checkpoints`` (trained with the quick budget when missing).
 Anchors (DESIGN §4.9): SMPLify-X ~60 s per image on a GPU, ~27 s on a multi-core CPU; SGNify
 55-71 s per frame on an A100.
@@ -18,7 +19,7 @@ import torch
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--signs", type=int, default=8)
+    ap.add_argument("--signs", type=int, default=16)
     ap.add_argument("--frames", type=int, default=6)
     args = ap.parse_args()
 

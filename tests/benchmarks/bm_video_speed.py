@@ -3,7 +3,7 @@ rendered clip; and the DexAvatar / SMPLify-X presets' batched seconds per frame 
 L_pen on a slice of the quick evaluation set.
 
 Run: ``OMP_NUM_THREADS=1 python tests/benchmarks/bm_video_speed.py [--frames 40] [--window 16]
-[--signs 4] [--sign-frames 8]`` (prints figures; asserts nothing). Priors: ``results/checkpoints``,
+[--signs 16] [--sign-frames 6]`` (prints figures; asserts nothing). Priors: ``results/checkpoints``,
 else the ones shipped with the kit (nothing is trained). Aims (issue 13): fit-video <= 0.5 s/frame,
 DexAvatar batched <= 0.2 s/frame with L_pen on 2 cores. The figures depend on the load of the
 machine: say whether it was shared.
@@ -25,8 +25,8 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=40, help="frames of the rendered clip (>= 40 for the issue's figure)")
     ap.add_argument("--window", type=int, nargs="*", default=[],
                     help="also time sequence windows of these sizes at the preset's 30 iterations (0: whole clip)")
-    ap.add_argument("--signs", type=int, default=4)
-    ap.add_argument("--sign-frames", type=int, default=8)
+    ap.add_argument("--signs", type=int, default=16, help="signs of the batched presets (16: one fit unit of the tables)")
+    ap.add_argument("--sign-frames", type=int, default=6)
     ap.add_argument("--skip-video", action="store_true")
     ap.add_argument("--skip-presets", action="store_true")
     args = ap.parse_args()
