@@ -168,19 +168,26 @@ def find_collisions(vertices, faces, face_labels=None, candidate_pairs=None,
     refit; the crops are small). ``max_contacts``
     bounds the contacts fcl reports per group pair.
     """
-    import fcl
-
-    v = np.ascontiguousarray(_np(vertices))
     F = np.ascontiguousarray(_np(faces, np.int64))
-    if v.ndim != 2 or v.shape[1] != 3:
-        raise ValueError(f"vertices must be (V, 3) (one mesh), got {v.shape}")
     if face_labels is None:
         face_labels = np.zeros(len(F), dtype=np.int64)
         candidate_pairs = [(0, 0)]
-    lab = _np(face_labels, np.int64)
-    groups, tris, vorder, vstarts = _group_index(lab, F)
+    index = _group_index(_np(face_labels, np.int64), F)
     if candidate_pairs is None:
+        groups = index[0]
         candidate_pairs = [(int(a), int(b)) for i, a in enumerate(groups) for b in groups[i + 1:]]
+    return _find_collisions(vertices, F, index, candidate_pairs, max_contacts)
+
+
+def _find_collisions(vertices, F: np.ndarray, index: tuple, candidate_pairs, max_contacts: int = 100000) -> np.ndarray:
+    """:func:`find_collisions` with the faces ``F`` (F, 3) int64 and their :func:`_group_index`
+    given (a fit detects on one mesh topology hundreds of times)."""
+    import fcl
+
+    v = np.ascontiguousarray(_np(vertices))
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise ValueError(f"vertices must be (V, 3) (one mesh), got {v.shape}")
+    groups, tris, vorder, vstarts = index
     # a group's box is the box of the vertices its triangles use: no per-triangle boxes yet
     vg = v[vorder]
     glo, ghi = np.minimum.reduceat(vg, vstarts, axis=0), np.maximum.reduceat(vg, vstarts, axis=0)
@@ -353,14 +360,17 @@ class PenetrationTerm:
         self.margin = margin
         self.reduction = reduction
         self.last_pairs: list[np.ndarray] = []
+        self._index = None  # the faces' group index, made on the first detection
 
     def detect(self, vertices) -> list[np.ndarray]:
         v = _np(vertices)
         if v.ndim == 2:
             v = v[None]
         out = []
+        if self._index is None:
+            self._index = _group_index(self.face_labels, self.faces)
         for b in range(v.shape[0]):
-            p = find_collisions(v[b], self.faces, self.face_labels, self.candidate_pairs)
+            p = _find_collisions(v[b], self.faces, self._index, self.candidate_pairs)
             if self.max_pairs is not None:
                 p = p[: self.max_pairs]
             out.append(p)

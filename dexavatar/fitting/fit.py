@@ -521,7 +521,10 @@ class _Fitter:
                 opt.zero_grad()
                 pairs = None
                 if use_pen:
-                    if state["pairs"] is None or state["evals"] % int(m.penetration["refresh"]) == 0:
+                    # every refresh-th evaluation, the first included; "nothing collides" (pairs None)
+                    # is kept until the next refresh like any other result (re-detecting at every
+                    # evaluation then cost a full-mesh forward each: fit-video's clips rarely collide)
+                    if state["evals"] % int(m.penetration["refresh"]) == 0:
                         with torch.no_grad():
                             verts = self._vertices(v)
                         state["pairs"] = self._local_pairs(self.pen.detect(verts))
