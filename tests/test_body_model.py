@@ -285,3 +285,25 @@ def test_keypoints_only_forward_matches_the_full_one(body_model, tmp_path):
     model = load_body_model(_smplx_like(tmp_path / "SMPLX_NEUTRAL.npz"))
     q = random_params(2, 8)
     assert_close(model(**q, vertices=False).keypoints, model(**q).keypoints, atol=1e-4, what="keypoints with posedirs")
+
+
+def test_vertex_subset_rows_are_reused_but_never_stale(open_model_path):
+    """The layer keeps the gathered rows of the last vertex subset: the same subset gives the
+    same numbers as a full forward, another subset its own, and a buffer changed in place (or a
+    dtype change) is seen."""
+    model = load_body_model(open_model_path)
+    p = random_params(3, 11)
+    full = model(**p).vertices
+    a, b = torch.arange(0, 400, 3), torch.arange(1000, 1300)
+    first = model(**p, vertices=a).vertices
+    assert_close(first, full[:, a], atol=1e-6, what="subset vs full")
+    for ids in (a, b, a.clone()):  # cached, another subset, the first again (gathered anew)
+        out = model(**p, vertices=ids).vertices
+        assert torch.equal(out, first) if ids is not b else out.shape == (3, len(b), 3)
+    with torch.no_grad():
+        model.v_template[a[:5]] += 0.01  # in place: the cached rows must not be used
+    moved = model(**p).vertices  # a full forward gathers nothing
+    assert not torch.equal(moved[:, a], full[:, a])
+    assert_close(model(**p, vertices=a).vertices, moved[:, a], atol=1e-6, what="after the in-place change")
+    m64 = model.double()
+    assert m64(**{k: v.double() for k, v in p.items()}, vertices=b).vertices.dtype == torch.float64
