@@ -218,7 +218,7 @@ def _find_collisions(vertices, F: np.ndarray, index: tuple, candidate_pairs, max
             sub.append(tris[g][keep])
             lh.append((l[keep], h[keep]))
         # then each crop to the box of the other crop (a triangle outside it meets none of the
-        # other's triangles): about 40 % fewer triangles to build trees of, the same pairs
+        # other's triangles): about a third fewer triangles to build trees of, the same pairs
         for k in (0, 1):
             if len(sub[0]) == 0 or len(sub[1]) == 0:
                 break

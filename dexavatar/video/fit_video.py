@@ -140,9 +140,11 @@ FIT_SHAPE_DEFAULT = False
 #: -4.20 [-9.73, +0.57]); at 60 iterations no worse anywhere (UBody(-F) -5.85 [-11.49, -1.10],
 #: LHand +0.54 [-0.10, +1.16], RHand -0.41 [-0.92, +0.05]), so that is the default. fit-video's fit
 #: on a rendered 40-frame clip (tests/benchmarks/bm_video_speed.py, 2 cores, one thread, machine
-#: otherwise idle): this default 2.31 s/frame (reprojection all / body / hands 3.07 / 8.02 / 1.78 px),
-#: frame after frame 3.12 s/frame (3.11 / 7.75 / 1.90 px), windows of 16 at 30 iterations 1.31
-#: s/frame (3.61 / 8.59 / 2.30 px).
+#: otherwise idle, commit ceeeebf): this default 0.31 s/frame (reprojection all / body / hands 3.34 /
+#: 8.42 / 2.01 px), frame after frame 1.43 s/frame (2.99 / 7.77 / 1.74 px). Before L_pen's
+#: detection fix (commit 22a3e3a) the whole clip as one window (``window=0``) took 0.50 s/frame
+#: against 0.62 for windows of 16, and fitted slightly worse (3.42 / 8.55 / 2.08 px); one LBFGS over
+#: a long clip also shares its iterations among all its frames, so windows stay the default.
 VIDEO_SCHEDULE_DEFAULT = {"schedule": "sequence", "window": 16, "iterations": 60}
 
 
