@@ -226,3 +226,44 @@ def test_penalty_over_per_element_pairs_is_each_element_alone(body_model, term, 
         gi, = torch.autograd.grad(alone, vi)
         assert torch.equal(batched[i], alone) and torch.equal(grad[i], gi)
     assert float(batched[1].detach()) == 0.0 and float(batched[0].detach()) > 0
+
+
+def test_fit_reuses_a_detection_only_for_the_same_variables(body_model, term):
+    """The fit's detection (_Fitter._detect): a frame whose variables are exactly those of its last
+    detection, or of its sign's previous frame's, keeps those pairs; a frame whose variables
+    changed at all is detected again and gets what a fresh detection of its vertices gives."""
+    from types import SimpleNamespace
+
+    from dexavatar.fitting.fit import _Fitter
+    from dexavatar.fitting.methods import WEIGHT_KEYS, load_method
+
+    weights = {k: 0.0 for k in WEIGHT_KEYS} | {"data": [1.0], "collision": [1.0]}
+    method = load_method("dexavatar", body_prior="", hand_prior="", temporal=False, one_handed="off", weights=weights)
+    fitter = _Fitter(method, body_model, {"body": None, "hand": None}, False)
+    p0, p1 = demo_pose("t_pose", body_model), demo_pose("hand_through_chest", body_model)
+    p = {k: torch.cat([p0[k], p1[k]]) for k in p0}
+    v = {"body": p["body_pose"].clone(), "left": p["left_hand_pose"].clone(), "right": p["right_hand_pose"].clone(),
+         "global_orient": p.get("global_orient", torch.zeros(2, 3)).clone(), "transl": torch.zeros(2, 3),
+         "betas": torch.zeros(2, 10)}
+
+    def fresh(v):
+        out = body_model(global_orient=v["global_orient"], body_pose=v["body"], left_hand_pose=v["left"],
+                         right_hand_pose=v["right"], betas=v["betas"], transl=v["transl"])
+        return term.detect(out.vertices)
+
+    with torch.no_grad():
+        first = fitter._detect(v, SimpleNamespace(rows=[(0, 0), (1, 0)]))
+        assert fitter.detections == {"run": 2, "reused": 0}
+        assert len(first[0]) == 0 and len(first[1]) > 20
+        assert all(np.array_equal(a, b) for a, b in zip(first, fresh(v)))
+        # the next frame starts where frame 0 was detected: both reuse its pairs
+        again = fitter._detect(v, SimpleNamespace(rows=[(0, 1), (1, 1)]))
+        assert fitter.detections == {"run": 2, "reused": 2} and again[1] is first[1]
+        moved = {k: x.clone() for k, x in v.items()}
+        moved["body"][1, 15] += 1e-4  # the second frame's elbow moves a little: detected again
+        got = fitter._detect(moved, SimpleNamespace(rows=[(0, 1), (1, 1)]))
+        assert fitter.detections == {"run": 3, "reused": 3}
+        assert all(np.array_equal(a, b) for a, b in zip(got, fresh(moved))) and got[1] is not first[1]
+        moved["body"][1] += 0.15
+        got = fitter._detect(moved, SimpleNamespace(rows=[(0, 1), (1, 1)]))
+        assert all(np.array_equal(a, b) for a, b in zip(got, fresh(moved))) and not np.array_equal(got[1], first[1])

@@ -66,6 +66,25 @@ class KinematicLevels(NamedTuple):
     parent: torch.Tensor   # (J - 1,) the parents of joints 1..J-1
 
 
+def _skin(weights: torch.Tensor, A: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Linear blend skinning: the rest vertices ``v`` (N, V, 3) moved by the joints' rigid
+    transforms ``A`` (N, J, 4, 4) blended with ``weights`` (V, J) -> (N, V, 3).
+
+    Blends only the 3 x 4 ``[R | t]`` part of each transform, as one batched matrix product
+    whose result is already laid out (N, V, 3, 4) (an ``einsum`` over the whole 4 x 4, the kit's
+    skinning before, permuted a (N, V, 4, 4) copy out of its product). Measured (one thread,
+    batch 16, open model, 13,718 vertices; medians of 3 alternating runs on the shared 2-core test
+    VM): a full-mesh forward 69 -> 30 ms, forward + backward 145 -> 74 ms; forward + backward of a
+    1,050-vertex subset 12.9 -> 11.8 ms. The fits are bit-identical (DexAvatar and SMPLify-X, 8
+    signs x 3 frames: parameters and vertices). A sparse blend over the non-zero weights only (1.8
+    of 55 a vertex on the open model, at most 7) was slower: torch's gather and ``index_add`` on the
+    CPU cost more than the dense product they replace.
+    """
+    A34 = A[..., :3, :].reshape(*A.shape[:2], 12)  # (N, J, 12): [R | t] row-major
+    T = torch.matmul(weights, A34).reshape(A.shape[0], weights.shape[0], 3, 4)  # (N, V, 3, 4)
+    return torch.einsum("nvab,nvb->nva", T[..., :3], v) + T[..., 3]
+
+
 def kinematic_levels(parents) -> KinematicLevels:
     """Group the joints of ``parents (J,)`` (root first; any value at 0) by tree depth."""
     p = [int(x) for x in torch.as_tensor(parents).tolist()]
@@ -234,8 +253,7 @@ class BodyModel(torch.nn.Module):
             feature = (rot[:, 1:] - eye).reshape(n, -1)
             v_shaped = v_shaped + (feature @ posedirs).reshape(n, -1, 3)
         J_posed, A = rigid_transforms(rot, J, self._tree)
-        T = torch.einsum("vj,njab->nvab", weights, A)  # (N, V or L, 4, 4)
-        verts = torch.einsum("nvab,nvb->nva", T[..., :3, :3], v_shaped) + T[..., :3, 3]
+        verts = _skin(weights, A, v_shaped)
         if transl is not None:
             t = torch.as_tensor(transl, dtype=pose.dtype, device=pose.device).reshape(n, 1, 3)
             verts, J_posed = verts + t, J_posed + t

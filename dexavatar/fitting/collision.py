@@ -21,10 +21,13 @@ in any pose, are skipped, and so is a part against itself (no finger-finger or w
 collisions; self-contact within a hand is not penalised). Triangle pairs sharing a vertex are
 dropped. Part pairs whose axis-aligned bounding boxes do not overlap are skipped before any BVH is
 built; the others are cropped to the triangles touching the overlap of the two boxes, each crop
-then to the box of the other, and only the crops get a BVH (python-fcl has no refit, so trees are
-rebuilt each call; the crops are small). Measured on 384 meshes a DexAvatar fit detected on (open
-model, one thread, idle): 4.4 ms a mesh, 1.7 trees of about 400 triangles built per mesh (before
-the second crop: 4.8 ms, 2.9 trees).
+then to the boxes of 16 runs of the other crop's triangles (sorted along their widest axis), and
+only the crops get a BVH (python-fcl has no refit, so trees are rebuilt each call; the crops are
+small). No crop drops a triangle that meets one of the other part's, so the pairs are those of the
+whole parts. Measured on 200 meshes a DexAvatar fit detected on (open model, one thread, the
+shared 2-core test VM, A/B in one session): 6.6 ms a mesh, 1.7 trees and 550 triangles built per
+mesh; cropping each crop to the other's whole box instead of the runs' boxes: 11.3 ms, 1.9 trees,
+1,030 triangles (the pairs identical on every mesh).
 
 Known limit of the penalty: it is local to the detected pairs (the triangles crossing the other
 surface), like SMPLify-X's, so with re-detection it measures the crossing region, not the volume
@@ -118,7 +121,7 @@ def _bvh(v: np.ndarray, f: np.ndarray):
     v = np.ascontiguousarray(v[used])
     f = np.ascontiguousarray(f.reshape(-1, 3).astype(np.int32))
     m = fcl.BVHModel()
-    m.beginModel(len(v), len(f))
+    m.beginModel(len(f), len(v))  # (triangles, vertices)
     m.addSubModel(v, f)
     m.endModel()
     return fcl.CollisionObject(m, fcl.Transform())
@@ -150,6 +153,21 @@ def _touching(lo: np.ndarray, hi: np.ndarray, box_lo: np.ndarray, box_hi: np.nda
     """Which boxes ``(n, 3)`` lo / hi touch the box ``box_lo`` / ``box_hi`` ``(3,)``: (n,) bool."""
     return ((lo[:, 0] <= box_hi[0]) & (lo[:, 1] <= box_hi[1]) & (lo[:, 2] <= box_hi[2])
             & (hi[:, 0] >= box_lo[0]) & (hi[:, 1] >= box_lo[1]) & (hi[:, 2] >= box_lo[2]))
+
+
+def _chunk_boxes(lo: np.ndarray, hi: np.ndarray, chunks: int = 16) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes ``(k, 3)`` lo / hi of up to ``chunks`` runs of the triangles' boxes ``lo`` / ``hi``
+    ``(n, 3)``, the triangles ordered along the axis their centres spread most on (a one-level
+    bounding-volume split: every triangle box lies inside its run's box)."""
+    c = lo + hi
+    order = np.argsort(c[:, int(np.argmax(c.max(axis=0) - c.min(axis=0)))], kind="stable")
+    starts = np.arange(0, len(order), max(1, -(-len(order) // chunks)))
+    return np.minimum.reduceat(lo[order], starts, axis=0), np.maximum.reduceat(hi[order], starts, axis=0)
+
+
+def _touching_any(lo: np.ndarray, hi: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray:
+    """Which boxes ``(n, 3)`` lo / hi touch any of the boxes ``(k, 3)`` box_lo / box_hi: (n,) bool."""
+    return ((lo[:, None, :] <= box_hi[None]) & (hi[:, None, :] >= box_lo[None])).all(axis=-1).any(axis=1)
 
 
 def find_collisions(vertices, faces, face_labels=None, candidate_pairs=None,
@@ -217,18 +235,21 @@ def _find_collisions(vertices, F: np.ndarray, index: tuple, candidate_pairs, max
             keep = _touching(l, h, blo, bhi)
             sub.append(tris[g][keep])
             lh.append((l[keep], h[keep]))
-        # then each crop to the box of the other crop (a triangle outside it meets none of the
-        # other's triangles): about a third fewer triangles to build trees of, the same pairs
+        # then each crop to the boxes of chunks of the other crop's triangles (a triangle touching
+        # none of them meets none of the other's triangles): fewer triangles to build trees of, the
+        # same pairs
         for k in (0, 1):
             if len(sub[0]) == 0 or len(sub[1]) == 0:
                 break
             (l, h), (lo_, hi_) = lh[k], lh[1 - k]
-            keep = _touching(l, h, lo_.min(axis=0), hi_.max(axis=0))
+            keep = _touching_any(l, h, *_chunk_boxes(lo_, hi_))
             sub[k], lh[k] = sub[k][keep], (l[keep], h[keep])
         if len(sub[0]) == 0 or len(sub[1]) == 0:
             continue
         oa, ob = (_bvh(v, F[ii].astype(np.int32)) for ii in sub)
-        req = fcl.CollisionRequest(num_max_contacts=max_contacts, enable_contact=True)
+        # enable_contact=False: fcl still reports the colliding triangles (b1, b2) of each contact, without
+        # computing contact points and depths, which the penalty does not use (same pairs, ~5 % faster)
+        req = fcl.CollisionRequest(num_max_contacts=max_contacts, enable_contact=False)
         res = fcl.CollisionResult()
         if fcl.collide(oa, ob, req, res) == 0:
             continue
