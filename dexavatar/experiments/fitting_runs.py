@@ -162,8 +162,8 @@ def evaluate_results(results, source: EvalSource, model):
 #: of workers, so every scheduler fits the same batches and gives the same numbers. 16 (was 8,
 #: issue 13): a batch's LBFGS runs the same iterations whatever its size, so a bigger batch costs
 #: little more per evaluation; measured at dda4a08 (the shipped priors of then), DexAvatar on 8 vs
-#: 16 signs x 6 frames, 1 thread, idle: 0.33 vs 0.19 s/frame. Two workers still have units enough: every preset is one (quick set: 16
-#: signs). The frame-after-frame schedule batches frame t of every sign of the chunk, and torch's
+#: 16 signs x 6 frames, 1 thread, idle: 0.33 vs 0.19 s/frame. Two workers still have units enough:
+#: every preset is one (quick set: 16 signs). The frame-after-frame schedule batches frame t of every sign of the chunk, and torch's
 #: LBFGS steps on their summed loss, so the chunk size changes the numbers a little (quick set,
 #: paired over signs, 16 - 8 in mm: UBody(-F) +0.04 [-0.33, +0.38], LHand +0.09 [+0.02, +0.16],
 #: RHand +0.18 [+0.07, +0.29]; rounding changes alone moved RHand by +0.29 [+0.05, +0.53]).

@@ -612,8 +612,7 @@ class _Fitter:
         for i, (s, t) in enumerate(b.rows):
             for key in ((s, t), (s, t - 1)):
                 hit = self._detected.get(key)
-                same = hit is not None and hit[0].keys() == v.keys()
-                if same and all(torch.equal(hit[0][k], x[i]) for k, x in v.items()):
+                if hit is not None and all(torch.equal(hit[0][k], x[i]) for k, x in v.items()):
                     out[i] = hit[1]
                     break
             else:
@@ -624,12 +623,10 @@ class _Fitter:
                                                     "right_hand_pose")}).vertices
             for i, pairs in zip(need, self.pen.detect(verts[need])):
                 out[i] = pairs
-        for i, (s, t) in enumerate(b.rows):
-            if i in need or self._detected.get((s, t)) is None:
-                self._detected[(s, t)] = ({k: x[i].detach().clone() for k, x in v.items()}, out[i])
         keep = {r for s, t in b.rows for r in ((s, t), (s, t - 1))}  # only what a later call can reuse
-        for key in [k for k in self._detected if k not in keep]:
-            del self._detected[key]
+        self._detected = {k: x for k, x in self._detected.items() if k in keep}
+        for i, row in enumerate(b.rows):
+            self._detected[row] = ({k: x[i].detach().clone() for k, x in v.items()}, out[i])
         self.detections["run"] += len(need)
         self.detections["reused"] += len(b.rows) - len(need)
         return out

@@ -50,9 +50,10 @@ def main() -> None:
         if sorted(old.files) != sorted(out):
             print(f"different contents: {sorted(set(old.files) ^ set(out))[:5]} ...")
             return
-        diff = {k: float(np.abs(out[k].astype(np.float64) - old[k]).max()) for k in out if not np.array_equal(out[k], old[k])}
-        print(f"{len(diff)} of {len(out)} arrays differ from {args.compare}"
-              + (f"; largest difference {max(diff.values()):.3g} ({max(diff, key=diff.get)})" if diff else " (bit-identical)"))
+        diff = {k: float(np.abs(out[k].astype(np.float64) - old[k]).max())
+                for k in out if not np.array_equal(out[k], old[k])}
+        worst = f"; largest difference {max(diff.values()):.3g} ({max(diff, key=diff.get)})" if diff else " (bit-identical)"
+        print(f"{len(diff)} of {len(out)} arrays differ from {args.compare}{worst}")
 
 
 if __name__ == "__main__":
