@@ -326,3 +326,40 @@ def test_mano_frames_need_a_relaxed_hand(body_model64):
         hand_frames(body_model64, "smplx")
     with pytest.raises(ValueError, match=r"\(15, 3\)"):
         hand_frames(body_model64, "mano", relaxed=np.zeros((4, 3)))
+
+
+def test_angles_from_matrices_match_the_axis_angle_route(body_model):
+    """body_rotmat_to_angles / hands_rotmat_to_angles (the fit's route, angles read off the
+    matrices) give the angles of body_pose_to_angles / hands_pose_to_angles (roma's route) on
+    random poses, and the biomech losses agree whichever route they take."""
+    import roma
+
+    from dexavatar.anatomy import (
+        body_frames,
+        body_pose_to_angles,
+        body_rotmat_to_angles,
+        hand_frames,
+        hands_pose_to_angles,
+        hands_rotmat_to_angles,
+    )
+    from dexavatar.fitting.objective import body_biomech_loss, hands_biomech_loss
+
+    g = torch.Generator().manual_seed(11)
+    fb, fh = body_frames(body_model), hand_frames(body_model)
+    body = (0.8 * torch.randn(64, 21, 3, generator=g)).double()
+    left, right = (0.6 * torch.randn(2, 64, 15, 3, generator=g)).double()
+    # 1e-4 degrees: the frames are float32 (orthonormal to ~1e-7), so F^T R F is a rotation only to
+    # that precision, and the two routes read such a matrix differently in the last digits
+    a = body_rotmat_to_angles(roma.rotvec_to_rotmat(body), fb)
+    assert a.shape == (64, 6, 3) and (a - body_pose_to_angles(body, fb)).abs().max() < 1e-4
+    h = hands_rotmat_to_angles(roma.rotvec_to_rotmat(left), roma.rotvec_to_rotmat(right), fh)
+    assert h.shape == (2, 64, 15, 3) and (h - hands_pose_to_angles(left, right, fh)).abs().max() < 1e-4
+    for mode in ("squared", "linear_mean"):
+        lb = body_biomech_loss(body, fb, mode=mode)
+        assert float(lb.sum()) > 0
+        assert torch.allclose(lb, body_biomech_loss(None, fb, mode=mode, rotmat=roma.rotvec_to_rotmat(body)), atol=1e-6)
+        lh = hands_biomech_loss(left, right, fh, mode=mode)
+        R = (roma.rotvec_to_rotmat(left), roma.rotvec_to_rotmat(right))
+        assert torch.allclose(lh, hands_biomech_loss(None, None, fh, mode=mode, rotmats=R), atol=1e-6)
+    with pytest.raises(ValueError, match="21, 3, 3"):
+        body_rotmat_to_angles(torch.eye(3).expand(2, 20, 3, 3), fb)

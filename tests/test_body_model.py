@@ -307,3 +307,28 @@ def test_vertex_subset_rows_are_reused_but_never_stale(open_model_path):
     assert_close(model(**p, vertices=a).vertices, moved[:, a], atol=1e-6, what="after the in-place change")
     m64 = model.double()
     assert m64(**{k: v.double() for k, v in p.items()}, vertices=b).vertices.dtype == torch.float64
+
+
+def test_rotation_matrices_in_place_of_axis_angle(body_model):
+    """``rotmats`` gives the layer the poses' matrices: the same mesh as their axis-angle
+    (to float rounding), any subset of parts, gradients through the matrices; a bad name or
+    shape is refused by name."""
+    import roma
+
+    g = torch.Generator().manual_seed(3)
+    p = {"global_orient": 0.3 * torch.randn(2, 3, generator=g), "body_pose": 0.4 * torch.randn(2, 21, 3, generator=g),
+         "left_hand_pose": 0.3 * torch.randn(2, 15, 3, generator=g), "right_hand_pose": 0.3 * torch.randn(2, 15, 3, generator=g),
+         "transl": torch.randn(2, 3, generator=g)}
+    ref = body_model(**p)
+    for keys in (["body_pose"], ["left_hand_pose", "right_hand_pose"], ["body_pose", "left_hand_pose", "right_hand_pose"]):
+        R = {k: roma.rotvec_to_rotmat(p[k]) for k in keys}
+        out = body_model(**{k: x for k, x in p.items() if k not in keys}, rotmats=R)
+        assert (out.vertices - ref.vertices).abs().max() < 1e-5
+        assert (out.keypoints - ref.keypoints).abs().max() < 1e-5
+    R = roma.rotvec_to_rotmat(p["body_pose"]).requires_grad_(True)
+    body_model(global_orient=p["global_orient"], rotmats={"body_pose": R}, vertices=False).keypoints.sum().backward()
+    assert torch.isfinite(R.grad).all() and R.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="unknown pose parameters"):
+        body_model(global_orient=p["global_orient"], rotmats={"bodypose": R.detach()})
+    with pytest.raises(ValueError, match="rotmats\\['body_pose'\\]"):
+        body_model(global_orient=p["global_orient"], rotmats={"body_pose": R.detach()[:, :20]})

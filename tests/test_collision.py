@@ -267,3 +267,30 @@ def test_fit_reuses_a_detection_only_for_the_same_variables(body_model, term):
         moved["body"][1] += 0.15
         got = fitter._detect(moved, SimpleNamespace(rows=[(0, 1), (1, 1)]))
         assert all(np.array_equal(a, b) for a, b in zip(got, fresh(moved))) and not np.array_equal(got[1], first[1])
+
+
+def _batch_of_poses(body_model, n: int = 6):
+    g = torch.Generator().manual_seed(5)
+    p = demo_pose("hand_through_chest", body_model)
+    poses = torch.cat([p["body_pose"]] + [p["body_pose"] + 0.1 * torch.randn(1, 21, 3, generator=g) for _ in range(n - 1)])
+    return body_model(body_pose=poses).vertices
+
+
+def test_indexed_pairs_give_the_same_penalty(body_model, term):
+    """penetration_loss on a PairIndex made once equals the penalty indexed at the call, value and
+    gradient (the fit indexes the pairs once per detection)."""
+    from dexavatar.fitting.collision import index_pairs
+
+    v = _batch_of_poses(body_model, 3).detach()
+    pairs = term.detect(v)
+    faces = body_model.faces.numpy()
+    for reduction in ("sum", "mean"):
+        x1, x2 = v.clone().requires_grad_(True), v.clone().requires_grad_(True)
+        l1 = penetration_loss(x1, faces, pairs, reduction=reduction)
+        l2 = penetration_loss(x2, None, index_pairs(faces, pairs, *v.shape[:2]), reduction=reduction)
+        assert torch.equal(l1, l2) and float(l1.detach().sum()) > 0
+        l1.sum().backward()
+        l2.sum().backward()
+        assert torch.equal(x1.grad, x2.grad)
+    with pytest.raises(ValueError, match="indexed for"):
+        penetration_loss(v[:2], None, index_pairs(faces, pairs, *v.shape[:2]))

@@ -98,6 +98,10 @@ def test_one_hand_network_for_both_hands():
     assert_close(left_out["pose"], mirror_hand_pose(right_out["pose"]), what="left decode = mirrored right")
     assert_close(left_out["rotmat"], roma.rotvec_to_rotmat(left_out["pose"]), atol=1e-8, what="left rotmat")
     assert_close(mirror_rotmat(mirror_rotmat(right_out["rotmat"])), right_out["rotmat"], what="mirror twice")
+    both = model.decode_hands(z, z[:3])  # one pass of the network for both hands (the fit's)
+    assert_close(both["left"], left_out["rotmat"], what="decode_hands left")
+    assert_close(both["right"], right_out["rotmat"][:3], what="decode_hands right")
+    assert "pose" not in model.decode(z, rotvec=False)
     with pytest.raises(ValueError, match="side"):
         model.encode_hand(left, "middle")
     with pytest.raises(ValueError, match="15-joint"):

@@ -21,10 +21,12 @@ from dexavatar.anatomy.frames import (
     body_angles_to_pose,
     body_frames,
     body_pose_to_angles,
+    body_rotmat_to_angles,
     hand_angles_to_pose,
     hand_frames,
     hand_pose_to_angles,
     hands_pose_to_angles,
+    hands_rotmat_to_angles,
     mirror_body_angles,
     mirror_hand_pose,
 )
@@ -43,7 +45,8 @@ from dexavatar.anatomy.limits import (
 __all__ = [
     "BODY_AXES", "ARM_JOINT_NAMES", "HAND_AXES", "HAND_JOINTS", "BodyFrames", "HandFrames",
     "body_frames", "hand_frames", "body_pose_to_angles", "body_angles_to_pose",
-    "hand_pose_to_angles", "hands_pose_to_angles", "hand_angles_to_pose", "mirror_hand_pose", "mirror_body_angles",
+    "hand_pose_to_angles", "hands_pose_to_angles", "hand_angles_to_pose", "body_rotmat_to_angles",
+    "hands_rotmat_to_angles", "mirror_hand_pose", "mirror_body_angles",
     "JointLimits", "load_body_limits", "load_hand_limits", "limit_tables", "violations",
     "biomech_penalty", "effective_bounds", "alternative_euler", "closest_euler", "BodyFilterResult", "filter_body",
     "filter_precision_recall", "HandRectifyResult", "rectify_hands", "rotation_distance_deg",

@@ -60,7 +60,7 @@ __all__ = [
     "ARM_JOINT_NAMES", "BODY_AXES", "HAND_JOINTS", "HAND_AXES", "SIDES",
     "BodyFrames", "HandFrames", "body_frames", "hand_frames",
     "body_pose_to_angles", "body_angles_to_pose", "hand_pose_to_angles", "hands_pose_to_angles",
-    "hand_angles_to_pose",
+    "hand_angles_to_pose", "body_rotmat_to_angles", "hands_rotmat_to_angles",
     "mirror_hand_pose", "mirror_body_angles",
 ]
 
@@ -240,6 +240,24 @@ def _to_anatomical(rotvec: torch.Tensor, F: torch.Tensor) -> torch.Tensor:
     return roma.rotmat_to_euler("XYZ", F.transpose(-1, -2) @ R @ F, degrees=True)
 
 
+def _euler_xyz_deg(R: torch.Tensor) -> torch.Tensor:
+    """Rotation matrices ``(..., 3, 3)`` -> intrinsic XYZ Euler degrees ``(..., 3)`` (the canonical
+    triple, middle angle in [-90, 90]), read off the matrix: ``R = Rx(a) Ry(b) Rz(c)`` has
+    ``R02 = sin b``, ``(R12, R22) = cos b (-sin a, cos a)``, ``(R01, R00) = cos b (-sin c, cos c)``.
+
+    The same angles as ``roma.rotmat_to_euler("XYZ", R, degrees=True)`` (2.9e-12 degrees apart
+    at most in float64 on 1e5 random rotations) in six tensor operations instead of roma's
+    quaternion route, and closer to the float64 angles in float32 (2.2e-5 degrees at most,
+    roma's 2.4e-3). For the fit's bio-mechanical terms, evaluated hundreds of times on small
+    batches; :func:`_to_anatomical` keeps roma's route, whose last bits the embedded corpora
+    (and the shipped priors' data hashes) were built with.
+    """
+    a = torch.atan2(-R[..., 1, 2], R[..., 2, 2])
+    b = torch.atan2(R[..., 0, 2], torch.hypot(R[..., 0, 0], R[..., 0, 1]))
+    c = torch.atan2(-R[..., 0, 1], R[..., 0, 0])
+    return torch.rad2deg(torch.stack([a, b, c], dim=-1))
+
+
 def _from_anatomical(angles: torch.Tensor, F: torch.Tensor) -> torch.Tensor:
     R = roma.euler_to_rotmat("XYZ", angles, degrees=True)
     F = F.to(R.dtype)
@@ -301,6 +319,27 @@ def hands_pose_to_angles(left_pose, right_pose, frames: HandFrames) -> torch.Ten
     F = frames.rotations.reshape(2, *([1] * (pose.ndim - 3)), 15, 3, 3)
     angles = _to_anatomical(pose, F)
     mirror = torch.stack([_MIRROR, torch.ones(3)]).to(angles).reshape(2, *([1] * (pose.ndim - 2)), 3)
+    return angles * mirror
+
+
+def body_rotmat_to_angles(body_rotmat: torch.Tensor, frames: BodyFrames) -> torch.Tensor:
+    """``body_rotmat (..., 21, 3, 3)`` local rotations -> ``(..., 6, 3)`` XYZ Euler degrees of
+    :data:`ARM_JOINT_NAMES` (:func:`body_pose_to_angles` from matrices, :func:`_euler_xyz_deg`)."""
+    if body_rotmat.shape[-3:] != (21, 3, 3):
+        raise ValueError(f"body rotation matrices must have shape (..., 21, 3, 3), got {tuple(body_rotmat.shape)}")
+    F = frames.rotations.to(body_rotmat.dtype)
+    return _euler_xyz_deg(F.transpose(-1, -2) @ body_rotmat[..., _BODY_IDX, :, :] @ F)
+
+
+def hands_rotmat_to_angles(left_rotmat: torch.Tensor, right_rotmat: torch.Tensor, frames: HandFrames) -> torch.Tensor:
+    """Both hands' local rotations ``(..., 15, 3, 3)`` -> ``(2, ..., 15, 3)`` (twist, splay, bend)
+    degrees, left then right (:func:`hands_pose_to_angles` from matrices, :func:`_euler_xyz_deg`)."""
+    R = torch.stack([left_rotmat, right_rotmat])
+    if R.shape[-3:] != (15, 3, 3):
+        raise ValueError(f"hand rotation matrices must have shape (..., 15, 3, 3), got {tuple(R.shape[1:])}")
+    F = frames.rotations.to(R.dtype).reshape(2, *([1] * (R.ndim - 4)), 15, 3, 3)
+    angles = _euler_xyz_deg(F.transpose(-1, -2) @ R @ F)
+    mirror = torch.stack([_MIRROR, torch.ones(3)]).to(angles).reshape(2, *([1] * (R.ndim - 3)), 3)
     return angles * mirror
 
 

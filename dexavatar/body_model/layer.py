@@ -206,13 +206,18 @@ class BodyModel(torch.nn.Module):
 
     def forward(self, global_orient=None, body_pose=None, jaw_pose=None, leye_pose=None,
                 reye_pose=None, left_hand_pose=None, right_hand_pose=None, betas=None,
-                expression=None, transl=None, vertices=True) -> BodyOutput:
+                expression=None, transl=None, vertices=True, rotmats=None) -> BodyOutput:
         """Pose and shape the model (parameters as in the module doc).
 
         ``vertices=False`` skins only the landmark vertices: ``joints`` and ``keypoints`` are
         the same, ``vertices`` is None, and it costs a fraction of a full forward (for losses
         on keypoints only). ``vertices=ids`` (a LongTensor (K,)) skins only those vertices:
         ``vertices`` is then (B, K, 3) (e.g. a hand region, or a subsample for a mesh loss).
+
+        ``rotmats``: rotation matrices of some pose parameters, ``{name: (B, J, 3, 3)}`` (names
+        of :data:`POSE_KEYS`), used instead of their axis-angle values (which may then be
+        omitted). For callers that hold the matrices already (a prior's decoder outputs them):
+        converting them to axis-angle and back costs a fit two conversions a joint per evaluation.
         """
         params = dict(global_orient=global_orient, body_pose=body_pose, jaw_pose=jaw_pose,
                       leye_pose=leye_pose, reye_pose=reye_pose, left_hand_pose=left_hand_pose,
@@ -247,7 +252,7 @@ class BodyModel(torch.nn.Module):
             J = vertices2joints(self.J_regressor, v_shaped)  # (N, 55, 3)
         else:
             J = self.J_template + blend_shapes(coeffs, self.J_dirs)
-        rot = roma.rotvec_to_rotmat(pose)  # (N, 55, 3, 3)
+        rot = self._rotations(pose, rotmats)  # (N, 55, 3, 3)
         if self.posedirs is not None:
             eye = torch.eye(3, dtype=pose.dtype, device=pose.device)
             feature = (rot[:, 1:] - eye).reshape(n, -1)
@@ -270,6 +275,29 @@ class BodyModel(torch.nn.Module):
             joints=J_posed.reshape(*shape, NUM_JOINTS, 3),
             keypoints=keypoints.reshape(*shape, -1, 3),
         )
+
+    @staticmethod
+    def _rotations(pose: torch.Tensor, rotmats: dict | None) -> torch.Tensor:
+        """``pose (N, 55, 3)`` axis-angle -> ``(N, 55, 3, 3)``, the parts in ``rotmats`` taken as given."""
+        if not rotmats:
+            return roma.rotvec_to_rotmat(pose)
+        unknown = sorted(set(rotmats) - set(POSE_KEYS))
+        if unknown:
+            raise ValueError(f"rotmats: unknown pose parameters {unknown}; use names of {sorted(POSE_KEYS)}")
+        n = pose.shape[0]
+        rest = [j for key, (count, start) in POSE_KEYS.items() if key not in rotmats for j in range(start, start + count)]
+        converted = roma.rotvec_to_rotmat(pose[:, rest]) if rest else None  # one call for every axis-angle part
+        parts, used = [], 0
+        for key, (count, _start) in POSE_KEYS.items():  # joint order
+            if key in rotmats:
+                R = torch.as_tensor(rotmats[key], dtype=pose.dtype, device=pose.device)
+                if R.numel() != n * count * 9:
+                    raise ValueError(f"rotmats[{key!r}] has shape {tuple(R.shape)}; expected ({n}, {count}, 3, 3)")
+                parts.append(R.reshape(n, count, 3, 3))
+            else:
+                parts.append(converted[:, used:used + count])
+                used += count
+        return torch.cat(parts, dim=1)
 
     def _rows(self, ids: torch.Tensor | None, landmarks_only: bool) -> tuple:
         """The template, shape directions, pose directions and skinning weights of the vertices

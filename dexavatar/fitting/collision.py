@@ -35,6 +35,8 @@ of the intrusion; it is zero for a part entirely inside another (no crossing tri
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import torch
 
@@ -42,7 +44,7 @@ from dexavatar.body_model.skeleton import JOINT_NAMES, joint_index
 
 __all__ = [
     "BODY_PARTS", "ADJACENT_PARTS", "face_parts", "part_pairs", "find_collisions",
-    "penetration_loss", "PenetrationTerm",
+    "penetration_loss", "index_pairs", "PairIndex", "PenetrationTerm",
 ]
 
 _LH = list(range(25, 40))
@@ -292,6 +294,43 @@ def _one_way(p: torch.Tensor, q: torch.Tensor, max_depth: float | None, margin: 
     return torch.where(keep, depth, torch.zeros_like(depth))
 
 
+class PairIndex(NamedTuple):
+    """The gathers of :func:`penetration_loss` for fixed pairs (:func:`index_pairs`): a fit
+    detects every few evaluations and evaluates the penalty at each, on the same pairs.
+
+    ``a`` / ``b`` ``(P, 3)``: the flat vertex ids (``element * V + vertex``) of each pair's two
+    triangles; ``scatter (6P,)``: ``a`` then ``b`` flattened (where each depth is scattered);
+    ``count (B,)``: each element's distinct pair vertices (the "mean" reduction); ``batch``,
+    ``num_vertices``: the ``B``, ``V`` it was made for."""
+
+    a: torch.Tensor
+    b: torch.Tensor
+    scatter: torch.Tensor
+    count: torch.Tensor
+    batch: int
+    num_vertices: int
+
+
+def index_pairs(faces, pairs, batch: int, num_vertices: int) -> PairIndex:
+    """:class:`PairIndex` of ``pairs`` (one ``(P, 2)`` array of triangle ids shared by the ``batch``
+    elements, or a list of ``batch`` such arrays) on meshes of ``num_vertices`` with ``faces``."""
+    F = torch.as_tensor(_np(faces, np.int64))
+    if isinstance(pairs, (list, tuple)):
+        if len(pairs) != batch:
+            raise ValueError(f"{len(pairs)} pair arrays for a batch of {batch}")
+        prs = [torch.as_tensor(_np(p, np.int64)).reshape(-1, 2) for p in pairs]
+    else:
+        prs = [torch.as_tensor(_np(pairs, np.int64)).reshape(-1, 2)] * batch
+    elem = torch.cat([torch.full((len(p),), i, dtype=torch.long) for i, p in enumerate(prs)])
+    pr = torch.cat(prs)
+    offset = (elem * num_vertices)[:, None]
+    a, b = F[pr[:, 0]] + offset, F[pr[:, 1]] + offset
+    scatter = torch.cat([a.reshape(-1), b.reshape(-1)])
+    seen = torch.zeros(batch * num_vertices, dtype=torch.bool)
+    seen[scatter] = True
+    return PairIndex(a, b, scatter, seen.reshape(batch, num_vertices).sum(-1), batch, num_vertices)
+
+
 def penetration_loss(vertices: torch.Tensor, faces, pairs, max_depth: float | None = None,
                      margin: float = 0.5, reduction: str = "sum") -> torch.Tensor:
     """Bi-directional intrusion depth of colliding triangle pairs, ``(B,)``.
@@ -306,51 +345,35 @@ def penetration_loss(vertices: torch.Tensor, faces, pairs, max_depth: float | No
     normal and b's vertices back along it (and vice versa): the surfaces separate.
 
     ``vertices`` (B, V, 3) or (V, 3); ``pairs`` (P, 2) triangle ids (the same for every batch
-    element) or a list of B such arrays. Exactly zero
-    (with a zero gradient) when there are no pairs.
+    element), a list of B such arrays, or their :class:`PairIndex` (:func:`index_pairs`; then
+    ``faces`` is not used). Exactly zero (with a zero gradient) when there are no pairs.
     """
     squeeze = vertices.ndim == 2
     if squeeze:
         vertices = vertices[None]
     B, V = vertices.shape[:2]
-    F = torch.as_tensor(_np(faces, np.int64), device=vertices.device)
-    if isinstance(pairs, (list, tuple)):  # per element: one flat list of (element, pair)
-        if len(pairs) != B:
-            raise ValueError(f"{len(pairs)} pair arrays for a batch of {B}")
-        prs = [torch.as_tensor(_np(p, np.int64), device=vertices.device).reshape(-1, 2) for p in pairs]
-        elem = torch.cat([torch.full((len(p),), i, dtype=torch.long, device=vertices.device) for i, p in enumerate(prs)])
-        pr = torch.cat(prs)
-    else:
-        pr = torch.as_tensor(_np(pairs, np.int64), device=vertices.device).reshape(-1, 2)
-        elem = None
-    if pr.shape[0] == 0:
+    idx = pairs if isinstance(pairs, PairIndex) else index_pairs(faces, pairs, B, V)
+    if (idx.batch, idx.num_vertices) != (B, V):
+        raise ValueError(f"pairs indexed for {idx.batch} meshes of {idx.num_vertices} vertices, "
+                         f"vertices are {B} x {V}")
+    if idx.a.shape[0] == 0:
         out = (vertices * 0.0).sum(dim=(-1, -2))
         return out[0] if squeeze else out
-    ia, ib = F[pr[:, 0]], F[pr[:, 1]]  # (P, 3) vertex ids
-    if elem is None:  # the same pairs in every element: (B, P, 3, 3)
-        ta, tb = vertices[:, ia], vertices[:, ib]
-    else:             # each pair in its own element: (1, P, 3, 3)
-        ta, tb = vertices[elem[:, None], ia][None], vertices[elem[:, None], ib][None]
-    da = _one_way(ta, tb, max_depth, margin)  # depths of a's vertices behind b
-    db = _one_way(tb, ta, max_depth, margin)
+    flat = vertices.reshape(B * V, 3)
+    ta = flat.index_select(0, idx.a.reshape(-1)).reshape(1, -1, 3, 3)  # (1, P, 3, 3)
+    tb = flat.index_select(0, idx.b.reshape(-1)).reshape(1, -1, 3, 3)
+    # depths of a's vertices behind b, then of b's behind a: one pass over both directions
+    dep = _one_way(torch.cat([ta, tb], dim=1), torch.cat([tb, ta], dim=1), max_depth, margin).reshape(-1)
     # each intruding vertex counts once, with its largest depth over the pairs it is in
-    ids = torch.cat([ia.reshape(-1), ib.reshape(-1)])
-    dep = torch.cat([da.reshape(da.shape[0], -1), db.reshape(db.shape[0], -1)], dim=1)  # (B or 1, 6P)
-    if elem is None:
-        per_vertex = vertices.new_zeros(B, V).scatter_reduce(1, ids.expand(B, -1), dep, reduce="amax", include_self=True)
-    else:  # element e's vertex v at e * V + v
-        flat = torch.cat([elem.repeat_interleave(3), elem.repeat_interleave(3)]) * V + ids
-        per_vertex = vertices.new_zeros(B * V).scatter_reduce(0, flat, dep[0], reduce="amax",
-                                                              include_self=True).reshape(B, V)
+    per_vertex = vertices.new_zeros(B * V).scatter_reduce(0, idx.scatter, dep, reduce="amax",
+                                                          include_self=True).reshape(B, V)
     sq = per_vertex ** 2
     if reduction == "sum":
         out = sq.sum(-1)
-    elif elem is None:
-        out = sq.sum(-1) / torch.unique(ids).numel()
-    else:  # each element over its own intruding-candidate vertices
-        count = torch.zeros(B * V, dtype=torch.bool, device=vertices.device)
-        count[flat] = True
-        out = sq.sum(-1) / count.reshape(B, V).sum(-1).clamp(min=1)
+    elif reduction == "mean":  # each element over its own intruding-candidate vertices
+        out = sq.sum(-1) / idx.count.clamp(min=1).to(sq.dtype)
+    else:
+        raise ValueError(f"reduction must be 'sum' or 'mean', got {reduction!r}")
     return out[0] if squeeze else out
 
 

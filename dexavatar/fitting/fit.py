@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+import roma
 import torch
 
 from dexavatar import paths
@@ -62,7 +63,7 @@ from dexavatar.anatomy import (
 from dexavatar.anatomy.poses import demo_handshape_angles
 from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
 from dexavatar.camera import project
-from dexavatar.fitting.collision import PenetrationTerm, penetration_loss
+from dexavatar.fitting.collision import PenetrationTerm, index_pairs, penetration_loss
 from dexavatar.fitting.hand_decision import decide_hand, resolve
 from dexavatar.fitting.lbfgs import BatchedLBFGS
 from dexavatar.fitting.methods import Method, load_method
@@ -312,19 +313,42 @@ class _Fitter:
         return v
 
     def decode(self, v: dict) -> dict:
+        """The variables -> the model's parameters: ``global_orient``, ``transl``, ``betas``, the
+        poses ``body_pose (B, 21, 3)``, ``left_hand_pose`` / ``right_hand_pose (B, 15, 3)``
+        (axis-angle, for the init and temporal terms and the results) and ``rotmats``, the same
+        poses as rotation matrices ``{name: (B, J, 3, 3)}`` (for the body layer and the
+        bio-mechanical terms).
+
+        A prior's decoder gives matrices: all of them are converted to axis-angle in one call, and
+        the layer and the angles use the matrices themselves (converting them to axis-angle and
+        back, per part and per use, was a fifth of a DexAvatar evaluation's forward). The hands
+        share one pass of the hand prior's network. Poses without a prior are axis-angle variables,
+        converted to matrices once here."""
         bp, hp = self.priors["body"], self.priors["hand"]
         out = {"global_orient": v["global_orient"], "transl": v["transl"], "betas": v["betas"]}
-        out["body_pose"] = bp.decode(v["body"])["pose"] if bp is not None else v["body"]
-        for side in ("left", "right"):
-            out[f"{side}_hand_pose"] = hp.decode_hand(v[side], side)["pose"] if hp is not None else v[side]
+        R = {}
+        if bp is not None:
+            R["body_pose"] = bp.decode(v["body"], rotvec=False)["rotmat"]
+        if hp is not None:
+            h = hp.decode_hands(v["left"], v["right"])
+            R["left_hand_pose"], R["right_hand_pose"] = h["left"], h["right"]
+        if R:
+            aa = roma.rotmat_to_rotvec(torch.cat([r.reshape(-1, 3, 3) for r in R.values()]))
+            for k, part in zip(R, aa.split([r.shape[0] * r.shape[1] for r in R.values()])):
+                out[k] = part.reshape(*R[k].shape[:2], 3)
+        free = {"body_pose": v["body"]} if bp is None else {}
+        if hp is None:
+            free.update(left_hand_pose=v["left"], right_hand_pose=v["right"])
+        for k, x in free.items():
+            out[k], R[k] = x, roma.rotvec_to_rotmat(x)
+        out["rotmats"] = R
         return out
 
     # -- loss ------------------------------------------------------------------------------
     def terms(self, v: dict, b: _Batch, w: dict, pairs=None) -> tuple[dict, dict]:
         m = self.m
         p = self.decode(v)
-        out = self.model(global_orient=p["global_orient"], body_pose=p["body_pose"], left_hand_pose=p["left_hand_pose"],
-                         right_hand_pose=p["right_hand_pose"], betas=p["betas"], transl=p["transl"],
+        out = self.model(global_orient=p["global_orient"], betas=p["betas"], transl=p["transl"], rotmats=p["rotmats"],
                          vertices=pairs[0] if pairs is not None else False)
         uv = _project(out.keypoints, b.R, b.t, b.f, b.c)
         proj, valid = select(uv, COCO_WHOLEBODY)
@@ -360,15 +384,18 @@ class _Fitter:
             T["temporal"] = w["temporal"] * temporal_loss(bp_, ref, sigma=100.0)
         else:
             T["temporal"] = zero
-        T["body_biomech"] = (w["body_biomech"] * body_biomech_loss(bp_, self.fb, self.body_limits, mode=m.biomech_mode)
+        R = p["rotmats"]
+        T["body_biomech"] = (w["body_biomech"] * body_biomech_loss(None, self.fb, self.body_limits, mode=m.biomech_mode,
+                                                                   rotmat=R["body_pose"])
                              if w["body_biomech"] > 0 else zero)
-        T["hand_biomech"] = (w["hand_biomech"] * hands_biomech_loss(p["left_hand_pose"], p["right_hand_pose"], self.fh,
-                                                                    self.hand_limits, mode=m.biomech_mode)
+        T["hand_biomech"] = (w["hand_biomech"] * hands_biomech_loss(None, None, self.fh, self.hand_limits,
+                                                                    mode=m.biomech_mode,
+                                                                    rotmats=(R["left_hand_pose"], R["right_hand_pose"]))
                              if w["hand_biomech"] > 0 else zero)
         T["shape"] = (w["shape"] ** 2 * v["betas"].square().sum(-1)) if "betas" in m.free else zero
         if pairs is not None:
             unit = float(m.penetration["unit_m"])
-            T["collision"] = w["collision"] * penetration_loss(out.vertices, pairs[1], pairs[2]) / unit ** 2
+            T["collision"] = w["collision"] * penetration_loss(out.vertices, None, pairs[1]) / unit ** 2
         else:
             T["collision"] = zero
         T["total"] = sum(T[k] for k in FIT_TERMS if k != "total")
@@ -384,8 +411,7 @@ class _Fitter:
     def _torso_keypoints(self, v: dict, pts: torch.Tensor):
         """Model keypoints ``(B, P, 3)`` (world) of the COCO points ``pts`` for the variables ``v``."""
         p = self.decode(v)
-        out = self.model(global_orient=p["global_orient"], body_pose=p["body_pose"], left_hand_pose=p["left_hand_pose"],
-                         right_hand_pose=p["right_hand_pose"], betas=p["betas"], transl=p["transl"])
+        out = self.model(global_orient=p["global_orient"], betas=p["betas"], transl=p["transl"], rotmats=p["rotmats"])
         kp, valid = select(out.keypoints, COCO_WHOLEBODY)
         if not bool(np.all(valid[pts.numpy()])):
             raise ValueError(f"camera_init.points {pts.tolist()}: the model provides no keypoint for "
@@ -585,9 +611,10 @@ class _Fitter:
         return v
 
     def _local_pairs(self, pairs: list) -> tuple | None:
-        """Detected pairs (face ids, per element) -> the vertex subset they touch, those faces
-        renumbered into it and the pairs renumbered into those faces (the penalty then skins
-        only these vertices). None when nothing collides anywhere in the batch."""
+        """Detected pairs (face ids, per element) -> the vertex subset ``(K,)`` they touch and the
+        pairs' :class:`~dexavatar.fitting.collision.PairIndex` on the batch's subsets (the
+        penalty then skins only these vertices, and gathers them without re-indexing at every
+        evaluation). None when nothing collides anywhere in the batch."""
         nonempty = [p for p in pairs if len(p)]
         if not nonempty:
             return None
@@ -596,7 +623,7 @@ class _Fitter:
         ids = np.unique(faces[used_f].reshape(-1))
         local_faces = np.searchsorted(ids, faces[used_f])
         local_pairs = [np.searchsorted(used_f, p) if len(p) else np.zeros((0, 2), np.int64) for p in pairs]
-        return torch.as_tensor(ids), torch.as_tensor(local_faces), local_pairs
+        return torch.as_tensor(ids), index_pairs(local_faces, local_pairs, len(pairs), len(ids))
 
     def _detect(self, v: dict, b: _Batch) -> list:
         """Colliding triangle pairs ``(P, 2)`` of every batch element on the variables ``v``.
@@ -619,8 +646,7 @@ class _Fitter:
                 need.append(i)
         if need:
             p = self.decode(v)
-            verts = self.model(**{k: p[k] for k in ("global_orient", "transl", "betas", "body_pose", "left_hand_pose",
-                                                    "right_hand_pose")}).vertices
+            verts = self.model(**{k: p[k] for k in ("global_orient", "transl", "betas", "rotmats")}).vertices
             for i, pairs in zip(need, self.pen.detect(verts[need])):
                 out[i] = pairs
         keep = {r for s, t in b.rows for r in ((s, t), (s, t - 1))}  # only what a later call can reuse

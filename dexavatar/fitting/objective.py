@@ -31,8 +31,10 @@ from dexavatar.anatomy import (
     HandFrames,
     biomech_penalty,
     body_pose_to_angles,
+    body_rotmat_to_angles,
     hand_pose_to_angles,
     hands_pose_to_angles,
+    hands_rotmat_to_angles,
     load_body_limits,
     load_hand_limits,
 )
@@ -229,15 +231,20 @@ def _default_limits(kind: str):
     return load_body_limits() if kind == "body" else load_hand_limits()
 
 
-def body_biomech_loss(body_pose: torch.Tensor, frames: BodyFrames, limits=None, mode: str = "squared") -> torch.Tensor:
+def body_biomech_loss(body_pose: torch.Tensor | None, frames: BodyFrames, limits=None, mode: str = "squared",
+                      rotmat: torch.Tensor | None = None) -> torch.Tensor:
     """Body bio-mechanical term (paper eq. 8) per frame: ``body_pose (B, 21, 3)`` -> ``(B,)``.
 
     The six arm joints' angles (:func:`~dexavatar.anatomy.body_pose_to_angles` in ``frames``)
     against ``limits`` (default: the released table); ``mode`` "squared" (paper) or
     "linear_mean" (released code), see :func:`~dexavatar.anatomy.biomech_penalty`. Radians.
+    ``rotmat (B, 21, 3, 3)``: the pose's rotation matrices, when the caller holds them (the fit):
+    the angles are then read off them (:func:`~dexavatar.anatomy.body_rotmat_to_angles`; the
+    same angles, cheaper) and ``body_pose`` is not used.
     """
     limits = _default_limits("body") if limits is None else limits
-    return biomech_penalty(body_pose_to_angles(body_pose, frames), limits, mode=mode, reduce="none")
+    angles = body_pose_to_angles(body_pose, frames) if rotmat is None else body_rotmat_to_angles(rotmat, frames)
+    return biomech_penalty(angles, limits, mode=mode, reduce="none")
 
 
 def hand_biomech_loss(hand_pose: torch.Tensor, side: str, frames: HandFrames, limits=None,
@@ -251,13 +258,17 @@ def hand_biomech_loss(hand_pose: torch.Tensor, side: str, frames: HandFrames, li
     return biomech_penalty(hand_pose_to_angles(hand_pose, side, frames), limits, mode=mode, reduce="none")
 
 
-def hands_biomech_loss(left_pose: torch.Tensor, right_pose: torch.Tensor, frames: HandFrames, limits=None,
-                       mode: str = "squared") -> torch.Tensor:
+def hands_biomech_loss(left_pose: torch.Tensor | None, right_pose: torch.Tensor | None, frames: HandFrames,
+                       limits=None, mode: str = "squared", rotmats: tuple | None = None) -> torch.Tensor:
     """Both hands' bio-mechanical terms summed, ``(B, 15, 3)`` each -> ``(B,)``: the same numbers
     as ``hand_biomech_loss(left, "left", ...) + hand_biomech_loss(right, "right", ...)``, in one
-    pass (:func:`~dexavatar.anatomy.frames.hands_pose_to_angles`)."""
+    pass (:func:`~dexavatar.anatomy.frames.hands_pose_to_angles`). ``rotmats``: the two poses'
+    rotation matrices ``(left, right)``, ``(B, 15, 3, 3)`` each, when the caller holds them (as
+    :func:`body_biomech_loss`'s ``rotmat``; the poses are then not used)."""
     limits = _default_limits("hand") if limits is None else limits
-    per_side = biomech_penalty(hands_pose_to_angles(left_pose, right_pose, frames), limits, mode=mode, reduce="none")
+    angles = (hands_pose_to_angles(left_pose, right_pose, frames) if rotmats is None
+              else hands_rotmat_to_angles(*rotmats, frames))
+    per_side = biomech_penalty(angles, limits, mode=mode, reduce="none")
     return per_side[0] + per_side[1]
 
 

@@ -112,14 +112,18 @@ class _Prior(nn.Module):
         mean, scale = self._encoder_params(self._flat(pose))
         return torch.distributions.Normal(mean, scale)
 
-    def decode(self, z: torch.Tensor) -> dict:
-        """``z (B, L)`` -> ``dict(pose (B, J, 3), rotmat (B, J, 3, 3), raw6d (B, J, 3, 2))``."""
+    def decode(self, z: torch.Tensor, rotvec: bool = True) -> dict:
+        """``z (B, L)`` -> ``dict(pose (B, J, 3), rotmat (B, J, 3, 3), raw6d (B, J, 3, 2))``;
+        without ``pose`` when ``rotvec=False`` (for callers that convert several decodings at once)."""
         z = torch.as_tensor(z, dtype=self._dtype())
         if z.shape[-1] != self.latent_dim:
             raise ValueError(f"{type(self).__name__}: z must have {self.latent_dim} latent dims, got {tuple(z.shape)}")
         raw = self._decoder_raw(z).reshape(*z.shape[:-1], self.num_joints, 3, 2)
         rotmat = sixd_to_rotmat(raw)
-        return {"pose": roma.rotmat_to_rotvec(rotmat), "rotmat": rotmat, "raw6d": raw}
+        out = {"rotmat": rotmat, "raw6d": raw}
+        if rotvec:
+            out["pose"] = roma.rotmat_to_rotvec(rotmat)
+        return out
 
     def forward(self, pose: torch.Tensor, sample: bool = True) -> dict:
         """Encode, draw ``z`` (reparameterised; the posterior mean when ``sample=False``), decode.
@@ -162,6 +166,14 @@ class _Prior(nn.Module):
         if side == "left":
             out = {**out, "pose": mirror_hand_pose(out["pose"]), "rotmat": mirror_rotmat(out["rotmat"])}
         return out
+
+    def decode_hands(self, z_left: torch.Tensor, z_right: torch.Tensor) -> dict:
+        """Both hands in one pass of the network: ``z_left (B, L)``, ``z_right (B', L)`` ->
+        ``{"left": rotmat (B, 15, 3, 3), "right": rotmat (B', 15, 3, 3)}`` (the left mirrored back,
+        as :meth:`decode_hand`; no axis-angle: a fit converts all its matrices in one call)."""
+        self._check_hand("left")
+        R = self.decode(torch.cat([z_left, z_right]), rotvec=False)["rotmat"]
+        return {"left": mirror_rotmat(R[:len(z_left)]), "right": R[len(z_left):]}
 
 
 class PoseVAE(_Prior):

@@ -41,6 +41,12 @@ decision: track      # kit change (issue 11): the released rule (decision: relea
                      # frames: both 15/15. All track verdicts came from the motion step (the fallbacks
                      # did not fire on these sets; the track rule on the 8-frame window alone: 0/2 quick).
 hand_target: hamer
+penetration:
+  refresh: 16        # re-detect the colliding pairs every 16 evaluations (the kit default 10; the released
+                     # code detects at every evaluation, on a GPU): about twice a stage of 30 iterations.
+                     # Measured on the quick set (16 signs x 16 frames, paired bootstrap over signs, against
+                     # refresh 10 of the code before): UBody(-F) +0.05 [-0.03, +0.13] mm, LHand +0.06
+                     # [+0.02, +0.11], RHand +0.00 [-0.04, +0.04]; the fit 18 % faster (issue 13)
 sigma_px: 100
 biomech_mode: linear_mean
 weights:
