@@ -311,9 +311,10 @@ class PairIndex(NamedTuple):
     num_vertices: int
 
 
-def index_pairs(faces, pairs, batch: int, num_vertices: int) -> PairIndex:
+def index_pairs(faces, pairs, batch: int, num_vertices: int, device=None) -> PairIndex:
     """:class:`PairIndex` of ``pairs`` (one ``(P, 2)`` array of triangle ids shared by the ``batch``
-    elements, or a list of ``batch`` such arrays) on meshes of ``num_vertices`` with ``faces``."""
+    elements, or a list of ``batch`` such arrays) on meshes of ``num_vertices`` with ``faces``;
+    its tensors on ``device`` (default: the CPU)."""
     F = torch.as_tensor(_np(faces, np.int64))
     if isinstance(pairs, (list, tuple)):
         if len(pairs) != batch:
@@ -328,7 +329,8 @@ def index_pairs(faces, pairs, batch: int, num_vertices: int) -> PairIndex:
     scatter = torch.cat([a.reshape(-1), b.reshape(-1)])
     seen = torch.zeros(batch * num_vertices, dtype=torch.bool)
     seen[scatter] = True
-    return PairIndex(a, b, scatter, seen.reshape(batch, num_vertices).sum(-1), batch, num_vertices)
+    count = seen.reshape(batch, num_vertices).sum(-1)
+    return PairIndex(*(x.to(device) for x in (a, b, scatter, count)), batch, num_vertices)
 
 
 def penetration_loss(vertices: torch.Tensor, faces, pairs, max_depth: float | None = None,
@@ -352,7 +354,7 @@ def penetration_loss(vertices: torch.Tensor, faces, pairs, max_depth: float | No
     if squeeze:
         vertices = vertices[None]
     B, V = vertices.shape[:2]
-    idx = pairs if isinstance(pairs, PairIndex) else index_pairs(faces, pairs, B, V)
+    idx = pairs if isinstance(pairs, PairIndex) else index_pairs(faces, pairs, B, V, vertices.device)
     if (idx.batch, idx.num_vertices) != (B, V):
         raise ValueError(f"pairs indexed for {idx.batch} meshes of {idx.num_vertices} vertices, "
                          f"vertices are {B} x {V}")
