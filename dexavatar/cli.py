@@ -506,6 +506,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INTERRUPTED
 
 
+#: commands that fit or score in this process; they follow the notebook kernels' thread rule
+_FIT_COMMANDS = ("fit", "fit-video", "evaluate")
+
+
+def _limit_threads() -> None:
+    """Torch / BLAS on ``$DEXAVATAR_THREADS`` threads (default 1), as the notebook kernels: on a
+    shared machine one thread is several times faster than all cores fighting another job."""
+    import torch
+
+    n = paths.positive_int_env("DEXAVATAR_THREADS", 1, "torch threads of the fitting commands")
+    torch.set_num_threads(n)
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # for the libraries that read them later
+        os.environ.setdefault(var, str(n))
+
+
 def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     try:
@@ -514,6 +529,8 @@ def _main(argv: Sequence[str] | None) -> int:
         return exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None else EXIT_USAGE)
 
     try:
+        if args.command in _FIT_COMMANDS:
+            _limit_threads()
         return COMMANDS[args.command](args)
     except (UsageError, ValueError, FileNotFoundError) as exc:
         # For run / reproduce these are raised before anything runs: unknown notebook (the runner's

@@ -69,6 +69,7 @@ from dexavatar.fitting.lbfgs import BatchedLBFGS
 from dexavatar.fitting.methods import Method, load_method
 from dexavatar.fitting.objective import (
     COCO_LEFT_HAND,
+    COCO_LOWER_BODY,
     COCO_RIGHT_HAND,
     body_biomech_loss,
     gmof,
@@ -822,11 +823,15 @@ def reprojection_errors(result: FitResult, observations: SignObservations, body_
     """Pixel distance between the fit's projected keypoints and the detections with confidence
     > ``min_conf`` (COCO-WholeBody points the model provides), for ``all``, ``body`` and ``hands``:
     per frame (``(T,)`` arrays, NaN where a frame has no such point) and ``mean_<group>`` over
-    every point of the sign."""
+    every point of the sign. Only points the fit sees count: the lower body (COCO 11-22) only
+    where ``observations.lower_body`` (an upper-body fit gives it no weight)."""
     _, kp = fit_vertices(result, body_model, keypoints=True)
     uv, valid = select(project(kp.astype(np.float64), observations.camera), COCO_WHOLEBODY)
     err = np.linalg.norm(uv - observations.kp2d, axis=-1)
-    ok = (observations.conf > min_conf) & valid[None]
+    seen = valid.copy()
+    if not observations.lower_body:
+        seen[list(COCO_LOWER_BODY)] = False
+    ok = (observations.conf > min_conf) & seen[None]
     out = {}
     for name, sl in (("all", slice(0, 133)), ("body", slice(0, 23)), ("hands", slice(91, 133))):
         e, m = err[:, sl], ok[:, sl]

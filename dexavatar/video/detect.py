@@ -35,7 +35,8 @@ from dexavatar.video.io import read_frames
 __all__ = [
     "DetectorUnavailable", "INSTALL_HINT", "MEDIAPIPE_POSE_NAMES", "MEDIAPIPE_HAND_NAMES",
     "POSE33_TO_COCO", "LEFT_HAND_START", "RIGHT_HAND_START",
-    "holistic_landmarks", "holistic_to_coco", "detect_holistic",
+    "holistic_landmarks", "holistic_to_coco", "detect_holistic", "OFFIMAGE_MARGIN", "OFFIMAGE_CONF_SCALE",
+    "weaken_offimage",
 ]
 
 INSTALL_HINT = ("install the kit's environment (`make setup`, or "
@@ -233,3 +234,28 @@ def detect_holistic(frames, model_complexity: int = 1, progress: bool = True, re
     raw = holistic_landmarks(frames, model_complexity=model_complexity, progress=progress, **holistic_kwargs)
     kp = holistic_to_coco(raw, source=source)
     return (kp, raw) if return_raw else kp
+
+
+#: a detected point this far outside the image (share of the image's width / height) is a guess
+OFFIMAGE_MARGIN = 0.02
+#: what such a point's confidence is multiplied by (MediaPipe extrapolates joints cut off by the
+#: frame, e.g. a wrist below a head-and-shoulders crop, and keeps their visibility high)
+OFFIMAGE_CONF_SCALE = 0.1
+
+
+def weaken_offimage(kp: Keypoints2D, margin: float = OFFIMAGE_MARGIN, scale: float = OFFIMAGE_CONF_SCALE):
+    """``kp`` with the confidence of points outside the image (beyond ``margin`` of its size)
+    multiplied by ``scale``, and the ``(T,)`` count of such confident points per frame.
+
+    A pose model places joints that the frame cuts off (the elbows and wrists of a webcam crop)
+    where it guesses them, often hundreds of pixels off, with a high visibility; weakened, they
+    still hint at the arm's direction but no longer pull the fit, and the reprojection figures
+    (confidence > 0.3) leave them out, as the evaluation set's detector does.
+    """
+    if kp.image_size is None:
+        return kp, np.zeros(kp.num_frames, np.int64)
+    W, H = float(kp.image_size[0]), float(kp.image_size[1])
+    x, y = kp.xy[..., 0], kp.xy[..., 1]
+    out = (kp.conf > 0) & ((x < -margin * W) | (x > (1 + margin) * W - 1) | (y < -margin * H) | (y > (1 + margin) * H - 1))
+    conf = np.where(out, kp.conf * scale, kp.conf).astype(kp.conf.dtype)
+    return Keypoints2D(kp.xy, conf, kp.layout, kp.image_size, kp.source, list(kp.frame_ids)), out.sum(axis=1)

@@ -71,6 +71,8 @@ import numpy as np
 import torch
 
 from dexavatar.body_model import load_body_model
+from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
+from dexavatar.camera import project
 from dexavatar.fitting.fit import fit_signs, fit_vertices, load_priors, reprojection_errors
 from dexavatar.fitting.methods import load_method
 from dexavatar.fitting.observations import SignObservations
@@ -79,6 +81,7 @@ from dexavatar.io.jsonio import write_json
 from dexavatar.io.meshes import export_gltf, export_obj_sequence
 from dexavatar.render import rendering_available, save_video
 from dexavatar.staging import check_target, file_hashes, staged_output
+from dexavatar.video.detect import OFFIMAGE_CONF_SCALE, OFFIMAGE_MARGIN, weaken_offimage
 from dexavatar.video.initialise import _running_median, camera_from_torso
 from dexavatar.video.inputs import load_video_input
 from dexavatar.video.overlay import overlay_frames, side_by_side_video
@@ -94,15 +97,17 @@ from dexavatar.video.whole_body import (
 )
 
 __all__ = ["VideoFit", "fit_video", "fit_quality", "BAD_FIT_SHARE", "FIT_SHAPE_DEFAULT", "initialise",
-           "per_frame_reprojection", "BODY_INIT_OVERRIDES", "VIDEO_SCHEDULE_DEFAULT"]
+           "per_frame_reprojection", "BODY_INIT_OVERRIDES", "VIDEO_SCHEDULE_DEFAULT", "HAND_FAR_SHARE", "hands_far"]
 
 #: Overrides of the DexAvatar preset for the body initialisation (one stage: data on the torso /
-#: arm / face points + the body latent prior; body latent and translation free, the global
-#: orientation held where the torso stage (:func:`~dexavatar.video.upright.fit_orientation`) put
-#: it: freeing it here let the arm points turn the whole body, -81 degrees on the demo clip).
+#: arm / face points + the body latent prior; only the body latent free). The global orientation
+#: and the translation stay where the torso stage (:func:`~dexavatar.video.upright.fit_orientation`)
+#: put them: a free orientation let the arm points turn the whole body over, and a free
+#: translation let them push the body away from the camera (a smaller body explains a hand at the
+#: face with the arm down), which the fit, holding the translation, could not undo.
 BODY_INIT_OVERRIDES = {
     "label": "body init",
-    "free": ["body", "transl"],
+    "free": ["body"],
     "temporal": False,
     "warm_start": False,
     "latent_init": "zero",
@@ -198,7 +203,14 @@ class VideoFit:
                 "bad_fit": r["fit_quality"]["bad_fit"],
                 "reprojection_share_of_height": r["fit_quality"]["reprojection_share_of_height"]["all"],
                 "hand_detection_rate": (r["hands"] or {}).get("detection_rate"),
-                "shape_fitted": r["shape"]["enabled"], "body_parts": r.get("body_parts")}
+                "shape_fitted": r["shape"]["enabled"], "body_parts": r.get("body_parts"),
+                "hands_far_frames": len((r.get("hands_far") or {}).get("frames", [])), "threads": r.get("threads")}
+
+    def far_frames(self) -> np.ndarray:
+        """(T,) bool: frames whose fitted hand is far from a confident detection (``report["hands_far"]``)."""
+        out = np.zeros(self.num_frames, bool)
+        out[list((self.report.get("hands_far") or {}).get("frames", []))] = True
+        return out
 
     def background(self) -> np.ndarray:
         """The input frames, or white frames of the image size for keypoint-only inputs."""
@@ -291,6 +303,34 @@ def per_frame_reprojection(result, observations, body_model, min_conf: float = _
     return reprojection_errors(result, observations, body_model, min_conf)
 
 
+#: a fitted hand whose mean distance to a confident detection of it exceeds this share of the
+#: image height is flagged ``hand_far_from_detection`` (the arm left down while the hand is up)
+HAND_FAR_SHARE = 0.1
+_HAND_CONF, _HAND_MIN_POINTS = 0.5, 10
+_HAND_SLICES = {"left": slice(91, 112), "right": slice(112, 133)}
+
+
+def hands_far(result, observations, body_model, image_size, share: float = HAND_FAR_SHARE) -> dict:
+    """Per frame and hand, the mean pixel distance between the fitted hand's points and a
+    confident detection of that hand (at least 10 of its 21 points at confidence > 0.5; NaN
+    where there is none), and the frames where it exceeds ``share`` of the image height.
+
+    Returns ``{"threshold_px", "per_frame_px": {"left": (T,), "right": (T,)}, "frames": [t, ...]}``.
+    """
+    _, kp = fit_vertices(result, body_model, keypoints=True)
+    uv, _ = select(project(kp.astype(np.float64), observations.camera), COCO_WHOLEBODY)
+    err = np.linalg.norm(uv - observations.kp2d, axis=-1)
+    threshold = float(share) * float(image_size[1])
+    per, far = {}, np.zeros(len(err), bool)
+    for side, sl in _HAND_SLICES.items():
+        ok = observations.conf[:, sl] > _HAND_CONF
+        n = ok.sum(1)
+        e = np.where(n >= _HAND_MIN_POINTS, (err[:, sl] * ok).sum(1) / np.maximum(n, 1), np.nan)
+        per[side] = e
+        far |= np.isfinite(e) & (e > threshold)
+    return {"threshold_px": round(threshold, 2), "per_frame_px": per, "frames": [int(t) for t in np.flatnonzero(far)]}
+
+
 def fit_quality(rep: dict, image_size, threshold: float = BAD_FIT_SHARE) -> dict:
     """``report["fit_quality"]`` from :func:`per_frame_reprojection`'s dict: the mean errors as a
     share of the image height, and whether the fit is a bad one (``all`` over ``threshold``)."""
@@ -351,13 +391,13 @@ def _write_outputs(fit: VideoFit, folder: Path, body_model, export: bool, videos
         from PIL import Image
 
         fit.overlay_frames = overlay_frames(fit.background(), fit.vertices, fit.faces, fit.observations.camera,
-                                            keypoints=kp, progress=False)
+                                            keypoints=kp, progress=False, marked=fit.far_frames())
         Image.fromarray(fit.overlay_frames[0]).save(folder / "overlay.png")
         files["overlay"] = folder / "overlay.png"
     elif videos:
         camera = fit.observations.camera
         fit.overlay_frames = overlay_frames(fit.background(), fit.vertices, fit.faces, camera, keypoints=kp,
-                                            progress=progress)
+                                            progress=progress, marked=fit.far_frames())
         files["overlay"] = save_video(fit.overlay_frames, folder / "overlay.mp4", fps=fit.fps)
         files["side_by_side"] = side_by_side_video(fit.background(), fit.vertices, fit.faces, camera,
                                                    folder / "side_by_side.mp4", fps=fit.fps, keypoints=kp,
@@ -509,7 +549,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     t_start = time.perf_counter()
     inp = load_video_input(source, max_frames=max_frames, stride=stride, image_size=image_size, fps=fps,
                            progress=progress, keypoints=keypoints, hand_fallback=hand_fallback)
-    kp, T = inp["keypoints"], inp["keypoints"].num_frames
+    kp, offimage = weaken_offimage(inp["keypoints"])
+    T = kp.num_frames
     person = (kp.conf > _MIN_CONF).any(axis=1)
     if not person.any():
         raise ValueError(f"{source}: no person found in any of the {T} frames (no keypoint with confidence > "
@@ -551,7 +592,10 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     tilt = tilt_summary(body_tilt(result.params["global_orient"], result.params["body_pose"], camera))
     tilt.update(hips_used=[bool(x) for x in info["hips_used"]], held=held, hip_conf=info["hip_conf"],
                 sigma_deg=info["orientation_sigma_deg"])
+    far = hands_far(result, obs, body_model, kp.image_size)
     flagged = {int(t): f for t, f in result.flagged_frames().items()}
+    for t in far["frames"]:
+        flagged[t] = sorted(set(flagged.get(t, [])) | {"hand_far_from_detection"})
     counts: dict[str, int] = {}
     for f in flagged.values():
         for x in f:
@@ -561,7 +605,9 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         "schedule": {"schedule": method.schedule if method.temporal else "independent",
                      "window": int(method.window) if method.temporal and method.schedule == "sequence" else None,
                      "iterations": int(method.lbfgs["iterations"])},
-        "image_size": list(kp.image_size), "one_handed": one_handed,
+        "image_size": list(kp.image_size), "one_handed": one_handed, "threads": torch.get_num_threads(),
+        "offimage_keypoints": {"points": int(offimage.sum()), "frames": int((offimage > 0).sum()),
+                               "conf_scale": OFFIMAGE_CONF_SCALE, "margin": OFFIMAGE_MARGIN},
         "seconds": {"read": round(inp["seconds_read"], 3), "detect": round(inp["seconds_detect"], 3),
                     "init": round(t_fit - t_init, 3), "fit": round(seconds_fit, 3)},
         "seconds_per_frame": {"detection": round(inp["seconds_detect"] / T, 4),
@@ -577,6 +623,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         "hands": inp.get("hands"),
         "shape": shape_info,
         "fit_quality": fit_quality(rep, kp.image_size, bad_fit_share),
+        "hands_far": {"threshold_px": far["threshold_px"], "share_of_height": HAND_FAR_SHARE, "frames": far["frames"],
+                      "per_frame_px": {k: [_nan_none(x) for x in v] for k, v in far["per_frame_px"].items()}},
         "body_parts": parts["body_parts"], "body_parts_reason": parts["reason"],
         "whole_body": {**{k: v for k, v in parts.items() if k not in ("body_parts", "reason")},
                        "body_prior": method.body_prior or None, "prior_note": prior_note, "camera": info.get("camera")},
@@ -586,7 +634,7 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     if out is None:
         if videos:
             fit.overlay_frames = overlay_frames(fit.background(), vertices, fit.faces, camera, keypoints=kp,
-                                                progress=progress)
+                                                progress=progress, marked=fit.far_frames())
         report["seconds"]["total"] = round(time.perf_counter() - t_start, 3)
         return fit
 

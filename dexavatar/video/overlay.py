@@ -68,16 +68,29 @@ def _iter(n, desc, progress):
     return tqdm(range(n), desc=desc, unit="frame", leave=False)
 
 
+#: colour and width (px) of the border drawn around the frames :func:`overlay_frames` marks
+MARK_COLOR, MARK_WIDTH = (230, 30, 30), 4
+
+
 def overlay_frames(frames, vertices, faces, camera: PinholeCamera, keypoints=None, alpha: float = 0.7,
-                   min_conf: float = 0.3, progress: bool = True, desc: str = "overlay") -> np.ndarray:
-    """(T, H, W, 3) uint8: each frame with its mesh rendered over it (and keypoints drawn)."""
+                   min_conf: float = 0.3, progress: bool = True, desc: str = "overlay", marked=None) -> np.ndarray:
+    """(T, H, W, 3) uint8: each frame with its mesh rendered over it (and keypoints drawn);
+    ``marked`` (T,) bool: frames framed by a red border (:data:`MARK_COLOR`), e.g. those whose
+    fitted hand is far from a confident detection."""
     frames, vertices, faces = _check(frames, vertices, faces, camera)
     kps = _keypoint_arrays(keypoints, len(frames))
+    marked = np.zeros(len(frames), bool) if marked is None else np.asarray(marked, bool).reshape(-1)
+    if len(marked) != len(frames):
+        raise ValueError(f"marked: expected {len(frames)} frames, got {len(marked)}")
     out = np.empty_like(frames)
+    b = MARK_WIDTH
     for t in _iter(len(frames), desc, progress):
         image = overlay(frames[t], render_mesh(vertices[t], faces, camera), alpha=alpha)
         if kps is not None:
             image = _draw(image, kps[0][t], kps[1][t], min_conf)
+        if marked[t]:
+            image = image.copy()
+            image[:b], image[-b:], image[:, :b], image[:, -b:] = MARK_COLOR, MARK_COLOR, MARK_COLOR, MARK_COLOR
         out[t] = image
     return out
 

@@ -1,0 +1,134 @@
+"""The footage benchmark: fit-video on the synthetic signers filmed as people film themselves.
+
+Each clip of :mod:`dexavatar.synthetic.footage` (webcam, phone selfie, the whole upper body as
+the control, a whole-body photo; the hand at the chin, cheek, forehead and chest, both hands,
+fast blurred movements) is written as an MP4, read back and detected by MediaPipe exactly as
+``dexavatar fit-video`` detects a user's clip, fitted by :func:`~dexavatar.video.fit_video.fit_video`
+with its defaults, and scored against its ground truth:
+
+- TR-V2V (mm; UBody(-F), the hands) in the camera's frame (the fit's world is its own camera's,
+  so both meshes are taken to their camera's coordinates first; the region centroids absorb the
+  depth), with the evaluation protocol's one-handed rule (the other hand is not scored);
+- reprojection error (px; body, hands) against the detections, as ``report.json`` gives it;
+- the share of frames with a detected hand whose hand error exceeds 100 px (a hand "lost": the
+  arm left hanging while the hand is at the face);
+- seconds per frame of the fit (detection and initialisation apart).
+
+:func:`run_footage_benchmark` returns one row per clip; :func:`summarise_footage` pools them per
+framing. ``tests/benchmarks/bm_footage.py`` prints the table; notebook 11 shows it.
+"""
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from dexavatar.body_model import load_body_model
+from dexavatar.body_model.regions import vertex_regions
+from dexavatar.camera import world_to_camera
+from dexavatar.evaluation.metrics import sign_regions, tr_v2v_sums
+from dexavatar.render import save_video
+from dexavatar.synthetic.footage import FRAMINGS, SCRIPTS, FootageClip, footage_clips
+from dexavatar.video.fit_video import fit_video
+
+__all__ = ["LOST_HAND_PX", "score_footage_fit", "run_footage_benchmark", "summarise_footage"]
+
+#: a frame whose detected hand is this far (px) from the fitted hand counts as a lost hand
+LOST_HAND_PX = 100.0
+_REGIONS = ("UBody(-F)", "LHand", "RHand")
+
+
+def _camera_coords(vertices: np.ndarray, camera) -> np.ndarray:
+    return np.asarray(world_to_camera(np.asarray(vertices, np.float64), camera))
+
+
+def score_footage_fit(fit, clip: FootageClip, body_model, regions: dict | None = None) -> dict:
+    """One clip's row: TR-V2V (mm) per region and for the scored hands together (``Hands``),
+    reprojection (px, body / hands), the share of detected-hand frames above
+    :data:`LOST_HAND_PX`, the frames flagged by the fit, seconds per frame.
+
+    ``fit``: the :class:`~dexavatar.video.fit_video.VideoFit` of ``clip``'s video.
+    """
+    regions = vertex_regions(body_model) if regions is None else regions
+    reg = sign_regions(regions, clip.one_handed, clip.dominant, names=_REGIONS)
+    pred = _camera_coords(fit.vertices, fit.observations.camera)
+    gt = _camera_coords(clip.vertices, clip.camera)
+    sums = tr_v2v_sums(pred, gt, reg)
+    row = {"clip": clip.name, "framing": clip.framing, "script": clip.script, "frames": clip.num_frames,
+           "one_handed": clip.one_handed, "dominant": clip.dominant}
+    for name in _REGIONS:
+        s, n = sums.get(name, (0.0, 0))
+        row[f"{name}_sum"], row[f"{name}_n"] = s, n
+        row[name] = s / n if n else np.nan
+    hs = sum(sums.get(h, (0.0, 0))[0] for h in ("LHand", "RHand"))
+    hn = sum(sums.get(h, (0.0, 0))[1] for h in ("LHand", "RHand"))
+    row["Hands_sum"], row["Hands_n"], row["Hands"] = hs, hn, hs / hn if hn else np.nan
+    rep = fit.report
+    row["reproj_body_px"] = rep["reprojection_px"]["body"]
+    row["reproj_hands_px"] = rep["reprojection_px"]["hands"]
+    hands = np.array([np.nan if x is None else x for x in rep["per_frame_reprojection_px"]["hands"]], np.float64)
+    seen = np.isfinite(hands)
+    row["hand_frames"] = int(seen.sum())
+    row["lost_hand_frames"] = int((hands[seen] > LOST_HAND_PX).sum())
+    row["lost_hand_share"] = row["lost_hand_frames"] / row["hand_frames"] if row["hand_frames"] else np.nan
+    row["reproj_body_share_of_height"] = (rep["reprojection_px"]["body"] or np.nan) / clip.frames.shape[1]
+    row["flagged_frames"] = len(rep["flagged_frames"])
+    row["fit_s_per_frame"] = rep["seconds_per_frame"]["fit"]
+    row["init_s_per_frame"] = rep["seconds_per_frame"]["init"]
+    row["detection_s_per_frame"] = rep["seconds_per_frame"]["detection"]
+    return row
+
+
+def run_footage_benchmark(framings=tuple(FRAMINGS), scripts=tuple(SCRIPTS), max_frames: int | None = None,
+                          body_model=None, priors: dict | None = None, seed: int = 0, progress: bool = True,
+                          keep: dict | None = None, **fit_kwargs) -> pd.DataFrame:
+    """Render, detect, fit and score every (framing, script) clip (module doc); one row a clip.
+
+    ``max_frames`` shortens the clips (the test's tiny version); ``priors`` as
+    :func:`~dexavatar.video.fit_video.fit_video` takes them (default: the checkpoints it would
+    load); ``keep``: a dict that receives ``{clip name: (clip, fit)}`` for figures;
+    ``fit_kwargs`` go to ``fit_video`` (e.g. ``method_overrides``).
+    """
+    from tqdm.auto import tqdm
+
+    body_model = load_body_model() if body_model is None else body_model
+    regions = vertex_regions(body_model)
+    rows = []
+    clips = footage_clips(body_model, framings, scripts, max_frames=max_frames, seed=seed)
+    bar = tqdm(clips, total=len(framings) * len(scripts), desc="footage benchmark", disable=not progress)
+    with tempfile.TemporaryDirectory(prefix="dexavatar-footage-") as tmp:
+        for clip in bar:
+            bar.set_postfix_str(clip.name)
+            path = save_video(clip.frames, Path(tmp) / f"{clip.name}.mp4", fps=clip.fps)
+            t0 = time.perf_counter()
+            fit = fit_video(path, out=None, videos=False, progress=False, priors=priors, body_model=body_model,
+                            one_handed=None, **fit_kwargs)
+            row = score_footage_fit(fit, clip, body_model, regions)
+            row["wall_s"] = time.perf_counter() - t0
+            rows.append(row)
+            if keep is not None:
+                keep[clip.name] = (clip, fit)
+    return pd.DataFrame(rows)
+
+
+def summarise_footage(rows: pd.DataFrame) -> pd.DataFrame:
+    """Per framing, pooled over its clips: TR-V2V (mm; UBody(-F), the scored hands), mean
+    reprojection (px; body, hands, over clips), the share of detected-hand frames above
+    :data:`LOST_HAND_PX`, body reprojection as a share of the image height, fit s/frame."""
+    out = []
+    for framing, g in rows.groupby("framing", sort=False):
+        r = {"framing": framing, "clips": len(g), "frames": int(g["frames"].sum())}
+        for name in ("UBody(-F)", "Hands"):
+            n = g[f"{name}_n"].sum()
+            r[f"{name} mm"] = g[f"{name}_sum"].sum() / n if n else np.nan
+        r["body px"] = g["reproj_body_px"].astype(float).mean()
+        r["hands px"] = g["reproj_hands_px"].astype(float).mean()
+        hf = g["hand_frames"].sum()
+        r["lost hands %"] = 100.0 * g["lost_hand_frames"].sum() / hf if hf else np.nan
+        r["body % of height"] = 100.0 * g["reproj_body_share_of_height"].astype(float).mean()
+        r["fit s/frame"] = g["fit_s_per_frame"].astype(float).mean()
+        out.append(r)
+    return pd.DataFrame(out)
