@@ -198,7 +198,7 @@ def render_hand_comparison(model, side: str, poses: dict, frame: int = 0) -> np.
     ``poses``: label -> hand pose ``(N, 15, 3)`` (axis-angle).
     """
     images, camera = [], cam.hand_camera(model, side, None, 260, 220)  # one camera for every pose
-    for label, pose in poses.items():
+    for pose in poses.values():
         params = {f"{side}_hand_pose": torch.as_tensor(pose[frame:frame + 1], dtype=torch.float32)}
         v, f, _ = _mesh(model, params)
         images.append(render.render_mesh(v, f, camera, supersample=2))

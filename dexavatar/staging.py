@@ -28,8 +28,8 @@ import os
 import shutil
 import tempfile
 import uuid
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 __all__ = ["MARKER", "FolderBusyError", "OutputExistsError", "folder_lock", "staged_output", "atomic_write",
            "file_mode", "normalize_modes", "file_hashes", "sha256_file", "new_run_id", "restore_interrupted"]

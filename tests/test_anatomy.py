@@ -7,13 +7,27 @@ import torch
 
 from conftest import assert_close
 from dexavatar.anatomy import (
-    ARM_JOINT_NAMES, HAND_JOINTS, alternative_euler, biomech_penalty, body_angles_to_pose, body_frames,
-    body_pose_to_angles, filter_body, filter_precision_recall, hand_angles_to_pose, hand_frames,
-    hand_pose_to_angles, limit_tables, load_body_limits, load_hand_limits, mirror_hand_pose,
-    rectify_hands, violations,
+    ARM_JOINT_NAMES,
+    HAND_JOINTS,
+    alternative_euler,
+    biomech_penalty,
+    body_angles_to_pose,
+    body_frames,
+    body_pose_to_angles,
+    filter_body,
+    filter_precision_recall,
+    hand_angles_to_pose,
+    hand_frames,
+    hand_pose_to_angles,
+    limit_tables,
+    load_body_limits,
+    load_hand_limits,
+    mirror_hand_pose,
+    rectify_hands,
+    violations,
 )
-from dexavatar.body_model import joint_index
 from dexavatar.anatomy.poses import demo_handshape_angles, demo_pose
+from dexavatar.body_model import joint_index
 
 
 @pytest.fixture(scope="module")

@@ -3,8 +3,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dexavatar.evaluation.bootstrap import (bootstrap_pooled, format_interval, paired_difference,
-                                            paired_region_difference, region_interval, verdict)
+from dexavatar.evaluation.bootstrap import (
+    bootstrap_pooled,
+    format_interval,
+    paired_difference,
+    paired_region_difference,
+    region_interval,
+    verdict,
+)
 
 
 def _signs(n, seed=0, mu=30.0, sd=5.0):

@@ -8,8 +8,8 @@ import torch
 fcl = pytest.importorskip("fcl")
 trimesh = pytest.importorskip("trimesh")
 
-from dexavatar.fitting import PenetrationTerm, face_parts, find_collisions, penetration_loss  # noqa: E402
 from dexavatar.anatomy.poses import demo_pose  # noqa: E402
+from dexavatar.fitting import PenetrationTerm, face_parts, find_collisions, penetration_loss  # noqa: E402
 
 
 def two_spheres(offset: float):

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from dexavatar.anatomy import body_frames, filter_body, hand_frames, load_body_limits, load_hand_limits
-from dexavatar.priors import cleaning
 from dexavatar.io.motion import MotionSequence, save_amass_npz
+from dexavatar.priors import cleaning
 
 
 def _sequence(T, seed, bad_frames=()):

@@ -9,17 +9,29 @@ import pandas as pd
 import pytest
 import torch
 
+from dexavatar.io.motion import load_amass_npz
 from dexavatar.synthetic import corpora
 from dexavatar.synthetic.body_corpus import CORRUPTION_KINDS, BodyCorpusConfig, generate_body_corpus
 from dexavatar.synthetic.corpora import (
-    assign_signer_splits, corpus_config, corpus_summary, keyframe_trajectory, load_corpus, minimum_jerk,
-    minimum_jerk_path, read_manifest,
+    assign_signer_splits,
+    corpus_config,
+    corpus_summary,
+    keyframe_trajectory,
+    load_corpus,
+    minimum_jerk,
+    minimum_jerk_path,
+    read_manifest,
 )
 from dexavatar.synthetic.generic_corpus import GenericCorpusConfig, generate_generic_corpus
-from dexavatar.synthetic.hand_corpus import ARTEFACT_CODES, TWO_HANDED_WORDS, WORDS, HandCorpusConfig, generate_hand_corpus
+from dexavatar.synthetic.hand_corpus import (
+    ARTEFACT_CODES,
+    TWO_HANDED_WORDS,
+    WORDS,
+    HandCorpusConfig,
+    generate_hand_corpus,
+)
 from dexavatar.synthetic.handshapes import HANDSHAPES, TWO_HANDED_LETTERS, handshape_angles
 from dexavatar.synthetic.signing_space import forward_kinematics, two_bone_ik
-from dexavatar.io.motion import load_amass_npz
 
 BODY_CFG = BodyCorpusConfig(num_signers=4, sequences_per_signer=1, signs_per_sequence=4, seed=3)
 HAND_CFG = HandCorpusConfig(num_signers=8, num_words=3, seed=5)

@@ -8,11 +8,21 @@ import pytest
 
 from dexavatar.body_model import joint_maps
 from dexavatar.io.detections import (
-    NUM_COCO_WHOLEBODY, NUM_OPENPOSE, DetectionFormatError, Keypoints2D, load_coco_wholebody,
-    load_mmpose_wholebody, load_openpose_folder, load_sapiens_json,
+    NUM_COCO_WHOLEBODY,
+    NUM_OPENPOSE,
+    DetectionFormatError,
+    Keypoints2D,
+    load_coco_wholebody,
+    load_mmpose_wholebody,
+    load_openpose_folder,
+    load_sapiens_json,
 )
 from dexavatar.io.sgnify import (
-    SgnifyEvalSet, SgnifyFormatError, SgnifyLayout, read_segments, read_signs,
+    SgnifyEvalSet,
+    SgnifyFormatError,
+    SgnifyLayout,
+    read_segments,
+    read_signs,
     total_central_frames,
 )
 

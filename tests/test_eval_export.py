@@ -9,14 +9,25 @@ import warnings
 import numpy as np
 import pytest
 
+from dexavatar.fitting.observations import (
+    MissingInputWarning,
+    ObservationFormatError,
+    from_eval_set,
+    load_keypoints_folder,
+    load_observations,
+    load_sign_folder,
+)
 from dexavatar.io.detections import DetectionFormatError
+from dexavatar.io.regressors import (
+    RegressorFormatError,
+    load_hamer_folder,
+    load_smplerx_folder,
+    mirror_axis_angle,
+    write_smplerx_frame,
+)
+from dexavatar.io.sgnify import SgnifyEvalSet
 from dexavatar.synthetic.eval_export import export_eval_set, gt_vertices, render_sign_frames
 from dexavatar.synthetic.eval_set import EvalSetConfig, generate_eval_set
-from dexavatar.io.regressors import (RegressorFormatError, load_hamer_folder, load_smplerx_folder,
-                                       mirror_axis_angle, write_smplerx_frame)
-from dexavatar.io.sgnify import SgnifyEvalSet
-from dexavatar.fitting.observations import (MissingInputWarning, ObservationFormatError, from_eval_set,
-                                            load_keypoints_folder, load_observations, load_sign_folder)
 
 
 @pytest.fixture(scope="module")

@@ -9,9 +9,21 @@ import shutil
 import numpy as np
 import pytest
 
-from dexavatar.evaluation import (REGIONS, EvaluationInputError, evaluate_command, evaluate_folders,
-                                  evaluate_sequences, mpjpe, mpvpe, paper_table, read_obj_vertices,
-                                  with_paper_rows, sign_regions, tr_v2v, tr_v2v_sums)
+from dexavatar.evaluation import (
+    REGIONS,
+    EvaluationInputError,
+    evaluate_command,
+    evaluate_folders,
+    evaluate_sequences,
+    mpjpe,
+    mpvpe,
+    paper_table,
+    read_obj_vertices,
+    sign_regions,
+    tr_v2v,
+    tr_v2v_sums,
+    with_paper_rows,
+)
 from dexavatar.evaluation.paper import PAPER_TABLES
 
 
@@ -108,7 +120,9 @@ def test_one_handed_rule_on_the_open_model(body_model):
 # --------------------------------------------------------------------------- pooling
 def _tiny_regions():
     # 4 vertices: 0,1 left hand, 2,3 right hand; everything is upper body.
-    m = lambda *ids: np.isin(np.arange(4), ids)
+    def m(*ids):
+        return np.isin(np.arange(4), ids)
+
     return {"FBody": m(0, 1, 2, 3), "UBody": m(0, 1, 2, 3), "UBody(-H)": m(0, 1, 2, 3),
             "UBody(-F)": m(0, 1, 2, 3), "LHand": m(0, 1), "RHand": m(2, 3)}
 

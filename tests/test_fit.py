@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import torch
 
-from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
 from dexavatar.anatomy.poses import demo_pose
+from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
 from dexavatar.camera import project
 from dexavatar.fitting.fit import FitResult, fit_signs, fit_vertices, reprojection_error
 from dexavatar.fitting.methods import WEIGHT_KEYS, list_methods, load_method

@@ -7,8 +7,6 @@ import numpy as np
 import pytest
 
 
-
-
 @pytest.fixture(scope="module")
 def preset(no_prior_preset):
     return no_prior_preset

@@ -8,7 +8,6 @@ import pytest
 from dexavatar.anatomy.poses import demo_pose
 from dexavatar.fitting.fit import fit_signs
 from dexavatar.fitting.methods import load_method
-
 from test_fit import _camera, _observations
 
 #: cheap: no priors, few iterations, one stage, a strong temporal term

@@ -108,8 +108,8 @@ def test_demo_clip_fit_stays_upright(fitted, clip):
 @pytest.fixture(scope="module")
 def tilted(env, body_model, tmp_path_factory):
     """A 4-frame clip of the signer leaning 15 degrees sideways (to the image left), fitted."""
-    from dexavatar.video.fit_video import fit_video
     from dexavatar.video.demo import demo_clip
+    from dexavatar.video.fit_video import fit_video
 
     path, truth = demo_clip(tmp_path_factory.mktemp("tilted") / "tilted.mp4", body_model, frames=4,
                             tilt_deg=15.0, return_truth=True)

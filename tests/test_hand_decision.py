@@ -5,7 +5,12 @@ import numpy as np
 import pytest
 
 from dexavatar.fitting.hand_decision import (
-    Decision, HandClassifier, decision_accuracy, hand_features, released_rule, resolve,
+    Decision,
+    HandClassifier,
+    decision_accuracy,
+    hand_features,
+    released_rule,
+    resolve,
 )
 
 T = 40

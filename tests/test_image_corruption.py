@@ -6,10 +6,20 @@ import importlib.util
 import numpy as np
 import pytest
 
+from dexavatar.synthetic.corruption import (
+    IMAGE_KINDS,
+    MAX_LEVEL,
+    blur_kernel,
+    corrupt_frame,
+    corruption_centres,
+    degraded_config,
+    image_motion,
+    level_parameters,
+    motion_blur,
+    occlude,
+    sensor_noise,
+)
 from dexavatar.synthetic.eval_set import EvalSetConfig, generate_eval_set
-from dexavatar.synthetic.corruption import (IMAGE_KINDS, MAX_LEVEL, blur_kernel, corrupt_frame, corruption_centres,
-                                             degraded_config, image_motion, level_parameters, motion_blur, occlude,
-                                             sensor_noise)
 
 HAS_MEDIAPIPE = importlib.util.find_spec("mediapipe") is not None
 

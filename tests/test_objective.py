@@ -12,8 +12,16 @@ from dexavatar.anatomy import HAND_JOINTS, BodyFrames, HandFrames, load_body_lim
 from dexavatar.body_model.joint_maps import COCO_WHOLEBODY
 from dexavatar.camera import front_camera, project
 from dexavatar.fitting.objective import (
-    body_biomech_loss, gmof, hand_biomech_loss, hands_biomech_loss, joint_loss, joint_weights, latent_prior_loss,
-    model_keypoints_2d, previous_frames, temporal_loss,
+    body_biomech_loss,
+    gmof,
+    hand_biomech_loss,
+    hands_biomech_loss,
+    joint_loss,
+    joint_weights,
+    latent_prior_loss,
+    model_keypoints_2d,
+    previous_frames,
+    temporal_loss,
 )
 
 D = torch.float64
@@ -104,7 +112,9 @@ def test_joint_loss_value_and_normalisation():
     proj[0, 1] = torch.tensor([30.0, -40.0], dtype=D)
     conf = torch.full((1, K), 0.8, dtype=D)
     w = torch.tensor([1.0, 2.0, 1.0, 0.0, 1.0], dtype=D)  # |J| = 4
-    rho = lambda x: sigma ** 2 * x ** 2 / (x ** 2 + sigma ** 2)
+    def rho(x):
+        return sigma ** 2 * x ** 2 / (x ** 2 + sigma ** 2)
+
     expected = 2.0 * 0.8 * (rho(30.0) + rho(40.0)) / 4
     assert joint_loss(proj, det, conf, w, sigma=sigma).item() == pytest.approx(expected, rel=1e-12)
     # a zero confidence does not change |J|

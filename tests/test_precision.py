@@ -10,8 +10,15 @@ from dexavatar.anatomy import body_frames, hand_frames
 from dexavatar.camera import front_camera
 from dexavatar.fitting.collision import find_collisions, penetration_loss
 from dexavatar.fitting.objective import (
-    gmof, hand_biomech_loss, body_biomech_loss, joint_loss, joint_weights, latent_prior_loss,
-    model_keypoints_2d, previous_frames, temporal_loss,
+    body_biomech_loss,
+    gmof,
+    hand_biomech_loss,
+    joint_loss,
+    joint_weights,
+    latent_prior_loss,
+    model_keypoints_2d,
+    previous_frames,
+    temporal_loss,
 )
 
 DTYPES = (torch.float32, torch.float64)

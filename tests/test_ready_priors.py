@@ -29,8 +29,8 @@ def _no_training(monkeypatch):
 
 
 def test_shipped_files_match_the_manifest():
-    from dexavatar.priors.models import prior_config_from_name
     from dexavatar.priors import load_checkpoint
+    from dexavatar.priors.models import prior_config_from_name
 
     man = shipped_manifest()["priors"]
     assert set(SHIPPED_PRIORS) <= set(man)
@@ -72,8 +72,8 @@ def test_load_priors_takes_the_shipped_ones_and_says_so_once(tmp_path, monkeypat
 
 def test_fit_video_without_checkpoints_starts_without_training(body_model, tmp_path, monkeypatch, capsys):
     from dexavatar.render import rendering_available
-    from dexavatar.video.fit_video import fit_video
     from dexavatar.video.demo import demo_clip
+    from dexavatar.video.fit_video import fit_video
 
     if not rendering_available():
         pytest.skip("needs off-screen rendering for the demo clip")
@@ -90,8 +90,8 @@ def test_fit_video_without_checkpoints_starts_without_training(body_model, tmp_p
 
 def test_compare_checkpoints_same_and_differs(body_model, tmp_path):
     """Two trainings of one prior at the tiny budget are the same; a changed weight differs."""
-    from dexavatar.priors.models import prior_config_from_name
     from dexavatar.priors import load_checkpoint, save_checkpoint
+    from dexavatar.priors.models import prior_config_from_name
 
     name = SHIPPED_PRIORS[1]  # the hand prior (smaller corpus)
     cfg = prior_config_from_name(name)

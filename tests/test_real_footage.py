@@ -35,10 +35,10 @@ def env(tiny_prior_env):
 def _render_frames(body_model, T=4, betas=None, size=(384, 288), target=(0.0, 0.3, 0.0), extent=1.3):
     """T frames of demo_clip's signing motion rendered losslessly; ``truth["uv"]`` is for the
     default (upper-body) view only."""
-    from dexavatar.video.demo import demo_clip
-
     import tempfile
     from pathlib import Path
+
+    from dexavatar.video.demo import demo_clip
 
     with tempfile.TemporaryDirectory() as d:
         path, truth = demo_clip(Path(d) / "c.gif", body_model, frames=T, betas=betas, return_truth=True)
@@ -81,8 +81,9 @@ def test_exif_orientation_applied(rendered, tmp_path):
 
 
 def test_video_rotation_tag_reported(tmp_path):
-    import imageio_ffmpeg
     import subprocess
+
+    import imageio_ffmpeg
 
     from dexavatar.video.io import read_frames, write_video
 
@@ -242,7 +243,9 @@ def test_bridging_short_gap_not_long():
 def test_hands_fallback_finds_masked_hands(rendered):
     """Holistic's hands masked on some frames: MediaPipe Hands (frame or wrist crop) finds them
     again, each on its own side, where Holistic had them."""
-    from dexavatar.video.detect import LEFT_HAND_START as L, RIGHT_HAND_START as R, detect_holistic
+    from dexavatar.video.detect import LEFT_HAND_START as L
+    from dexavatar.video.detect import RIGHT_HAND_START as R
+    from dexavatar.video.detect import detect_holistic
     from dexavatar.video.hands import FALLBACK_CONF, recover_hands
 
     frames = rendered[0]

@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 
 from dexavatar.io.detections import DetectionFormatError, load_mmpose_wholebody, load_openpose_folder, load_sapiens_json
-from dexavatar.staging import (MARKER, FolderBusyError, OutputExistsError, atomic_write, folder_lock,
-                               staged_output)
+from dexavatar.staging import MARKER, FolderBusyError, OutputExistsError, atomic_write, folder_lock, staged_output
 
 
 # ------------------------------------------------------------------- the staging mechanism

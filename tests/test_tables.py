@@ -5,7 +5,6 @@ from __future__ import annotations
 import pytest
 
 
-
 @pytest.fixture(scope="module")
 def fitted(tmp_path_factory, body_model, no_prior_preset):
     """method_table on the tiny synthetic source (3 signs x 4 frames, one one-handed)."""

@@ -14,8 +14,8 @@ Shapes: ``T`` frames, ``V`` vertices, ``J`` joints; meshes ``(T, V, 3)``, joints
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
 
 import numpy as np
 import pandas as pd

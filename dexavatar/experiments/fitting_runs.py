@@ -69,7 +69,7 @@ class EvalSource:
     def num_frames(self) -> int:
         return int(sum(o.num_frames for o in self.observations))
 
-    def subset(self, indices) -> "EvalSource":
+    def subset(self, indices) -> EvalSource:
         """The signs ``indices`` (positions in this source) as a source of their own."""
         idx = [int(i) % len(self.observations) for i in indices]
         gt = self.gt

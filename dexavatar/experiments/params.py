@@ -22,8 +22,9 @@ from __future__ import annotations
 
 import ast
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping, NamedTuple
+from typing import Any, NamedTuple
 
 import yaml
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import datetime as _dt
 import importlib.metadata
 import subprocess
-from typing import Iterable
+from collections.abc import Iterable
 
 from dexavatar import paths
 

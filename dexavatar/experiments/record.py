@@ -16,8 +16,9 @@ import json
 import math
 import os
 import re
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 from dexavatar import paths
 from dexavatar.io.jsonio import to_jsonable, write_json

@@ -32,9 +32,10 @@ import tempfile
 import time
 import traceback as _traceback
 import uuid
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 from jupyter_client.manager import AsyncKernelManager
 

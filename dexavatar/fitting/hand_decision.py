@@ -37,8 +37,8 @@ right (so mirror-symmetric two-handed signs give a small v3).
 """
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -275,7 +275,8 @@ class HandClassifier:
         return np.where(np.isfinite(X), X, -np.inf)
 
     def _leaf(self, y):
-        n1 = int(y.sum()); n0 = len(y) - n1
+        n1 = int(y.sum())
+        n0 = len(y) - n1
         lab = 1 if n1 > n0 else 0 if n0 > n1 else self._default
         return ("leaf", lab), min(n0, n1)
 
@@ -293,7 +294,7 @@ class HandClassifier:
                     best, err = ("split", j, float(t), lo, hi), el + eh
         return best, err
 
-    def fit(self, features: Sequence[dict], labels: Sequence[str]) -> "HandClassifier":
+    def fit(self, features: Sequence[dict], labels: Sequence[str]) -> HandClassifier:
         y = np.array([self.LABELS.index(lab) for lab in labels], dtype=int)
         if len(y) == 0 or len(y) != len(features):
             raise ValueError("need as many labels as feature dicts (at least one)")

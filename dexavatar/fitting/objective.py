@@ -22,7 +22,7 @@ Conventions:
 """
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import torch
 
@@ -226,7 +226,7 @@ def previous_frames(pose: torch.Tensor, first: torch.Tensor) -> torch.Tensor:
     return torch.cat([first.to(pose)[None], pose[:-1]], dim=0)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _default_limits(kind: str):
     return load_body_limits() if kind == "body" else load_hand_limits()
 

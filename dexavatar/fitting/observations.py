@@ -222,7 +222,7 @@ class SignObservations:
             out.append(f)
         return out
 
-    def take(self, frames) -> "SignObservations":
+    def take(self, frames) -> SignObservations:
         """A copy restricted to ``frames`` (indices into this sign's frames)."""
         idx = np.asarray(frames, dtype=int)
         init = {k: (v if k == "betas" else v[idx]) for k, v in self.init.items()}

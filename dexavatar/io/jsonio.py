@@ -14,8 +14,9 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 __all__ = ["to_jsonable", "dumps_json", "write_json", "read_json"]
 

@@ -396,7 +396,7 @@ def load_smplerx_folder(folder, frame_ids=None, image_size=None) -> SmplerxParam
         if not cands:
             continue
         best, best_area, best_meta = None, -1.0, None
-        for bid, f in sorted(cands):
+        for _bid, f in sorted(cands):
             mpath = mdir / f"{f.stem}.json"
             meta = read_json(mpath, RegressorFormatError, "file") if mpath.is_file() else None
             if meta is not None and not isinstance(meta, dict):

@@ -31,8 +31,8 @@ from dexavatar.anatomy import (
     rectify_hands,
     rotation_distance_deg,
 )
-from dexavatar.body_model.skeleton import SIDES
 from dexavatar.body_model import load_body_model
+from dexavatar.body_model.skeleton import SIDES
 from dexavatar.io.jsonio import dumps_json, read_json, to_jsonable, write_json
 from dexavatar.io.motion import load_motion, save_amass_npz
 from dexavatar.synthetic.corpora import (

@@ -365,7 +365,7 @@ class PriorConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "PriorConfig":
+    def from_dict(cls, d: dict) -> PriorConfig:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
@@ -380,7 +380,7 @@ def build_prior(config: PriorConfig) -> _Prior:
     return PoseVAE(config.num_joints, config.latent_dim, width=config.width, depth=config.depth)
 
 
-def prior_config_from_name(name: str) -> "PriorConfig":
+def prior_config_from_name(name: str) -> PriorConfig:
     """``signbposer_f+bio_z33_b1.5`` -> its PriorConfig (the inverse of :attr:`PriorConfig.name`)."""
     kinds = {v: k for k, v in PRIOR_NAMES.items()}
     for stem, kind in kinds.items():

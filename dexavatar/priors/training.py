@@ -79,21 +79,21 @@ class TrainConfig(ProfiledConfig):
             raise ValueError(f"TrainConfig.patience must be None or >= 1, got {self.patience}")
 
     @classmethod
-    def from_profile(cls, name: str, **overrides) -> "TrainConfig":
+    def from_profile(cls, name: str, **overrides) -> TrainConfig:
         """The budget of ``name`` (tiny / quick / fit / full), recorded in ``profile``. ``fit``: the
         priors the fitting uses in the quick reproduce run, ~10x the quick budget (the quick priors'
         reconstruction error limits what a latent-space fit can reach)."""
         return super().from_profile(name, **{"profile": name, **overrides})
 
     @classmethod
-    def fit(cls, **overrides) -> "TrainConfig":
+    def fit(cls, **overrides) -> TrainConfig:
         return cls.from_profile("fit", **overrides)
 
     def to_dict(self) -> dict:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "TrainConfig":
+    def from_dict(cls, d: dict) -> TrainConfig:
         known = {f.name for f in fields(cls)}
         return cls(**{k: v for k, v in d.items() if k in known})
 

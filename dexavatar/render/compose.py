@@ -2,7 +2,7 @@
 side-by-side panels (uint8 RGB / RGBA images, row 0 at the top)."""
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

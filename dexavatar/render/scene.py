@@ -2,7 +2,7 @@
 to RGBA or depth, and which points the rendered surface hides."""
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

@@ -378,7 +378,7 @@ def generate_hand_corpus(config: HandCorpusConfig | None = None, folder: str | P
     sequences, files, entries = [], [], []
     bar = tqdm(total=len(signers) * len(words), desc="hand corpus", disable=not progress)
     for sg, J0 in zip(signers, J0s):
-        for w_i, word in enumerate(words):
+        for word in words:
             rng = signer_rng(cfg.seed, "hand", sg["index"], WORDS.index(word) + 1)
             two = word in TWO_HANDED_WORDS
             angles, letter, letter_index, schedule, T = _spell(cfg, rng, word, two, sg, bounds)

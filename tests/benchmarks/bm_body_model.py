@@ -12,11 +12,9 @@ import torch
 from _timing import timeit
 
 
-
-
 def main() -> None:
-    from dexavatar.body_model import load_body_model
     from dexavatar.anatomy.poses import demo_pose
+    from dexavatar.body_model import load_body_model
 
     model = load_body_model()
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, "

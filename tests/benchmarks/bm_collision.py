@@ -14,12 +14,9 @@ import torch
 from _timing import timeit
 
 
-
-
-
 def main() -> None:
-    from dexavatar.body_model import load_body_model
     from dexavatar.anatomy.poses import demo_pose
+    from dexavatar.body_model import load_body_model
     from dexavatar.fitting import PenetrationTerm, penetration_loss
 
     model = load_body_model()

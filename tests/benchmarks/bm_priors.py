@@ -51,7 +51,12 @@ def main() -> None:
     from dexavatar.body_model import load_body_model
     from dexavatar.config import profile_entry
     from dexavatar.priors import (
-        PriorConfig, TrainConfig, eval_targets, evaluate_prior, prior_dataset, train_prior,
+        PriorConfig,
+        TrainConfig,
+        eval_targets,
+        evaluate_prior,
+        prior_dataset,
+        train_prior,
     )
 
     model = load_body_model()

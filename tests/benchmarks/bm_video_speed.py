@@ -42,8 +42,8 @@ def main() -> None:
     priors = load_priors(base, model, train_if_missing="quick", shipped=True)
 
     if not args.skip_video:
-        from dexavatar.video.fit_video import fit_video
         from dexavatar.video.demo import demo_clip
+        from dexavatar.video.fit_video import fit_video
 
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
