@@ -21,6 +21,7 @@ Views:
 - :func:`camera_to_opengl_pose` gives the camera-to-world pose in the OpenGL convention
   (x right, y up, looking along -z) that pyrender expects.
 """
+
 from __future__ import annotations
 
 import math
@@ -133,8 +134,10 @@ class PinholeCamera:
 
     def __repr__(self) -> str:
         c = np.round(self.center, 3).tolist()
-        return (f"PinholeCamera(fx={self.fx:.1f}, fy={self.fy:.1f}, cx={self.cx:.1f}, cy={self.cy:.1f}, "
-                f"width={self.width}, height={self.height}, center={c})")
+        return (
+            f"PinholeCamera(fx={self.fx:.1f}, fy={self.fy:.1f}, cx={self.cx:.1f}, cy={self.cy:.1f}, "
+            f"width={self.width}, height={self.height}, center={c})"
+        )
 
 
 def focal_from_fov(size_px: float, fov_deg: float) -> float:
@@ -174,13 +177,27 @@ def look_at(eye, target, width: int, height: int, focal: float, up=(0.0, 1.0, 0.
     x_axis /= np.linalg.norm(x_axis)
     y_axis = np.cross(z_axis, x_axis)  # image down
     rotation = np.stack([x_axis, y_axis, z_axis])
-    return PinholeCamera(fx=focal, fy=focal, cx=(width - 1) / 2.0, cy=(height - 1) / 2.0,
-                         width=width, height=height, R=rotation, t=-rotation @ eye)
+    return PinholeCamera(
+        fx=focal,
+        fy=focal,
+        cx=(width - 1) / 2.0,
+        cy=(height - 1) / 2.0,
+        width=width,
+        height=height,
+        R=rotation,
+        t=-rotation @ eye,
+    )
 
 
-def front_camera(width: int = 514, height: int = 300, focal: float | None = None,
-                 distance: float | None = None, target=DEFAULT_TARGET,
-                 fov_deg: float = DEFAULT_FOV_DEG, extent: float = DEFAULT_EXTENT) -> PinholeCamera:
+def front_camera(
+    width: int = 514,
+    height: int = 300,
+    focal: float | None = None,
+    distance: float | None = None,
+    target=DEFAULT_TARGET,
+    fov_deg: float = DEFAULT_FOV_DEG,
+    extent: float = DEFAULT_EXTENT,
+) -> PinholeCamera:
     """A camera in front of the body (on world +z, looking toward -z, image up = world +y).
 
     A body standing at the origin appears upright and facing the viewer, its left side
@@ -232,8 +249,9 @@ def _rotation_y(angle_deg: float) -> np.ndarray:
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
-def orbit_camera(angle_deg: float, camera: PinholeCamera | None = None, target=DEFAULT_TARGET,
-                 **front_kwargs) -> PinholeCamera:
+def orbit_camera(
+    angle_deg: float, camera: PinholeCamera | None = None, target=DEFAULT_TARGET, **front_kwargs
+) -> PinholeCamera:
     """``camera`` turned by ``angle_deg`` about the vertical (world y) axis through ``target``.
 
     Positive angles move a front camera toward the body's left (world +x): at 90 degrees it
@@ -257,15 +275,24 @@ def orbit_camera(angle_deg: float, camera: PinholeCamera | None = None, target=D
     if camera is None:
         camera = front_camera(target=target, **front_kwargs)
     elif front_kwargs:
-        raise ValueError(f"orbit_camera: expected either a camera or front_camera arguments, "
-                         f"got both (camera and {sorted(front_kwargs)})")
+        raise ValueError(
+            f"orbit_camera: expected either a camera or front_camera arguments, "
+            f"got both (camera and {sorted(front_kwargs)})"
+        )
     target = np.asarray(target, dtype=np.float64).reshape(3)
     turn = _rotation_y(angle_deg)
     center = target + turn @ (camera.center - target)
     rotation = camera.R @ turn.T
-    return PinholeCamera(fx=camera.fx, fy=camera.fy, cx=camera.cx, cy=camera.cy,
-                         width=camera.width, height=camera.height,
-                         R=rotation, t=-rotation @ center)
+    return PinholeCamera(
+        fx=camera.fx,
+        fy=camera.fy,
+        cx=camera.cx,
+        cy=camera.cy,
+        width=camera.width,
+        height=camera.height,
+        R=rotation,
+        t=-rotation @ center,
+    )
 
 
 def _torch_of(points):
@@ -387,8 +414,9 @@ def hand_camera(model, side: str = "right", pose=None, width: int = 320, height:
 HAND_CLOSEUP_DIRECTION = (0.0, -0.8, 0.6)
 
 
-def framing_camera(points, direction, width: int = 320, height: int = 260, fill: float = 0.85,
-                   distance: float = 0.6) -> PinholeCamera:
+def framing_camera(
+    points, direction, width: int = 320, height: int = 260, fill: float = 0.85, distance: float = 0.6
+) -> PinholeCamera:
     """A camera ``distance`` metres from the centre of ``points``' bounding box along ``direction``,
     looking at it, its focal length set so the projected points span ``fill`` of the image (of its
     width or of its height, whichever they reach first)."""
@@ -398,6 +426,7 @@ def framing_camera(points, direction, width: int = 320, height: int = 260, fill:
     eye = centre + distance * d / np.linalg.norm(d)
     unit = look_at(eye, centre, width, height, focal=1.0)
     uv = np.asarray(project(pts, unit))
-    reach = max(np.abs(uv[:, 0] - (width - 1) / 2).max() / (width / 2),
-                np.abs(uv[:, 1] - (height - 1) / 2).max() / (height / 2))
+    reach = max(
+        np.abs(uv[:, 0] - (width - 1) / 2).max() / (width / 2), np.abs(uv[:, 1] - (height - 1) / 2).max() / (height / 2)
+    )
     return look_at(eye, centre, width, height, focal=fill / max(reach, 1e-9))

@@ -10,6 +10,7 @@ of the kit, so any layer may use it.
 >>> merge_params({"lbfgs": {"iterations": 30, "lr": 1.0}}, {"lbfgs": {"iterations": 5}})
 {'lbfgs': {'iterations': 5, 'lr': 1.0}}
 """
+
 from __future__ import annotations
 
 import copy
@@ -20,8 +21,17 @@ from typing import Any, ClassVar
 
 import yaml
 
-__all__ = ["PROFILES", "RUN_PROFILES", "profile_entry", "ProfiledConfig", "YamlLoader", "read_yaml", "parse_value",
-           "merge_params", "expand_dotted"]
+__all__ = [
+    "PROFILES",
+    "RUN_PROFILES",
+    "profile_entry",
+    "ProfiledConfig",
+    "YamlLoader",
+    "read_yaml",
+    "parse_value",
+    "merge_params",
+    "expand_dotted",
+]
 
 #: One row per profile, one entry per thing a profile sizes (keyword arguments of that thing's
 #: config; ``{}`` = the config's own defaults):
@@ -44,32 +54,37 @@ __all__ = ["PROFILES", "RUN_PROFILES", "profile_entry", "ProfiledConfig", "YamlL
 PROFILES: dict[str, dict[str, dict]] = {
     "tiny": {
         "eval_set": dict(num_signs=3, one_handed=1, frames_per_sign=4, occlusion=False),
-        "body_corpus": {}, "hand_corpus": {}, "generic_corpus": {},  # the configs' defaults are tiny
+        "body_corpus": {},
+        "hand_corpus": {},
+        "generic_corpus": {},  # the configs' defaults are tiny
         "prior_data": dict(max_train_frames=1000, max_eval_frames=200),
         "prior_training": dict(epochs=2, batch_size=64, max_train_frames=512, max_dev_frames=128, patience=None),
     },
     "quick": {
         "eval_set": dict(num_signs=16, one_handed=4, frames_per_sign=16),
-        "body_corpus": dict(num_signers=40, sequences_per_signer=3, signs_per_sequence=8,
-                            num_dev_signers=4, num_test_signers=4),
+        "body_corpus": dict(
+            num_signers=40, sequences_per_signer=3, signs_per_sequence=8, num_dev_signers=4, num_test_signers=4
+        ),
         "hand_corpus": dict(num_words=40),
-        "generic_corpus": dict(num_subjects=20, sequences_per_subject=5, seconds_per_sequence=12.0,
-                               num_dev_subjects=2, num_test_subjects=2),
+        "generic_corpus": dict(
+            num_subjects=20, sequences_per_subject=5, seconds_per_sequence=12.0, num_dev_subjects=2, num_test_subjects=2
+        ),
         "prior_data": dict(max_train_frames=8000, max_eval_frames=500),
         "prior_training": dict(epochs=4, batch_size=128, max_train_frames=8000, max_dev_frames=1024, patience=None),
     },
     "fit": {
         "prior_data": dict(max_train_frames=12000, max_eval_frames=500),
-        "prior_training": dict(epochs=12, batch_size=128, max_train_frames=12000, max_dev_frames=1024,
-                               patience=None),
+        "prior_training": dict(epochs=12, batch_size=128, max_train_frames=12000, max_dev_frames=1024, patience=None),
     },
     "full": {
         "eval_set": {},
-        "body_corpus": dict(num_signers=160, sequences_per_signer=4, signs_per_sequence=10,
-                            num_dev_signers=16, num_test_signers=16),
+        "body_corpus": dict(
+            num_signers=160, sequences_per_signer=4, signs_per_sequence=10, num_dev_signers=16, num_test_signers=16
+        ),
         "hand_corpus": dict(num_words=93),  # every word of the fingerspelling list (hand_corpus.WORDS)
-        "generic_corpus": dict(num_subjects=80, sequences_per_subject=8, seconds_per_sequence=20.0,
-                               num_dev_subjects=8, num_test_subjects=8),
+        "generic_corpus": dict(
+            num_subjects=80, sequences_per_subject=8, seconds_per_sequence=20.0, num_dev_subjects=8, num_test_subjects=8
+        ),
         "prior_data": dict(max_train_frames=None, max_eval_frames=None),
         "prior_training": dict(epochs=100, batch_size=256, max_train_frames=None, max_dev_frames=8192, patience=10),
     },

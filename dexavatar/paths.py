@@ -9,6 +9,7 @@ ask this module. Environment variables override the defaults:
 - ``DEXAVATAR_SMPLX_MODEL``: a licensed SMPL-X ``.npz`` to use instead of the open model
   (a parameter file's ``body_model.path`` takes precedence).
 """
+
 from __future__ import annotations
 
 import contextlib

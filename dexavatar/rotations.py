@@ -18,14 +18,21 @@ with roma's primitives instead (the Euler quaternions; the SO(3) projection); ea
 
 Foundation layer: imports nothing of the kit.
 """
+
 from __future__ import annotations
 
 import numpy as np
 import roma
 import torch
 
-__all__ = ["rotvec_to_rotmat", "rotmat_to_rotvec", "axis_angle_to_rotmat", "euler_to_rotmat", "euler_to_rotvec",
-           "rotvec_composition"]
+__all__ = [
+    "rotvec_to_rotmat",
+    "rotmat_to_rotvec",
+    "axis_angle_to_rotmat",
+    "euler_to_rotmat",
+    "euler_to_rotvec",
+    "rotvec_composition",
+]
 
 
 def _t(x) -> torch.Tensor:
@@ -76,20 +83,22 @@ def _euler_unitquat(convention: str, angles, degrees: bool) -> torch.Tensor:
     the products come in scipy's order, which gives scipy's matrices bit for bit.
     """
     if not convention or len(convention) > 3 or not (set(convention) <= set("XYZ") or set(convention) <= set("xyz")):
-        raise ValueError(f"Euler convention: 1 to 3 axes, all of 'XYZ' (intrinsic) or all of 'xyz' "
-                         f"(extrinsic), got {convention!r}")
+        raise ValueError(
+            f"Euler convention: 1 to 3 axes, all of 'XYZ' (intrinsic) or all of 'xyz' (extrinsic), got {convention!r}"
+        )
     angles = np.asarray(angles, dtype=np.float64)
     if angles.shape[-1:] != (len(convention),):
-        raise ValueError(f"Euler angles: expected a last dimension of {len(convention)} for {convention!r}, "
-                         f"got shape {angles.shape}")
+        raise ValueError(
+            f"Euler angles: expected a last dimension of {len(convention)} for {convention!r}, got shape {angles.shape}"
+        )
     half = (np.radians(angles) if degrees else angles) / 2.0
     s, c = np.sin(half), np.cos(half)
     quats = []
     for i, axis in enumerate(convention.upper()):
-        q = np.zeros(angles.shape[:-1] + (4,))
-        q[..., "XYZ".index(axis)] = s[..., i]
-        q[..., 3] = c[..., i]
-        quats.append(torch.as_tensor(q))
+        qi = np.zeros(angles.shape[:-1] + (4,))
+        qi[..., "XYZ".index(axis)] = s[..., i]
+        qi[..., 3] = c[..., i]
+        quats.append(torch.as_tensor(qi))
     q = quats[0]
     for p in quats[1:]:  # intrinsic: q p (later axes in the rotated frame); extrinsic: p q
         q = roma.quat_product(q, p) if convention.isupper() else roma.quat_product(p, q)

@@ -18,6 +18,7 @@ Used by ``dexavatar fit`` (``--out``), ``dexavatar fit-video`` (``--out``) and `
 - Every file is written with one mode (``0o666`` less the umask) and directories ``0o777``
   less the umask, whichever library wrote them (``tempfile`` makes files ``0o600``).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -31,8 +32,20 @@ import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["MARKER", "FolderBusyError", "OutputExistsError", "folder_lock", "staged_output", "atomic_write",
-           "file_mode", "normalize_modes", "file_hashes", "sha256_file", "new_run_id", "restore_interrupted"]
+__all__ = [
+    "MARKER",
+    "FolderBusyError",
+    "OutputExistsError",
+    "folder_lock",
+    "staged_output",
+    "atomic_write",
+    "file_mode",
+    "normalize_modes",
+    "file_hashes",
+    "sha256_file",
+    "new_run_id",
+    "restore_interrupted",
+]
 
 #: File at the top of every staged output folder: ``{"run_id", "kind", "files": {path: sha256}}``.
 MARKER = "run.json"
@@ -134,7 +147,8 @@ def folder_lock(target) -> Iterator[Path]:
             if exc.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
                 raise FolderBusyError(
                     f"{target} is being written by another run right now (lock {lock_path}); wait for it to "
-                    "finish or choose another output folder") from None
+                    "finish or choose another output folder"
+                ) from None
             raise
         yield lock_path
     finally:
@@ -177,16 +191,25 @@ def check_target(target, overwrite: bool, what: str = "output folder", recognise
     if not any(any(target.glob(pattern)) for pattern in recognise):
         raise OutputExistsError(
             f"{what} {target} already holds files that are not a DexAvatar run's outputs (no {MARKER}); "
-            "choose a new or empty folder (it is never merged into or deleted)")
+            "choose a new or empty folder (it is never merged into or deleted)"
+        )
     if not overwrite:
         raise OutputExistsError(
             f"{what} {target} already holds an earlier run; pass --overwrite to replace it whole, or choose "
-            "a new folder")
+            "a new folder"
+        )
 
 
 @contextlib.contextmanager
-def staged_output(target, overwrite: bool = False, what: str = "output folder", kind: str = "run",
-                  keep_failed: bool = False, run_id: str | None = None, recognise=(MARKER,)) -> Iterator[Path]:
+def staged_output(
+    target,
+    overwrite: bool = False,
+    what: str = "output folder",
+    kind: str = "run",
+    keep_failed: bool = False,
+    run_id: str | None = None,
+    recognise=(MARKER,),
+) -> Iterator[Path]:
     """Build a run's outputs in a staging folder beside ``target``; on success swap it in whole.
 
     Yields the staging folder (empty). When the block ends normally, :data:`MARKER` is written

@@ -2,6 +2,7 @@
 
 >>> from dexavatar.anatomy import body_frames, hand_frames, load_body_limits, filter_body
 """
+
 from dexavatar.anatomy.filtering import (
     BodyFilterResult,
     HandRectifyResult,
@@ -43,12 +44,37 @@ from dexavatar.anatomy.limits import (
 )
 
 __all__ = [
-    "BODY_AXES", "ARM_JOINT_NAMES", "HAND_AXES", "HAND_JOINTS", "BodyFrames", "HandFrames",
-    "body_frames", "hand_frames", "body_pose_to_angles", "body_angles_to_pose",
-    "hand_pose_to_angles", "hands_pose_to_angles", "hand_angles_to_pose", "body_rotmat_to_angles",
-    "hands_rotmat_to_angles", "mirror_hand_pose", "mirror_body_angles",
-    "JointLimits", "load_body_limits", "load_hand_limits", "limit_tables", "violations",
-    "biomech_penalty", "effective_bounds", "alternative_euler", "closest_euler", "BodyFilterResult", "filter_body",
-    "filter_precision_recall", "HandRectifyResult", "rectify_hands", "rotation_distance_deg",
+    "BODY_AXES",
+    "ARM_JOINT_NAMES",
+    "HAND_AXES",
+    "HAND_JOINTS",
+    "BodyFrames",
+    "HandFrames",
+    "body_frames",
+    "hand_frames",
+    "body_pose_to_angles",
+    "body_angles_to_pose",
+    "hand_pose_to_angles",
+    "hands_pose_to_angles",
+    "hand_angles_to_pose",
+    "body_rotmat_to_angles",
+    "hands_rotmat_to_angles",
+    "mirror_hand_pose",
+    "mirror_body_angles",
+    "JointLimits",
+    "load_body_limits",
+    "load_hand_limits",
+    "limit_tables",
+    "violations",
+    "biomech_penalty",
+    "effective_bounds",
+    "alternative_euler",
+    "closest_euler",
+    "BodyFilterResult",
+    "filter_body",
+    "filter_precision_recall",
+    "HandRectifyResult",
+    "rectify_hands",
+    "rotation_distance_deg",
     "fingertip_error_mm",
 ]

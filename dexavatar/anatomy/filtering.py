@@ -7,6 +7,7 @@
   converts back to axis-angle, reporting per-joint violations before and after and the size of
   each correction.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -28,8 +29,16 @@ from dexavatar.anatomy.frames import (
 )
 from dexavatar.anatomy.limits import JointLimits, closest_euler, effective_bounds, violations
 
-__all__ = ["SIGNER_SPACE_MAX_ADDUCTION", "BodyFilterResult", "filter_body", "HandRectifyResult",
-           "rectify_hands", "filter_precision_recall", "rotation_distance_deg", "fingertip_error_mm"]
+__all__ = [
+    "SIGNER_SPACE_MAX_ADDUCTION",
+    "BodyFilterResult",
+    "filter_body",
+    "HandRectifyResult",
+    "rectify_hands",
+    "filter_precision_recall",
+    "rotation_distance_deg",
+    "fingertip_error_mm",
+]
 
 SIGNER_SPACE_MAX_ADDUCTION = 130.0  # degrees of horizontal adduction (paper §3.2.1)
 _SIGN = {"left": -1.0, "right": 1.0}  # adduction is -Y on the left, +Y on the right
@@ -56,8 +65,9 @@ class BodyFilterResult:
         return out[out.frames > 0].sort_values("frames", ascending=False)
 
 
-def filter_body(body_pose, frames: BodyFrames, limits: JointLimits,
-                max_adduction: float = SIGNER_SPACE_MAX_ADDUCTION) -> BodyFilterResult:
+def filter_body(
+    body_pose, frames: BodyFrames, limits: JointLimits, max_adduction: float = SIGNER_SPACE_MAX_ADDUCTION
+) -> BodyFilterResult:
     """Filter frames of ``body_pose (T, 21, 3)`` (axis-angle) against ``limits`` (body table).
 
     Rules (columns of ``result.rules``): ``<joint>.<axis>`` for every bound of the table (e.g.
@@ -127,12 +137,15 @@ class HandRectifyResult:
         """Per joint: share of frames violating before / after, mean and max correction."""
         before = np.any(self.excess_before != 0, axis=-1)
         after = np.any(np.abs(self.excess_after) > 1e-3, axis=-1)
-        return pd.DataFrame({
-            "violating_before": before.mean(0),
-            "violating_after": after.mean(0),
-            "mean_correction_deg": self.correction_deg.mean(0),
-            "max_correction_deg": self.correction_deg.max(0),
-        }, index=list(HAND_JOINTS))
+        return pd.DataFrame(
+            {
+                "violating_before": before.mean(0),
+                "violating_after": after.mean(0),
+                "mean_correction_deg": self.correction_deg.mean(0),
+                "max_correction_deg": self.correction_deg.max(0),
+            },
+            index=list(HAND_JOINTS),
+        )
 
 
 def rectify_hands(hand_pose, side: str, frames: HandFrames, limits: JointLimits) -> HandRectifyResult:
@@ -156,7 +169,8 @@ def rectify_hands(hand_pose, side: str, frames: HandFrames, limits: JointLimits)
     correction = torch.rad2deg(roma.rotmat_to_rotvec(delta).norm(dim=-1))
     return HandRectifyResult(
         pose=rectified.to(torch.float32),
-        angles_before=angles.numpy(), angles_after=after.numpy(),
+        angles_before=angles.numpy(),
+        angles_after=after.numpy(),
         excess_before=violations(angles, limits).numpy(),
         excess_after=violations(after, limits).numpy(),
         correction_deg=correction.numpy(),
@@ -178,7 +192,7 @@ def fingertip_error_mm(model, side: str, pose_a, pose_b, batch: int = 4096) -> n
     out = []
     with torch.no_grad():
         for i in range(0, len(pose_a), batch):
-            ka = model(**{f"{side}_hand_pose": pose_a[i:i + batch]}, vertices=False).keypoints[:, first:first + 5]
-            kb = model(**{f"{side}_hand_pose": pose_b[i:i + batch]}, vertices=False).keypoints[:, first:first + 5]
+            ka = model(**{f"{side}_hand_pose": pose_a[i : i + batch]}, vertices=False).keypoints[:, first : first + 5]
+            kb = model(**{f"{side}_hand_pose": pose_b[i : i + batch]}, vertices=False).keypoints[:, first : first + 5]
             out.append(1000.0 * (ka - kb).norm(dim=-1).double().numpy())
     return np.concatenate(out) if out else np.zeros((0, 5))

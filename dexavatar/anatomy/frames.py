@@ -44,6 +44,7 @@ Two conventions for the hand frames (:func:`hand_frames` ``convention``):
 Shapes: ``(..., 21, 3)`` body_pose / ``(..., 15, 3)`` hand pose in axis-angle; angles ``(..., 6, 3)``
 body and ``(..., 15, 3)`` hand, degrees.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -57,11 +58,24 @@ from dexavatar.body_model.model_file import smplx_hands_mean
 from dexavatar.body_model.skeleton import FINGERS, SIDES, joint_index
 
 __all__ = [
-    "ARM_JOINT_NAMES", "BODY_AXES", "HAND_JOINTS", "HAND_AXES", "SIDES",
-    "BodyFrames", "HandFrames", "body_frames", "hand_frames",
-    "body_pose_to_angles", "body_angles_to_pose", "hand_pose_to_angles", "hands_pose_to_angles",
-    "hand_angles_to_pose", "body_rotmat_to_angles", "hands_rotmat_to_angles",
-    "mirror_hand_pose", "mirror_body_angles",
+    "ARM_JOINT_NAMES",
+    "BODY_AXES",
+    "HAND_JOINTS",
+    "HAND_AXES",
+    "SIDES",
+    "BodyFrames",
+    "HandFrames",
+    "body_frames",
+    "hand_frames",
+    "body_pose_to_angles",
+    "body_angles_to_pose",
+    "hand_pose_to_angles",
+    "hands_pose_to_angles",
+    "hand_angles_to_pose",
+    "body_rotmat_to_angles",
+    "hands_rotmat_to_angles",
+    "mirror_hand_pose",
+    "mirror_body_angles",
 ]
 
 ARM_JOINT_NAMES = ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist")
@@ -168,7 +182,8 @@ def _relaxed_hands(model, relaxed) -> np.ndarray:
             raise ValueError(
                 "hand_frames(convention='mano') needs MANO's relaxed mean hand: this model has none "
                 f"(model file {path}; the open model's hands_mean is zero). Pass relaxed= the licensed "
-                "SMPL-X / SMPL-H model .npz (its hands_meanl / hands_meanr) or the (15, 3) right-hand mean")
+                "SMPL-X / SMPL-H model .npz (its hands_meanl / hands_meanr) or the (15, 3) right-hand mean"
+            )
         relaxed = {"left": means[0], "right": means[1]}
     elif isinstance(relaxed, (str, Path)):
         l, r = smplx_hands_mean(relaxed)
@@ -186,8 +201,9 @@ def _relaxed_hands(model, relaxed) -> np.ndarray:
         elif a.shape == (2, 15, 3):
             out = a
         else:
-            raise ValueError(f"relaxed must be (15, 3) / (45,) (right hand), (2, 15, 3) (left, right) or a dict; "
-                             f"got shape {a.shape}")
+            raise ValueError(
+                f"relaxed must be (15, 3) / (45,) (right hand), (2, 15, 3) (left, right) or a dict; got shape {a.shape}"
+            )
     if not np.isfinite(out).all():
         raise ValueError("relaxed mean hand has non-finite values")
     return out
@@ -288,8 +304,11 @@ def body_angles_to_pose(angles, frames: BodyFrames, body_pose=None) -> torch.Ten
     if angles.shape[-2:] != (6, 3):
         raise ValueError(f"body angles must have shape (..., 6, 3), got {tuple(angles.shape)}")
     rotvec = _from_anatomical(angles, frames.rotations)
-    out = torch.zeros(*angles.shape[:-2], 21, 3, dtype=rotvec.dtype) if body_pose is None \
+    out = (
+        torch.zeros(*angles.shape[:-2], 21, 3, dtype=rotvec.dtype)
+        if body_pose is None
         else _tensor(body_pose, rotvec).to(rotvec.dtype).clone()
+    )
     out[..., _BODY_IDX, :] = rotvec
     return out
 

@@ -8,6 +8,7 @@ Penalty (DESIGN §4.4): ``L = sum_j || max(theta - hi, lo - theta, 0) ||^2`` in 
 zero inside the bounds and quadratic outside; the released code's variant (mean of the linear
 hinge) is ``mode="linear_mean"``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -20,8 +21,17 @@ import yaml
 from dexavatar import paths
 from dexavatar.anatomy.frames import ARM_JOINT_NAMES, BODY_AXES, HAND_AXES, HAND_JOINTS
 
-__all__ = ["JointLimits", "load_body_limits", "load_hand_limits", "limit_tables", "violations",
-           "biomech_penalty", "effective_bounds", "alternative_euler", "closest_euler"]
+__all__ = [
+    "JointLimits",
+    "load_body_limits",
+    "load_hand_limits",
+    "limit_tables",
+    "violations",
+    "biomech_penalty",
+    "effective_bounds",
+    "alternative_euler",
+    "closest_euler",
+]
 
 MCP_SPLAY_SCALE_LIMIT = 70.0  # KNOWN-Hand: splay range * (1 - min(bend, 70) / 70)
 
@@ -51,7 +61,7 @@ class JointLimits:
 def limit_tables() -> dict[str, list[str]]:
     """Names of the limit tables shipped in ``params/limits`` by kind."""
     names = sorted(p.stem for p in (paths.params_dir() / "limits").glob("*.yaml"))
-    return {kind: [n[len(kind) + 1:] for n in names if n.startswith(kind + "_")] for kind in ("body", "hand")}
+    return {kind: [n[len(kind) + 1 :] for n in names if n.startswith(kind + "_")] for kind in ("body", "hand")}
 
 
 def _load(kind: str, name_or_path: str | Path, joints: tuple[str, ...], axes: tuple[str, ...]) -> JointLimits:
@@ -79,8 +89,13 @@ def _load(kind: str, name_or_path: str | Path, joints: tuple[str, ...], axes: tu
     if bad:
         raise ValueError(f"{path}: min > max for {bad}")
     return JointLimits(
-        name=str(data.get("name", path.stem)), joints=joints, axes=axes, lo=lo, hi=hi,
-        source=str(data.get("source", "")), path=path,
+        name=str(data.get("name", path.stem)),
+        joints=joints,
+        axes=axes,
+        lo=lo,
+        hi=hi,
+        source=str(data.get("source", "")),
+        path=path,
         scale_mcp_splay_with_bend=bool(data.get("scale_mcp_splay_with_bend", False)),
     )
 
@@ -154,8 +169,9 @@ def violations(angles, limits: JointLimits, tolerance: float = 0.0) -> torch.Ten
     return above - below
 
 
-def biomech_penalty(angles: torch.Tensor, limits: JointLimits, mode: str = "squared",
-                    reduce: str = "sum") -> torch.Tensor:
+def biomech_penalty(
+    angles: torch.Tensor, limits: JointLimits, mode: str = "squared", reduce: str = "sum"
+) -> torch.Tensor:
     """Bio-mechanical penalty of angles ``(..., J, 3)`` in degrees -> ``(...)`` (or a scalar).
 
     ``mode="squared"`` (paper eq. 8): sum over joints and axes of the squared hinge, radians.

@@ -1,5 +1,6 @@
 """Figures of the anatomy notebooks: angle histograms with their bounds, per-rule bars,
 per-joint violation and correction charts. Each function returns a matplotlib Figure."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -9,8 +10,9 @@ from dexavatar.anatomy.limits import JointLimits
 __all__ = ["angle_histograms", "rule_bars", "hand_violation_chart", "error_comparison"]
 
 
-def angle_histograms(angles: np.ndarray, limits: JointLimits, groups: dict[str, np.ndarray] | None = None,
-                     bins: int = 60, joints=None):
+def angle_histograms(
+    angles: np.ndarray, limits: JointLimits, groups: dict[str, np.ndarray] | None = None, bins: int = 60, joints=None
+):
     """Histograms of angles ``(N, J, 3)`` (degrees) per joint and axis, bounds drawn as lines.
 
     ``groups``: optional boolean masks (N,) drawn as separate, stacked histograms (e.g. kept /
@@ -31,7 +33,7 @@ def angle_histograms(angles: np.ndarray, limits: JointLimits, groups: dict[str, 
             data = [angles[mask, j, a] for mask in groups.values()]
             span = np.concatenate([d for d in data if d.size] + [np.array([lo, hi])])
             edges = np.linspace(span.min() - 5, span.max() + 5, bins)
-            ax.hist(data, bins=edges, stacked=True, color=colors[:len(data)], label=list(groups), alpha=0.85)
+            ax.hist(data, bins=edges, stacked=True, color=colors[: len(data)], label=list(groups), alpha=0.85)
             ax.axvline(lo, color="k", lw=1.2, ls="--")
             ax.axvline(hi, color="k", lw=1.2, ls="--")
             ax.set_title(f"{name} {axis}  [{lo:g}, {hi:g}]", fontsize=9)

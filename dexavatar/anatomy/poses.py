@@ -9,6 +9,7 @@ local frame is aligned with the world (x left, y up, z forward):
 - handshapes are anatomical (twist, splay, bend) angles converted with the model's own hand
   frames (:mod:`dexavatar.anatomy`).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -44,7 +45,9 @@ DEMO_HANDSHAPES: dict[str, dict[str, tuple]] = {
     | {"thumb": ((0.0, 45.0, 35.0), (0.0, 0.0, 40.0), (0.0, 0.0, 50.0))},  # thumb across the fingers
     "point": {f: _CURLED for f in ("middle", "ring", "pinky")}
     | {"thumb": ((0.0, 45.0, 35.0), (0.0, 0.0, 40.0), (0.0, 0.0, 50.0))},
-    "relaxed": {f: ((0.0, 0.0, 15.0), (0.0, 0.0, 20.0), (0.0, 0.0, 10.0)) for f in ("index", "middle", "ring", "pinky")},
+    "relaxed": {
+        f: ((0.0, 0.0, 15.0), (0.0, 0.0, 20.0), (0.0, 0.0, 10.0)) for f in ("index", "middle", "ring", "pinky")
+    },
 }
 
 
@@ -86,8 +89,12 @@ def demo_pose(name: str, model=None, batch: int = 1, dtype: torch.dtype = torch.
     if name == "hand_through_chest":  # an impossible pose: the right forearm and hand inside the torso
         set_joint("right_shoulder", axis_rotations(("y", 60.0), ("z", 80.0)))
         set_joint("right_elbow", axis_rotations(("y", 140.0)))
-    shapes = {"fist": ("fist", "fist"), "point": ("flat", "point"), "signer_space": ("relaxed", "relaxed"),
-              "hand_through_chest": ("relaxed", "relaxed")}
+    shapes = {
+        "fist": ("fist", "fist"),
+        "point": ("flat", "point"),
+        "signer_space": ("relaxed", "relaxed"),
+        "hand_through_chest": ("relaxed", "relaxed"),
+    }
     hands = {"left": np.zeros((15, 3)), "right": np.zeros((15, 3))}
     if name in shapes:
         if model is None:

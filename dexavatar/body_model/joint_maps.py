@@ -8,14 +8,22 @@ vertices 55 nose, 56 R eye, 57 L eye, 58 R ear, 59 L ear, 60 L big toe, 61 L sma
 Layouts: OpenPose BODY25 + 2 x 21 hands, and COCO-WholeBody 133 (Sapiens / MMPose / ViTPose).
 Keypoints a model cannot provide are -1 in a map and masked out by :func:`select`.
 """
+
 from __future__ import annotations
 
 import numpy as np
 import torch
 
 __all__ = [
-    "NUM_KEYPOINTS", "OPENPOSE_BODY25", "OPENPOSE_LHAND", "OPENPOSE_RHAND", "COCO_WHOLEBODY",
-    "COCO_WHOLEBODY_NAMES_BODY", "select", "to_openpose", "to_coco_wholebody",
+    "NUM_KEYPOINTS",
+    "OPENPOSE_BODY25",
+    "OPENPOSE_LHAND",
+    "OPENPOSE_RHAND",
+    "COCO_WHOLEBODY",
+    "COCO_WHOLEBODY_NAMES_BODY",
+    "select",
+    "to_openpose",
+    "to_coco_wholebody",
 ]
 
 NUM_KEYPOINTS = 76
@@ -26,10 +34,29 @@ OPENPOSE_LHAND = [20, 37, 38, 39, 66, 25, 26, 27, 67, 28, 29, 30, 68, 34, 35, 36
 OPENPOSE_RHAND = [21, 52, 53, 54, 71, 40, 41, 42, 72, 43, 44, 45, 73, 49, 50, 51, 74, 46, 47, 48, 75]
 
 COCO_WHOLEBODY_NAMES_BODY = [
-    "nose", "left_eye", "right_eye", "left_ear", "right_ear", "left_shoulder", "right_shoulder",
-    "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hip", "right_hip",
-    "left_knee", "right_knee", "left_ankle", "right_ankle", "left_big_toe", "left_small_toe",
-    "left_heel", "right_big_toe", "right_small_toe", "right_heel",
+    "nose",
+    "left_eye",
+    "right_eye",
+    "left_ear",
+    "right_ear",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+    "left_big_toe",
+    "left_small_toe",
+    "left_heel",
+    "right_big_toe",
+    "right_small_toe",
+    "right_heel",
 ]
 # 0-16 COCO body, 17-22 feet, 23-90 face (68, not provided by the model keypoints),
 # 91-111 left hand, 112-132 right hand (root, thumb1-4, index1-4, middle1-4, ring1-4, pinky1-4;

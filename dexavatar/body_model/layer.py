@@ -20,6 +20,7 @@ expression         (B, Ne)
 transl             (B, 3)
 =================  ============  ==========================================
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -34,8 +35,16 @@ from smplx.lbs import blend_shapes, vertices2joints
 from dexavatar.body_model.model_file import ModelArrays, read_model_file
 from dexavatar.body_model.skeleton import NUM_JOINTS
 
-__all__ = ["BodyModel", "BodyOutput", "load_body_model", "POSE_KEYS", "KEYPOINT_LANDMARKS", "KinematicLevels",
-           "kinematic_levels", "rigid_transforms"]
+__all__ = [
+    "BodyModel",
+    "BodyOutput",
+    "load_body_model",
+    "POSE_KEYS",
+    "KEYPOINT_LANDMARKS",
+    "KinematicLevels",
+    "kinematic_levels",
+    "rigid_transforms",
+]
 
 POSE_KEYS = {  # parameter -> (number of joints, first joint index in the full 55-joint pose)
     "global_orient": (1, 0),
@@ -50,20 +59,37 @@ POSE_KEYS = {  # parameter -> (number of joints, first joint index in the full 5
 # Extra keypoints after the 55 joints, in smplx's VertexJointSelector order:
 # 55 nose, 56 R eye, 57 L eye, 58 R ear, 59 L ear, 60-65 feet, 66-70 left and 71-75 right tips.
 KEYPOINT_LANDMARKS = (
-    "nose", "reye", "leye", "rear", "lear",
-    "LBigToe", "LSmallToe", "LHeel", "RBigToe", "RSmallToe", "RHeel",
-    "lthumb", "lindex", "lmiddle", "lring", "lpinky",
-    "rthumb", "rindex", "rmiddle", "rring", "rpinky",
+    "nose",
+    "reye",
+    "leye",
+    "rear",
+    "lear",
+    "LBigToe",
+    "LSmallToe",
+    "LHeel",
+    "RBigToe",
+    "RSmallToe",
+    "RHeel",
+    "lthumb",
+    "lindex",
+    "lmiddle",
+    "lring",
+    "lpinky",
+    "rthumb",
+    "rindex",
+    "rmiddle",
+    "rring",
+    "rpinky",
 )
 
 
 class KinematicLevels(NamedTuple):
     """A kinematic tree by depth (:func:`kinematic_levels`)."""
 
-    levels: list      # levels[d]: LongTensor of the joints at depth d (ascending)
-    gather: list      # gather[d]: each one's parent's position within levels[d - 1] (None at d = 0)
+    levels: list  # levels[d]: LongTensor of the joints at depth d (ascending)
+    gather: list  # gather[d]: each one's parent's position within levels[d - 1] (None at d = 0)
     inverse: torch.Tensor  # (J,) from the concatenated levels back to joint order
-    parent: torch.Tensor   # (J - 1,) the parents of joints 1..J-1
+    parent: torch.Tensor  # (J - 1,) the parents of joints 1..J-1
 
 
 def _skin(weights: torch.Tensor, A: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
@@ -97,11 +123,17 @@ def kinematic_levels(parents) -> KinematicLevels:
     where = {j: k for lv in levels for k, j in enumerate(lv)}
     gather = [None] + [torch.as_tensor([where[p[j]] for j in lv]) for lv in levels[1:]]
     order = [j for lv in levels for j in lv]
-    return KinematicLevels([torch.as_tensor(lv) for lv in levels], gather, torch.as_tensor(np.argsort(order)),
-                           torch.as_tensor(p[1:], dtype=torch.long))
+    return KinematicLevels(
+        [torch.as_tensor(lv) for lv in levels],
+        gather,
+        torch.as_tensor(np.argsort(order)),
+        torch.as_tensor(p[1:], dtype=torch.long),
+    )
 
 
-def rigid_transforms(rot: torch.Tensor, joints: torch.Tensor, tree: KinematicLevels) -> tuple[torch.Tensor, torch.Tensor]:
+def rigid_transforms(
+    rot: torch.Tensor, joints: torch.Tensor, tree: KinematicLevels
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Forward kinematics: ``rot (N, J, 3, 3)`` local rotations and rest ``joints (N, J, 3)`` ->
     posed joints ``(N, J, 3)`` and the skinning transforms ``(N, J, 4, 4)`` (rest pose removed).
 
@@ -113,15 +145,15 @@ def rigid_transforms(rot: torch.Tensor, joints: torch.Tensor, tree: KinematicLev
     forward + backward of the chain at batch 16, 2.16 -> 0.92 ms).
     """
     n, J = rot.shape[:2]
-    j = joints.unsqueeze(-1)                                   # (N, J, 3, 1)
+    j = joints.unsqueeze(-1)  # (N, J, 3, 1)
     rel = torch.cat([j[:, :1], j[:, 1:] - j[:, tree.parent]], dim=1)
     local = torch.cat([F.pad(rot, [0, 0, 0, 1]), F.pad(rel, [0, 0, 0, 1], value=1.0)], dim=-1)  # (N, J, 4, 4)
     chain = [local[:, tree.levels[0]]]
     for d in range(1, len(tree.levels)):
         chain.append(torch.matmul(chain[-1][:, tree.gather[d]], local[:, tree.levels[d]]))
-    world = torch.cat(chain, dim=1)[:, tree.inverse]           # (N, J, 4, 4), joint order
+    world = torch.cat(chain, dim=1)[:, tree.inverse]  # (N, J, 4, 4), joint order
     posed = world[:, :, :3, 3]
-    rest = torch.matmul(world, F.pad(j, [0, 0, 0, 1]))         # (N, J, 4, 1)
+    rest = torch.matmul(world, F.pad(j, [0, 0, 0, 1]))  # (N, J, 4, 1)
     return posed, world - F.pad(rest, [3, 0, 0, 0, 0, 0, 0, 0])
 
 
@@ -141,8 +173,21 @@ class BodyModel(torch.nn.Module):
     Use :func:`load_body_model` to build one. ``model(**params)`` returns a :class:`BodyOutput`.
     """
 
-    def __init__(self, arrays: ModelArrays, num_betas: int = 10, num_expression: int = 10,
-                 dtype: torch.dtype = torch.float32):
+    # buffers, registered in __init__ (declared here for the type checker)
+    v_template: torch.Tensor
+    faces: torch.Tensor
+    shapedirs: torch.Tensor
+    J_regressor: torch.Tensor
+    lbs_weights: torch.Tensor
+    parents: torch.Tensor
+    posedirs: torch.Tensor | None
+    landmark_ids: torch.Tensor
+    J_template: torch.Tensor
+    J_dirs: torch.Tensor
+
+    def __init__(
+        self, arrays: ModelArrays, num_betas: int = 10, num_expression: int = 10, dtype: torch.dtype = torch.float32
+    ):
         super().__init__()
         if num_betas > arrays.shapedirs.shape[-1]:
             raise ValueError(
@@ -204,9 +249,21 @@ class BodyModel(torch.nn.Module):
             parts.append(value.reshape(n, count, 3))
         return torch.cat(parts, dim=1), batch
 
-    def forward(self, global_orient=None, body_pose=None, jaw_pose=None, leye_pose=None,
-                reye_pose=None, left_hand_pose=None, right_hand_pose=None, betas=None,
-                expression=None, transl=None, vertices=True, rotmats=None) -> BodyOutput:
+    def forward(
+        self,
+        global_orient=None,
+        body_pose=None,
+        jaw_pose=None,
+        leye_pose=None,
+        reye_pose=None,
+        left_hand_pose=None,
+        right_hand_pose=None,
+        betas=None,
+        expression=None,
+        transl=None,
+        vertices=True,
+        rotmats=None,
+    ) -> BodyOutput:
         """Pose and shape the model (parameters as in the module doc).
 
         ``vertices=False`` skins only the landmark vertices: ``joints`` and ``keypoints`` are
@@ -219,10 +276,18 @@ class BodyModel(torch.nn.Module):
         omitted). For callers that hold the matrices already (a prior's decoder outputs them):
         converting them to axis-angle and back costs a fit two conversions a joint per evaluation.
         """
-        params = dict(global_orient=global_orient, body_pose=body_pose, jaw_pose=jaw_pose,
-                      leye_pose=leye_pose, reye_pose=reye_pose, left_hand_pose=left_hand_pose,
-                      right_hand_pose=right_hand_pose, betas=betas, expression=expression,
-                      transl=transl)
+        params = dict(
+            global_orient=global_orient,
+            body_pose=body_pose,
+            jaw_pose=jaw_pose,
+            leye_pose=leye_pose,
+            reye_pose=reye_pose,
+            left_hand_pose=left_hand_pose,
+            right_hand_pose=right_hand_pose,
+            betas=betas,
+            expression=expression,
+            transl=transl,
+        )
         pose, batch = self.full_pose(**params)
         n = pose.shape[0]
         coeffs = pose.new_zeros(n, self.num_betas + self.num_expression)
@@ -230,7 +295,7 @@ class BodyModel(torch.nn.Module):
             betas = torch.as_tensor(betas, dtype=pose.dtype, device=pose.device).reshape(n, -1)
             if betas.shape[1] > self.num_betas:
                 raise ValueError(f"betas has {betas.shape[1]} coefficients; this model takes at most {self.num_betas}.")
-            coeffs = torch.cat([betas, coeffs[:, betas.shape[1]:]], dim=1)
+            coeffs = torch.cat([betas, coeffs[:, betas.shape[1] :]], dim=1)
         if expression is not None:
             expression = torch.as_tensor(expression, dtype=pose.dtype, device=pose.device).reshape(n, -1)
             if expression.shape[1] > self.num_expression:
@@ -238,7 +303,7 @@ class BodyModel(torch.nn.Module):
                     f"expression has {expression.shape[1]} coefficients; this model takes at most {self.num_expression}."
                 )
             nb = self.num_betas
-            coeffs = torch.cat([coeffs[:, :nb], expression, coeffs[:, nb + expression.shape[1]:]], dim=1)
+            coeffs = torch.cat([coeffs[:, :nb], expression, coeffs[:, nb + expression.shape[1] :]], dim=1)
 
         if isinstance(vertices, bool):
             subset = None
@@ -267,7 +332,7 @@ class BodyModel(torch.nn.Module):
         elif subset is None:
             marks, out_verts = verts, None
         else:
-            marks, out_verts = verts[:, len(subset):], verts[:, :len(subset)]
+            marks, out_verts = verts[:, len(subset) :], verts[:, : len(subset)]
         keypoints = torch.cat([J_posed, marks], dim=1)
         shape = tuple(batch) if batch else (1,)
         return BodyOutput(
@@ -285,7 +350,9 @@ class BodyModel(torch.nn.Module):
         if unknown:
             raise ValueError(f"rotmats: unknown pose parameters {unknown}; use names of {sorted(POSE_KEYS)}")
         n = pose.shape[0]
-        rest = [j for key, (count, start) in POSE_KEYS.items() if key not in rotmats for j in range(start, start + count)]
+        rest = [
+            j for key, (count, start) in POSE_KEYS.items() if key not in rotmats for j in range(start, start + count)
+        ]
         converted = roma.rotvec_to_rotmat(pose[:, rest]) if rest else None  # one call for every axis-angle part
         parts, used = [], 0
         for key, (count, _start) in POSE_KEYS.items():  # joint order
@@ -295,7 +362,8 @@ class BodyModel(torch.nn.Module):
                     raise ValueError(f"rotmats[{key!r}] has shape {tuple(R.shape)}; expected ({n}, {count}, 3, 3)")
                 parts.append(R.reshape(n, count, 3, 3))
             else:
-                parts.append(converted[:, used:used + count])
+                assert converted is not None  # some part is not in rotmats
+                parts.append(converted[:, used : used + count])
                 used += count
         return torch.cat(parts, dim=1)
 
@@ -310,14 +378,25 @@ class BodyModel(torch.nn.Module):
         cache = self.__dict__.setdefault("_row_cache", {})
         slot = "landmarks" if landmarks_only else "subset"
         # the buffers' identity and in-place version counters: a changed buffer is gathered again
-        stamp = tuple((id(t), t._version) for t in (self.v_template, self.shapedirs, self.posedirs, self.lbs_weights)
-                      if t is not None)
+        stamp = tuple(
+            (id(t), t._version)
+            for t in (self.v_template, self.shapedirs, self.posedirs, self.lbs_weights)
+            if t is not None
+        )
         hit = cache.get(slot)
-        if (hit is not None and hit[0] == stamp and hit[1].shape == ids.shape and hit[1].device == ids.device
-                and torch.equal(hit[1], ids)):
+        if (
+            hit is not None
+            and hit[0] == stamp
+            and hit[1].shape == ids.shape
+            and hit[1].device == ids.device
+            and torch.equal(hit[1], ids)
+        ):
             return hit[2]
-        P = None if self.posedirs is None else self.posedirs.reshape(self.posedirs.shape[0], -1, 3)[:, ids].reshape(
-            self.posedirs.shape[0], -1)
+        P = (
+            None
+            if self.posedirs is None
+            else self.posedirs.reshape(self.posedirs.shape[0], -1, 3)[:, ids].reshape(self.posedirs.shape[0], -1)
+        )
         rows = (self.v_template[ids], self.shapedirs[ids], P, self.lbs_weights[ids])
         cache[slot] = (stamp, ids.clone(), rows)
         return rows
@@ -332,10 +411,27 @@ class BodyModel(torch.nn.Module):
 
 def _batch_shape(params: dict, ref: torch.Tensor) -> tuple[int, ...]:
     """Leading batch dims, read from the first parameter given (its trailing dims stripped)."""
-    trailing = {"global_orient": 1, "jaw_pose": 1, "leye_pose": 1, "reye_pose": 1, "transl": 1,
-                "betas": 1, "expression": 1}
-    for key in ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose",
-                "leye_pose", "reye_pose", "betas", "expression", "transl"):
+    trailing = {
+        "global_orient": 1,
+        "jaw_pose": 1,
+        "leye_pose": 1,
+        "reye_pose": 1,
+        "transl": 1,
+        "betas": 1,
+        "expression": 1,
+    }
+    for key in (
+        "global_orient",
+        "body_pose",
+        "left_hand_pose",
+        "right_hand_pose",
+        "jaw_pose",
+        "leye_pose",
+        "reye_pose",
+        "betas",
+        "expression",
+        "transl",
+    ):
         value = params.get(key)
         if value is None:
             continue
@@ -351,8 +447,13 @@ def _batch_shape(params: dict, ref: torch.Tensor) -> tuple[int, ...]:
     return ()
 
 
-def load_body_model(path=None, num_betas: int = 10, num_expression: int = 10,
-                    dtype: torch.dtype = torch.float32, device: str | torch.device = "cpu") -> BodyModel:
+def load_body_model(
+    path=None,
+    num_betas: int = 10,
+    num_expression: int = 10,
+    dtype: torch.dtype = torch.float32,
+    device: str | torch.device = "cpu",
+) -> BodyModel:
     """The kit's SMPL-X layer over ``path`` (None: $DEXAVATAR_SMPLX_MODEL, else the open model).
 
     Examples
@@ -360,5 +461,4 @@ def load_body_model(path=None, num_betas: int = 10, num_expression: int = 10,
     >>> model = load_body_model()                       # the open model (built on first use)
     >>> out = model(body_pose=torch.zeros(4, 21, 3))    # out.vertices: (4, V, 3)
     """
-    return BodyModel(read_model_file(path), num_betas=num_betas, num_expression=num_expression,
-                     dtype=dtype).to(device)
+    return BodyModel(read_model_file(path), num_betas=num_betas, num_expression=num_expression, dtype=dtype).to(device)

@@ -5,6 +5,7 @@ Which model the kit uses, in order of precedence:
 2. ``$DEXAVATAR_SMPLX_MODEL``,
 3. the open model built by ``dexavatar build-model`` (built on first use if missing).
 """
+
 from __future__ import annotations
 
 import functools
@@ -129,8 +130,9 @@ def _read_cached(path_str: str, kind: str, _mtime: int) -> ModelArrays:
         ok = a.ndim == len(shape) and all(s is None or s == d for s, d in zip(shape, a.shape))
         if not ok:
             want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
-            raise ValueError(f"{path}: {key} has shape {a.shape}, expected {want} for an SMPL-X model "
-                             f"with {nV} vertices.")
+            raise ValueError(
+                f"{path}: {key} has shape {a.shape}, expected {want} for an SMPL-X model with {nV} vertices."
+            )
         if integer and not np.issubdtype(a.dtype, np.integer):
             raise ValueError(f"{path}: {key} has dtype {a.dtype}, expected integers.")
         if not (np.issubdtype(a.dtype, np.number) or a.dtype == bool):
@@ -145,16 +147,23 @@ def _read_cached(path_str: str, kind: str, _mtime: int) -> ModelArrays:
     n_pose = 9 * (NUM_JOINTS - 1)
     if "posedirs" in arrays:
         check("posedirs", (nV, 3, n_pose))
-    optional = {"hands_componentsl": (None, 45), "hands_componentsr": (None, 45), "hands_meanl": (45,),
-                "hands_meanr": (45,), "lmk_bary_coords": (None, 3)}
+    optional = {
+        "hands_componentsl": (None, 45),
+        "hands_componentsr": (None, 45),
+        "hands_meanl": (45,),
+        "hands_meanr": (45,),
+        "lmk_bary_coords": (None, 3),
+    }
     for key, shape in optional.items():
         if key in arrays:
             check(key, shape)
     for key, a in arrays.items():  # every float array of the file, used or not, must be finite
         if np.issubdtype(a.dtype, np.floating) and not np.all(np.isfinite(a)):
             bad = int(a.size - np.count_nonzero(np.isfinite(a)))
-            raise ValueError(f"{path}: {key} contains NaN or infinite values ({bad} of {a.size}); the file is "
-                             f"damaged: download or build it again.")
+            raise ValueError(
+                f"{path}: {key} contains NaN or infinite values ({bad} of {a.size}); the file is "
+                f"damaged: download or build it again."
+            )
     parents = np.asarray(arrays["kintree_table"][0]).astype(np.int64)
     parents[0] = -1  # the official file stores 2**32 - 1 for the root
     if parents.tolist() != PARENTS:
@@ -166,7 +175,7 @@ def _read_cached(path_str: str, kind: str, _mtime: int) -> ModelArrays:
     shapedirs = np.asarray(arrays["shapedirs"], dtype=np.float64)
     # smplx's layout rule: 300 shape + 100 expression columns, or 10 + 10 in smaller files
     n_shape = 300 if shapedirs.shape[-1] >= 400 else min(10, shapedirs.shape[-1])
-    exprdirs = shapedirs[..., n_shape:n_shape + (100 if n_shape == 300 else 10)]
+    exprdirs = shapedirs[..., n_shape : n_shape + (100 if n_shape == 300 else 10)]
     shapedirs = shapedirs[..., :n_shape]
     posedirs = arrays.get("posedirs")
     if posedirs is not None:
@@ -188,10 +197,18 @@ def _read_cached(path_str: str, kind: str, _mtime: int) -> ModelArrays:
             "model built by the kit (no metadata .json beside it); landmark vertices are unknown."
         )
     return ModelArrays(
-        path=path, kind=kind, v_template=v, faces=faces, shapedirs=shapedirs, exprdirs=exprdirs,
-        posedirs=posedirs, J_regressor=np.asarray(arrays["J_regressor"], dtype=np.float64),
-        weights=np.asarray(arrays["weights"], dtype=np.float64), parents=parents,
-        landmarks=landmarks, metadata=metadata,
+        path=path,
+        kind=kind,
+        v_template=v,
+        faces=faces,
+        shapedirs=shapedirs,
+        exprdirs=exprdirs,
+        posedirs=posedirs,
+        J_regressor=np.asarray(arrays["J_regressor"], dtype=np.float64),
+        weights=np.asarray(arrays["weights"], dtype=np.float64),
+        parents=parents,
+        landmarks=landmarks,
+        metadata=metadata,
     )
 
 
@@ -211,8 +228,10 @@ def smplx_hands_mean(model_path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"{model_path}: cannot read as an SMPL-X model .npz ({type(exc).__name__}: {exc}).") from None
     missing = [k for k in ("hands_meanl", "hands_meanr") if k not in data]
     if missing:
-        raise ValueError(f"{model_path}: no {missing} in the model file; expected an SMPL-X model .npz "
-                         "with 'hands_meanl' and 'hands_meanr' (45,) each.")
+        raise ValueError(
+            f"{model_path}: no {missing} in the model file; expected an SMPL-X model .npz "
+            "with 'hands_meanl' and 'hands_meanr' (45,) each."
+        )
     out = []
     for k in ("hands_meanl", "hands_meanr"):
         v = np.asarray(data[k], np.float32).reshape(-1)

@@ -27,6 +27,7 @@ from the MakeHuman assets that ``anny`` installs. The recipe:
 
 Deterministic: a rebuild gives the same arrays (fixed seed, float64 CPU arithmetic).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -57,8 +58,16 @@ NUM_POSE_BASIS = (NUM_JOINTS - 1) * 9  # 486, as in SMPL-X
 
 # Facial actions of anny used as expression directions (same count as SMPL-X's default 10).
 EXPRESSIONS = (
-    "jawOpen", "mouthSmileLeft", "mouthSmileRight", "mouthFunnel", "mouthPucker",
-    "browInnerUp", "browDownLeft", "browDownRight", "eyeBlinkLeft", "eyeBlinkRight",
+    "jawOpen",
+    "mouthSmileLeft",
+    "mouthSmileRight",
+    "mouthFunnel",
+    "mouthPucker",
+    "browInnerUp",
+    "browDownLeft",
+    "browDownRight",
+    "eyeBlinkLeft",
+    "eyeBlinkRight",
 )
 
 # Adult phenotype ranges sampled uniformly (anny's parameters lie in [0, 1]; for age,
@@ -93,8 +102,11 @@ def _side_bones(side: str) -> dict[str, list[str]]:
         "foot": [f"toe{t}-{k}.{s}" for t in range(1, 6) for k in range(1, 4) if not (t == 1 and k == 3)],
         "eye": [f"eye.{s}"],
         # anny: finger1 = thumb, finger2 = index, ..., finger5 = pinky
-        **{f"{name}{k}": [f"finger{f}-{k}.{s}"] for name, f in
-           (("index", 2), ("middle", 3), ("pinky", 5), ("ring", 4), ("thumb", 1)) for k in (1, 2, 3)},
+        **{
+            f"{name}{k}": [f"finger{f}-{k}.{s}"]
+            for name, f in (("index", 2), ("middle", 3), ("pinky", 5), ("ring", 4), ("thumb", 1))
+            for k in (1, 2, 3)
+        },
     }
 
 
@@ -115,9 +127,9 @@ def _joint_bones() -> list[list[str]]:
         if name in table:
             out.append(table[name])
         elif name.startswith("left_"):
-            out.append(L[name[len("left_"):]])
+            out.append(L[name[len("left_") :]])
         elif name.startswith("right_"):
-            out.append(R[name[len("right_"):]])
+            out.append(R[name[len("right_") :]])
         else:  # pragma: no cover - the joint table covers all 55 names
             raise KeyError(name)
     return out
@@ -151,6 +163,7 @@ def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _frame_align(a: np.ndarray, n: np.ndarray, a_t: np.ndarray, n_t: np.ndarray) -> np.ndarray:
     """Rotations mapping the frame (axis ``a``, normal ``n``) onto (``a_t``, ``n_t``): (S, 3, 3)."""
+
     def frame(x, y):
         x = _normalize(x)
         y = _normalize(y - np.sum(x * y, -1, keepdims=True) * x)
@@ -195,7 +208,7 @@ def _t_pose_rotations(heads: np.ndarray, ends: np.ndarray, rig: _Rig) -> np.ndar
         """Where ``point`` (rigidly attached to bone b, rest coordinates) goes under R[b]."""
         return np.einsum("sij,sj->si", R[:, b], point - heads[:, b]) + P[:, b]
 
-    targets: dict[int, object] = {}
+    targets: dict[int, tuple] = {}
     for side, sign in (("L", 1.0), ("R", -1.0)):
         x_t = np.array([sign, 0.0, 0.0])
         targets[rig[f"upperarm01.{side}"]] = ("dir", f"lowerarm01.{side}", x_t)
@@ -254,8 +267,10 @@ def _pose_samples(vertices: np.ndarray, heads: np.ndarray, weights: np.ndarray, 
     Returns posed vertices (S, V, 3) and posed bone heads (S, B, 3).
     """
     dominant = weights.argmax(1)
-    ends = np.stack([vertices[:, dominant == b].mean(1) if np.any(dominant == b) else heads[:, b]
-                     for b in range(heads.shape[1])], axis=1)
+    ends = np.stack(
+        [vertices[:, dominant == b].mean(1) if np.any(dominant == b) else heads[:, b] for b in range(heads.shape[1])],
+        axis=1,
+    )
     Q = _t_pose_rotations(heads, ends, rig)
     S, B = heads.shape[:2]
     R = np.empty_like(Q)
@@ -470,12 +485,19 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
         rest_h = out["rest_bone_heads"].double().numpy() @ ANNY_TO_SMPLX.T  # (S, B, 3)
         weights = model.dense_vertex_bone_weights.double().numpy()  # (V, B)
         faces = model.faces.numpy().astype(np.int64)
-        base = model(phenotype_kwargs={k: torch.tensor([float(np.mean(v))], dtype=torch.float64)
-                                       for k, v in pheno.items()})["rest_vertices"][0].double().numpy()
+        base = (
+            model(
+                phenotype_kwargs={k: torch.tensor([float(np.mean(v))], dtype=torch.float64) for k, v in pheno.items()}
+            )["rest_vertices"][0]
+            .double()
+            .numpy()
+        )
         expr = []
         for name in EXPRESSIONS:
-            o = model(phenotype_kwargs={k: torch.tensor([float(np.mean(v))], dtype=torch.float64)
-                                        for k, v in pheno.items()}, facial_actions={name: 1.0})
+            o = model(
+                phenotype_kwargs={k: torch.tensor([float(np.mean(v))], dtype=torch.float64) for k, v in pheno.items()},
+                facial_actions={name: 1.0},
+            )
             expr.append((o["rest_vertices"][0].double().numpy() - base) @ ANNY_TO_SMPLX.T)
     steps.update()
 
@@ -493,7 +515,7 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
         if comps[k][np.argmax(np.abs(comps[k]))] < 0:
             comps[k] = -comps[k]
     std = sig[:N_BETAS] / np.sqrt(S - 1)
-    explained = float(np.sum(sig[:N_BETAS] ** 2) / np.sum(sig ** 2))
+    explained = float(np.sum(sig[:N_BETAS] ** 2) / np.sum(sig**2))
     shapedirs = (comps * std[:, None]).reshape(N_BETAS, nV, 3).transpose(1, 2, 0)  # (V, 3, 10)
     exprdirs = np.stack(expr, axis=-1)  # (V, 3, 10); the head is not moved by T-posing
     steps.update()
@@ -522,8 +544,10 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
         kintree_table=np.stack([np.asarray(PARENTS, dtype=np.int64), np.arange(NUM_JOINTS)]),
         weights=W,
         # PCA hand basis in the SMPL-X layout: identity components and a flat-hand mean
-        hands_componentsl=np.eye(45), hands_componentsr=np.eye(45),
-        hands_meanl=np.zeros(45), hands_meanr=np.zeros(45),
+        hands_componentsl=np.eye(45),
+        hands_componentsr=np.eye(45),
+        hands_meanl=np.zeros(45),
+        hands_meanr=np.zeros(45),
         # 51 facial-landmark slots smplx expects; the open model defines no iBUG landmarks,
         # so every slot points at the nose-tip face (the kit never reads them)
         lmk_faces_idx=np.full(51, lmk_face, dtype=np.int64),
@@ -548,8 +572,9 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
         "n_vertices": int(nV),
         "n_faces": int(len(faces)),
         "landmarks": landmarks,
-        "joint_regressor_rms_mm": {n: (None if np.isnan(r) else round(float(r), 3))
-                                   for n, r in zip(JOINT_NAMES, residual_mm)},
+        "joint_regressor_rms_mm": {
+            n: (None if np.isnan(r) else round(float(r), 3)) for n, r in zip(JOINT_NAMES, residual_mm)
+        },
         "jaw": "joint placed at the jaw hinge; no skinning weight (jaw pose has no effect)",
         "joint_bones": dict(zip(JOINT_NAMES, JOINT_BONES)),
         "sha256": digest,

@@ -13,6 +13,7 @@ Definitions (rest pose, model frame x left / y up / z forward):
 - face: head vertices in front of the ears and below the brow line.
 - UBody: vertices above the pelvis joint's height.
 """
+
 from __future__ import annotations
 
 import json
@@ -34,8 +35,9 @@ _ARM = {
 _HEAD = [joint_index(n) for n in ("head", "jaw", "left_eye", "right_eye")]
 
 
-def vertex_regions(model, hand_vertex_file: str | Path | None = None,
-                   part_segmentation_file: str | Path | None = None) -> dict[str, np.ndarray]:
+def vertex_regions(
+    model, hand_vertex_file: str | Path | None = None, part_segmentation_file: str | Path | None = None
+) -> dict[str, np.ndarray]:
     """Boolean vertex masks (V,) per region name of :data:`REGION_NAMES`.
 
     ``model``: a :class:`~dexavatar.body_model.layer.BodyModel` or
@@ -133,7 +135,9 @@ def _read_head_segmentation(path: str | Path, n_vertices: int) -> np.ndarray:
     """Head from the SMPL-X part segmentation json (parts head, eyeballs, leftEye, rightEye)."""
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"part segmentation file {path} does not exist (expected smplx_vert_segmentation.json).")
+        raise FileNotFoundError(
+            f"part segmentation file {path} does not exist (expected smplx_vert_segmentation.json)."
+        )
     data = json.loads(path.read_text())
     parts = [p for p in ("head", "eyeballs", "leftEye", "rightEye") if p in data]
     if "head" not in parts:
@@ -142,4 +146,3 @@ def _read_head_segmentation(path: str | Path, n_vertices: int) -> np.ndarray:
     for p in parts:
         mask[np.asarray(data[p], dtype=np.int64)] = True
     return mask
-

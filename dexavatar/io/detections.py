@@ -55,6 +55,7 @@ name without a number, or two files with one number, is an error naming them.
 :func:`check_keypoint_range` rejects keypoints far outside the image (a generous band of four
 image size on every side), naming the frame, or drops them to confidence 0 on request.
 """
+
 from __future__ import annotations
 
 import json
@@ -68,10 +69,23 @@ import numpy as np
 from dexavatar.io.jsonio import read_json
 
 __all__ = [
-    "Keypoints2D", "DetectionFormatError", "LAYOUTS", "NUM_COCO_WHOLEBODY", "NUM_OPENPOSE",
-    "COCO_WHOLEBODY_PARTS", "load_mmpose_wholebody", "load_coco_wholebody", "load_sapiens_json",
-    "load_openpose_folder", "load_openpose_file", "is_openpose_json", "frame_number", "order_by_frame_number", "check_keypoint_range",
-    "OFFIMAGE_BAND", "openpose_to_coco_wholebody",
+    "Keypoints2D",
+    "DetectionFormatError",
+    "LAYOUTS",
+    "NUM_COCO_WHOLEBODY",
+    "NUM_OPENPOSE",
+    "COCO_WHOLEBODY_PARTS",
+    "load_mmpose_wholebody",
+    "load_coco_wholebody",
+    "load_sapiens_json",
+    "load_openpose_folder",
+    "load_openpose_file",
+    "is_openpose_json",
+    "frame_number",
+    "order_by_frame_number",
+    "check_keypoint_range",
+    "OFFIMAGE_BAND",
+    "openpose_to_coco_wholebody",
 ]
 
 NUM_COCO_WHOLEBODY = 133
@@ -80,7 +94,10 @@ LAYOUTS = {"coco_wholebody": NUM_COCO_WHOLEBODY, "openpose": NUM_OPENPOSE}
 # COCO-WholeBody annotation keys in layout order, with their point counts (checked against the
 # ViTPose / COCO-WholeBody sample annotations).
 COCO_WHOLEBODY_PARTS = [
-    ("keypoints", 17), ("foot_kpts", 6), ("face_kpts", 68), ("lefthand_kpts", 21),
+    ("keypoints", 17),
+    ("foot_kpts", 6),
+    ("face_kpts", 68),
+    ("lefthand_kpts", 21),
     ("righthand_kpts", 21),
 ]
 
@@ -259,8 +276,8 @@ def load_coco_wholebody(path, image_id=None) -> Keypoints2D:
             if key not in ann:
                 raise _fail(path, f"annotation {aid}: missing '{key}' (not a COCO-WholeBody file?)")
             trip = _as_float(ann[key], (n, 3), path, f"annotation {aid} '{key}'")
-            xy[t, start:start + n] = trip[:, :2]
-            conf[t, start:start + n] = np.where(np.isfinite(trip[:, 2]) & (trip[:, 2] > 0), 1.0, 0.0)
+            xy[t, start : start + n] = trip[:, :2]
+            conf[t, start : start + n] = np.where(np.isfinite(trip[:, 2]) & (trip[:, 2] > 0), 1.0, 0.0)
             start += n
         ids.append(int(aid))
         img_ids.add(ann.get("image_id"))
@@ -289,14 +306,16 @@ def order_by_frame_number(files, folder, strip: str = "", what: str = "frame fil
         n = frame_number(stem)
         (nameless.append(f.name) if n is None else numbered.append((n, f.name, f)))
     if nameless:
-        raise _fail(folder, f"{what} without a frame number in the name: {', '.join(sorted(nameless)[:5])}"
-                            f"{' ...' if len(nameless) > 5 else ''}; name them by frame (e.g. frame_000001) so "
-                            "the order is known")
+        raise _fail(
+            folder,
+            f"{what} without a frame number in the name: {', '.join(sorted(nameless)[:5])}"
+            f"{' ...' if len(nameless) > 5 else ''}; name them by frame (e.g. frame_000001) so "
+            "the order is known",
+        )
     numbered.sort()
     dup = [(a[1], b[1]) for a, b in zip(numbered, numbered[1:]) if a[0] == b[0]]
     if dup:
-        raise _fail(folder, f"{what} {dup[0][0]} and {dup[0][1]} have the same frame number; keep one file per "
-                            "frame")
+        raise _fail(folder, f"{what} {dup[0][0]} and {dup[0][1]} have the same frame number; keep one file per frame")
     return [f for _n, _name, f in numbered], [n for n, _name, _f in numbered]
 
 
@@ -305,8 +324,9 @@ def order_by_frame_number(files, folder, strip: str = "", what: str = "frame fil
 OFFIMAGE_BAND = 4.0
 
 
-def check_keypoint_range(xy, conf, image_size, frame_ids=None, source: str = "keypoints", drop: bool = False,
-                         band: float = OFFIMAGE_BAND):
+def check_keypoint_range(
+    xy, conf, image_size, frame_ids=None, source: str = "keypoints", drop: bool = False, band: float = OFFIMAGE_BAND
+):
     """Check that confident keypoints ``xy (T, K, 2)`` (``conf (T, K)`` > 0) lie within the image
     ``image_size = (W, H)`` widened by ``band`` image sizes on every side (a point may be a little
     outside the frame; one at 10^6 px is a broken file or the wrong units).
@@ -335,7 +355,8 @@ def check_keypoint_range(xy, conf, image_size, frame_ids=None, source: str = "ke
         f"{source}: keypoints far outside the {int(W)}x{int(H)} image in {len(rows)} frame(s) (frame {shown}; "
         f"e.g. frame {int(ids[t])} point {k} at ({xy[t, k, 0]:.4g}, {xy[t, k, 1]:.4g}) px); check that the file "
         "holds pixel coordinates of this image size, or drop such points (drop=True, "
-        "--offimage-keypoints drop)")
+        "--offimage-keypoints drop)"
+    )
 
 
 def load_sapiens_json(path_or_folder, image_size=None) -> Keypoints2D:
@@ -369,8 +390,7 @@ def load_sapiens_json(path_or_folder, image_size=None) -> Keypoints2D:
     return Keypoints2D(xy, conf, "coco_wholebody", image_size, str(p), ids)
 
 
-_OPENPOSE_PARTS = [("pose_keypoints_2d", 25), ("hand_left_keypoints_2d", 21),
-                   ("hand_right_keypoints_2d", 21)]
+_OPENPOSE_PARTS = [("pose_keypoints_2d", 25), ("hand_left_keypoints_2d", 21), ("hand_right_keypoints_2d", 21)]
 
 
 def load_openpose_folder(folder, image_size=None) -> Keypoints2D:
@@ -413,7 +433,7 @@ def _openpose_person(person, f: Path, i: int) -> np.ndarray:
     for key, n in _OPENPOSE_PARTS:
         vals = person.get(key) or []
         if len(vals):  # OpenPose writes [] for parts it did not run
-            trip[start:start + n] = _as_float(vals, (n, 3), f, f"person {i} '{key}'")
+            trip[start : start + n] = _as_float(vals, (n, 3), f, f"person {i} '{key}'")
         start += n
     return trip
 
@@ -473,11 +493,19 @@ def load_openpose_file(path, image_size=None) -> Keypoints2D:
         c = np.where(np.isfinite(trip[:, 2]), trip[:, 2], 0.0)
         if c.mean() > best_mean:
             best, best_face, best_mean = trip, face, c.mean()
-    op = Keypoints2D(best[None, :, :2], np.where(np.isfinite(best[None, :, 2]), best[None, :, 2], 0.0), "openpose",
-                     image_size, str(f), [frame_number(f.name.replace("_keypoints.json", "")) or 0])
+    op = Keypoints2D(
+        best[None, :, :2],
+        np.where(np.isfinite(best[None, :, 2]), best[None, :, 2], 0.0),
+        "openpose",
+        image_size,
+        str(f),
+        [frame_number(f.name.replace("_keypoints.json", "")) or 0],
+    )
     xy, conf = openpose_to_coco_wholebody(op)
     xy[0, 23:91] = best_face[:, :2]
     conf[0, 23:91] = np.where(np.isfinite(best_face[:, 2]), best_face[:, 2], 0.0)
     conf[~np.isfinite(xy).all(-1)] = 0.0
     xy[conf <= 0] = 0.0
-    return Keypoints2D(xy.astype(np.float32), conf.astype(np.float32), "coco_wholebody", image_size, str(f), op.frame_ids)
+    return Keypoints2D(
+        xy.astype(np.float32), conf.astype(np.float32), "coco_wholebody", image_size, str(f), op.frame_ids
+    )

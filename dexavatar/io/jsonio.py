@@ -6,6 +6,7 @@ become ``null`` (JSON has no NaN), so every file the kit writes is strict JSON t
 Only the standard library is imported; numpy, torch and pandas objects are recognised by their
 module when passed in.
 """
+
 from __future__ import annotations
 
 import dataclasses

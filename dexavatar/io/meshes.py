@@ -14,11 +14,13 @@
 Coordinates are the kit's (SMPL-X: y up, the body facing +z), which is glTF's convention too
 (y up, +z forward of the asset).
 """
+
 from __future__ import annotations
 
 import json
 import struct
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -119,18 +121,32 @@ def export_gltf(vertices, faces, path, fps: float = 25.0, name: str = "dexavatar
         return len(accessors) - 1
 
     def vec3(data):
-        return add(data.astype(np.float32), _ARRAY_BUFFER, componentType=_FLOAT, count=int(len(data)),
-                   type="VEC3", min=data.min(0).astype(float).tolist(), max=data.max(0).astype(float).tolist())
+        return add(
+            data.astype(np.float32),
+            _ARRAY_BUFFER,
+            componentType=_FLOAT,
+            count=int(len(data)),
+            type="VEC3",
+            min=data.min(0).astype(float).tolist(),
+            max=data.max(0).astype(float).tolist(),
+        )
 
     position = vec3(v[0])
-    indices = add(f.astype(np.uint32).reshape(-1), _ELEMENT_ARRAY_BUFFER, componentType=_UINT32,
-                  count=int(f.size), type="SCALAR", min=[int(f.min())] if f.size else [0],
-                  max=[int(f.max())] if f.size else [0])
+    indices = add(
+        f.astype(np.uint32).reshape(-1),
+        _ELEMENT_ARRAY_BUFFER,
+        componentType=_UINT32,
+        count=int(f.size),
+        type="SCALAR",
+        min=[int(f.min())] if f.size else [0],
+        max=[int(f.max())] if f.size else [0],
+    )
     primitive = {"attributes": {"POSITION": position}, "indices": indices, "mode": 4}
-    mesh = {"name": name, "primitives": [primitive]}
-    gltf = {
+    mesh: dict[str, Any] = {"name": name, "primitives": [primitive]}
+    gltf: dict[str, Any] = {
         "asset": {"version": "2.0", "generator": "dexavatar.io.meshes"},
-        "scene": 0, "scenes": [{"nodes": [0]}],
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
         "nodes": [{"name": name, "mesh": 0}],
         "meshes": [mesh],
         "extras": {"frames": int(T), "fps": float(fps), "vertices": int(V)},
@@ -140,17 +156,20 @@ def export_gltf(vertices, faces, path, fps: float = 25.0, name: str = "dexavatar
         primitive["targets"] = targets
         mesh["weights"] = [0.0] * (T - 1)
         mesh["extras"] = {"targetNames": [f"frame_{t:06d}" for t in range(1, T)]}
-        times = (np.arange(T, dtype=np.float32) / np.float32(fps))
+        times = np.arange(T, dtype=np.float32) / np.float32(fps)
         weights = np.zeros((T, T - 1), np.float32)
         weights[np.arange(1, T), np.arange(T - 1)] = 1.0  # frame 0: all zero
-        time_acc = add(times, None, componentType=_FLOAT, count=T, type="SCALAR",
-                       min=[float(times[0])], max=[float(times[-1])])
+        time_acc = add(
+            times, None, componentType=_FLOAT, count=T, type="SCALAR", min=[float(times[0])], max=[float(times[-1])]
+        )
         weight_acc = add(weights.reshape(-1), None, componentType=_FLOAT, count=int(weights.size), type="SCALAR")
-        gltf["animations"] = [{
-            "name": "fit",
-            "samplers": [{"input": time_acc, "output": weight_acc, "interpolation": "LINEAR"}],
-            "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}],
-        }]
+        gltf["animations"] = [
+            {
+                "name": "fit",
+                "samplers": [{"input": time_acc, "output": weight_acc, "interpolation": "LINEAR"}],
+                "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}],
+            }
+        ]
     gltf["buffers"] = [{"byteLength": offset}]
     gltf["bufferViews"] = views
     gltf["accessors"] = accessors
@@ -174,16 +193,18 @@ def read_glb_json(path) -> tuple[dict, bytes]:
         raise ValueError(f"{path}: too short for a GLB file")
     magic, version, total = struct.unpack_from("<III", data, 0)
     if magic != _GLB_MAGIC or version != 2 or total != len(data):
-        raise ValueError(f"{path}: not a GLB 2 file (magic {magic:#x}, version {version}, length {total} vs {len(data)})")
+        raise ValueError(
+            f"{path}: not a GLB 2 file (magic {magic:#x}, version {version}, length {total} vs {len(data)})"
+        )
     n, kind = struct.unpack_from("<II", data, 12)
     if kind != _JSON_CHUNK:
         raise ValueError(f"{path}: first chunk is not JSON")
-    gltf = json.loads(data[20:20 + n].decode("utf-8"))
+    gltf = json.loads(data[20 : 20 + n].decode("utf-8"))
     rest = 20 + n
     binary = b""
     if rest < len(data):
         m, kind = struct.unpack_from("<II", data, rest)
         if kind != _BIN_CHUNK:
             raise ValueError(f"{path}: second chunk is not BIN")
-        binary = data[rest + 8: rest + 8 + m]
+        binary = data[rest + 8 : rest + 8 + m]
     return gltf, binary

@@ -57,11 +57,13 @@ keys, written by the synthetic export: ``cam_R`` (3x3, world-to-camera rotation)
 largest ``bbox`` is kept (without meta, the lowest bbox id). The sign's camera takes the median
 focal length and principal point over the frames (SMPLer-X's vary with the person's box).
 """
+
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -71,21 +73,45 @@ from dexavatar.io.jsonio import read_json, write_json
 from dexavatar.rotations import rotmat_to_rotvec, rotvec_to_rotmat
 
 __all__ = [
-    "RegressorFormatError", "HamerHands", "SmplerxParams", "load_hamer_folder", "write_hamer_frame",
-    "load_smplerx_folder", "write_smplerx_frame", "mirror_axis_angle", "mirror_rotation",
-    "fill_missing", "SMPLERX_KEYS", "HAMER_KEYS",
+    "RegressorFormatError",
+    "HamerHands",
+    "SmplerxParams",
+    "load_hamer_folder",
+    "write_hamer_frame",
+    "load_smplerx_folder",
+    "write_smplerx_frame",
+    "mirror_axis_angle",
+    "mirror_rotation",
+    "fill_missing",
+    "SMPLERX_KEYS",
+    "HAMER_KEYS",
 ]
 
 _M = np.diag([-1.0, 1.0, 1.0])
 #: SMPLer-X npz keys -> per-frame shape in the loaded arrays
-SMPLERX_KEYS = {"global_orient": (3,), "body_pose": (21, 3), "left_hand_pose": (15, 3),
-                "right_hand_pose": (15, 3), "jaw_pose": (3,), "leye_pose": (3,), "reye_pose": (3,),
-                "betas": (10,), "expression": (10,), "transl": (3,)}
+SMPLERX_KEYS = {
+    "global_orient": (3,),
+    "body_pose": (21, 3),
+    "left_hand_pose": (15, 3),
+    "right_hand_pose": (15, 3),
+    "jaw_pose": (3,),
+    "leye_pose": (3,),
+    "reye_pose": (3,),
+    "betas": (10,),
+    "expression": (10,),
+    "transl": (3,),
+}
 _SMPLERX_REQUIRED = ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "betas", "transl")
 #: HaMeR-style npz keys -> per-hand shape
-HAMER_KEYS = {"is_right": (), "pred_mano_params.global_orient": (1, 3, 3),
-              "pred_mano_params.hand_pose": (15, 3, 3), "pred_mano_params.betas": (10,),
-              "pred_keypoints_3d": (21, 3), "pred_keypoints_2d": (21, 2), "pred_cam_t_full": (3,)}
+HAMER_KEYS = {
+    "is_right": (),
+    "pred_mano_params.global_orient": (1, 3, 3),
+    "pred_mano_params.hand_pose": (15, 3, 3),
+    "pred_mano_params.betas": (10,),
+    "pred_keypoints_3d": (21, 3),
+    "pred_keypoints_2d": (21, 2),
+    "pred_cam_t_full": (3,),
+}
 
 
 class RegressorFormatError(ValueError):
@@ -160,13 +186,13 @@ class HamerHands:
     (left hands un-mirrored). NaN where ``valid`` is False."""
 
     frame_ids: list
-    hand_pose: dict          # side -> (T, 15, 3) axis-angle
-    global_orient: dict      # side -> (T, 3, 3) camera frame
-    betas: dict              # side -> (T, 10)
-    kp2d: dict               # side -> (T, 21, 2) pixels
-    kp3d: dict               # side -> (T, 21, 3) camera frame, wrist-relative
-    cam_t: dict              # side -> (T, 3)
-    valid: dict              # side -> (T,) bool
+    hand_pose: dict  # side -> (T, 15, 3) axis-angle
+    global_orient: dict  # side -> (T, 3, 3) camera frame
+    betas: dict  # side -> (T, 10)
+    kp2d: dict  # side -> (T, 21, 2) pixels
+    kp3d: dict  # side -> (T, 21, 3) camera frame, wrist-relative
+    cam_t: dict  # side -> (T, 3)
+    valid: dict  # side -> (T,) bool
     source: str = ""
     focal: float | None = None
     image_size: tuple | None = None
@@ -189,7 +215,7 @@ def write_hamer_frame(path, hands, focal: float, image_size) -> Path:
     HaMeR's flipped convention here."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    rows = {k: [] for k in HAMER_KEYS}
+    rows: dict[str, list[Any]] = {k: [] for k in HAMER_KEYS}
     for h in hands:
         if h["side"] not in SIDES:
             raise ValueError(f"side must be 'left' or 'right', got {h['side']!r}")
@@ -207,7 +233,7 @@ def write_hamer_frame(path, hands, focal: float, image_size) -> Path:
         rows["pred_keypoints_3d"].append(kp3d)
         rows["pred_keypoints_2d"].append(np.asarray(h["kp2d"], np.float64).reshape(21, 2))
         rows["pred_cam_t_full"].append(np.asarray(h["cam_t"], np.float64).reshape(3))
-    out = {k: np.asarray(v, np.float32).reshape((len(hands), *HAMER_KEYS[k])) for k, v in rows.items()}
+    out: dict[str, Any] = {k: np.asarray(v, np.float32).reshape((len(hands), *HAMER_KEYS[k])) for k, v in rows.items()}
     out["scaled_focal_length"] = np.float32(focal)
     out["img_size"] = np.asarray(image_size, np.float32).reshape(2)
     with open(path, "wb") as f:
@@ -225,7 +251,7 @@ def load_hamer_folder(folder, frame_ids=None) -> HamerHands:
     folder = Path(folder)
     if not folder.is_dir():
         raise _fail(folder, "not a folder")
-    files = {}
+    files: dict[int, Path] = {}
     for f in sorted(folder.glob("*.npz")):
         fid = _frame_number(f.stem, f)
         if fid in files:
@@ -279,8 +305,19 @@ def load_hamer_folder(folder, frame_ids=None) -> HamerHands:
             kp3d[side][t] = k3
             cam_t[side][t] = vals["pred_cam_t_full"]
     valid = {s: np.isfinite(pose[s]).all((1, 2)) for s in SIDES}
-    return HamerHands(frame_ids, pose, orient, betas, kp2d, kp3d, cam_t, valid, str(folder),
-                      float(np.median(focal)) if focal else None, size)
+    return HamerHands(
+        frame_ids,
+        pose,
+        orient,
+        betas,
+        kp2d,
+        kp3d,
+        cam_t,
+        valid,
+        str(folder),
+        float(np.median(focal)) if focal else None,
+        size,
+    )
 
 
 # ------------------------------------------------------------------------------- SMPLer-X
@@ -293,10 +330,10 @@ class SmplerxParams:
     params: dict
     cam_t: np.ndarray
     valid: np.ndarray
-    camera: object
+    camera: PinholeCamera | None  # None when no frame has a result
     source: str = ""
-    focal: np.ndarray | None = None      # (T, 2) per frame, NaN where missing
-    princpt: np.ndarray | None = None    # (T, 2)
+    focal: np.ndarray | None = None  # (T, 2) per frame, NaN where missing
+    princpt: np.ndarray | None = None  # (T, 2)
 
     @property
     def num_frames(self) -> int:
@@ -316,15 +353,32 @@ class SmplerxParams:
             raise ValueError(f"{self.source}: no frame has a SMPLer-X result")
         p = {k: (fill_missing(v, self.valid) if fill else v) for k, v in self.params.items()}
         cam_t = fill_missing(self.cam_t, self.valid) if fill else self.cam_t
+        assert self.camera is not None  # set whenever a frame is valid
         R = np.asarray(self.camera.R, np.float64)
         transl = p["transl"] + (cam_t - np.asarray(self.camera.t)[None]) @ R
-        return {"betas": np.median(self.params["betas"][self.valid], axis=0),
-                "global_orient": p["global_orient"], "transl": transl, "body_pose": p["body_pose"],
-                "left_hand_pose": p["left_hand_pose"], "right_hand_pose": p["right_hand_pose"]}
+        return {
+            "betas": np.median(self.params["betas"][self.valid], axis=0),
+            "global_orient": p["global_orient"],
+            "transl": transl,
+            "body_pose": p["body_pose"],
+            "left_hand_pose": p["left_hand_pose"],
+            "right_hand_pose": p["right_hand_pose"],
+        }
 
 
-def write_smplerx_frame(folder, frame: int, params: dict, focal, princpt, bbox=None, bbox_id: int = 0,
-                        cam_R=None, cam_t=None, image_size=None, img_path: str = "") -> tuple[Path, Path]:
+def write_smplerx_frame(
+    folder,
+    frame: int,
+    params: dict,
+    focal,
+    princpt,
+    bbox=None,
+    bbox_id: int = 0,
+    cam_R=None,
+    cam_t=None,
+    image_size=None,
+    img_path: str = "",
+) -> tuple[Path, Path]:
     """Write one frame's SMPLer-X-style ``smplx/<frame:05d>_<bbox_id>.npz`` and
     ``meta/<frame:05d>_<bbox_id>.json`` under ``folder`` (module doc). ``params``: the
     :data:`SMPLERX_KEYS` (missing ones written as zeros); ``cam_R`` / ``cam_t`` / ``image_size``:
@@ -335,15 +389,19 @@ def write_smplerx_frame(folder, frame: int, params: dict, focal, princpt, bbox=N
     meta = folder / "meta" / f"{stem}.json"
     npz.parent.mkdir(parents=True, exist_ok=True)
     meta.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {}
+    arrays: dict[str, Any] = {}
     for k, shp in SMPLERX_KEYS.items():
         v = np.asarray(params.get(k, np.zeros(shp)), np.float32)
         arrays[k] = v.reshape(1, -1) if len(shp) == 1 else v.reshape(shp)
     with open(npz, "wb") as f:
         np.savez(f, **arrays)
-    m = {"focal": [float(v) for v in focal], "princpt": [float(v) for v in princpt],
-         "bbox": [float(v) for v in (bbox if bbox is not None else (0, 0, 0, 0))],
-         "bbox_id": int(bbox_id), "img_path": img_path}
+    m = {
+        "focal": [float(v) for v in focal],
+        "princpt": [float(v) for v in princpt],
+        "bbox": [float(v) for v in (bbox if bbox is not None else (0, 0, 0, 0))],
+        "bbox_id": int(bbox_id),
+        "img_path": img_path,
+    }
     if cam_R is not None:
         m["cam_R"] = np.asarray(cam_R, np.float64).reshape(3, 3).tolist()
     if cam_t is not None:
@@ -395,7 +453,8 @@ def load_smplerx_folder(folder, frame_ids=None, image_size=None) -> SmplerxParam
         cands = by_frame.get(fid)
         if not cands:
             continue
-        best, best_area, best_meta = None, -1.0, None
+        best: tuple[Path, Path] | None = None
+        best_area, best_meta = -1.0, None
         for _bid, f in sorted(cands):
             mpath = mdir / f"{f.stem}.json"
             meta = read_json(mpath, RegressorFormatError, "file") if mpath.is_file() else None
@@ -407,6 +466,7 @@ def load_smplerx_folder(folder, frame_ids=None, image_size=None) -> SmplerxParam
                 area = float(b[2] * b[3])
             if best is None or area > best_area:
                 best, best_area, best_meta = (f, mpath), area, meta
+        assert best is not None  # cands is not empty
         f, mpath = best
         data = _load_npz(f)
         for k in _SMPLERX_REQUIRED:
@@ -416,8 +476,7 @@ def load_smplerx_folder(folder, frame_ids=None, image_size=None) -> SmplerxParam
         for k in SMPLERX_KEYS:
             row.setdefault(k, np.zeros(SMPLERX_KEYS[k]))
         if best_meta is None:
-            raise _fail(mpath, "no meta file: SMPLer-X's meta/<frame>_<bbox_id>.json gives the camera "
-                               "(focal, princpt)")
+            raise _fail(mpath, "no meta file: SMPLer-X's meta/<frame>_<bbox_id>.json gives the camera (focal, princpt)")
         for key in ("focal", "princpt"):
             if key not in best_meta:
                 raise _fail(mpath, f"missing key {key!r}")

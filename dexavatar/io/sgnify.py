@@ -20,17 +20,25 @@ If ``<sign>/gt_meshes/<frame:06d>.obj`` is absent, the mesh can instead come fro
 ``*.obj`` files of the first existing fallback folder (``gt``, ``meshes``), indexed by the frame
 number (file ``i`` of the sorted list = frame ``i``), as some releases number meshes per clip.
 """
+
 from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 __all__ = [
-    "read_signs", "read_segments", "total_central_frames", "SgnifyLayout", "DEFAULT_LAYOUT",
-    "SgnifyEvalSet", "SgnifyFormatError", "IMAGE_EXTS",
+    "read_signs",
+    "read_segments",
+    "total_central_frames",
+    "SgnifyLayout",
+    "DEFAULT_LAYOUT",
+    "SgnifyEvalSet",
+    "SgnifyFormatError",
+    "IMAGE_EXTS",
 ]
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg")
@@ -73,8 +81,11 @@ def read_segments(path) -> dict[str, tuple[int, int]]:
         raise SgnifyFormatError(f"{path}: expected {{sign: [start, end]}}, got {type(data).__name__}")
     out = {}
     for name, se in data.items():
-        ok = (isinstance(se, (list, tuple)) and len(se) == 2
-              and all(isinstance(v, int) and not isinstance(v, bool) for v in se))
+        ok = (
+            isinstance(se, (list, tuple))
+            and len(se) == 2
+            and all(isinstance(v, int) and not isinstance(v, bool) for v in se)
+        )
         if not ok:
             raise SgnifyFormatError(f"{path}: sign {name!r}: expected [start, end] integers, got {se!r}")
         start, end = se
@@ -95,7 +106,7 @@ class SgnifyLayout:
 
     signs_file: str = "signs.txt"
     segments_file: str = "segment.json"
-    images: str = "{sign}/images/{frame:06d}"          # + one of IMAGE_EXTS
+    images: str = "{sign}/images/{frame:06d}"  # + one of IMAGE_EXTS
     mesh: str = "{sign}/gt_meshes/{frame:06d}.obj"
     mesh_fallback_dirs: tuple[str, ...] = ("gt", "meshes")  # under <root>/<sign>/
 
@@ -185,8 +196,9 @@ class SgnifyEvalSet:
             raise FileNotFoundError(
                 f"no ground-truth mesh for sign {sign!r} frame {frame} under {self.root} "
                 f"(looked for {self.layout.mesh.format(sign=sign, frame=frame)} and "
-                f"{'/'.join(self.layout.mesh_fallback_dirs)}/*.obj)")
-        mesh = trimesh.load(p, process=False, force="mesh")
+                f"{'/'.join(self.layout.mesh_fallback_dirs)}/*.obj)"
+            )
+        mesh: Any = trimesh.load(p, process=False, force="mesh")  # a Trimesh (force="mesh")
         if as_trimesh:
             return mesh
         return np.asarray(mesh.vertices, dtype=np.float32), np.asarray(mesh.faces, dtype=np.int64)
@@ -202,7 +214,7 @@ class SgnifyEvalSet:
           without an image / a ground-truth mesh (signs with no folder are not repeated here).
         """
         names = self.sign_names
-        report = {
+        report: dict[str, Any] = {
             "no_segment": [s for s in names if s not in self.segments],
             "no_sign": [s for s in self.segments if s not in names],
             "no_folder": [s for s in names if not (self.root / s).is_dir()],
