@@ -16,7 +16,7 @@ CHECK ?=
 SCHEDULER ?=
 STAMP := $(VENV)/.installed
 
-.PHONY: reproduce test setup osmesa model detect benchmarks clean-results nbstripout browser
+.PHONY: reproduce test lint setup osmesa model detect benchmarks clean-results nbstripout browser
 
 # the output-stripping git filter of notebooks/*.ipynb (.gitattributes): a notebook saved from
 # JupyterLab is committed without outputs, execution counts, widget state or Lab's language_info
@@ -37,6 +37,15 @@ test: setup osmesa browser model
 		$(PY) -m pytest -q
 
 setup: $(STAMP) nbstripout
+
+# the fast lane of .ci/run (CONTRIBUTING.md): ruff on everything, ruff format and mypy on the lower
+# layers (mypy's file list is in pyproject.toml; io/motion joins both once the work on it has landed)
+LOWER_LAYERS := dexavatar/config.py dexavatar/paths.py dexavatar/camera.py dexavatar/staging.py \
+	dexavatar/rotations.py dexavatar/body_model dexavatar/anatomy dexavatar/io
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check $(LOWER_LAYERS)
+	$(VENV)/bin/mypy
 
 nbstripout: $(STAMP)
 	@if git rev-parse --is-inside-work-tree >/dev/null 2>&1; then \
