@@ -143,7 +143,7 @@ def test_limit_tables_load_with_sources():
         t = load_hand_limits(name)
         assert t.source and np.all(t.lo <= t.hi) and t.joints == HAND_JOINTS
     released = load_body_limits()
-    assert released.lo[ARM_JOINT_NAMES.index("left_elbow")].tolist() == [-120, -160, -140]  # DESIGN §4.2
+    assert released.lo[ARM_JOINT_NAMES.index("left_elbow")].tolist() == [-120, -160, -140]  # params/limits/body_released.yaml
     with pytest.raises(FileNotFoundError, match="available"):
         load_body_limits("nonexistent")
 

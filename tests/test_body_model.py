@@ -228,7 +228,7 @@ def test_reads_official_layout(tmp_path):
     path = _smplx_like(tmp_path / "SMPLX_NEUTRAL.npz")
     arrays = read_model_file(path)
     assert arrays.kind == "smplx" and arrays.shapedirs.shape[-1] == 300 and arrays.exprdirs.shape[-1] == 100
-    assert arrays.landmarks["nose"] == 9120 and arrays.landmarks["lthumb"] == 5361  # DESIGN §3
+    assert arrays.landmarks["nose"] == 9120 and arrays.landmarks["lthumb"] == 5361  # the open model's landmark vertices
     model = load_body_model(tmp_path)  # a folder holding SMPLX_NEUTRAL.npz works too
     assert model(betas=torch.zeros(1, 10)).vertices.shape == (1, 10475, 3)
 

@@ -1,4 +1,4 @@
-"""Synthetic corpora (DESIGN §5): determinism, files, splits, IK accuracy, labels, handshapes."""
+"""Synthetic corpora (docs/conventions.md, synthetic world): determinism, files, splits, IK accuracy, labels, handshapes."""
 from __future__ import annotations
 
 import dataclasses

@@ -1,4 +1,4 @@
-"""Evaluation protocol (DESIGN §4.7): TR-V2V, the one-handed rule, pooling, folder evaluation,
+"""Evaluation protocol (docs/conventions.md): TR-V2V, the one-handed rule, pooling, folder evaluation,
 and the paper's numbers (§4.8). Fixtures are built here (tiny arrays, or a few .obj files of the
 open model in tmp_path)."""
 from __future__ import annotations

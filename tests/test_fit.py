@@ -63,7 +63,7 @@ def test_every_preset_loads_and_names_its_stages():
         assert m.num_stages >= 1 and all(set(s) == set(WEIGHT_KEYS) for s in m.stages)
     dex = load_method("dexavatar")
     assert dex.num_stages == 3 and dex.free == ["body", "hands"] and dex.temporal
-    assert [s["hand_joints"] for s in dex.stages] == [0.5, 1.5, 2.5]  # DESIGN §4.6
+    assert [s["hand_joints"] for s in dex.stages] == [0.5, 1.5, 2.5]  # the released schedule (params/methods/dexavatar.yaml)
     assert [s["hand_prior"] for s in dex.stages] == [0.0, 4.78, 4.78]
     sx = load_method("smplifyx")
     assert sx.num_stages == 5 and [s["collision"] for s in sx.stages] == [0, 0, 0, 0.01, 1.0]

@@ -1,6 +1,6 @@
 """Anatomical joint frames from a model's rest (T-pose) geometry, and angle conversions.
 
-Body (DESIGN §4.2): the six constrained joints L/R shoulder, elbow, wrist, as intrinsic XYZ
+Body (docs/conventions.md, "Body joint frames and limits"): the six constrained joints L/R shoulder, elbow, wrist, as intrinsic XYZ
 Euler angles (``R = Rx @ Ry @ Rz``, degrees) in a frame whose x axis runs along the bone
 (shoulder -> elbow, elbow -> wrist, wrist -> middle-finger base) signed like the T-pose world x
 (+x for the left arm, -x for the right). For an exact T-pose (the open model) the frame is the
@@ -9,7 +9,7 @@ rest arms droop (the licensed SMPL-X's upper arm points ~16 degrees down) the fr
 the bone, so "x = rotation about the bone" holds exactly. ``mode="raw"`` uses the local frame
 unchanged (bit-for-bit the released code's angles).
 
-Hands (DESIGN §4.3): each of the 15 joints per hand as (twist, splay, bend) degrees, intrinsic
+Hands (docs/conventions.md, "Hand joint frames and limits"): each of the 15 joints per hand as (twist, splay, bend) degrees, intrinsic
 XYZ Euler in the frame [t, n, b]: t = the bone (joint -> next joint, or -> fingertip vertex),
 n = the palm normal pointing out of the palm (orthogonalised to t), b = t x n (in the palm
 plane). The splay angle (the middle one) stays far from +-90 degrees, so a fist's 90-degree
@@ -34,7 +34,7 @@ Two conventions for the hand frames (:func:`hand_frames` ``convention``):
   SMPL-H / SMPL-X) is the natural rest posture, in which every joint is flexed about its own
   flexion axis, so each joint's bend axis b is the axis of its relaxed rotation (the sign chosen so
   that b agrees with the model frame's b: bend > 0 stays flexion); (2) the SMPL-X T-pose
-  convention (DESIGN §3: right fingers -x, left +x, palms -y) fixes the rest of the frame: t = the
+  convention (right fingers -x, left +x, palms -y) fixes the rest of the frame: t = the
   model's bone direction made orthogonal to b, n = b x t. A joint whose relaxed rotation is below
   ``min_relaxed_deg`` keeps the model frame. By construction the relaxed mean hand reads as pure
   bend (twist = splay = 0); what the frames add is that every other pose is decomposed about
@@ -380,6 +380,6 @@ def mirror_hand_pose(hand_pose) -> torch.Tensor:
 
 
 def mirror_body_angles(angles) -> torch.Tensor:
-    """DESIGN §4.2's mirror rule: the other side's angles are these with Y and Z negated."""
+    """The mirror rule: the other side's angles are these with Y and Z negated."""
     angles = _tensor(angles)
     return angles * torch.tensor([1.0, -1.0, -1.0], dtype=angles.dtype)

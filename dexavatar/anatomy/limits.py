@@ -4,7 +4,7 @@ Tables: ``body_released`` (default), ``body_clinical``; ``hand_kit`` (default), 
 ``hand_known``, ``hand_clinical``. Each row names its source in the file. A table is loaded by
 name (``load_body_limits("released")``) or by path (a user's own table in the same layout).
 
-Penalty (DESIGN §4.4): ``L = sum_j || max(theta - hi, lo - theta, 0) ||^2`` in radians,
+Penalty (docs/conventions.md, "The bio-mechanical penalty"): ``L = sum_j || max(theta - hi, lo - theta, 0) ||^2`` in radians,
 zero inside the bounds and quadratic outside; the released code's variant (mean of the linear
 hinge) is ``mode="linear_mean"``.
 """

@@ -1,4 +1,4 @@
-"""Keypoint maps from the kit's 76 model keypoints to detector layouts (DESIGN §3).
+"""Keypoint maps from the kit's 76 model keypoints to detector layouts (docs/conventions.md, keypoints).
 
 Model keypoints (``BodyOutput.keypoints``, (B, 76, 3)): the 55 SMPL-X joints, then landmark
 vertices 55 nose, 56 R eye, 57 L eye, 58 R ear, 59 L ear, 60 L big toe, 61 L small toe,
@@ -28,7 +28,7 @@ __all__ = [
 
 NUM_KEYPOINTS = 76
 
-# smplify-x smpl_to_openpose (use_hands, no face), DESIGN §3
+# smplify-x smpl_to_openpose (use_hands, no face)
 OPENPOSE_BODY25 = [55, 12, 17, 19, 21, 16, 18, 20, 0, 2, 5, 8, 1, 4, 7, 56, 57, 58, 59, 60, 61, 62, 63, 64, 65]
 OPENPOSE_LHAND = [20, 37, 38, 39, 66, 25, 26, 27, 67, 28, 29, 30, 68, 34, 35, 36, 69, 31, 32, 33, 70]
 OPENPOSE_RHAND = [21, 52, 53, 54, 71, 40, 41, 42, 72, 43, 44, 45, 73, 49, 50, 51, 74, 46, 47, 48, 75]

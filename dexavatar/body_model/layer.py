@@ -4,7 +4,7 @@ Built on the ``smplx`` package's linear-blend-skinning primitives (``smplx.lbs``
 holds only constant buffers, never the variables being optimised (those live with the
 optimiser). Shapes: B = any number of leading batch dims, V vertices, J = 55 joints.
 
-Frame (DESIGN §3): x = the body's left, y = up, z = forward; metres. Rest pose = T-pose.
+Frame (docs/conventions.md, "Frames and units"): x = the body's left, y = up, z = forward; metres. Rest pose = T-pose.
 Parameters, all optional (zeros when omitted), axis-angle:
 
 =================  ============  ==========================================
@@ -97,14 +97,9 @@ def _skin(weights: torch.Tensor, A: torch.Tensor, v: torch.Tensor) -> torch.Tens
     transforms ``A`` (N, J, 4, 4) blended with ``weights`` (V, J) -> (N, V, 3).
 
     Blends only the 3 x 4 ``[R | t]`` part of each transform, as one batched matrix product
-    whose result is already laid out (N, V, 3, 4) (an ``einsum`` over the whole 4 x 4, the kit's
-    skinning before, permuted a (N, V, 4, 4) copy out of its product). Measured (one thread,
-    batch 16, open model, 13,718 vertices; medians of 3 alternating runs on the shared 2-core test
-    VM): a full-mesh forward 69 -> 30 ms, forward + backward 145 -> 74 ms; forward + backward of a
-    1,050-vertex subset 12.9 -> 11.8 ms. The fits are bit-identical (DexAvatar and SMPLify-X, 8
-    signs x 3 frames: parameters and vertices). A sparse blend over the non-zero weights only (1.8
-    of 55 a vertex on the open model, at most 7) was slower: torch's gather and ``index_add`` on the
-    CPU cost more than the dense product they replace.
+    whose result is already laid out (N, V, 3, 4): about twice as fast on the CPU as an
+    ``einsum`` over the whole 4 x 4, with the same numbers. A sparse blend over the non-zero
+    weights was slower (docs/performance.md, "Body model").
     """
     A34 = A[..., :3, :].reshape(*A.shape[:2], 12)  # (N, J, 12): [R | t] row-major
     T = torch.matmul(weights, A34).reshape(A.shape[0], weights.shape[0], 3, 4)  # (N, V, 3, 4)
@@ -141,8 +136,7 @@ def rigid_transforms(
     transform is the same product of 4x4 matrices; ``tests/test_body_model.py`` compares them),
     but the chain is composed one tree level at a time (10 batched products for SMPL-X) instead
     of one joint at a time (54). A fit calls the layer hundreds of times on small batches, where
-    the per-joint loop's Python and autograd overhead cost more than its arithmetic (measured:
-    forward + backward of the chain at batch 16, 2.16 -> 0.92 ms).
+    the per-joint loop's Python and autograd overhead cost more than its arithmetic.
     """
     n, J = rot.shape[:2]
     j = joints.unsqueeze(-1)  # (N, J, 3, 1)
@@ -370,9 +364,7 @@ class BodyModel(torch.nn.Module):
     def _rows(self, ids: torch.Tensor | None, landmarks_only: bool) -> tuple:
         """The template, shape directions, pose directions and skinning weights of the vertices
         ``ids`` (None: all). The gathers of the landmarks and of the last vertex subset are kept
-        and reused while the same ids come again: a fit skins one subset for many evaluations
-        (measured, one thread: a forward of 800 vertices at batch 16 2.68 -> 2.25 ms, of 3,000 at
-        batch 64 22.1 -> 20.7 ms; the numbers are bit-identical)."""
+        and reused while the same ids come again: a fit skins one subset for many evaluations."""
         if ids is None:
             return self.v_template, self.shapedirs, self.posedirs, self.lbs_weights
         cache = self.__dict__.setdefault("_row_cache", {})

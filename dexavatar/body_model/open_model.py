@@ -7,7 +7,7 @@ from the MakeHuman assets that ``anny`` installs. The recipe:
 1. Sample ``N_PHENOTYPES`` adult phenotypes (gender, age, muscle, weight, height, proportions)
    from a fixed seed and let anny produce each rest mesh and its bone heads.
 2. Convert anny's frame (x left, y back, z up) to SMPL-X's (x left, y up, z forward) and pose
-   every sample into the SMPL-X T-pose of DESIGN §3 with anny's own skinning weights: upper
+   every sample into the SMPL-X T-pose (docs/conventions.md) with anny's own skinning weights: upper
    arms and forearms along ±x, hand axis along ±x with the palm facing −y, fingers straightened
    in the palm plane (their spread kept), thumbs straightened (they point forward, +z).
 3. The 55 SMPL-X joints sit at the heads of the matching anny bones (``JOINT_BONES``); anny
@@ -81,7 +81,7 @@ PHENOTYPE_RANGES = {
     "proportions": (0.0, 1.0),
 }
 
-# Approximate real SMPL-X rest pelvis (DESIGN §4.1): the open template is shifted to it, so
+# Approximate real SMPL-X rest pelvis (docs/conventions.md, "The open body model"): the open template is shifted to it, so
 # translations and cameras written for SMPL-X place both models alike.
 PELVIS_REST = (0.0, -0.351, 0.012)
 

@@ -1,4 +1,4 @@
-"""Vertex regions of the evaluation protocol (DESIGN §4.7) for any SMPL-X-format model.
+"""Vertex regions of the evaluation protocol (docs/conventions.md, "Evaluation protocol") for any SMPL-X-format model.
 
 FBody (all vertices), UBody (above the pelvis), UBody(-H) (minus the head), UBody(-F) (minus
 the face), head, face, LHand, RHand. Derived from the rest (T-pose) geometry and the skinning

@@ -1,4 +1,4 @@
-"""The SMPL-X skeleton: joint names, order and kinematic tree (DESIGN §3, smplx ``joint_names.py``).
+"""The SMPL-X skeleton: joint names, order and kinematic tree (smplx ``joint_names.py``; docs/conventions.md).
 
 Joint order (55): 0 pelvis … 21 right wrist, 22 jaw, 23/24 eyes, 25–39 left hand, 40–54 right
 hand, each hand index1–3, middle1–3, pinky1–3, ring1–3, thumb1–3. ``body_pose`` covers joints

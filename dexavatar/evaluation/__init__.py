@@ -1,6 +1,6 @@
 """Evaluation: TR-V2V, MPJPE, MPVPE, region tables and the paper's reference numbers.
 
-The protocol (DESIGN §4.7, SGNify's): for each central frame of each sign (``segment.json``)
+The protocol (SGNify's; docs/conventions.md, "Evaluation protocol"): for each central frame of each sign (``segment.json``)
 and each region (FBody, UBody, UBody(-H), UBody(-F), LHand, RHand), the prediction and the
 ground truth each have their own region centroid subtracted; the per-vertex L2 distance (mm) is
 averaged over all vertex-frame samples pooled across signs (longer signs weigh more). For a

@@ -2,7 +2,7 @@
 
 Signs are the sampling unit of the evaluation set (frames of one sign are strongly correlated:
 neighbouring frames of one signer's motion), so the intervals resample **signs** with
-replacement and recompute the pooled statistic of the protocol (DESIGN §4.7: Σ errors / Σ
+replacement and recompute the pooled statistic of the protocol (Σ errors / Σ
 samples over the drawn signs, longer signs weigh more), the percentile interval of the
 resampled values being the interval (Efron & Tibshirani, *An Introduction to the Bootstrap*,
 1993, ch. 13).

@@ -1,4 +1,4 @@
-"""Mesh and joint errors of the evaluation protocol (DESIGN §4.7, the SGNify protocol).
+"""Mesh and joint errors of the evaluation protocol (the SGNify protocol; docs/conventions.md).
 
 TR-V2V (translation-aligned vertex-to-vertex error, mm): for every frame and every region,
 subtract from each mesh its *own* region centroid (the prediction's from the prediction, the
@@ -218,7 +218,7 @@ class Evaluation:
         """JSON-ready dict (NaN -> None) for ``metrics.json``."""
         return {
             "protocol": "TR-V2V mm (per-frame per-region centroid alignment, pooled over vertex-frame "
-                        "samples; one-handed signs skip the non-dominant hand) - DESIGN §4.7",
+                        "samples; one-handed signs skip the non-dominant hand) - the SGNify protocol",
             "metrics": {k: _clean(v) for k, v in self.table.to_dict(orient="records")[0].items()},
             "samples": {k: int(v) for k, v in self.samples.items()},
             "per_sign": {str(s): {k: _clean(v) for k, v in r.items()}

@@ -1,4 +1,4 @@
-"""The published numbers, for side-by-side tables (DESIGN §4.8).
+"""The published numbers, for side-by-side tables (docs/conventions.md, "The paper's numbers").
 
 Source: Kundu et al., *DexAvatar: 3D Sign Language Reconstruction with Hand and Body Pose
 Priors*, WACV 2026 - Table 1 (comparison with prior methods), Table 2 (body-prior ablation),

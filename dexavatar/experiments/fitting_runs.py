@@ -159,14 +159,11 @@ def evaluate_results(results, source: EvalSource, model):
 #: signs per fit unit (one unit: one chunk of a source's signs under one preset). The fits of a
 #: chunk run as one batch; the chunks are independent, so they run in parallel on a Dask cluster
 #: (:mod:`dexavatar.experiments.cluster`). The split is fixed by this number, never by the number
-#: of workers, so every scheduler fits the same batches and gives the same numbers. 16 (was 8,
-#: issue 13): a batch's LBFGS runs the same iterations whatever its size, so a bigger batch costs
-#: little more per evaluation; measured at dda4a08 (the shipped priors of then), DexAvatar on 8 vs
-#: 16 signs x 6 frames, 1 thread, idle: 0.33 vs 0.19 s/frame. Two workers still have units enough:
-#: every preset is one (quick set: 16 signs). The frame-after-frame schedule batches frame t of every sign of the chunk, and torch's
-#: LBFGS steps on their summed loss, so the chunk size changes the numbers a little (quick set,
-#: paired over signs, 16 - 8 in mm: UBody(-F) +0.04 [-0.33, +0.38], LHand +0.09 [+0.02, +0.16],
-#: RHand +0.18 [+0.07, +0.29]; rounding changes alone moved RHand by +0.29 [+0.05, +0.53]).
+#: of workers, so every scheduler fits the same batches and gives the same numbers. A batch's
+#: LBFGS runs the same iterations whatever its size, so a bigger batch costs little more per
+#: evaluation, and every preset is still one unit for the workers. Because torch's LBFGS steps on
+#: the batch's summed loss, the chunk size moves the numbers a little (docs/decisions.md, "Fit
+#: units of 16 signs").
 FIT_CHUNK_SIGNS = 16
 
 

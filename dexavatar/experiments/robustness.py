@@ -1,4 +1,4 @@
-"""The robustness study of notebook 09 (paper Supp. 7, quantified; issue 12 "Robustness from images").
+"""The robustness study of notebook 09 (paper Supp. 7, quantified on rendered, corrupted images).
 
 Two ways to corrupt the synthetic evaluation set (``corruption_source``):
 

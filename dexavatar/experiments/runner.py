@@ -74,11 +74,10 @@ class UnknownNotebookError(ExperimentError):
         super().__init__(f"unknown notebook {name!r}; available notebooks: {listing}")
 
 
-#: threads of the notebook kernels' torch / BLAS (``$DEXAVATAR_THREADS``, default 1). Measured on
-#: 2 cores: the fits' closures are as fast on 1 thread as on 2 when the machine is idle (16 ms at a
-#: batch of 16) and 4x faster when another job shares the machine (45 vs 186 ms), prior training is
-#: 35 % faster on 2 (idle); and the numbers depend on the thread count (reduction order), so a
-#: fixed count keeps reruns identical on any machine size.
+#: threads of the notebook kernels' torch / BLAS (``$DEXAVATAR_THREADS``, default 1). One thread
+#: is as fast as two for the fits on an idle machine and much faster on a shared one, and the
+#: numbers depend on the thread count (reduction order), so a fixed count keeps reruns identical
+#: on any machine size (docs/decisions.md, "One torch thread a kernel").
 _THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 

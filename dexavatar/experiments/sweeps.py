@@ -2,7 +2,7 @@
 
 The sweep runs notebook ``03_train_prior`` through papermill once per configuration (each run
 has its own results folder, executed notebook and metrics) and assembles the tables from the
-recorded metrics. Grids (DESIGN §4.5): latent size {31, 32, 33} (body) / {22, 23, 24} (hand);
+recorded metrics. Grids (the paper's Supp. Tables S1, S2): latent size {31, 32, 33} (body) / {22, 23, 24} (hand);
 data variants u (unfiltered), f (filtered / rectified), f+bio (f + biomech loss); for f+bio the
 biomech constant {0.5, 1.5, 2.5}.
 """

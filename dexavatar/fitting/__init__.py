@@ -1,5 +1,7 @@
-"""Fitting (paper §3.4, DESIGN §4.6): the objective's terms, the CPU interpenetration term and
-the Hand Decision Maker. (The staged optimiser and the method presets come next.)
+"""Fitting (paper §3.4; docs/conventions.md, "Fitting"): the objective's terms, the CPU
+interpenetration term and the Hand Decision Maker, exported here; the staged LBFGS fit
+(:mod:`.fit`, :func:`~dexavatar.fitting.fit.fit_signs`) and the method presets (:mod:`.methods`)
+are imported from their modules.
 
 - :mod:`.objective`: Geman-McClure, joint weights, the 2D keypoint term, latent prior,
   temporal and biomech terms, projection of the model keypoints.

@@ -1,4 +1,4 @@
-"""Interpenetration term L_pen of the fitting objective on the CPU (DESIGN §4.6).
+"""Interpenetration term L_pen of the fitting objective on the CPU (paper §3.4).
 
 SMPLify-X detects colliding triangle pairs with a CUDA-only BVH and penalises them with a conic
 distance field. This module is the CPU path:
@@ -24,10 +24,8 @@ built; the others are cropped to the triangles touching the overlap of the two b
 then to the boxes of 16 runs of the other crop's triangles (sorted along their widest axis), and
 only the crops get a BVH (python-fcl has no refit, so trees are rebuilt each call; the crops are
 small). No crop drops a triangle that meets one of the other part's, so the pairs are those of the
-whole parts. Measured on 200 meshes a DexAvatar fit detected on (open model, one thread, the
-shared 2-core test VM, A/B in one session): 6.6 ms a mesh, 1.7 trees and 550 triangles built per
-mesh; cropping each crop to the other's whole box instead of the runs' boxes: 11.3 ms, 1.9 trees,
-1,030 triangles (the pairs identical on every mesh).
+whole parts; the run boxes build about half the triangles that whole-box crops do
+(docs/performance.md, "Interpenetration").
 
 Known limit of the penalty: it is local to the detected pairs (the triangles crossing the other
 surface), like SMPLify-X's, so with re-detection it measures the crossing region, not the volume

@@ -1,7 +1,7 @@
-"""Hand Decision Maker (DESIGN §4.6): one-handed (which hand) or two-handed, from 2D tracks.
+"""Hand Decision Maker (paper §3.4): one-handed (which hand) or two-handed, from 2D tracks.
 
 Inputs are COCO-WholeBody 2D keypoint tracks: ``xy`` of shape (T, 133, 2) in pixels (y down) and
-``conf`` of shape (T, 133). Layout used here (DESIGN §3): 0 nose, 5/6 left/right shoulder,
+``conf`` of shape (T, 133). Layout used here (docs/conventions.md, keypoints): 0 nose, 5/6 left/right shoulder,
 9/10 left/right wrist, 91-111 left hand, 112-132 right hand (21 points each, wrist first).
 
 Two deciders:

@@ -3,9 +3,8 @@
 The fits batch many independent problems (one frame of one sign each) to use the CPU well.
 ``torch.optim.LBFGS`` over the *sum* of their losses couples them: the curvature pairs (s, y) mix
 every element's variables, and one line search picks one step length for all, so an element's
-result depends on which other elements share its batch (measured on the quick set: one sign's
-UBody(-F) TR-V2V was 97 mm fitted with 3 other signs and 291 mm with 15), and a hard element can
-take the step of the easy ones. :class:`BatchedLBFGS` runs B separate L-BFGS problems in one
+result depends on which other elements share its batch, and a hard element can take the step of
+the easy ones. :class:`BatchedLBFGS` runs B separate L-BFGS problems in one
 set of tensor operations: per element its own history (two-loop recursion, Nocedal & Wright,
 *Numerical Optimization*, 2nd ed., Algorithm 7.4), its own step length from a backtracking
 (Armijo) line search (ibid., Algorithm 3.1), its own stopping tests. One evaluation of the
@@ -17,8 +16,8 @@ The result of an element depends only on its own problem, whatever batch it is f
 It is the preset option ``lbfgs.optimizer: batched``, not the default: at the kit's budget of 30
 iterations a stage the backtracking search (which can only shorten the trial step) gets less far
 than torch's strong-Wolfe search (which can also lengthen it), so the summed fit is both better
-and faster there (measured on the quick set, DexAvatar: UBody(-F) 39.5 vs 53.4 mm, 94 vs 167 s;
-:mod:`~dexavatar.fitting.methods`). A per-element strong-Wolfe search would remove the trade-off.
+and faster there (docs/decisions.md, "LBFGS: summed, not batched"). A per-element strong-Wolfe
+search would remove the trade-off.
 """
 from __future__ import annotations
 

@@ -41,7 +41,7 @@ Keys (defaults in :data:`DEFAULTS`):
                     stays at its start)
 ``hand_init_sigma`` robust scale (rad) of the hands' init-supervision term: 0 (kit default) = L1 on
                     every pose coordinate, like the body's; > 0 = Geman-McClure with that σ on every
-                    coordinate (the released code robustifies the hand init term, DESIGN §4.6 ρ)
+                    coordinate (the released code robustifies the hand init term)
 ``hand_target``     init-supervision target of the hands: ``hamer`` (hand regressor) or
                     ``regressor`` (the body regressor's hands)
 ``sigma_px``        Geman-McClure scale of the keypoint term (pixels, paper: 100)
@@ -60,10 +60,8 @@ Keys (defaults in :data:`DEFAULTS`):
                     so a fit depends somewhat on its batch) or ``batched`` (every element its own
                     L-BFGS, history and backtracking line search,
                     :class:`~dexavatar.fitting.lbfgs.BatchedLBFGS`: a fit does not depend on its
-                    batch; measured on the quick set, DexAvatar at 3 x 30 iterations: UBody(-F)
-                    53.4 vs 39.5 mm, LHand 6.8 vs 5.2, RHand 10.2 vs 7.5, 167 vs 94 s; without
-                    strong Wolfe's extrapolation it gets less far in 30 iterations); ``lr`` (first
-                    trial step),
+                    batch, but without strong Wolfe's extrapolation it gets less far in 30
+                    iterations, docs/decisions.md); ``lr`` (first trial step),
                     ``iterations`` (LBFGS iterations of one ``optimizer.step``),
                     ``steps`` (``optimizer.step`` calls per stage, default 1; the released code, like
                     SMPLify-X's, calls step up to 30 times with 30 inner iterations each and stops
@@ -78,7 +76,7 @@ Keys (defaults in :data:`DEFAULTS`):
                     ``temporal`` (body only), ``body_biomech``, ``hand_biomech``
 ==================  =============================================================================
 
-Loss scale follows the released code (DESIGN §4.6): ``data² Σ_i (γ_i ω_i)² ρ(r_i)`` summed over
+Loss scale follows the released code (docs/conventions.md, "Fitting"): ``data² Σ_i (γ_i ω_i)² ρ(r_i)`` summed over
 joints and coordinates, ρ = Geman-McClure(σ = ``sigma_px``), the body regressor's 11 core joints
 (body_pose 0-10: hips, spine, knees, ankles, feet) supervised apart from the rest.
 """

@@ -1,4 +1,4 @@
-"""Terms of the fitting objective (paper eq. 9-12, DESIGN §4.6) as pure, batched torch functions.
+"""Terms of the fitting objective (paper eq. 9-12; docs/conventions.md, "Fitting") as pure, batched torch functions.
 
 ``L = L_joint + λ1 L_bprior + λ2 L_hprior + λ3 L_pen + λ4 L_temp + λ5 L_bbiomech + λ6 L_hbiomech``
 
@@ -86,7 +86,7 @@ def gmof(residual: torch.Tensor, sigma: float) -> torch.Tensor:
 def joint_weights(num: int = NUM_COCO_WHOLEBODY, lower_body_off: bool = True, one_handed: str | None = None,
                   body: float = 1.0, hands: float = 1.0, face: float = 1.0,
                   dtype: torch.dtype = torch.float32, device=None) -> torch.Tensor:
-    """Per-joint weights γ ``(133,)`` of the COCO-WholeBody layout (DESIGN §4.6).
+    """Per-joint weights γ ``(133,)`` of the COCO-WholeBody layout.
 
     ``body`` weights COCO 0-22 (body and feet), ``face`` 23-90, ``hands`` 91-132. Then:
 
@@ -168,7 +168,7 @@ def _check_pair(a: torch.Tensor, b: torch.Tensor, what: str) -> None:
 
 
 def latent_prior_loss(z, pose: torch.Tensor, regressor_pose: torch.Tensor, lam_z: float, sigma: float) -> torch.Tensor:
-    """Latent prior ``ρ(θ − θ̂) + λ_ζ ‖ζ‖²`` per frame (DESIGN §4.6 L_bprior / L_hprior).
+    """Latent prior ``ρ(θ − θ̂) + λ_ζ ‖ζ‖²`` per frame (L_bprior / L_hprior).
 
     Parameters
     ----------
@@ -198,7 +198,7 @@ def latent_prior_loss(z, pose: torch.Tensor, regressor_pose: torch.Tensor, lam_z
 
 
 def temporal_loss(pose: torch.Tensor, previous: torch.Tensor, sigma: float) -> torch.Tensor:
-    """Temporal term ``ρ(θ − θ_prev)`` per frame (DESIGN §4.6 L_temp).
+    """Temporal term ``ρ(θ − θ_prev)`` per frame (L_temp).
 
     Parameters
     ----------
@@ -220,7 +220,7 @@ def temporal_loss(pose: torch.Tensor, previous: torch.Tensor, sigma: float) -> t
 
 def previous_frames(pose: torch.Tensor, first: torch.Tensor) -> torch.Tensor:
     """The previous-frame reference of a clip: ``(T, ...)`` poses -> ``(T, ...)`` with row 0 =
-    ``first`` (the regressor's pose of frame 0, DESIGN §4.6) and row t = ``pose[t - 1]``."""
+    ``first`` (the regressor's pose of frame 0) and row t = ``pose[t - 1]``."""
     if first.shape != pose.shape[1:]:
         raise ValueError(f"previous_frames: first must have shape {tuple(pose.shape[1:])}, got {tuple(first.shape)}")
     return torch.cat([first.to(pose)[None], pose[:-1]], dim=0)

@@ -33,11 +33,8 @@ Sapiens / OpenPose keypoints, SMPLer-X and HaMeR files; the layout is described 
 Hands that the detector gave to the wrong side (a hand's root at the other body wrist,
 :func:`hand_swaps`) are put back on construction, for every method alike, and those frames carry
 the input flag ``hands_swapped``: one such frame at the start of a sign otherwise drags the
-dominant arm across the body, and the frame-after-frame fits carry it to the sign's end (measured on
-the quick set: sign E008, swapped in its first frame, UBody(-F) 113 mm with DexAvatar before this
-step and 76 mm after, against 33 mm for its regressor start; the set's DexAvatar UBody(-F)
-39.5 -> 37.7 mm; the check found 6 of the set's 7
-swapped frames and no false one, 8 of 13 and none false on 57 signs x 16 frames).
+dominant arm across the body, and the frame-after-frame fits carry it to the sign's end
+(docs/decisions.md, "Swapped hands put back").
 
 A per-sign camera with per-frame regressor camera translations is folded into the body
 translation: with ``x_cam = R x + t_f`` and the fixed camera ``t_ref`` (the median over frames),

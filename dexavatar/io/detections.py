@@ -1,4 +1,4 @@
-"""2D keypoint detections from real detectors, in the kit's two layouts (DESIGN §3).
+"""2D keypoint detections from real detectors, in the kit's two layouts (docs/conventions.md, keypoints).
 
 One in-memory representation, :class:`Keypoints2D`:
 

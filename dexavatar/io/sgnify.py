@@ -1,4 +1,4 @@
-"""The SGNify evaluation set on disk (DESIGN §4.7): signs, central frames, ground-truth meshes.
+"""The SGNify evaluation set on disk (docs/conventions.md, "Evaluation protocol"): signs, central frames, ground-truth meshes.
 
 Files (from the released DexAvatar code, ``data/signs.txt`` and ``data/segment.json``):
 

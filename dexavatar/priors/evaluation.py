@@ -178,7 +178,7 @@ def evaluate_for_report(model, kind: str, data: dict, body_model, profile: str =
 
 
 # ------------------------------------------------------------------------------------------
-# latent calibration (what the fitting weights assume, DESIGN §4.6)
+# latent calibration (what the fitting weights assume)
 # ------------------------------------------------------------------------------------------
 @torch.no_grad()
 def latent_sq_norm(model, poses, batch_size: int = 1024) -> float:

@@ -1,4 +1,4 @@
-"""The six-term training loss of the priors (paper §3.3, DESIGN §4.5).
+"""The six-term training loss of the priors (paper §3.3; docs/conventions.md, "Priors").
 
 ``L = c1 KL + c2 recon + c3 mesh + c4 orth + c5 L2(weights) + c6 biomech``
 (the biomech term only when ``config.use_biomech``, i.e. the f+bio variant; it is still

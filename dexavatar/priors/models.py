@@ -10,10 +10,11 @@ prior          class        J       latent (paper)
 =============  ===========  ======  ===================================================
 SignBPoser     PoseVAE      21      33 (body_pose, joints 1-21)
 SignHPoser     PoseVAE      15      23, ONE network for both hands (see below)
-generic        VPoserLike   21      32 (V02_05 layout, DESIGN §4.5)
+generic        VPoserLike   21      32 (VPoser V02_05 layout)
 =============  ===========  ======  ===================================================
 
-Choices the paper leaves open (DESIGN §4.5 says only "3 linear layers, Neuron 512"):
+Choices the paper leaves open (it gives only "3 linear layers, Neuron 512"; docs/conventions.md,
+"Priors"):
 
 - **Activation: LeakyReLU (slope 0.01, PyTorch's default).** VPoser, which the sign priors
   follow, uses LeakyReLU; unlike ReLU it has no dead units, which matters for the kit's short
@@ -215,7 +216,7 @@ def _mlp(d_in: int, width: int, d_out: int, depth: int) -> nn.Sequential:
 
 
 class VPoserLike(_Prior):
-    """The generic baseline in VPoser V02_05's layout (DESIGN §4.5), 21 body joints.
+    """The generic baseline in VPoser V02_05's layout, 21 body joints.
 
     Encoder: BatchNorm1d(63) -> Linear(63, 512) -> LeakyReLU -> BatchNorm1d(512) -> Dropout(0.1)
     -> Linear(512, 512) -> Linear(512, 512) -> Normal(μ = Linear(512, L), σ = softplus(Linear(512, L))).
@@ -261,13 +262,12 @@ class VPoserLike(_Prior):
 # ------------------------------------------------------------------------------------------
 KINDS = ("body", "hand", "generic")
 VARIANTS = ("u", "f", "f+bio")
-#: Paper defaults (DESIGN §4.5): latent size and loss weights (c1 KL, c2 recon, c3 mesh, c4 orth,
+#: Paper defaults (docs/conventions.md, "Priors"): latent size and loss weights (c1 KL, c2 recon, c3 mesh, c4 orth,
 #: c5 weight L2, c6 biomech). The generic prior is trained with the body weights and no biomech
 #: term (the paper trains no generic prior), except the KL weight c1 = 1.0: SMPLify-X's prior
 #: weights (404² in its first stage) assume a latent ~N(0, I), i.e. posterior means with E|μ|² at
-#: most about the latent size. Measured on the quick generic corpus (quick budget, latent 32):
-#: c1 0.001 -> E|μ|² 304 train / 247 dev (DEV MPJPE 47.9 mm); 0.01 -> 245 / 199 (47.7);
-#: 0.2 -> 64 / 53 (47.6); 1.0 -> 30.7 / 25.8 (50.2 mm).
+#: most about the latent size, which only c1 = 1 gives (docs/decisions.md, "KL weight of the
+#: generic prior").
 DEFAULT_LATENT = {"body": 33, "hand": 23, "generic": 32}
 DEFAULT_WEIGHTS = {
     "body": (0.001, 0.999, 0.999, 0.01, 0.0001, 1.5),

@@ -1,4 +1,4 @@
-"""Synthetic upper-body signing corpus (DESIGN §5): stands in for SignAvatars / How2Sign fits.
+"""Synthetic upper-body signing corpus (docs/conventions.md, synthetic world): stands in for SignAvatars / How2Sign fits.
 
 Every synthetic signer has a shape (10 betas ~ N(0, 0.8^2)), a speed factor and a dominant hand
 (left 10 %, right 90 %). A sequence is a string of "signs": the dominant wrist (both wrists in
@@ -28,7 +28,7 @@ truth fails, in short bursts, by rotating joints of that frame's clean pose:
 
 Shoulder, elbow and wrist angles of over_elevated / behind_torso / outstretched and of the wrist
 are set as intrinsic XYZ Euler angles in the anatomical frames of :mod:`dexavatar.anatomy`
-(DESIGN §4.2), with little twist, so they mean what they say physically and break the released
+(docs/conventions.md, "Body joint frames and limits"), with little twist, so they mean what they say physically and break the released
 bounds in both of their Euler triples; twists are true rotations about the rest bone.
 
 Clean keys keep each arm inside the released range of motion and the signer-space rule (the elbow

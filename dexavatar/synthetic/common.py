@@ -1,5 +1,5 @@
-"""What the synthetic corpora share (DESIGN §5): minimum-jerk paths, signer streams and splits,
-manifests, loading and summaries. The generators (:mod:`~dexavatar.synthetic.body_corpus`,
+"""What the synthetic corpora share (docs/conventions.md, synthetic world): minimum-jerk paths,
+signer streams and splits, manifests, loading and summaries. The generators (:mod:`~dexavatar.synthetic.body_corpus`,
 :mod:`~dexavatar.synthetic.hand_corpus`, :mod:`~dexavatar.synthetic.generic_corpus`) build on it;
 :mod:`dexavatar.synthetic.corpora` is the one entry point over the three.
 

@@ -1,4 +1,4 @@
-"""Deterministic synthetic corpora (DESIGN §5): body signing motion, fingerspelled hands, generic poses.
+"""Deterministic synthetic corpora (docs/conventions.md): body signing motion, fingerspelled hands, generic poses.
 
 Three generators stand in for the licensed training data of the paper:
 

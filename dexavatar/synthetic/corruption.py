@@ -1,4 +1,4 @@
-"""Image corruptions for the robustness study (issue 12, "Robustness from images").
+"""Image corruptions for the robustness study (notebook 09, robustness from images).
 
 The robustness study of notebook 09 corrupts the **rendered frames** of the synthetic evaluation
 set and detects the keypoints on them with the kit's MediaPipe path

@@ -1,4 +1,4 @@
-"""Synthetic evaluation set (DESIGN §4.7, §5 "Evaluation set"): stands in for the SGNify mocap set.
+"""Synthetic evaluation set (docs/conventions.md, evaluation protocol and synthetic world): stands in for the SGNify mocap set.
 
 57 signs (15 one-handed, 42 two-handed), each by a held-out synthetic signer (its own betas, not
 drawn from the corpora's streams), of one sign's motion from the body corpus generator
@@ -57,7 +57,7 @@ probability ``conf_drop``; the hands' points are exchanged with probability ``sw
 Fast points also lose confidence, x exp(-``blur_conf`` x speed) (0 by default), and the occlusion
 tolerances are ``_DEPTH_TOL`` x ``occlusion_tol_scale`` (1 by default).
 
-Corruptions for the robustness study (DESIGN §5): :func:`corrupted_config` ``(base, kind, level)``
+Corruptions for the robustness study (notebook 09): :func:`corrupted_config` ``(base, kind, level)``
 returns ``base`` with one corruption's severity applied; the ground truth (signers, motion, GT
 parameters, meshes, camera) is identical at every level for the same seed, because every random
 draw before the detector model is unchanged and the detector model draws the same numbers at
@@ -120,11 +120,10 @@ RHAND = slice(112, 133)
 _STREAM = 77  # a stream apart from the corpora's (common._STREAMS): held-out signers and signs
 
 
-#: sizes of the evaluation profiles (the synthetic stand-in for the SGNify set), the one table the
-#: notebooks, the fitting runs and :meth:`EvalSetConfig.quick` read. ``quick`` is sized for its
-#: question (issue 12): enough signs for a bootstrap over signs to give intervals narrower than the
-#: differences the paper's tables report between methods, and at least 4 one-handed signs for the
-#: Hand Decision Maker and the one-handed rule; ``full`` is the released set's size.
+# The evaluation profiles' sizes are ``eval_set`` of :data:`dexavatar.config.PROFILES`. ``quick``
+# is sized for its question: enough signs for a bootstrap over signs to give intervals narrower
+# than the differences the paper's tables report between methods, and at least 4 one-handed signs
+# for the Hand Decision Maker and the one-handed rule; ``full`` is the released set's size.
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""Synthetic everyday full-body motion (DESIGN §5): stands in for AMASS / CMU (VPoser-like baseline).
+"""Synthetic everyday full-body motion (docs/conventions.md, synthetic world): stands in for AMASS / CMU (VPoser-like baseline).
 
 Not signing-specific: each subject (10 betas ~ N(0, 0.8^2)) performs sequences that chain
 activities -- standing, reaching (one or both arms, with a lean), sitting-like, crouching /
@@ -7,9 +7,9 @@ gesturing (hands in front of the torso, elbows bent: AMASS's CMU / BMLrub subset
 and gesturing takes; without them a generic prior cannot express a signer's arms at all), and walking
 (a gait cycle of hips, knees, ankles with counter-swinging arms, a little trunk rotation and
 forward translation) -- with minimum-jerk transitions between key poses. All 21 body joints move.
-Key poses are drawn per joint as intrinsic XYZ Euler angles in the T-pose frame (DESIGN §3/§4.2;
+Key poses are drawn per joint as intrinsic XYZ Euler angles in the T-pose frame (docs/conventions.md;
 right side = left with y and z negated) inside :data:`EVERYDAY_RANGE`, a generous everyday range
-(within the clinical ROM of DESIGN §4.2 for the arms). Hands are flat to lightly curled.
+(within the clinical range of motion, params/limits/body_clinical.yaml, for the arms). Hands are flat to lightly curled.
 
 Per file ``frame_data``: ``activity`` (T,) str (one of :data:`ACTIVITIES`, or ``transition``).
 """

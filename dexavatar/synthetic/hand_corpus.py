@@ -1,4 +1,4 @@
-"""Synthetic fingerspelling corpus (DESIGN §5): stands in for the hand mocap set (8 signers x 93 words).
+"""Synthetic fingerspelling corpus (docs/conventions.md, synthetic world): stands in for the hand mocap set (8 signers x 93 words).
 
 Handshapes are per-joint (twist, splay, bend) profiles in degrees, in the anatomical convention
 of :mod:`dexavatar.anatomy` (bend > 0 = flexion towards the palm, splay > 0 = towards the little

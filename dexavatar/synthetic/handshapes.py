@@ -1,4 +1,4 @@
-"""The manual-alphabet handshapes of the synthetic signing world (DESIGN §5).
+"""The manual-alphabet handshapes of the synthetic signing world (docs/conventions.md).
 
 Handshapes are per-joint (twist, splay, bend) profiles in degrees, in the anatomical convention
 of :mod:`dexavatar.anatomy` (bend > 0 = flexion towards the palm, splay > 0 = towards the little

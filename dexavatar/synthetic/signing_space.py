@@ -1,4 +1,4 @@
-"""Signing space and arm kinematics of the synthetic signing world (DESIGN §5).
+"""Signing space and arm kinematics of the synthetic signing world (docs/conventions.md).
 
 Signer-space locations (forehead, chin, chest, neutral space ...) as wrist targets relative to a
 signer's rest joints, forward kinematics of the body chain, the analytic two-bone arm IK with an
@@ -23,7 +23,7 @@ ARM_JOINTS = {"left": (13, 16, 18, 20), "right": (14, 17, 19, 21)}  # collar, sh
 SIDE_SIGN = {"left": 1.0, "right": -1.0}  # +x is the body's left
 ANATOMY_ROWS = {"left": (0, 2, 4), "right": (1, 3, 5)}  # shoulder, elbow, wrist rows of anatomy.ARM_JOINT_NAMES
 MIRROR = {"left": np.array([1.0, -1.0, -1.0]), "right": np.array([1.0, 1.0, 1.0])}
-ADDUCTION_SIGN = {"left": -1.0, "right": 1.0}  # anatomical y: adduction / elbow flexion sign (DESIGN §4.2)
+ADDUCTION_SIGN = {"left": -1.0, "right": 1.0}  # anatomical y: adduction / elbow flexion sign (the mirror rule)
 ELEVATION_SIGN = {"left": 1.0, "right": -1.0}  # anatomical z: shoulder elevation (arm raised) sign
 # default elbow direction (x towards the arm's own side, y up, z forward, in the spine3 frame):
 # down, out and a little forward, so that the upper arm stays in front of the torso plane
@@ -190,7 +190,7 @@ def arm_poses(J0, sway, targets, swivel, pronation, wrist, wrist_frames, dominan
     {side: (T, 3)} anatomical wrist Euler degrees; ``wrist_frames`` {side: (3, 3)} the wrists'
     anatomical frames (``dexavatar.anatomy.body_frames(model).rotations[4:6]``). Swivel,
     pronation and wrist angles are in the right arm's convention and mirrored for the left arm
-    (DESIGN §4.2 mirror rule: y and z negated), so equal numbers give mirror-image arms.
+    (the mirror rule: y and z negated), so equal numbers give mirror-image arms.
     """
     T = sway.shape[0]
     local = np.broadcast_to(np.eye(3), (T, NUM_CHAIN_JOINTS, 3, 3)).copy()

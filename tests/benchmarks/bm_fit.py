@@ -4,7 +4,7 @@ LBFGS iterations), with and without L_pen, one sign at a time versus all signs b
 Run: ``python tests/benchmarks/bm_fit.py [--signs 16] [--frames 6]`` (prints figures; asserts nothing).
 16 signs is one fit unit of the experiments (``FIT_CHUNK_SIGNS``): the batch the tables fit.
 Uses the prior checkpoints in ``results/checkpoints`` (trained with the quick budget when missing).
-Anchors (DESIGN §4.9): SMPLify-X ~60 s per image on a GPU, ~27 s on a multi-core CPU; SGNify
+Published anchors (docs/performance.md): SMPLify-X ~60 s per image on a GPU, ~27 s on a multi-core CPU; SGNify
 55-71 s per frame on an A100.
 """
 from __future__ import annotations
