@@ -4,11 +4,10 @@ Profiles (:meth:`TrainConfig.quick`, :meth:`TrainConfig.full`):
 
 - **quick** (notebooks' default, classroom laptops): at most 8,000 train poses (every k-th
   frame), 4 epochs of batch 128 (~250 Adam steps), a fixed budget (no early stopping), DEV loss
-  on at most 1,024 poses per epoch. About 6-9 s per prior on 2 CPU cores with the paper's
-  width-512 networks and the mesh term, so notebook 04's 18+ sweep runs fit in a few minutes.
-  Batch 128 rather than 256: a step's cost is mostly the body-model skinning, which scales with
-  the batch, so halving the batch doubles the steps for ~25 % more time and cuts the quick
-  body prior's DEV MPJPE from ~21 to ~15 mm (embedded corpus).
+  on at most 1,024 poses per epoch: seconds per prior, so notebook 04's sweep runs fit in a few
+  minutes. Batch 128 rather than 256: a step's cost is mostly the body-model skinning, which
+  scales with the batch, so halving the batch doubles the steps for a little more time and a
+  clearly better quick prior (docs/decisions.md, "Prior training batch").
 - **full**: every train pose, up to 100 epochs, early stopping with patience 10 on the DEV loss
   (the best epoch's weights are kept), DEV loss on at most 8,192 poses.
 

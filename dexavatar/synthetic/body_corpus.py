@@ -104,8 +104,8 @@ class BodyCorpusConfig(ProfiledConfig):
     """Sizes and knobs of the body corpus. Defaults: a tiny corpus for tests.
 
     Profiles: :meth:`quick` (40 signers x 3 sequences x 8 signs: 120 files, ~38 k frames at
-    30 fps, ~20 s on 2 cores, 62 MB) and :meth:`full` (160 x 4 x 10: 640 files, ~240 k frames,
-    ~2-3 min, 390 MB). The defaults (4 x 1 x 3, ~600 frames) are for tests.
+    30 fps, 62 MB) and :meth:`full` (160 x 4 x 10: 640 files, ~240 k frames, 390 MB); generation
+    times in docs/performance.md. The defaults (4 x 1 x 3, ~600 frames) are for tests.
     """
 
     PROFILE_ENTRY = "body_corpus"

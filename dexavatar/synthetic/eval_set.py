@@ -42,7 +42,7 @@ Per sign (``EvalSet.sign(i)``, and ``folder/signs/<name>.npz`` when ``folder`` i
                            reads it (:class:`~dexavatar.fitting.observations.SignObservations`
                            ``decision_track``); the fits never do. Two-handed signs have none
                            (the decider only decides one-handed signs, and the depth renders
-                           cost ~0.05-0.2 s a frame on 2 cores)
+                           are the slow part of the set)
 =========================  ====================================================================
 
 Labels (``EvalSet.signs``): name, one_handed, dominant, frames, signer betas.
@@ -130,9 +130,9 @@ _STREAM = 77  # a stream apart from the corpora's (common._STREAMS): held-out si
 class EvalSetConfig(ProfiledConfig):
     """Sizes and error levels. Defaults: the full-size set (57 signs x 50 frames).
 
-    Profiles (``eval_set`` of :data:`dexavatar.config.PROFILES`; 2 CPU cores, open model):
+    Profiles (``eval_set`` of :data:`dexavatar.config.PROFILES`):
     :meth:`tiny` (3 x 4, occlusion off, for tests), :meth:`quick` (16 x 16) and :meth:`full`
-    (57 x 50 = 2,850 frames, the real set's 2,872; ~40 s).
+    (57 x 50 = 2,850 frames, the real set's 2,872).
     """
 
     PROFILE_ENTRY = "eval_set"

@@ -169,8 +169,8 @@ def _walk(rng, n: int, fps: float, start_phase: float):
 class GenericCorpusConfig(ProfiledConfig):
     """Sizes of the generic corpus. Defaults: tiny (3 subjects x 2 sequences x 6 s, for tests).
 
-    Profiles: :meth:`quick` (20 x 5 x 12 s = 36 k frames at 30 fps, ~2 s, 48 MB) and :meth:`full`
-    (80 x 8 x 20 s = 384 k frames, ~25 s, 510 MB).
+    Profiles: :meth:`quick` (20 x 5 x 12 s = 36 k frames at 30 fps, 48 MB) and :meth:`full`
+    (80 x 8 x 20 s = 384 k frames, 510 MB).
     """
 
     PROFILE_ENTRY = "generic_corpus"

@@ -113,9 +113,9 @@ def word_letters(word: str, two_handed: bool) -> list[str]:
 class HandCorpusConfig(ProfiledConfig):
     """Sizes and knobs of the hand corpus. Defaults: tiny (8 signers x 3 words, for tests).
 
-    Profiles: :meth:`quick` (8 signers x 40 words: 320 files, ~49 k frames at 60 fps, ~6 s,
+    Profiles: :meth:`quick` (8 signers x 40 words: 320 files, ~49 k frames at 60 fps,
     120 MB) and :meth:`full` (8 signers x 93 words, the size of the mocap set: 744 files,
-    ~117 k frames, ~15 s, 285 MB). Fewer words than 93 are an evenly spaced subset of :data:`WORDS`.
+    ~117 k frames, 285 MB). Fewer words than 93 are an evenly spaced subset of :data:`WORDS`.
     """
 
     PROFILE_ENTRY = "hand_corpus"

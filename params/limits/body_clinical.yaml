@@ -1,10 +1,10 @@
-# Body range of motion from clinical norms, expressed in the kit's T-pose XYZ frame (DESIGN §4.2).
+# Body range of motion from clinical norms, expressed in the kit's T-pose XYZ frame (docs/conventions.md).
 # An alternative to the released-code table. Left rows = right rows with y and z negated
-# (min and max swapped): DESIGN §4.2's mirror rule.
+# (min and max swapped): the mirror rule.
 name: clinical
 description: Clinical range of motion (AAOS; Norkin & White), mapped to the T-pose XYZ frame.
 source: >-
-  AAOS / Norkin & White normal ROM (DESIGN §4.2): shoulder medial rotation 70, lateral 90,
+  AAOS / Norkin & White normal ROM: shoulder medial rotation 70, lateral 90,
   abduction 180 (from the T-pose: 90 up to overhead, 90 down to the side); horizontal adduction
   135 and horizontal abduction 45 (Norkin & White); elbow flexion 150, pronation and supination
   80 each; wrist flexion 80, extension 70, radial deviation 20, ulnar 30. Axes without a clinical

@@ -1,4 +1,4 @@
-# Body range of motion: the released DexAvatar code (smplifyx/body_constants.py), DESIGN §4.2.
+# Body range of motion: the released DexAvatar code (smplifyx/body_constants.py); docs/conventions.md.
 # The kit's default for the body filter and the body biomech terms.
 name: released
 description: Bounds of the released DexAvatar code.

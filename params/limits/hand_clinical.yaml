@@ -1,8 +1,8 @@
-# Clinical hand ROM (eatonhand, DESIGN §4.3) in the kit's convention. Clinical tables give
+# Clinical hand ROM (eatonhand) in the kit's convention. Clinical tables give
 # flexion/extension only; splay and twist take the kit default's tolerances.
 name: clinical
 description: Clinical ROM (eatonhand) for flexion; kit tolerances elsewhere.
-source: eatonhand clinical ROM (DESIGN §4.3); twist/splay tolerances as hand_kit.yaml
+source: eatonhand clinical ROM; twist/splay tolerances as hand_kit.yaml
 convention: (twist, splay, bend) degrees, right-hand convention (left mirrored)
 scale_mcp_splay_with_bend: false
 joints:

@@ -3,9 +3,9 @@
 # bend > 0 = flexion towards the palm, splay > 0 = towards the little finger (ulnar), twist about
 # the bone. One table serves both hands: the left hand's angles are mirrored into this convention.
 #
-# Why these numbers (DESIGN §4.3):
+# Why these numbers (docs/conventions.md, "Hand joint frames and limits"):
 # - twist: fingers do not rotate about their bones; 0 +- 10 degrees is the tolerance for the
-#   marker/retargeting noise of mocap (manotorch: twist 0; DESIGN: "0 +- a small tolerance").
+#   marker/retargeting noise of mocap (manotorch: twist 0).
 # - MCP splay and bend: KNOWN-Hand's per-finger ranges (Zhang et al. 2024). Their splay signs
 #   were checked numerically on the model (tests/test_anatomy.py): with splay > 0 = ulnar, the
 #   index abducts 40 degrees radially and the little finger 45 degrees ulnarly, which is anatomy;
@@ -19,7 +19,7 @@
 #   and IP hyperextension to -20 (clinically common; KNOWN-Hand allows MCP y [-100, 0] and IP 45).
 name: kit
 description: Kit default (manotorch + KNOWN-Hand + clinical; see the comments).
-source: manotorch anatomy loss; KNOWN-Hand constants.py (Zhang et al. 2024); eatonhand clinical ROM (DESIGN §4.3)
+source: manotorch anatomy loss; KNOWN-Hand constants.py (Zhang et al. 2024); eatonhand clinical ROM
 convention: (twist, splay, bend) degrees, right-hand convention (left mirrored), anatomical frames of dexavatar.anatomy.frames
 scale_mcp_splay_with_bend: false   # KNOWN-Hand's (1 - min(bend, 70)/70) scaling of the MCP splay range
 joints:

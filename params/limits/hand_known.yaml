@@ -1,10 +1,10 @@
-# KNOWN-Hand (Zhang et al. 2024, constants.py) finger bounds in the kit's convention (DESIGN §4.3),
-# splay sign checked on the model (splay > 0 = ulnar). Twist: 0 +- 5 (DESIGN: a small tolerance);
+# KNOWN-Hand (Zhang et al. 2024, constants.py) finger bounds in the kit's convention (docs/conventions.md),
+# splay sign checked on the model (splay > 0 = ulnar). Twist: 0 +- 5 (a small tolerance);
 # hinge splay of PIP/DIP: 0 +- 5. Thumb: KNOWN-Hand's CMC y [-90, 20] / z [-45, 45], MCP y [-100, 0],
 # IP y [-90, 45] are MANO-axis rotations; mapped here to bend (y, flexion positive) and splay (z).
 name: known
 description: KNOWN-Hand bounds, with MCP splay scaled by flexion.
-source: KNOWN-Hand constants.py (Zhang et al. 2024), DESIGN §4.3
+source: KNOWN-Hand constants.py (Zhang et al. 2024)
 convention: (twist, splay, bend) degrees, right-hand convention (left mirrored)
 scale_mcp_splay_with_bend: true
 joints:

@@ -1,8 +1,8 @@
-# Hand limits of the manotorch anatomy loss (DESIGN §4.3), in the kit's (twist, splay, bend)
+# Hand limits of the manotorch anatomy loss, in the kit's (twist, splay, bend)
 # convention. Axes the source does not constrain are fixed at 0 (PIP/DIP are hinges).
 name: manotorch
 description: manotorch anatomy loss bounds.
-source: manotorch anatomy loss (DESIGN §4.3)
+source: manotorch anatomy loss
 convention: (twist, splay, bend) degrees, right-hand convention (left mirrored)
 scale_mcp_splay_with_bend: false
 joints:

@@ -1,5 +1,5 @@
 # DexAvatar (paper §3.4): sign-language priors, temporal term, interpenetration, body and hand
-# biomechanics; the released 3-stage schedule (DESIGN §4.6, from the released code's config).
+# biomechanics; the released 3-stage schedule (from the released code's config).
 # Kit additions: the hand biomech term (the paper's L_hbiomech, absent from the released code), and
 # latents started at the regressor's pose (its posterior mean, latent_init: encode) instead of zero:
 # the released code runs up to 30 x 30 LBFGS iterations a stage on a GPU, the kit's CPU budget is

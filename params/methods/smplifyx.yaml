@@ -1,4 +1,4 @@
-# SMPLify-X baseline (Pavlakos et al. 2019) as DESIGN §4.6 gives its schedule: the generic
+# SMPLify-X baseline (Pavlakos et al. 2019) with its own 5-stage schedule: the generic
 # VPoser-like body prior, 5 stages, no sign-language priors, no temporal term, no biomechanics,
 # no init supervision.
 #
