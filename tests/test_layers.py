@@ -1,7 +1,7 @@
 """The import graph of the library: no circles, no import from a higher layer, first-party imports
 at module level.
 
-The layers, bottom to top (README "Layout"); a module may import its own layer and the layers
+The layers, bottom to top (docs/architecture.md, "Layers"); a module may import its own layer and the layers
 below it, never one above. ``render`` sits low because it needs only the camera and the
 synthetic world renders its frames and occlusion with it; ``video`` sits below ``experiments``
 because the robustness study detects keypoints with video's MediaPipe path.
@@ -168,10 +168,10 @@ def test_the_checker_sees_a_violation(tmp_path):
 
 
 @pytest.mark.parametrize("what", ["layers"])
-def test_layer_list_is_in_the_readme(what):
-    readme = (ROOT.parent / "README.md").read_text(encoding="utf-8")
+def test_layer_list_is_in_the_architecture_doc(what):
+    doc = (ROOT.parent / "docs" / "architecture.md").read_text(encoding="utf-8")
     order = " < ".join(name for name, _ in LAYERS)
-    assert order in readme, f"README should give the layer order: {order}"
+    assert order in doc, f"docs/architecture.md should give the layer order: {order}"
 
 
 def test_public_names_are_unique():

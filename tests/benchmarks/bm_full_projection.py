@@ -1,4 +1,4 @@
-"""Project the full profile's cost from a quick run's measured per-task costs (issues 12, 13).
+"""Project the full profile's cost from a quick run's measured per-task costs (docs/performance.md).
 
     .venv/bin/python tests/benchmarks/bm_full_projection.py [RESULTS] [--workers 1 2 8 32]
 

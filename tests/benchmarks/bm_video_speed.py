@@ -4,7 +4,7 @@ L_pen on a slice of the quick evaluation set.
 
 Run: ``OMP_NUM_THREADS=1 python tests/benchmarks/bm_video_speed.py [--frames 40] [--window 16]
 [--signs 16] [--sign-frames 6]`` (prints figures; asserts nothing). Priors: ``results/checkpoints``,
-else the ones shipped with the kit (nothing is trained). Aims (issue 13): fit-video <= 0.5 s/frame,
+else the ones shipped with the kit (nothing is trained). Aims (docs/performance.md): fit-video <= 0.5 s/frame,
 DexAvatar batched <= 0.2 s/frame with L_pen on 2 cores. The figures depend on the load of the
 machine: say whether it was shared.
 """
