@@ -2,16 +2,11 @@
 # rendered, corrupted (motion blur along the frame's image motion / patches over the hands and face /
 # sensor noise; dexavatar.synthetic.corruption.IMAGE_LEVELS), MediaPipe detects the keypoints on it, the
 # simulated regressors degrade with the same level, and SMPLify-X, EVA*-like and DexAvatar are fitted.
-# Measured on this branch (2 cores shared with other jobs, load 2-7): MediaPipe Holistic 0.12-0.22 s a
-# 514x300 frame on clean / light levels, 0.03-0.09 s where it finds no hands (heavy levels); rendering
-# 0.04-0.09 s a frame, once per frame and shared by every corruption. Detections are cached under
-# results/detections/robustness, so a rerun only fits. Building the sources of 4 signs x 8 frames at
-# levels 0-3 (320 detected frames, with set generation and renders): 56-64 s.
-# quick: 4 signs x 6 frames (240 detected frames, ~45 s), fits at levels 0 and 3 only (4 sets x 3 presets
-# x 24 frames = 288 frame fits: ~3 min, the old keypoint study's measured cost for as many), ~4 min in
-# all; levels 1-2 are detection-only there. The quick wall time with fits was not re-measured on this
-# branch (the shared machine was overloaded). full: 15 signs x 30 frames, fits at every level (10 sets;
-# hours on a CPU).
+# Each frame is rendered once and shared by every corruption; detections are cached under
+# results/detections/robustness, so a rerun only fits (timings: docs/performance.md).
+# quick: 4 signs x 6 frames (240 detected frames), fits at levels 0 and 3 only (4 sets x 3 presets x 24
+# frames = 288 frame fits); levels 1-2 are detection-only there. full: 15 signs x 30 frames, fits at
+# every level (10 sets; hours on a CPU).
 # corruption_source: keypoints runs the cheaper keypoint-level corruptions (no render, no MediaPipe).
 body_model_path: ""
 source: ""            # a real source cannot be corrupted: only level 0 is scored on it

@@ -1,4 +1,4 @@
-# DexAvatar with global orientation and translation freed (the issue's option; the released
+# DexAvatar with global orientation and translation freed (an option; the released
 # code keeps them fixed from the regressor).
 base: dexavatar
 label: DexAvatar, free orient + transl

@@ -16,13 +16,9 @@
 # - hands: no MANO PCA / GMM in the open world, so the hand pose is optimised directly with an
 #   L2 pull to the mean (w² ‖θ − mean‖², the hand-prior weights);
 # - global orientation and translation are NOT free in the pose stages (SMPLify-X's code keeps
-#   them free). Measured on quick signs E000-E003 (32 frames, camera init on, TR-V2V UBody(-F) /
-#   LHand / RHand mm, orientation within 30 degrees of the truth):
-#     free after the camera init:  275.1 / 54.4 / 57.0, 0 % of frames within 30 deg (median 68 deg)
-#     fixed after the camera init:  62.1 / 32.7 / 28.6, 100 % within 30 deg (median 8.9 deg)
-#   With six arm points and the head constraining the body, turning the body is the cheapest way
-#   to bring the prior's mean arms onto wrists in front of the chest (issue 11).
-#   (results/exp/measure.py sx_cam_free / sx_cam_fixed; start of stage 1: 342.1 mm.)
+#   them free): with six arm points and the head constraining the body, turning the body is the
+#   cheapest way to bring the prior's mean arms onto wrists in front of the chest, and the free fit
+#   turned every frame away (docs/decisions.md).
 label: SMPLify-X
 description: VPoser-like body prior, camera init on the torso, 5 stages, no sign priors, no temporal, no biomech
 body_prior: vposer_like_u_z32
