@@ -11,7 +11,7 @@ repos:
         types_or: [python, pyi]
       - id: ruff-format
         name: ruff format (lower layers)
-        entry: .venv/bin/ruff format --force-exclude --check
+        entry: .venv/bin/ruff format --force-exclude
         language: system
         types_or: [python, pyi]
         files: ^dexavatar/(config|paths|camera|staging|rotations)\.py$|^dexavatar/(body_model|anatomy|io)/
