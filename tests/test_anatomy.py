@@ -7,13 +7,27 @@ import torch
 
 from conftest import assert_close
 from dexavatar.anatomy import (
-    ARM_JOINT_NAMES, HAND_JOINTS, alternative_euler, biomech_penalty, body_angles_to_pose, body_frames,
-    body_pose_to_angles, filter_body, filter_precision_recall, hand_angles_to_pose, hand_frames,
-    hand_pose_to_angles, limit_tables, load_body_limits, load_hand_limits, mirror_hand_pose,
-    rectify_hands, violations,
+    ARM_JOINT_NAMES,
+    HAND_JOINTS,
+    alternative_euler,
+    biomech_penalty,
+    body_angles_to_pose,
+    body_frames,
+    body_pose_to_angles,
+    filter_body,
+    filter_precision_recall,
+    hand_angles_to_pose,
+    hand_frames,
+    hand_pose_to_angles,
+    limit_tables,
+    load_body_limits,
+    load_hand_limits,
+    mirror_hand_pose,
+    rectify_hands,
+    violations,
 )
-from dexavatar.body_model import joint_index
 from dexavatar.anatomy.poses import demo_handshape_angles, demo_pose
+from dexavatar.body_model import joint_index
 
 
 @pytest.fixture(scope="module")
@@ -129,7 +143,7 @@ def test_limit_tables_load_with_sources():
         t = load_hand_limits(name)
         assert t.source and np.all(t.lo <= t.hi) and t.joints == HAND_JOINTS
     released = load_body_limits()
-    assert released.lo[ARM_JOINT_NAMES.index("left_elbow")].tolist() == [-120, -160, -140]  # DESIGN §4.2
+    assert released.lo[ARM_JOINT_NAMES.index("left_elbow")].tolist() == [-120, -160, -140]  # params/limits/body_released.yaml
     with pytest.raises(FileNotFoundError, match="available"):
         load_body_limits("nonexistent")
 

@@ -1,6 +1,6 @@
 """Anatomical joint frames from a model's rest (T-pose) geometry, and angle conversions.
 
-Body (DESIGN §4.2): the six constrained joints L/R shoulder, elbow, wrist, as intrinsic XYZ
+Body (docs/conventions.md, "Body joint frames and limits"): the six constrained joints L/R shoulder, elbow, wrist, as intrinsic XYZ
 Euler angles (``R = Rx @ Ry @ Rz``, degrees) in a frame whose x axis runs along the bone
 (shoulder -> elbow, elbow -> wrist, wrist -> middle-finger base) signed like the T-pose world x
 (+x for the left arm, -x for the right). For an exact T-pose (the open model) the frame is the
@@ -9,7 +9,7 @@ rest arms droop (the licensed SMPL-X's upper arm points ~16 degrees down) the fr
 the bone, so "x = rotation about the bone" holds exactly. ``mode="raw"`` uses the local frame
 unchanged (bit-for-bit the released code's angles).
 
-Hands (DESIGN §4.3): each of the 15 joints per hand as (twist, splay, bend) degrees, intrinsic
+Hands (docs/conventions.md, "Hand joint frames and limits"): each of the 15 joints per hand as (twist, splay, bend) degrees, intrinsic
 XYZ Euler in the frame [t, n, b]: t = the bone (joint -> next joint, or -> fingertip vertex),
 n = the palm normal pointing out of the palm (orthogonalised to t), b = t x n (in the palm
 plane). The splay angle (the middle one) stays far from +-90 degrees, so a fist's 90-degree
@@ -34,7 +34,7 @@ Two conventions for the hand frames (:func:`hand_frames` ``convention``):
   SMPL-H / SMPL-X) is the natural rest posture, in which every joint is flexed about its own
   flexion axis, so each joint's bend axis b is the axis of its relaxed rotation (the sign chosen so
   that b agrees with the model frame's b: bend > 0 stays flexion); (2) the SMPL-X T-pose
-  convention (DESIGN §3: right fingers -x, left +x, palms -y) fixes the rest of the frame: t = the
+  convention (right fingers -x, left +x, palms -y) fixes the rest of the frame: t = the
   model's bone direction made orthogonal to b, n = b x t. A joint whose relaxed rotation is below
   ``min_relaxed_deg`` keeps the model frame. By construction the relaxed mean hand reads as pure
   bend (twist = splay = 0); what the frames add is that every other pose is decomposed about
@@ -44,6 +44,7 @@ Two conventions for the hand frames (:func:`hand_frames` ``convention``):
 Shapes: ``(..., 21, 3)`` body_pose / ``(..., 15, 3)`` hand pose in axis-angle; angles ``(..., 6, 3)``
 body and ``(..., 15, 3)`` hand, degrees.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -57,11 +58,24 @@ from dexavatar.body_model.model_file import smplx_hands_mean
 from dexavatar.body_model.skeleton import FINGERS, SIDES, joint_index
 
 __all__ = [
-    "ARM_JOINT_NAMES", "BODY_AXES", "HAND_JOINTS", "HAND_AXES", "SIDES",
-    "BodyFrames", "HandFrames", "body_frames", "hand_frames",
-    "body_pose_to_angles", "body_angles_to_pose", "hand_pose_to_angles", "hands_pose_to_angles",
-    "hand_angles_to_pose", "body_rotmat_to_angles", "hands_rotmat_to_angles",
-    "mirror_hand_pose", "mirror_body_angles",
+    "ARM_JOINT_NAMES",
+    "BODY_AXES",
+    "HAND_JOINTS",
+    "HAND_AXES",
+    "SIDES",
+    "BodyFrames",
+    "HandFrames",
+    "body_frames",
+    "hand_frames",
+    "body_pose_to_angles",
+    "body_angles_to_pose",
+    "hand_pose_to_angles",
+    "hands_pose_to_angles",
+    "hand_angles_to_pose",
+    "body_rotmat_to_angles",
+    "hands_rotmat_to_angles",
+    "mirror_hand_pose",
+    "mirror_body_angles",
 ]
 
 ARM_JOINT_NAMES = ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist")
@@ -168,7 +182,8 @@ def _relaxed_hands(model, relaxed) -> np.ndarray:
             raise ValueError(
                 "hand_frames(convention='mano') needs MANO's relaxed mean hand: this model has none "
                 f"(model file {path}; the open model's hands_mean is zero). Pass relaxed= the licensed "
-                "SMPL-X / SMPL-H model .npz (its hands_meanl / hands_meanr) or the (15, 3) right-hand mean")
+                "SMPL-X / SMPL-H model .npz (its hands_meanl / hands_meanr) or the (15, 3) right-hand mean"
+            )
         relaxed = {"left": means[0], "right": means[1]}
     elif isinstance(relaxed, (str, Path)):
         l, r = smplx_hands_mean(relaxed)
@@ -186,8 +201,9 @@ def _relaxed_hands(model, relaxed) -> np.ndarray:
         elif a.shape == (2, 15, 3):
             out = a
         else:
-            raise ValueError(f"relaxed must be (15, 3) / (45,) (right hand), (2, 15, 3) (left, right) or a dict; "
-                             f"got shape {a.shape}")
+            raise ValueError(
+                f"relaxed must be (15, 3) / (45,) (right hand), (2, 15, 3) (left, right) or a dict; got shape {a.shape}"
+            )
     if not np.isfinite(out).all():
         raise ValueError("relaxed mean hand has non-finite values")
     return out
@@ -288,8 +304,11 @@ def body_angles_to_pose(angles, frames: BodyFrames, body_pose=None) -> torch.Ten
     if angles.shape[-2:] != (6, 3):
         raise ValueError(f"body angles must have shape (..., 6, 3), got {tuple(angles.shape)}")
     rotvec = _from_anatomical(angles, frames.rotations)
-    out = torch.zeros(*angles.shape[:-2], 21, 3, dtype=rotvec.dtype) if body_pose is None \
+    out = (
+        torch.zeros(*angles.shape[:-2], 21, 3, dtype=rotvec.dtype)
+        if body_pose is None
         else _tensor(body_pose, rotvec).to(rotvec.dtype).clone()
+    )
     out[..., _BODY_IDX, :] = rotvec
     return out
 
@@ -361,6 +380,6 @@ def mirror_hand_pose(hand_pose) -> torch.Tensor:
 
 
 def mirror_body_angles(angles) -> torch.Tensor:
-    """DESIGN §4.2's mirror rule: the other side's angles are these with Y and Z negated."""
+    """The mirror rule: the other side's angles are these with Y and Z negated."""
     angles = _tensor(angles)
     return angles * torch.tensor([1.0, -1.0, -1.0], dtype=angles.dtype)

@@ -6,6 +6,7 @@ become ``null`` (JSON has no NaN), so every file the kit writes is strict JSON t
 Only the standard library is imported; numpy, torch and pandas objects are recognised by their
 module when passed in.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -14,8 +15,9 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 __all__ = ["to_jsonable", "dumps_json", "write_json", "read_json"]
 

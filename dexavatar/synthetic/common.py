@@ -1,5 +1,5 @@
-"""What the synthetic corpora share (DESIGN §5): minimum-jerk paths, signer streams and splits,
-manifests, loading and summaries. The generators (:mod:`~dexavatar.synthetic.body_corpus`,
+"""What the synthetic corpora share (docs/conventions.md, synthetic world): minimum-jerk paths,
+signer streams and splits, manifests, loading and summaries. The generators (:mod:`~dexavatar.synthetic.body_corpus`,
 :mod:`~dexavatar.synthetic.hand_corpus`, :mod:`~dexavatar.synthetic.generic_corpus`) build on it;
 :mod:`dexavatar.synthetic.corpora` is the one entry point over the three.
 
@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import torch

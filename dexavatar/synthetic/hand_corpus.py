@@ -1,4 +1,4 @@
-"""Synthetic fingerspelling corpus (DESIGN §5): stands in for the hand mocap set (8 signers x 93 words).
+"""Synthetic fingerspelling corpus (docs/conventions.md, synthetic world): stands in for the hand mocap set (8 signers x 93 words).
 
 Handshapes are per-joint (twist, splay, bend) profiles in degrees, in the anatomical convention
 of :mod:`dexavatar.anatomy` (bend > 0 = flexion towards the palm, splay > 0 = towards the little
@@ -113,9 +113,9 @@ def word_letters(word: str, two_handed: bool) -> list[str]:
 class HandCorpusConfig(ProfiledConfig):
     """Sizes and knobs of the hand corpus. Defaults: tiny (8 signers x 3 words, for tests).
 
-    Profiles: :meth:`quick` (8 signers x 40 words: 320 files, ~49 k frames at 60 fps, ~6 s,
+    Profiles: :meth:`quick` (8 signers x 40 words: 320 files, ~49 k frames at 60 fps,
     120 MB) and :meth:`full` (8 signers x 93 words, the size of the mocap set: 744 files,
-    ~117 k frames, ~15 s, 285 MB). Fewer words than 93 are an evenly spaced subset of :data:`WORDS`.
+    ~117 k frames, 285 MB). Fewer words than 93 are an evenly spaced subset of :data:`WORDS`.
     """
 
     PROFILE_ENTRY = "hand_corpus"
@@ -378,7 +378,7 @@ def generate_hand_corpus(config: HandCorpusConfig | None = None, folder: str | P
     sequences, files, entries = [], [], []
     bar = tqdm(total=len(signers) * len(words), desc="hand corpus", disable=not progress)
     for sg, J0 in zip(signers, J0s):
-        for w_i, word in enumerate(words):
+        for word in words:
             rng = signer_rng(cfg.seed, "hand", sg["index"], WORDS.index(word) + 1)
             two = word in TWO_HANDED_WORDS
             angles, letter, letter_index, schedule, T = _spell(cfg, rng, word, two, sg, bounds)
