@@ -10,6 +10,9 @@ iterations: 10
 demo_frames: 8
 train_if_missing: tiny
 n_strip: 6
+footage_framings: [webcam, selfie, upper, whole]   # the footage benchmark's framings
+footage_scripts: [face]                             # its sign scripts (face, two_hands, fast)
+footage_frames: 24                                  # frames of each clip (0: whole clips)
 profiles:
   quick: {max_frames: 8, iterations: 10, demo_frames: 8}
-  full: {max_frames: 0, iterations: 30, demo_frames: 16}
+  full: {max_frames: 0, iterations: 30, demo_frames: 16, footage_scripts: [face, two_hands, fast], footage_frames: 0}

@@ -184,13 +184,19 @@ def test_notebook_runs(env, tmp_path):
     from dexavatar.experiments.runner import run_notebook
 
     rec = run_notebook("11_fit_your_video", results_root=tmp_path, progress=False,
-                       overrides={"demo_frames": 3, "max_frames": 3, "iterations": 2, "n_strip": 3})
+                       overrides={"demo_frames": 3, "max_frames": 3, "iterations": 2, "n_strip": 3,
+                                  "footage_framings": ["webcam"], "footage_frames": 4})
     assert rec.ok, rec.error_line
     metrics = json.loads((rec.results_dir / "metrics.json").read_text())
     assert metrics["frames"] == 3 and metrics["reprojection_px"]["all"] is not None
     assert metrics["reprojection_px"]["all"] < MAX_REPROJ["all"]
     assert metrics["tilt_max_deg"] < 20.0, metrics["tilt_max_deg"]
     assert (rec.results_dir / "figures" / "overlay_strip.png").is_file()
+    # the footage benchmark's section: one framing, scored against its ground truth
+    assert set(metrics["footage"]) == {"webcam"} and metrics["footage"]["webcam"]["frames"] == 4
+    assert 0 < metrics["footage"]["webcam"]["UBody(-F) mm"] < 300
+    assert (rec.results_dir / "tables" / "footage_table.csv").is_file()
+    assert (rec.results_dir / "figures" / "footage_panel.png").is_file()
     # the frame slider over the fit (widgets.fit_viewer) ran under papermill: a widget output, saved in its first state
     executed = json.loads((rec.results_dir / "11_fit_your_video.ipynb").read_text(encoding="utf-8"))
     viewer = next(c for c in executed["cells"] if "widgets.fit_viewer(" in "".join(c["source"]))

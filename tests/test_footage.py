@@ -139,10 +139,10 @@ def test_a_hand_far_from_its_detection_is_flagged(body_model):
 
 @needs_render
 def test_overlay_marks_frames(body_model):
+    import torch
+
     from dexavatar.camera import front_camera
     from dexavatar.video.overlay import MARK_COLOR, overlay_frames
-
-    import torch
 
     with torch.no_grad():
         v = body_model().vertices.numpy()

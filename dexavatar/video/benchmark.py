@@ -19,6 +19,7 @@ framing. ``tests/benchmarks/bm_footage.py`` prints the table; notebook 11 shows 
 """
 from __future__ import annotations
 
+import dataclasses
 import tempfile
 import time
 from pathlib import Path
@@ -30,11 +31,11 @@ from dexavatar.body_model import load_body_model
 from dexavatar.body_model.regions import vertex_regions
 from dexavatar.camera import world_to_camera
 from dexavatar.evaluation.metrics import sign_regions, tr_v2v_sums
-from dexavatar.render import save_video
+from dexavatar.render import save_png, save_video
 from dexavatar.synthetic.footage import FRAMINGS, SCRIPTS, FootageClip, footage_clips
 from dexavatar.video.fit_video import fit_video
 
-__all__ = ["LOST_HAND_PX", "score_footage_fit", "run_footage_benchmark", "summarise_footage"]
+__all__ = ["LOST_HAND_PX", "score_footage_fit", "run_footage_benchmark", "summarise_footage", "photo_of"]
 
 #: a frame whose detected hand is this far (px) from the fitted hand counts as a lost hand
 LOST_HAND_PX = 100.0
@@ -84,21 +85,27 @@ def score_footage_fit(fit, clip: FootageClip, body_model, regions: dict | None =
 
 def run_footage_benchmark(framings=tuple(FRAMINGS), scripts=tuple(SCRIPTS), max_frames: int | None = None,
                           body_model=None, priors: dict | None = None, seed: int = 0, progress: bool = True,
-                          keep: dict | None = None, **fit_kwargs) -> pd.DataFrame:
+                          keep: dict | None = None, photos: bool = False, **fit_kwargs) -> pd.DataFrame:
     """Render, detect, fit and score every (framing, script) clip (module doc); one row a clip.
 
     ``max_frames`` shortens the clips (the test's tiny version); ``priors`` as
     :func:`~dexavatar.video.fit_video.fit_video` takes them (default: the checkpoints it would
     load); ``keep``: a dict that receives ``{clip name: (clip, fit)}`` for figures;
-    ``fit_kwargs`` go to ``fit_video`` (e.g. ``method_overrides``).
+    ``photos``: also fit one frame of each clip as a photo (:func:`photo_of`; rows of framing
+    ``<framing>_photo``); ``fit_kwargs`` go to ``fit_video`` (e.g. ``method_overrides``).
     """
     from tqdm.auto import tqdm
 
+    framings, scripts = list(framings), list(scripts)
+    for what, names, known in (("framings", framings, FRAMINGS), ("scripts", scripts, SCRIPTS)):
+        bad = [n for n in names if n not in known]
+        if bad or not names:
+            raise ValueError(f"footage benchmark {what}: expected one or more of {', '.join(known)}, got {names!r}")
     body_model = load_body_model() if body_model is None else body_model
     regions = vertex_regions(body_model)
     rows = []
     clips = footage_clips(body_model, framings, scripts, max_frames=max_frames, seed=seed)
-    bar = tqdm(clips, total=len(framings) * len(scripts), desc="footage benchmark", disable=not progress)
+    bar = tqdm(clips, total=len(framings) * len(scripts), desc="footage benchmark", unit="clip", disable=not progress)
     with tempfile.TemporaryDirectory(prefix="dexavatar-footage-") as tmp:
         for clip in bar:
             bar.set_postfix_str(clip.name)
@@ -111,7 +118,34 @@ def run_footage_benchmark(framings=tuple(FRAMINGS), scripts=tuple(SCRIPTS), max_
             rows.append(row)
             if keep is not None:
                 keep[clip.name] = (clip, fit)
+            if photos:  # one frame of the clip as a photo: the hand at its first location
+                photo = photo_of(clip)
+                path = save_png(photo.frames[0], Path(tmp) / f"{photo.name}.png")
+                t0 = time.perf_counter()
+                fit = fit_video(path, out=None, videos=False, progress=False, priors=priors, body_model=body_model,
+                                one_handed=None, **fit_kwargs)
+                row = score_footage_fit(fit, photo, body_model, regions)
+                row["wall_s"] = time.perf_counter() - t0
+                rows.append(row)
+                if keep is not None:
+                    keep[photo.name] = (photo, fit)
     return pd.DataFrame(rows)
+
+
+def photo_of(clip: FootageClip) -> FootageClip:
+    """A one-frame clip of ``clip`` (framing ``<framing>_photo``): the middle of the first hold
+    at a location, or the middle frame."""
+    held = np.flatnonzero(clip.locations != "")
+    t = clip.num_frames // 2
+    if len(held):
+        gaps = np.flatnonzero(np.diff(held) > 1)
+        first = held[: gaps[0] + 1] if len(gaps) else held  # the first run of held frames
+        t = int(first[len(first) // 2])
+    sl = slice(t, t + 1)
+    params = {k: (v if k == "betas" else v[sl]) for k, v in clip.params.items()}
+    return dataclasses.replace(clip, name=f"{clip.name}_photo", framing=f"{clip.framing}_photo",
+                               frames=clip.frames[sl], vertices=clip.vertices[sl], keypoints=clip.keypoints[sl],
+                               uv=clip.uv[sl], params=params, locations=clip.locations[sl])
 
 
 def summarise_footage(rows: pd.DataFrame) -> pd.DataFrame:

@@ -282,7 +282,10 @@ def initialise(keypoints, body_model, priors: dict, method=None, progress: bool 
     if not isinstance(base, str):
         prior_override = {"body_prior": base.body_prior}  # a whole-body fit swaps the preset's prior
         base = base.source or base.name
-    body_method = load_method(base, **BODY_INIT_OVERRIDES, **prior_override)
+    # the keypoint term's robust scale at the image height: a hand at the face with the arm still at
+    # the prior's mean is hundreds of pixels off in a close-up, where the paper's 100 px saturates
+    body_method = load_method(base, **BODY_INIT_OVERRIDES, **prior_override,
+                              sigma_px=float(keypoints.image_size[1]))
     obs = SignObservations("body_init", keypoints.xy, keypoints.conf, camera, init, lower_body=bool(lower_body))
     t0 = time.perf_counter()
     res = fit_signs([obs], body_method, body_model, priors=priors, progress=progress)[0]

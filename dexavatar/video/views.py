@@ -8,7 +8,7 @@ from dexavatar.render import side_by_side
 from dexavatar.video.fit_video import VideoFit
 from dexavatar.video.overlay import overlay_frames
 
-__all__ = ['overlay_strip', 'plot_reprojection', 'plot_hand_detection', 'plot_losses']
+__all__ = ['overlay_strip', 'plot_reprojection', 'plot_hand_detection', 'plot_losses', 'footage_panel']
 
 
 def overlay_strip(fit: VideoFit, n: int = 6, height: int | None = None) -> np.ndarray:
@@ -98,3 +98,30 @@ def plot_losses(fit: VideoFit, terms=("total", "data", "init", "body_prior", "ha
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     return fig
+
+
+def footage_panel(kept: dict, locations=("chin", "forehead", "chest"), height: int = 240) -> np.ndarray:
+    """The footage benchmark's fits to look at: one row per clip (``kept`` as
+    :func:`~dexavatar.video.benchmark.run_footage_benchmark` fills it), the overlay of the first
+    frame where the hand holds each of ``locations`` (frames marked red: a hand far from its
+    detection), each image scaled to ``height`` px; uint8."""
+    from PIL import Image
+
+    rows = []
+    for name, (clip, fit) in kept.items():
+        picks, titles = [], []
+        for loc in locations:
+            t = np.flatnonzero(clip.locations == loc)
+            if len(t):
+                picks.append(int(t[len(t) // 2]))
+                titles.append(f"{name} {loc} (frame {picks[-1]})")
+        if not picks:
+            continue
+        images = overlay_frames(fit.background()[picks], fit.vertices[picks], fit.faces, fit.observations.camera,
+                                keypoints=None, progress=False, marked=fit.far_frames()[picks])
+        w = int(round(images.shape[2] * height / images.shape[1]))
+        rows.append(side_by_side([np.asarray(Image.fromarray(im).resize((w, height))) for im in images], titles=titles))
+    if not rows:
+        raise ValueError("footage_panel: no kept clip holds any of the locations " + ", ".join(locations))
+    width = max(r.shape[1] for r in rows)
+    return np.concatenate([np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0)), constant_values=255) for r in rows])

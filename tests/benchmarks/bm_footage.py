@@ -101,6 +101,7 @@ def main() -> None:
     ap.add_argument("--real", type=Path, default=None, help="a real clip to crop to head and shoulders and fit")
     ap.add_argument("--real-only", action="store_true", help="only the real clip")
     ap.add_argument("--out", type=Path, default=None, help="write the tables (CSV) and the real clip's outputs here")
+    ap.add_argument("--no-photos", action="store_true", help="skip the one-frame photos of each clip")
     ap.add_argument("--busy", action="store_true", help="a second CPU-bound process spins beside the benchmark")
     args = ap.parse_args()
 
@@ -125,7 +126,7 @@ def main() -> None:
         out = args.out or Path(tempfile.mkdtemp(prefix="bm-footage-"))
         if not args.real_only:
             rows = run_footage_benchmark(args.framings.split(","), args.scripts.split(","), max_frames=args.max_frames,
-                                         body_model=model, priors=priors)
+                                         body_model=model, priors=priors, photos=not args.no_photos)
             cols = ["clip", "frames", "UBody(-F)", "Hands", "reproj_body_px", "reproj_hands_px", "hand_frames",
                     "lost_hand_frames", "flagged_frames", "fit_s_per_frame", "init_s_per_frame", "wall_s"]
             print(rows[cols].round(3).to_string(index=False))
