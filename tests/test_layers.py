@@ -17,7 +17,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "dexavatar"
 
 LAYERS = [
-    ("foundation", {"paths", "config", "camera", "staging", "rotations", "__init__"}),
+    ("foundation", {"paths", "config", "camera", "staging", "rotations", "safe_pickle", "__init__"}),
     ("body_model", {"body_model"}),
     ("anatomy", {"anatomy"}),
     ("io", {"io"}),

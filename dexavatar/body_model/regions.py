@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from dexavatar.body_model.skeleton import joint_index
+from dexavatar.safe_pickle import UnsafePickleError, load_pickle
 
 __all__ = ["REGION_NAMES", "vertex_regions", "region_labels"]
 
@@ -114,10 +115,11 @@ def _read_hand_ids(path: str | Path, n_vertices: int) -> dict[str, np.ndarray]:
         if path.suffix == ".json":
             data = json.loads(path.read_text())
         else:
-            with open(path, "rb") as fh:
-                data = pickle.load(fh, encoding="latin1")
+            data = load_pickle(path, encoding="latin1")  # numpy arrays and dicts only: a pickle can run code
         ids = {"L": np.asarray(data["left_hand"], dtype=np.int64), "R": np.asarray(data["right_hand"], dtype=np.int64)}
-    except (KeyError, pickle.UnpicklingError, json.JSONDecodeError, TypeError) as exc:
+    except UnsafePickleError:
+        raise
+    except (KeyError, pickle.UnpicklingError, EOFError, json.JSONDecodeError, TypeError) as exc:
         raise ValueError(f"{path}: expected a mapping with 'left_hand' and 'right_hand' vertex ids ({exc}).") from exc
     out = {}
     for side, idx in ids.items():

@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from dexavatar.io.motion.sequence import _check_finite, _to_numpy
+from dexavatar.safe_pickle import UnsafePickleError, load_pickle, npz_object_array
 
 _META_JSON_KEY = "dexavatar_meta_json"
 _META_PREFIX = "meta__"
@@ -38,10 +39,12 @@ def _npz_keys(path: Path) -> set[str]:
 
 
 def _read_npz(path: Path, allow_pickle: bool) -> dict[str, np.ndarray]:
+    """Every array of the npz; with ``allow_pickle``, arrays of Python objects are read with the
+    kit's allow-list (:func:`dexavatar.safe_pickle.load_npz`), never with numpy's unpickler."""
     _require_file(path)
     try:
-        loaded = np.load(path, allow_pickle=allow_pickle)
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError, pickle.UnpicklingError) as exc:
+        loaded = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
         raise ValueError(f"{path}: cannot read as .npz ({type(exc).__name__}: {exc}).") from None
     if not isinstance(loaded, np.lib.npyio.NpzFile):
         raise ValueError(f"{path}: is a single .npy array, not an .npz archive of named arrays.")
@@ -51,33 +54,34 @@ def _read_npz(path: Path, allow_pickle: bool) -> dict[str, np.ndarray]:
             try:
                 out[key] = loaded[key]
             except ValueError as exc:  # object arrays without allow_pickle
-                raise ValueError(f"{path}: key {key!r} holds Python objects ({exc}); pass allow_pickle=True "
-                                 "if you trust the file.") from None
+                if not allow_pickle:
+                    raise ValueError(f"{path}: key {key!r} holds Python objects ({exc}); pass allow_pickle=True "
+                                     "if you trust the file.") from None
+                try:
+                    out[key] = npz_object_array(path, key)
+                except UnsafePickleError:
+                    raise
+                except (OSError, ValueError, zipfile.BadZipFile, EOFError, pickle.UnpicklingError) as exc2:
+                    raise ValueError(f"{path}: key {key!r} is unreadable ({type(exc2).__name__}: {exc2}).") from None
             except (OSError, zipfile.BadZipFile, EOFError) as exc:
                 raise ValueError(f"{path}: key {key!r} is unreadable ({type(exc).__name__}: {exc}).") from None
     return out
 
 
 def _read_pickle(path: Path):
+    """The object in a SignAvatars-style pickle, read with the kit's allow-list
+    (:func:`dexavatar.safe_pickle.load_pickle`: plain data, numpy arrays, torch tensors, joblib
+    files); a torch-format file (``torch.save``) is read with ``torch.load(weights_only=True)``."""
     _require_file(path)
     try:
-        with open(path, "rb") as fh:
-            return pickle.load(fh)
-    except ModuleNotFoundError as exc:
-        if exc.name == "joblib":
-            try:
-                import joblib
-            except ImportError:
-                raise ValueError(f"{path}: was written by joblib (as SignAvatars' files are); install joblib "
-                                 "to read it.") from None
-            try:
-                return joblib.load(path)
-            except Exception as exc2:  # noqa: BLE001 - report whatever joblib says
-                raise ValueError(f"{path}: joblib cannot read it ({type(exc2).__name__}: {exc2}).") from None
-        raise ValueError(f"{path}: the pickle needs module {exc.name!r}, which is not installed.") from None
+        return load_pickle(path, encoding="latin1")
+    except UnsafePickleError:
+        raise
+    except ValueError as exc:  # joblib missing or unreadable, as worded by load_pickle
+        raise ValueError(str(exc)) from None
     except Exception as exc:  # noqa: BLE001 - pickle raises many types; try torch's format next
         try:
-            return torch.load(path, map_location="cpu", weights_only=False)
+            return torch.load(path, map_location="cpu", weights_only=True)
         except Exception:  # noqa: BLE001
             raise ValueError(f"{path}: cannot read as a pickle ({type(exc).__name__}: {exc}); expected a "
                              "SignAvatars .pkl (a dict with 'smplx' (N, 182)).") from None
