@@ -176,8 +176,8 @@ def check_target(target, overwrite: bool, what: str = "output folder", recognise
         return
     if not any(any(target.glob(pattern)) for pattern in recognise):
         raise OutputExistsError(
-            f"{what} {target} already holds files that are not a DexAvatar run's outputs (no {MARKER}); "
-            "choose a new or empty folder (it is never merged into or deleted)")
+            f"{what} {target} already holds files that are not a DexAvatar run's outputs of this kind (no "
+            f"{' or '.join(recognise)}); choose a new or empty folder (it is never merged into or deleted)")
     if not overwrite:
         raise OutputExistsError(
             f"{what} {target} already holds an earlier run; pass --overwrite to replace it whole, or choose "

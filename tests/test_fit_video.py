@@ -207,7 +207,10 @@ def test_two_runs_into_one_folder_leave_only_the_second(env, clip, body_model, t
     kw = dict(body_model=body_model, priors=env["priors"], progress=False, method_overrides={"lbfgs": {"iterations": 1}})
     fit_video(clip[0], out=out, max_frames=4, videos=False, **kw)
     assert len(list((out / "meshes").glob("*.obj"))) == 4 and (out / "avatar.glb").is_file()
-    second = fit_video(clip[0], out=out, max_frames=1, export=False, videos=False, **kw)
+    with pytest.raises(ValueError, match="earlier run; pass --overwrite"):  # its own output: only with overwrite
+        fit_video(clip[0], out=out, max_frames=1, export=False, videos=False, **kw)
+    assert len(list((out / "meshes").glob("*.obj"))) == 4
+    second = fit_video(clip[0], out=out, max_frames=1, export=False, videos=False, overwrite=True, **kw)
     assert not (out / "meshes").exists() and not (out / "avatar.glb").exists()
     with np.load(out / "params.npz") as z:
         assert z["body_pose"].shape[0] == 1
@@ -222,3 +225,30 @@ def test_two_runs_into_one_folder_leave_only_the_second(env, clip, body_model, t
     with pytest.raises(ValueError, match="not a DexAvatar run"):  # a folder of other files: refused, untouched
         fit_video(clip[0], out=mine, max_frames=1, export=False, videos=False, **kw)
     assert (mine / "notes.txt").read_text() == "keep"
+
+
+def test_fit_video_never_replaces_other_kit_outputs(tmp_path, capsys):
+    """Issue 31: fit-video replaced any folder holding a run.json, so fitting a video into a
+    `fit` output deleted its sign folders, and into a notebook's results folder its notebook.
+    Refused (before anything is read) with the message `fit` gives, with or without --overwrite."""
+    from dexavatar.cli import main
+    from dexavatar.video.fit_video import fit_video
+
+    fit_out = tmp_path / "fits"
+    (fit_out / "A01").mkdir(parents=True)
+    (fit_out / "run.json").write_text('{"run_id": "x", "kind": "fit", "files": {}}')
+    (fit_out / "A01" / "fit.json").write_text("{}")
+    results = tmp_path / "results" / "05_table1"
+    results.mkdir(parents=True)
+    (results / "run.json").write_text('{"run_id": "y", "kind": "run", "files": {}}')
+    (results / "05_table1.ipynb").write_text("{}")
+    for folder in (fit_out, results):
+        before = sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*"))
+        for overwrite in (False, True):
+            with pytest.raises(ValueError, match="not a DexAvatar run's outputs of this kind .no report.json."):
+                fit_video(tmp_path / "clip.mp4", out=folder, overwrite=overwrite, progress=False)
+            argv = ["fit-video", str(tmp_path / "clip.mp4"), "--out", str(folder)] + (["--overwrite"] if overwrite else [])
+            assert main(argv) == 2
+            err = capsys.readouterr().err.strip().splitlines()
+            assert len(err) == 1 and "never merged into or deleted" in err[0]
+        assert sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*")) == before

@@ -42,6 +42,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         "of frames, .pose file, MMPose .json, an OpenPose *_keypoints.json, or a folder of "
                         "Sapiens / OpenPose keypoint JSON files")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (written only when the fit succeeded)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier fit-video output in --out whole (without it a used --out is refused; "
+                        "a folder that is not a fit-video output never is)")
     p.add_argument("--method", default="dexavatar", help="preset in params/methods or a YAML path (default: dexavatar)")
     p.add_argument("--max-frames", type=int, metavar="N", help="fit at most N frames (after --stride)")
     p.add_argument("--stride", type=int, default=1, metavar="K", help="keep every K-th frame (default 1)")
@@ -117,7 +120,8 @@ def run(args: argparse.Namespace) -> int:
                     hand_fallback=not getattr(args, "no_hand_fallback", False),
                     fit_shape=getattr(args, "fit_shape", None), whole_body=getattr(args, "whole_body", "auto"),
                     schedule=getattr(args, "schedule", None), window=getattr(args, "window", None),
-                    shipped_priors=not getattr(args, "no_shipped_priors", False))
+                    shipped_priors=not getattr(args, "no_shipped_priors", False),
+                    overwrite=bool(getattr(args, "overwrite", False)))
     r = fit.report
     spf, rep = r["seconds_per_frame"], r["reprojection_px"]
     print(f"{fit.name}: {r['frames']} frames ({r['image_size'][0]}x{r['image_size'][1]}, {r['fps']:.1f} fps), "

@@ -315,17 +315,20 @@ def _nan_none(x):
 
 
 # ------------------------------------------------------------------------------------ outputs
-#: what marks a folder as an earlier fit-video output (replaced whole by the next run)
-_VIDEO_OUTPUT = ("run.json", "report.json")
+#: what marks a folder as an earlier fit-video output (replaced whole by the next run with
+#: ``overwrite``): its report.json. Not run.json alone: every fit output and notebook results
+#: folder holds one, and fit-video never deletes what it did not write.
+_VIDEO_OUTPUT = ("report.json",)
 
 
-def _check_out(out) -> Path | None:
-    """``out`` as a Path (None stays None), refused early when it is a file or a folder holding
-    files that are not an earlier fit-video run (:func:`dexavatar.staging.check_target`)."""
+def _check_out(out, overwrite: bool = False) -> Path | None:
+    """``out`` as a Path (None stays None), refused early when it is a file, a folder holding
+    files that are not an earlier fit-video run, or (without ``overwrite``) an earlier fit-video
+    run (:func:`dexavatar.staging.check_target`)."""
     if out is None:
         return None
     out = Path(out).expanduser()
-    check_target(out, True, "--out", recognise=_VIDEO_OUTPUT)
+    check_target(out, overwrite, "--out", recognise=_VIDEO_OUTPUT)
     return out
 
 
@@ -374,7 +377,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
               orientation_sigma_deg: dict | None = None, hip_conf: float = 0.6, keypoints=None,
               hand_fallback: bool = True, fit_shape: bool | None = None,
               bad_fit_share: float = BAD_FIT_SHARE, whole_body: str | bool | None = "auto",
-              schedule: str | None = None, window: int | None = None, shipped_priors: bool = True) -> VideoFit:
+              schedule: str | None = None, window: int | None = None, shipped_priors: bool = True,
+              overwrite: bool = False) -> VideoFit:
     """Fit SMPL-X to a video (or its keypoints) on a CPU; see the module doc for the steps.
 
     Parameters
@@ -460,6 +464,9 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         True (default): a prior missing from ``results/checkpoints`` (or trained with a weaker
         budget than ``train_if_missing``) is taken from the checkpoints shipped with the kit
         (:mod:`dexavatar.priors.ready`) instead of being trained; False: trained.
+    overwrite : bool
+        Replace an earlier fit-video output in ``out`` (one with report.json) whole; without it a
+        used ``out`` is refused. Any other folder (a ``fit`` output, a notebook's results) never is.
 
     Returns
     -------
@@ -491,7 +498,7 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         Missing or unreadable input, no person in any frame, mediapipe not installed,
         rendering unavailable with ``videos=True``, an unknown method; nothing is written then.
     """
-    out = _check_out(out)
+    out = _check_out(out, overwrite)
     if videos and out is not None:
         if not rendering_available():
             raise ValueError("rendering the overlay videos needs off-screen OpenGL (OSMesa), which is not "
@@ -592,7 +599,7 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
 
     # built in a staging folder beside out, swapped in whole on success (an earlier run's files
     # never survive beside the new ones); out is untouched when anything fails
-    with staged_output(out, overwrite=True, what="--out", kind="fit-video", recognise=_VIDEO_OUTPUT) as staging:
+    with staged_output(out, overwrite=overwrite, what="--out", kind="fit-video", recognise=_VIDEO_OUTPUT) as staging:
         t_out = time.perf_counter()
         files = _write_outputs(fit, staging, body_model, export, videos, progress)
         report["seconds"]["outputs"] = round(time.perf_counter() - t_out, 3)
