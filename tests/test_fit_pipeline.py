@@ -93,3 +93,61 @@ def test_cli_fit_and_evaluate(tmp_path, body_model, preset, capsys):
     assert "error:" in capsys.readouterr().err
     assert main(["fit", str(root), "--out", str(out), "--method", "no_such_preset"]) == 2
     assert "no method preset" in capsys.readouterr().err
+
+
+def _shift_frames(root, sign, offset):
+    """Renumber sign ``sign`` of an SGNify-layout folder: every frame ``f`` becomes ``f + offset``
+    (keypoints, SMPLer-X, HaMeR, ground truth, segment.json), as a clip cut from a longer video."""
+    import re
+
+    sdir = root / sign
+    kp = sdir / "keypoints" / f"{sign}.json"
+    entries = json.loads(kp.read_text())
+    for e in entries:
+        e["frame_id"] += offset
+    kp.write_text(json.dumps(entries))
+    for sub, width in (("gt_meshes", 6), ("hamer", 6), ("smplerx/smplx", 5), ("smplerx/meta", 5)):
+        files = sorted((sdir / sub).iterdir(), key=lambda p: -int(re.match(r"\d+", p.name).group()))
+        for p in files:  # highest first: a renamed file never lands on one not yet renamed
+            m = re.match(r"(\d+)(.*)", p.name)
+            p.rename(p.with_name(f"{int(m.group(1)) + offset:0{width}d}{m.group(2)}"))
+    seg = json.loads((root / "segment.json").read_text())
+    seg[sign] = [seg[sign][0] + offset, seg[sign][1] + offset]
+    (root / "segment.json").write_text(json.dumps(seg))
+
+
+def test_fit_meshes_then_evaluate_on_any_frame_numbers(tmp_path, body_model, preset, capsys):
+    """Issue 31: fit --meshes named the meshes 0, 1, 2 by position, so fit then evaluate failed
+    on a segment starting at frame 1 ('missing frame' / 'extra frame') and with --allow-missing
+    scored the fit of frame 2 against the ground truth of frame 1; a frame id 10^7 was written as
+    000003.obj. Now the meshes carry the segment's frame numbers and the scores equal those of
+    the same data numbered from 0."""
+    import shutil
+
+    import pandas as pd
+
+    from dexavatar.cli import main
+    from dexavatar.synthetic.eval_export import export_eval_set
+    from dexavatar.synthetic.eval_set import EvalSetConfig, generate_eval_set
+
+    es = generate_eval_set(EvalSetConfig.tiny(num_signs=2, frames_per_sign=3), body_model)
+    plain, shifted = tmp_path / "plain", tmp_path / "shifted"
+    export_eval_set(es, plain, body_model, meshes=True, progress=False)
+    shutil.copytree(plain, shifted)
+    a, b = (s["name"] for s in es.signs)
+    start = {s: json.loads((plain / "segment.json").read_text())[s][0] for s in (a, b)}
+    _shift_frames(shifted, a, 1 - start[a])            # the segment starts at frame 1
+    _shift_frames(shifted, b, 10 ** 7 - start[b])      # frame numbers past 6 digits
+    tables = {}
+    for root in (plain, shifted):
+        out, ev = tmp_path / f"fits_{root.name}", tmp_path / f"eval_{root.name}"
+        assert main(["fit", str(root), "--out", str(out), "--method", str(preset), "--meshes", "--no-progress"]) == 0
+        assert main(["evaluate", str(out), str(root), "--out", str(ev)]) == 0, capsys.readouterr().err
+        tables[root.name] = pd.read_csv(ev / "evaluation_per_sign.csv", index_col=0)
+        meta = json.loads((out / a / "fit.json").read_text())
+        with np.load(out / a / "params.npz") as z:
+            assert meta["frame_ids"] == z["frame_ids"].tolist()
+    names = {s: sorted(p.name for p in (tmp_path / "fits_shifted" / s / "meshes").glob("*.obj")) for s in (a, b)}
+    assert names[a] == ["000001.obj", "000002.obj", "000003.obj"]
+    assert names[b] == ["10000000.obj", "10000001.obj", "10000002.obj"]
+    pd.testing.assert_frame_equal(tables["plain"], tables["shifted"])

@@ -14,6 +14,12 @@
 ``meshes/``            ``<frame:06d>.obj`` per frame (optional; ~1 MB each for the open model)
 ``overlays/``          ``<frame:06d>.png`` the fit drawn over the input frame (optional)
 =====================  =============================================================================
+
+``<frame>`` is the frame's number in the input (the observations' ``frame_ids``, e.g. the
+segment's frames of an SGNify folder, which need not start at 0 nor be contiguous), so
+``dexavatar evaluate`` matches each mesh with the ground truth of its frame; ``params.npz``
+(``frame_ids`` (T,)) and ``fit.json`` (``frame_ids``) record them. Without frame numbers (a fit
+saved without its observations) the frames are numbered 0 .. T-1.
 """
 from __future__ import annotations
 
@@ -44,7 +50,8 @@ def _camera_arrays(camera) -> dict:
 
 
 def write_meshes(vertices: np.ndarray, faces: np.ndarray, folder, frame_ids=None) -> list[Path]:
-    """``vertices (T, V, 3)`` -> ``folder/<frame:06d>.obj`` (plain OBJ, vertex order kept)."""
+    """``vertices (T, V, 3)`` -> ``folder/<frame:06d>.obj`` (plain OBJ, vertex order kept), one
+    per frame number of ``frame_ids`` (T,) (default 0 .. T-1)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     ids = range(len(vertices)) if frame_ids is None else frame_ids
@@ -78,10 +85,12 @@ def render_overlays(vertices, faces, camera, frames=None, keypoints=None, conf=N
 
 
 def save_fit(result: FitResult, folder, body_model=None, meshes: bool = False, overlays: bool = False,
-             frames=None, observations=None, run_id: str | None = None) -> Path:
+             frames=None, observations=None, run_id: str | None = None, frame_ids=None) -> Path:
     """Write one sign's fit to ``folder/<sign>/`` (module doc). ``meshes`` / ``overlays`` need
     ``body_model``; overlays use ``frames`` (T, H, W, 3) when given and draw
     ``observations``' keypoints. ``run_id``: the run the fit belongs to (default: a new id).
+    ``frame_ids`` (T,): the frames' numbers, which name the meshes and overlays (default: the
+    ``observations``' ``frame_ids``, else 0 .. T-1).
 
     The sign folder ends holding this fit only: outputs of an earlier fit there (``meshes/``,
     ``overlays/``, ``losses.csv``) are removed first, and ``fit.json`` (written last) lists every
@@ -95,7 +104,10 @@ def save_fit(result: FitResult, folder, body_model=None, meshes: bool = False, o
             shutil.rmtree(out / stale)
     for stale in ("losses.csv", "fit.json"):
         (out / stale).unlink(missing_ok=True)
+    ids = _frame_ids(result, observations, frame_ids)
     arrays = {k: np.asarray(result.params[k]) for k in _PARAMS}
+    if ids is not None:
+        arrays["frame_ids"] = ids
     arrays.update({f"latent_{k}": v for k, v in result.latents.items()})
     arrays.update(_camera_arrays(result.camera))
     for j, stage in enumerate(result.stage_params):  # the parameters after each stage (stage_trace)
@@ -106,20 +118,37 @@ def save_fit(result: FitResult, folder, body_model=None, meshes: bool = False, o
     if meshes or overlays:
         verts = fit_vertices(result, body_model)
         if meshes:
-            write_meshes(verts, body_model.faces_np, out / "meshes")
+            write_meshes(verts, body_model.faces_np, out / "meshes", frame_ids=ids)
         if overlays:
             kp = conf = None
             if observations is not None:
                 kp, conf = observations.kp2d, observations.conf
             imgs = render_overlays(verts, body_model.faces_np, result.camera, frames, kp, conf)
             for t, img in enumerate(imgs):
-                save_png(img, out / "overlays" / f"{t:06d}.png")
+                save_png(img, out / "overlays" / f"{int(ids[t]) if ids is not None else t:06d}.png")
     meta = {"sign": result.name, "method": result.method, "frames": result.num_frames, "seconds": round(result.seconds, 4),
             "decision": result.decision, "flags": result.flags, "stage_names": list(result.stage_names),
             "run_id": run_id or new_run_id(),
+            **({"frame_ids": [int(f) for f in ids]} if ids is not None else {}),
             "files": file_hashes(out, exclude=("fit.json",))}
     (out / "fit.json").write_text(dumps_json(meta, indent=1))
     return out
+
+
+def _frame_ids(result: FitResult, observations, frame_ids) -> np.ndarray | None:
+    """The fit's frame numbers (T,) int64: ``frame_ids``, else the observations', else None."""
+    if frame_ids is None and observations is not None:
+        frame_ids = observations.frame_ids
+    if frame_ids is None:
+        return None
+    ids = np.asarray(frame_ids).reshape(-1)
+    if ids.shape != (result.num_frames,) or not np.issubdtype(ids.dtype, np.integer):
+        raise ValueError(f"save_fit: sign {result.name!r} has {result.num_frames} frames; expected as many integer "
+                         f"frame numbers, got {ids.dtype} {ids.shape}")
+    if len(set(ids.tolist())) != len(ids) or (ids < 0).any():
+        raise ValueError(f"save_fit: sign {result.name!r}: frame numbers must be distinct and >= 0 (they name "
+                         f"the meshes), got {ids.tolist()[:10]}")
+    return ids.astype(np.int64)
 
 
 def save_fits(results, folder, body_model=None, meshes: bool = False) -> list[Path]:
