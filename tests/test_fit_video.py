@@ -252,3 +252,39 @@ def test_fit_video_never_replaces_other_kit_outputs(tmp_path, capsys):
             err = capsys.readouterr().err.strip().splitlines()
             assert len(err) == 1 and "never merged into or deleted" in err[0]
         assert sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*")) == before
+
+
+def _mmpose_file(path, frames=3, far=None):
+    """An MMPose --save-predictions file of a plausible upper body in a 640x480 image; ``far``:
+    indices of points put at (10^6, 10^6) px in every frame."""
+    rng = np.random.default_rng(0)
+    entries = []
+    for t in range(frames):
+        xy = np.column_stack([rng.uniform(200, 440, 133), rng.uniform(100, 400, 133)])
+        if far is not None:
+            xy[far] = 1e6
+        entries.append({"frame_id": t, "instances": [{"keypoints": xy.tolist(), "keypoint_scores": [0.9] * 133,
+                                                      "bbox": [[0, 0, 640, 480]], "bbox_score": 1.0}]})
+    path.write_text(json.dumps(entries))
+    return path
+
+
+def test_fit_video_checks_keypoint_ranges_as_fit_does(tmp_path, capsys):
+    """Issue 31: fit-video fitted keypoints at 10^6 px (two points, or all of them), wrote every
+    output and exited 0; fit refuses the same input. The same check (check_keypoint_range) and
+    the same --offimage-keypoints choice now apply to fit-video's inputs."""
+    from dexavatar.cli import main
+    from dexavatar.video.inputs import load_video_input
+
+    for far in ([9, 10], slice(None)):
+        f = _mmpose_file(tmp_path / "kp.json", far=far)
+        out = tmp_path / "out"
+        assert main(["fit-video", str(f), "--out", str(out), "--image-size", "640x480", "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "far outside the 640x480 image in 3 frame(s)" in err[0], err
+        assert "--offimage-keypoints drop" in err[0] and not out.exists()
+    f = _mmpose_file(tmp_path / "kp.json", far=[9, 10])
+    inp = load_video_input(f, image_size=(640, 480), offimage_keypoints="drop")
+    assert inp["offimage_frames"] == [0, 1, 2]
+    assert (inp["keypoints"].conf[:, [9, 10]] == 0).all() and (inp["keypoints"].conf[:, :9] > 0).all()
+    assert load_video_input(_mmpose_file(tmp_path / "ok.json"), image_size=(640, 480))["offimage_frames"] == []

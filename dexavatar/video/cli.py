@@ -62,6 +62,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--keypoints", metavar="FILE",
                    help="keypoints for VIDEO's frames instead of MediaPipe, e.g. the OpenPose *_keypoints.json "
                         "of one image (BODY25 + hands + face)")
+    p.add_argument("--offimage-keypoints", default="error", choices=["error", "drop"],
+                   help="keypoints far outside the image: fail naming the frame (default), or give them "
+                        "confidence 0 (as dexavatar fit)")
     p.add_argument("--no-hand-fallback", action="store_true",
                    help="do not look for the hands Holistic misses with MediaPipe Hands (frame and wrist crop) "
                         "nor bridge short gaps")
@@ -121,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
                     fit_shape=getattr(args, "fit_shape", None), whole_body=getattr(args, "whole_body", "auto"),
                     schedule=getattr(args, "schedule", None), window=getattr(args, "window", None),
                     shipped_priors=not getattr(args, "no_shipped_priors", False),
-                    overwrite=bool(getattr(args, "overwrite", False)))
+                    overwrite=bool(getattr(args, "overwrite", False)),
+                    offimage_keypoints=getattr(args, "offimage_keypoints", "error"))
     r = fit.report
     spf, rep = r["seconds_per_frame"], r["reprojection_px"]
     print(f"{fit.name}: {r['frames']} frames ({r['image_size'][0]}x{r['image_size'][1]}, {r['fps']:.1f} fps), "

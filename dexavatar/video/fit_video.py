@@ -378,7 +378,7 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
               hand_fallback: bool = True, fit_shape: bool | None = None,
               bad_fit_share: float = BAD_FIT_SHARE, whole_body: str | bool | None = "auto",
               schedule: str | None = None, window: int | None = None, shipped_priors: bool = True,
-              overwrite: bool = False) -> VideoFit:
+              overwrite: bool = False, offimage_keypoints: str = "error") -> VideoFit:
     """Fit SMPL-X to a video (or its keypoints) on a CPU; see the module doc for the steps.
 
     Parameters
@@ -467,6 +467,9 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     overwrite : bool
         Replace an earlier fit-video output in ``out`` (one with report.json) whole; without it a
         used ``out`` is refused. Any other folder (a ``fit`` output, a notebook's results) never is.
+    offimage_keypoints : ``"error"`` (default) or ``"drop"``
+        Keypoints far outside the image, as ``dexavatar fit --offimage-keypoints``: fail naming
+        the frame, or give them confidence 0 (:func:`load_video_input`).
 
     Returns
     -------
@@ -515,7 +518,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
                                                       "free": [k for k in method.free if k != "global_orient"]})
     t_start = time.perf_counter()
     inp = load_video_input(source, max_frames=max_frames, stride=stride, image_size=image_size, fps=fps,
-                           progress=progress, keypoints=keypoints, hand_fallback=hand_fallback)
+                           progress=progress, keypoints=keypoints, hand_fallback=hand_fallback,
+                           offimage_keypoints=offimage_keypoints)
     kp, T = inp["keypoints"], inp["keypoints"].num_frames
     person = (kp.conf > _MIN_CONF).any(axis=1)
     if not person.any():

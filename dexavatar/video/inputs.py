@@ -10,6 +10,7 @@ import numpy as np
 
 from dexavatar.io.detections import (
     Keypoints2D,
+    check_keypoint_range,
     is_openpose_json,
     load_mmpose_wholebody,
     load_openpose_file,
@@ -66,22 +67,41 @@ def _load_keypoint_file(path: Path, image_size):
 
 def load_video_input(source, max_frames: int | None = None, stride: int = 1, image_size=None,
                      fps: float | None = None, progress: bool = True, keypoints=None,
-                     hand_fallback: bool = True) -> dict:
+                     hand_fallback: bool = True, offimage_keypoints: str = "error") -> dict:
     """Read ``source`` and detect (or load) its COCO-WholeBody keypoints.
 
     ``source`` may be one image (.jpg, .png, ...: a one-frame video, its EXIF orientation
     applied; MediaPipe runs in its still-image mode), and ``keypoints`` a keypoint file for the
     frames instead of MediaPipe (an OpenPose ``*_keypoints.json`` for one image, or any keypoint
     input fit_video reads, with as many frames). ``hand_fallback``: MediaPipe Hands where
-    Holistic found no hand (:func:`dexavatar.video.hands.recover_hands`).
+    Holistic found no hand (:func:`dexavatar.video.hands.recover_hands`). ``offimage_keypoints``:
+    keypoints far outside the image (a broken file, the wrong units) are checked as ``dexavatar
+    fit`` checks them (:func:`~dexavatar.io.detections.check_keypoint_range`): ``"error"``
+    (default) fails naming the frame, ``"drop"`` gives them confidence 0 (the frame numbers in
+    ``"offimage_frames"``).
 
     Returns ``{"frames": (T, H, W, 3) uint8 or None, "keypoints": Keypoints2D (image_size set),
     "fps", "kind": "video" | "frames" | "image" | "keypoints" | "image+keypoints",
     "seconds_read", "seconds_detect", "orientation" (the input's orientation metadata, or None),
-    "hands" (the fallback's report, or None)}``.
+    "hands" (the fallback's report, or None), "offimage_frames" (frame numbers whose points were
+    dropped)}``.
     Raises ValueError / FileNotFoundError with a one-line message for every input problem
-    (missing path, corrupt file, no image size for keypoints, mediapipe missing).
+    (missing path, corrupt file, no image size for keypoints, keypoints far off the image,
+    mediapipe missing).
     """
+    if offimage_keypoints not in ("error", "drop"):
+        raise ValueError(f"offimage_keypoints must be 'error' or 'drop', got {offimage_keypoints!r}")
+    out = _read_input(source, max_frames, stride, image_size, fps, progress, keypoints, hand_fallback)
+    kp = out["keypoints"]
+    ids = list(kp.frame_ids) if len(kp.frame_ids) == kp.num_frames else list(range(kp.num_frames))
+    kp.conf, rows = check_keypoint_range(kp.xy, kp.conf, kp.image_size, frame_ids=ids,
+                                         source=f"keypoints of {kp.source}", drop=offimage_keypoints == "drop")
+    out["offimage_frames"] = [int(ids[r]) for r in rows]
+    return out
+
+
+def _read_input(source, max_frames, stride, image_size, fps, progress, keypoints, hand_fallback) -> dict:
+    """:func:`load_video_input` before the range check."""
     _check_args(max_frames, stride)
     path = Path(source).expanduser()
     if not path.exists():
