@@ -77,6 +77,17 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_USAGE)
 
 
+def _positive_int(text: str) -> int:
+    """An argparse type: a whole number >= 1 (a count)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expects a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expects a whole number >= 1, got {value}")
+    return value
+
+
 def _scheduler_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", metavar="WHERE", default=None,
                    help="where the fit units and sweep runs go: local (a LocalCluster, one worker per core; the "
@@ -135,7 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="training budget of a prior checkpoint that is missing or was trained with a smaller "
                           "budget (default: fit, minutes per prior on a CPU)")
     _scheduler_arg(fit)
-    fit.add_argument("--chunk-signs", type=int, default=None, metavar="N",
+    fit.add_argument("--chunk-signs", type=_positive_int, default=None, metavar="N",
                      help="signs per fit unit, fitted as one batch (default: the kit's FIT_CHUNK_SIGNS, 16); "
                           "the units run in parallel on --scheduler")
     fit.add_argument("--no-shipped-priors", action="store_true",

@@ -127,3 +127,42 @@ def test_python_m_dexavatar():
     assert done.returncode == 0 and "reproduce" in done.stdout and "build-model" in done.stdout
     done = subprocess.run([sys.executable, "-m", "dexavatar", "run"], capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "Traceback" not in done.stderr
+
+
+def test_counts_and_declared_ranges_are_checked_before_anything_runs(kit: Path, capsys: pytest.CaptureFixture):
+    """Issue 31: --chunk-signs 0 / -1 were taken silently, and --set turntable_views=-3 passed
+    the type check and failed 29 s later inside a cell. A parameter's comment may declare its
+    range ([>= 1], [lo, hi], ...), checked with the types before a kernel starts."""
+    for bad in ("0", "-1", "two"):
+        assert cli.main(["fit", "synthetic:tiny", "--out", str(kit / "fits"), "--chunk-signs", bad]) == 2
+        line = _one_error_line(capsys.readouterr().err)
+        assert "--chunk-signs" in line and ">= 1" in line
+    assert not (kit / "fits").exists()
+    make_notebook(kit / "notebooks" / "02_ranged.ipynb", [RECORD_CELL])
+    nb = nbformat.read(str(kit / "notebooks" / "02_ranged.ipynb"), as_version=4)
+    nb.cells[0].source = ('x: int = 1  # the input value [1, ...]\nr: float = 0.5  # a share [0, 1]\n'
+                          'g: float = 1.0  # a gain [> 0]\n'
+                          'results_dir: str = "results/tiny"  # where outputs go\n')
+    nbformat.write(nb, str(kit / "notebooks" / "02_ranged.ipynb"))
+    for item, words in (("x=-3", "'x' (from --set) must be >= 1"), ("x=0", "must be >= 1"),
+                        ("r=1.5", "'r' (from --set) must be <= 1"), ("r=-0.1", "must be >= 0"),
+                        ("g=0", "'g' (from --set) must be > 0")):
+        assert cli.main(["run", "02_ranged", "--set", item, "--no-progress"]) == 2
+        line = _one_error_line(capsys.readouterr().err)
+        assert words in line, line
+    (kit / "params" / "02_ranged.yaml").write_text("x: 0\n")
+    assert cli.main(["run", "02_ranged", "--no-progress"]) == 2
+    assert "02_ranged.yaml) must be >= 1" in _one_error_line(capsys.readouterr().err)
+    assert not (kit / "results" / "02_ranged").exists()  # refused before a kernel started
+    (kit / "params" / "02_ranged.yaml").write_text("x: 1\n")
+    assert cli.main(["run", "02_ranged", "--set", "x=2", "r=1", "g=0.1", "--no-progress"]) == 0
+
+
+def test_shipped_notebooks_declare_their_count_ranges():
+    from dexavatar.experiments.params import declared_range, notebook_parameters
+
+    for name, key in (("00_body_model", "turntable_views"), ("05_fit_sign", "turntable_views"),
+                      ("11_fit_your_video", "stride")):
+        spec = notebook_parameters(paths.notebooks_dir() / f"{name}.ipynb")[key]
+        (op, limit, text), = declared_range(spec.help)
+        assert text == ">= 1" and not op(-3, limit) and op(spec.default, limit)

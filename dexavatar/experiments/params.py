@@ -13,7 +13,9 @@ variants whose entries override the base keys::
 Every key must be a parameter of the notebook's ``parameters`` cell (:func:`check_params`);
 a typo is an error, never silently ignored. Every value must match the parameter's annotation
 in that cell (``int``, ``float``, ``bool``, ``str``, ``list``, ``dict``; :func:`check_param_types`),
-checked before a kernel starts.
+checked before a kernel starts, and lie in the range a number parameter declares at the end of
+its comment: ``[lo, hi]`` (both ends included), ``[lo, ...]``, ``[..., hi]``, ``[> lo]`` or
+``[< hi]``, e.g. ``turntable_views: int = 12  # frames of the turntable animation [1, ...]``.
 
 The YAML loader used here reads ``1e-3`` as a float (plain PyYAML reads it as the string
 ``"1e-3"`` because YAML 1.1 demands a dot in the mantissa).
@@ -21,6 +23,8 @@ The YAML loader used here reads ``1e-3`` as a float (plain PyYAML reads it as th
 from __future__ import annotations
 
 import ast
+import operator
+import re
 import tempfile
 from pathlib import Path
 from typing import Any, Mapping, NamedTuple
@@ -39,6 +43,7 @@ __all__ = [
     "notebook_parameters",
     "check_params",
     "check_param_types",
+    "declared_range",
 ]
 
 #: Profiles the kit's parameter files use; ``profile=`` may name any profile a file defines.
@@ -180,7 +185,8 @@ def check_param_types(
 ) -> None:
     """Raise ValueError naming the first value of ``params`` that does not match its parameter's
     annotation (:data:`_TYPES`; ``bool`` is not accepted as a number, ``None`` only where the
-    default is ``None``; unannotated parameters are not checked). ``source`` is named in the message."""
+    default is ``None``; unannotated parameters are not checked), or lies outside the range a
+    number parameter declares in its comment (module doc). ``source`` is named in the message."""
     for key, value in params.items():
         spec = notebook_params.get(key)
         if spec is None or spec.type not in _TYPES:
@@ -194,6 +200,41 @@ def check_param_types(
             raise ValueError(
                 f"parameter {key!r}{where} must be {words} ({notebook_name} declares {key}: {spec.type}), "
                 f"got {value!r} ({type(value).__name__}); e.g. --set {key}={_example(spec)}")
+        if spec.type in ("int", "float"):
+            bounds = declared_range(spec.help)
+            bad = [text for op, limit, text in bounds if not op(value, limit)]
+            if bad:
+                where = f" (from {source})" if source else ""
+                raise ValueError(
+                    f"parameter {key!r}{where} must be {' and '.join(bad)} ({notebook_name} declares "
+                    f"{key}: {spec.type} {', '.join(t for _, _, t in bounds)}), got {value!r}; e.g. --set "
+                    f"{key}={_example(spec)}")
+
+
+_NUMBER = r"[-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?"
+_STRICT = re.compile(rf"\[\s*(>|<)\s*({_NUMBER})\s*\]\s*$")
+_INTERVAL = re.compile(rf"\[\s*({_NUMBER}|\.\.\.)\s*,\s*({_NUMBER}|\.\.\.)\s*\]\s*$")
+
+
+def declared_range(help_text: str) -> list[tuple]:
+    """The range a parameter's comment declares at its end (module doc), as
+    ``[(comparison, limit, text)]`` (empty when it declares none): ``"... [1, ...]"`` ->
+    ``[(operator.ge, 1.0, ">= 1")]``; ``"... [0, 1]"`` -> two bounds; ``"... [> 0]"`` -> one
+    strict bound. (A parameter line may hold one ``=`` only, papermill's rule: hence no ``>=``.)"""
+    text = (help_text or "").strip()
+    m = _STRICT.search(text)
+    if m:
+        op = operator.gt if m.group(1) == ">" else operator.lt
+        return [(op, float(m.group(2)), f"{m.group(1)} {m.group(2)}")]
+    m = _INTERVAL.search(text)
+    if not m or m.group(1) == m.group(2) == "...":
+        return []
+    out = []
+    if m.group(1) != "...":
+        out.append((operator.ge, float(m.group(1)), f">= {m.group(1)}"))
+    if m.group(2) != "...":
+        out.append((operator.le, float(m.group(2)), f"<= {m.group(2)}"))
+    return out
 
 
 def _example(spec: NotebookParameter) -> str:
