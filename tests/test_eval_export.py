@@ -48,12 +48,13 @@ def test_sgnify_layout_round_trip(tiny, exported, body_model):
     assert (exported / "signs.txt").read_bytes().count(b"\r\n") == 3
     labels = json.loads((exported / "labels.json").read_text())
     for i, s in enumerate(tiny.signs):
-        assert list(ev.central_frames(s["name"])) == list(range(s["frames"]))
+        ids = list(tiny.sign(i)["frame_ids"])  # numbered as in the sign's sequence, as a real clip's frames
+        assert list(ev.central_frames(s["name"])) == ids and labels[s["name"]]["frame_ids"] == ids
         assert labels[s["name"]]["dominant"] == s["dominant"]
         verts = gt_vertices(tiny, i, body_model)
-        for f in (0, s["frames"] - 1):
-            v, faces = ev.gt_mesh(s["name"], f)
-            np.testing.assert_allclose(v, verts[f], atol=1e-5)
+        for t in (0, s["frames"] - 1):
+            v, faces = ev.gt_mesh(s["name"], ids[t])
+            np.testing.assert_allclose(v, verts[t], atol=1e-5)
             np.testing.assert_array_equal(faces, body_model.faces_np)
 
 
@@ -76,10 +77,50 @@ def test_load_observations_equals_from_eval_set(tiny, exported):
         assert not any(o.input_flags()[t] and "nonfinite_input" in o.input_flags()[t] for t in range(8))
 
 
+def test_export_reads_back_as_exactly_the_fitting_inputs(tiny, exported):
+    """Issue 31: from the exported folder the Hand Decision Maker picked another hand than from
+    the embedded set, because the export kept only the segment's frames of the decision track.
+    Every field of the fitting inputs now reads back: the frames and their numbers, keypoints,
+    camera, initialisation, hands, the flags, and the whole decision track."""
+    from dexavatar.fitting.hand_decision import decide_hand, resolve
+
+    obs = load_observations(exported)
+    assert [o.name for o in obs] == [s["name"] for s in tiny.signs]
+    assert any(tiny.signs[i]["one_handed"] for i in range(len(obs)))
+    for i, o in enumerate(obs):
+        ref = from_eval_set(tiny, i)
+        assert (o.name, o.one_handed, o.dominant, o.lower_body) == (ref.name, ref.one_handed, ref.dominant, ref.lower_body)
+        np.testing.assert_array_equal(o.frame_ids, ref.frame_ids)
+        np.testing.assert_array_equal(o.kp2d, ref.kp2d)  # JSON holds float32 values exactly
+        np.testing.assert_array_equal(o.conf, ref.conf)
+        np.testing.assert_array_equal(o.nonfinite, ref.nonfinite)
+        np.testing.assert_array_equal(o.swapped, ref.swapped)
+        assert o.input_flags() == ref.input_flags()
+        assert set(o.init) == set(ref.init)
+        for k in ref.init:
+            np.testing.assert_allclose(o.init[k], ref.init[k], atol=1e-5, err_msg=k)
+        assert set(o.hands) == set(ref.hands)
+        for side in ref.hands:
+            np.testing.assert_allclose(o.hands[side], ref.hands[side], atol=1e-5, err_msg=side)
+        for k in ("fx", "fy", "cx", "cy", "width", "height"):
+            assert getattr(o.camera, k) == pytest.approx(getattr(ref.camera, k), rel=1e-9), k
+        np.testing.assert_allclose(o.camera.R, ref.camera.R, atol=1e-9)
+        np.testing.assert_allclose(o.camera.t, ref.camera.t, atol=1e-6)
+        for got, want in zip(o.decision_input(), ref.decision_input()):  # the Hand Decision Maker's input
+            np.testing.assert_array_equal(got, want)
+        if ref.decision_track is not None:
+            assert len(ref.decision_track["kp2d"]) > o.num_frames  # the whole track, not the segment
+            np.testing.assert_array_equal(o.decision_track["frame_ids"], ref.decision_track["frame_ids"])
+            for rule in ("track", "released"):
+                xy, conf = (o.kp2d, o.conf) if rule == "released" else o.decision_input()
+                rxy, rconf = (ref.kp2d, ref.conf) if rule == "released" else ref.decision_input()
+                assert resolve(decide_hand(xy, conf, rule)) == resolve(decide_hand(rxy, rconf, rule))
+
+
 def test_mmpose_file_is_what_the_loader_reads(tiny, exported):
     name = tiny.signs[1]["name"]
     xy, conf, ids, kind = load_keypoints_folder(exported / name / "keypoints")
-    assert kind == "mmpose" and ids == list(range(8))
+    assert kind == "mmpose" and ids == list(tiny.sign(1)["frame_ids"])
     np.testing.assert_allclose(xy, tiny.sign(1)["kp2d"], atol=1e-4)
     data = json.loads((exported / name / "keypoints" / f"{name}.json").read_text())
     inst = data[0]["instances"][0]
@@ -88,7 +129,7 @@ def test_mmpose_file_is_what_the_loader_reads(tiny, exported):
 
 def test_hamer_files_mirror_left_hands(tiny, exported):
     a, cam = tiny.sign(0), tiny.camera(0)
-    raw = np.load(exported / tiny.signs[0]["name"] / "hamer" / "000003.npz")
+    raw = np.load(exported / tiny.signs[0]["name"] / "hamer" / f"{a['frame_ids'][3]:06d}.npz")
     left = int(np.flatnonzero(raw["is_right"] == 0)[0])
     from scipy.spatial.transform import Rotation
 
@@ -115,14 +156,15 @@ def test_missing_and_nan_inputs_are_flagged_not_dropped(tiny, exported, tmp_path
     data[5]["instances"][0]["keypoint_scores"][91:112] = [0.0] * 21       # no left hand
     del data[4]                                                           # no person in frame 4
     kp_file.write_text(json.dumps(data))
-    (sign / "hamer" / "000003.npz").unlink()                              # no HaMeR hands
-    (sign / "smplerx" / "smplx" / "00006_0.npz").unlink()                 # no SMPLer-X result
+    ids = tiny.sign(0)["frame_ids"]                                       # sign 0 is two-handed: no track
+    (sign / "hamer" / f"{ids[3]:06d}.npz").unlink()                       # no HaMeR hands
+    (sign / "smplerx" / "smplx" / f"{ids[6]:05d}_0.npz").unlink()         # no SMPLer-X result
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         obs = load_sign_folder(sign)
     messages = [str(w.message) for w in caught if issubclass(w.category, MissingInputWarning)]
-    assert any("HaMeR left hand in frames [3]" in m for m in messages)
-    assert any("SMPLer-X result for frames [6]" in m for m in messages)
+    assert any(f"HaMeR left hand in frames [{ids[3]}]" in m for m in messages)
+    assert any(f"SMPLer-X result for frames [{ids[6]}]" in m for m in messages)
     assert obs.num_frames == 8 and obs.one_handed == tiny.signs[0]["one_handed"]
     flags = obs.input_flags()
     assert "nonfinite_input" in flags[2] and obs.conf[2, 5] == 0
@@ -134,31 +176,32 @@ def test_missing_and_nan_inputs_are_flagged_not_dropped(tiny, exported, tmp_path
     np.testing.assert_allclose(obs.init["body_pose"][6], ref.init["body_pose"][5], atol=1e-6)  # nearest
 
 
-def test_frame_count_mismatch_names_the_sign(exported, tmp_path):
+def test_frame_count_mismatch_names_the_sign(tiny, exported, tmp_path):
     sign = _copy_sign(exported, tmp_path, 1)
     for sub in ("smplx", "meta"):
-        for f in (sign / "smplerx" / sub).glob("00007_0.*"):
+        for f in (sign / "smplerx" / sub).glob(f"{tiny.sign(1)['frame_ids'][7]:05d}_0.*"):
             f.unlink()
     with pytest.raises(ObservationFormatError, match=rf"{sign.name}.*keypoints 8, smplerx 7"):
         load_sign_folder(sign)
 
 
-def test_malformed_files_give_clear_errors(exported, tmp_path):
+def test_malformed_files_give_clear_errors(tiny, exported, tmp_path):
     sign = _copy_sign(exported, tmp_path, 2)
-    bad = sign / "hamer" / "000001.npz"
+    ids = tiny.sign(2)["frame_ids"]
+    bad = sign / "hamer" / f"{ids[1]:06d}.npz"
     bad.write_bytes(b"not a zip")
-    with pytest.raises(RegressorFormatError, match="000001.npz: not a readable .npz"):
+    with pytest.raises(RegressorFormatError, match=f"{bad.name}: not a readable .npz"):
         load_hamer_folder(sign / "hamer")
     np.savez(bad, is_right=np.ones(1))
-    with pytest.raises(RegressorFormatError, match="000001.npz: missing key 'pred_mano_params"):
+    with pytest.raises(RegressorFormatError, match=f"{bad.name}: missing key 'pred_mano_params"):
         load_hamer_folder(sign / "hamer")
-    meta = sign / "smplerx" / "meta" / "00002_0.json"
+    meta = sign / "smplerx" / "meta" / f"{ids[2]:05d}_0.json"
     meta.write_text(json.dumps({"princpt": [1, 2]}))
-    with pytest.raises(RegressorFormatError, match="00002_0.json: missing key 'focal'"):
+    with pytest.raises(RegressorFormatError, match=f"{meta.name}: missing key 'focal'"):
         load_smplerx_folder(sign / "smplerx")
-    np.savez(sign / "smplerx" / "smplx" / "00003_0.npz", body_pose=np.zeros(5))
-    with pytest.raises(RegressorFormatError, match="00003_0.npz: missing key"):
-        load_smplerx_folder(sign / "smplerx", frame_ids=[3])
+    np.savez(sign / "smplerx" / "smplx" / f"{ids[3]:05d}_0.npz", body_pose=np.zeros(5))
+    with pytest.raises(RegressorFormatError, match=f"{ids[3]:05d}_0.npz: missing key"):
+        load_smplerx_folder(sign / "smplerx", frame_ids=[int(ids[3])])
     kp_file = next((sign / "keypoints").glob("*.json"))
     kp_file.write_text("[{\"frame_id\": 0, \"instances\": [{\"keypoints\": [[1, 2]], \"keypoint_scores\": [1]}]}]")
     with pytest.raises(DetectionFormatError, match=r"\.json: frame_id 0, instance 0 keypoints has 2 values"):

@@ -107,8 +107,8 @@ def _shift_frames(root, sign, offset):
         e["frame_id"] += offset
     kp.write_text(json.dumps(entries))
     for sub, width in (("gt_meshes", 6), ("hamer", 6), ("smplerx/smplx", 5), ("smplerx/meta", 5)):
-        files = sorted((sdir / sub).iterdir(), key=lambda p: -int(re.match(r"\d+", p.name).group()))
-        for p in files:  # highest first: a renamed file never lands on one not yet renamed
+        files = sorted((sdir / sub).iterdir(), key=lambda p: -int(re.match(r"\d+", p.name).group()) * offset)
+        for p in files:  # farthest first: a renamed file never lands on one not yet renamed
             m = re.match(r"(\d+)(.*)", p.name)
             p.rename(p.with_name(f"{int(m.group(1)) + offset:0{width}d}{m.group(2)}"))
     seg = json.loads((root / "segment.json").read_text())
@@ -134,8 +134,10 @@ def test_fit_meshes_then_evaluate_on_any_frame_numbers(tmp_path, body_model, pre
     plain, shifted = tmp_path / "plain", tmp_path / "shifted"
     export_eval_set(es, plain, body_model, meshes=True, progress=False)
     shutil.copytree(plain, shifted)
-    a, b = (s["name"] for s in es.signs)
+    a = next(s["name"] for s in es.signs if not s["one_handed"])  # its keypoints: the segment's frames
+    b = next(s["name"] for s in es.signs if s["one_handed"])      # the whole track around the segment
     start = {s: json.loads((plain / "segment.json").read_text())[s][0] for s in (a, b)}
+    assert start[a] > 1 and start[b] > 1  # the export numbers the frames as in the sign's sequence
     _shift_frames(shifted, a, 1 - start[a])            # the segment starts at frame 1
     _shift_frames(shifted, b, 10 ** 7 - start[b])      # frame numbers past 6 digits
     tables = {}

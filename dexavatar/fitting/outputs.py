@@ -136,9 +136,14 @@ def save_fit(result: FitResult, folder, body_model=None, meshes: bool = False, o
 
 
 def _frame_ids(result: FitResult, observations, frame_ids) -> np.ndarray | None:
-    """The fit's frame numbers (T,) int64: ``frame_ids``, else the observations', else None."""
+    """The fit's frame numbers (T,) int64: ``frame_ids``, else the observations' (None when they
+    cannot name files: not one distinct number >= 0 a frame, e.g. a synthetic sign whose edge
+    frames repeat), else None (the frames are numbered by position)."""
     if frame_ids is None and observations is not None:
-        frame_ids = observations.frame_ids
+        ids = np.asarray(observations.frame_ids).reshape(-1)
+        usable = (ids.shape == (result.num_frames,) and np.issubdtype(ids.dtype, np.integer)
+                  and len(set(ids.tolist())) == len(ids) and not (ids < 0).any())
+        return ids.astype(np.int64) if usable else None
     if frame_ids is None:
         return None
     ids = np.asarray(frame_ids).reshape(-1)

@@ -4,7 +4,7 @@ writes the same formats the real loaders read, so the whole kit runs on it uncha
 :func:`export_eval_set` writes, under ``folder``::
 
     signs.txt                         <Name> 0|~0 (one-handed / two-handed), CRLF as the real file
-    segment.json                      {sign: [0, T]}: the set keeps only the central frames
+    segment.json                      {sign: [start, end]}: the central frames range(start, end)
     labels.json                       {sign: {dominant, one_handed, frames, kind, handshape, betas}}
                                       (the truly dominant hand: for evaluation only)
     <sign>/gt_meshes/<frame:06d>.obj  ground-truth SMPL-X mesh (world frame, metres; trimesh)
@@ -13,16 +13,23 @@ writes the same formats the real loaders read, so the whole kit runs on it uncha
     <sign>/keypoints/<sign>.json      COCO-WholeBody detections, MMPose --save-predictions form
                                       (a list of {frame_id, instances: [{keypoints (133, 2),
                                       keypoint_scores (133,), bbox [[x1, y1, x2, y2]],
-                                      bbox_score}]}; :func:`dexavatar.io.detections.load_mmpose_wholebody`)
+                                      bbox_score}]}; :func:`dexavatar.io.detections.load_mmpose_wholebody`):
+                                      the whole detected track of a one-handed sign (``track_kp2d``,
+                                      every frame of its sequence, what the Hand Decision Maker
+                                      reads), the central frames of the others
     <sign>/hamer/<frame:06d>.npz      the kit's HaMeR-style file (:mod:`dexavatar.io.regressors`)
     <sign>/smplerx/smplx/<frame:05d>_0.npz, <sign>/smplerx/meta/<frame:05d>_0.json
                                       SMPLer-X-style parameters (world frame, with the kit's
                                       ``cam_R`` / ``cam_t`` / ``img_size`` meta keys)
 
-Frame numbers are 0 .. T-1 (the set's kept frames; the original sequence indices are in
-``labels.json`` as ``frame_ids``). :func:`dexavatar.fitting.observations.load_observations`
-reads the folder back into the same fitting inputs as
-:func:`~dexavatar.fitting.observations.from_eval_set` (up to the files' float32 precision).
+Frame numbers are the frames' indices in the sign's generated sequence (the set's
+``frame_ids``, also in ``labels.json``), as a real folder numbers the frames of its clip:
+the central frames are ``segment.json``'s range and the track's other frames lie around them.
+A sign whose kept frames are not consecutive sequence frames (edge frames repeated for a
+sequence shorter than ``frames_per_sign``) is numbered 0 .. T-1 and written without its track.
+:func:`dexavatar.fitting.observations.load_observations` reads the folder back into the same
+fitting inputs as :func:`~dexavatar.fitting.observations.from_eval_set`, frame numbers and the
+decision track included (up to the files' float32 precision).
 
 :func:`render_sign_frames` renders a sign's ground truth (used for ``images/``, overlays and the
 robustness panels), with the set's corruption settings (``render_blur_frames``: motion blur by
@@ -120,7 +127,20 @@ def render_sign_frames(eval_set, i: int, model, corruption=None, background=BACK
     return frames
 
 
-def _mmpose_entries(kp2d, conf, width, height) -> list:
+def _frame_numbers(a) -> tuple[np.ndarray, bool]:
+    """``(ids (T,), by_sequence)``: the kept frames' sequence indices when they are consecutive
+    (module doc), else 0 .. T-1 and False."""
+    T = len(a["kp2d"])
+    ids = np.asarray(a.get("frame_ids", np.arange(T)), np.int64).reshape(-1)
+    if len(ids) == T and ids[0] >= 0 and (np.diff(ids) == 1).all():
+        return ids, True
+    return np.arange(T), False
+
+
+def _mmpose_entries(kp2d, conf, width, height, frame_ids=None) -> list:
+    """One MMPose entry per row of ``kp2d (N, 133, 2)`` / ``conf (N, 133)``, ``frame_id`` from
+    ``frame_ids (N,)`` (default 0 .. N-1)."""
+    ids = range(len(kp2d)) if frame_ids is None else frame_ids
     out = []
     for t in range(len(kp2d)):
         ok = conf[t] > 0
@@ -133,7 +153,7 @@ def _mmpose_entries(kp2d, conf, width, height) -> list:
         inst = {"keypoints": [[float(x), float(y)] for x, y in kp2d[t]],
                 "keypoint_scores": [float(c) for c in conf[t]],
                 "bbox": [box], "bbox_score": 1.0}
-        out.append({"frame_id": t, "instances": [inst]})
+        out.append({"frame_id": int(ids[t]), "instances": [inst]})
     return out
 
 
@@ -157,8 +177,9 @@ def export_eval_set(eval_set, folder, model, meshes: bool = True, frames: bool =
     n_files = 0
     (root / "signs.txt").write_bytes("".join(
         f"{s['name']} {'0' if s['one_handed'] else '~0'}\r\n" for s in eval_set.signs).encode())
-    (root / "segment.json").write_text(dumps_json({s["name"]: [0, int(s["frames"])] for s in eval_set.signs},
-                                                  indent=1))
+    numbers = [_frame_numbers(a) for a in eval_set.arrays]
+    (root / "segment.json").write_text(dumps_json({s["name"]: [int(ids[0]), int(ids[-1]) + 1]
+                                                   for s, (ids, _) in zip(eval_set.signs, numbers)}, indent=1))
     labels = {}
     for s, a in zip(eval_set.signs, eval_set.arrays):
         labels[s["name"]] = {"dominant": s["dominant"], "one_handed": bool(s["one_handed"]),
@@ -175,20 +196,27 @@ def export_eval_set(eval_set, folder, model, meshes: bool = True, frames: bool =
         cam = eval_set.camera(i)
         R, t_cam = np.asarray(cam.R, np.float64), np.asarray(cam.t, np.float64)
         T = len(a["kp2d"])
+        ids, by_sequence = numbers[i]
         if meshes:
             verts = gt_vertices(eval_set, i, model)
             (sdir / "gt_meshes").mkdir(parents=True, exist_ok=True)
             for t in range(T):
-                trimesh.Trimesh(verts[t], faces, process=False).export(sdir / "gt_meshes" / f"{t:06d}.obj")
+                trimesh.Trimesh(verts[t], faces, process=False).export(sdir / "gt_meshes" / f"{ids[t]:06d}.obj")
             n_files += T
         if frames:
             imgs = render_sign_frames(eval_set, i, model)
             for t in range(T):
-                save_png(imgs[t], sdir / "images" / f"{t:06d}.png")
+                save_png(imgs[t], sdir / "images" / f"{ids[t]:06d}.png")
             n_files += T
         kdir = sdir / "keypoints"
         kdir.mkdir(parents=True, exist_ok=True)
-        (kdir / f"{name}.json").write_text(dumps_json(_mmpose_entries(a["kp2d"], a["kp_conf"], W, H)))
+        if by_sequence and "track_kp2d" in a:  # the whole track, its central frames exactly the set's
+            kp, kc = np.array(a["track_kp2d"]), np.array(a["track_conf"])
+            kp[ids], kc[ids] = a["kp2d"], a["kp_conf"]
+            entries = _mmpose_entries(kp, kc, W, H)
+        else:
+            entries = _mmpose_entries(a["kp2d"], a["kp_conf"], W, H, ids)
+        (kdir / f"{name}.json").write_text(dumps_json(entries))
         n_files += 1
         wrists = _wrist_rotations(a)
         joints = np.asarray(a["joints3d"], np.float64)
@@ -200,16 +228,16 @@ def export_eval_set(eval_set, folder, model, meshes: bool = True, frames: bool =
                               "kp2d": a[f"hamer_{side}_kp2d"][t],
                               "kp3d": np.asarray(a[f"hamer_{side}_kp3d"][t], np.float64) @ R.T,
                               "cam_t": R @ joints[t, wj] + t_cam})
-            write_hamer_frame(sdir / "hamer" / f"{t:06d}.npz", hands, focal=cam.fx, image_size=(W, H))
+            write_hamer_frame(sdir / "hamer" / f"{ids[t]:06d}.npz", hands, focal=cam.fx, image_size=(W, H))
             valid = a["kp_valid"]
             uv = a["gt_kp2d"][t][valid]
             lo, hi = uv.min(0), uv.max(0)
             params = {"global_orient": np.zeros(3), "body_pose": a["init_body_pose"][t],
                       "left_hand_pose": a["init_left_hand_pose"][t], "right_hand_pose": a["init_right_hand_pose"][t],
                       "betas": a["init_betas"], "transl": np.zeros(3)}
-            write_smplerx_frame(sdir / "smplerx", t, params, focal=(cam.fx, cam.fy), princpt=(cam.cx, cam.cy),
+            write_smplerx_frame(sdir / "smplerx", int(ids[t]), params, focal=(cam.fx, cam.fy), princpt=(cam.cx, cam.cy),
                                 bbox=(lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]), cam_R=R,
-                                cam_t=a["init_cam_t"][t], image_size=(W, H), img_path=f"images/{t:06d}.png")
+                                cam_t=a["init_cam_t"][t], image_size=(W, H), img_path=f"images/{ids[t]:06d}.png")
             n_files += 3
     return {"root": root, "signs": len(eval_set), "frames": int(sum(s["frames"] for s in eval_set.signs)),
             "files": n_files}
