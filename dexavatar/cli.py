@@ -173,6 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--model", metavar="NPZ", help="the body model the meshes come from (for the regions)")
     ev.add_argument("--dominant", choices=["left", "right"], default="right", help="dominant hand of one-handed signs")
     ev.add_argument("--allow-missing", action="store_true", help="skip missing frames (listed) instead of failing")
+    ev.add_argument("--allow-mixed", action="store_true",
+                    help="score sign folders that come from different runs (their fit.json) together, knowingly "
+                         "(without it such a folder is refused, naming the runs and their signs)")
 
     try:
         from .video.cli import add_parser as _add_video
@@ -305,7 +308,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from .evaluation.folders import evaluate_command
 
     return evaluate_command(args.pred_dir, args.gt_dir, out=args.out, model_path=args.model, dominant=args.dominant,
-                            allow_missing=args.allow_missing)
+                            allow_missing=args.allow_missing, allow_mixed=args.allow_mixed)
 
 
 # -- commands ----------------------------------------------------------------------------------

@@ -356,5 +356,43 @@ def test_evaluate_refuses_meshes_of_another_run(sgnify_gt, tmp_path, body_model)
     with pytest.raises(EvaluationInputError, match=r"Danke/meshes/000000.obj: changed since"):
         evaluate_folders(pred, sgnify_gt, model=body_model, progress=False)
     (pred / "Danke" / "fit.json").write_text(json.dumps({"run_id": "run2", "files": file_hashes(pred / "Danke")}))
-    with pytest.raises(EvaluationInputError, match=r"Danke/: fit of run run2, but run.json names run run1"):
+    with pytest.raises(EvaluationInputError, match=r"run run1 \(named by run.json\): Hallo; run run2: Danke"):
+        evaluate_folders(pred, sgnify_gt, model=body_model, progress=False)
+
+
+def test_evaluate_never_mixes_runs(sgnify_gt, tmp_path, body_model, capsys):
+    """Issue 31: sign folders copied from different runs and methods were pooled into one table
+    without a word when the prediction folder had no run.json. Each sign's fit.json run must
+    agree with the others' and with run.json's; --allow-mixed scores them knowingly."""
+    from dexavatar.cli import main
+    from dexavatar.staging import file_hashes
+
+    pred = _copy_predictions(sgnify_gt, tmp_path / "pred")
+    for sign, run, method in (("Hallo", "runA", "DexAvatar"), ("Danke", "runB", "SMPLify-X")):
+        (pred / sign / "fit.json").write_text(json.dumps({"run_id": run, "method": method,
+                                                          "files": file_hashes(pred / sign)}))
+    with pytest.raises(EvaluationInputError) as err:  # no run.json: refused all the same
+        evaluate_folders(pred, sgnify_gt, model=body_model, progress=False)
+    msg = str(err.value)
+    assert "2 different runs" in msg and "run runA (method DexAvatar): Hallo" in msg
+    assert "run runB (method SMPLify-X): Danke" in msg and "--allow-mixed" in msg
+    ev = evaluate_folders(pred, sgnify_gt, model=body_model, progress=False, allow_mixed=True)
+    assert ev.table.loc["all", "frames"] == 3 and ev.info["runs"] == {"runA": ["Hallo"], "runB": ["Danke"]}
+    assert ev.info["mixed_runs"] is True
+    out = tmp_path / "ev"
+    assert main(["evaluate", str(pred), str(sgnify_gt), "--out", str(out)]) == 2
+    err_lines = capsys.readouterr().err.strip().splitlines()
+    assert len(err_lines) == 1 and "runA" in err_lines[0] and "runB" in err_lines[0] and not out.exists()
+    assert main(["evaluate", str(pred), str(sgnify_gt), "--allow-mixed", "--out", str(out)]) == 0
+    assert "--allow-mixed: the signs come from 2 runs" in capsys.readouterr().out
+    assert json.loads((out / "metrics.json").read_text())["info"]["runs"] == {"runA": ["Hallo"], "runB": ["Danke"]}
+    # a sign of unknown origin beside a fit's sign, and one run with run.json: fine
+    (pred / "Danke" / "fit.json").unlink()
+    with pytest.raises(EvaluationInputError, match=r"run none \(no fit.json\): Danke"):
+        evaluate_folders(pred, sgnify_gt, model=body_model, progress=False)
+    (pred / "Danke" / "fit.json").write_text(json.dumps({"run_id": "runA", "files": file_hashes(pred / "Danke")}))
+    (pred / "run.json").write_text(json.dumps({"run_id": "runA"}))
+    assert evaluate_folders(pred, sgnify_gt, model=body_model, progress=False).info["mixed_runs"] is False
+    (pred / "run.json").write_text(json.dumps({"run_id": "runC"}))  # signs agree, run.json does not
+    with pytest.raises(EvaluationInputError, match=r"run runA \(method DexAvatar\): Hallo, Danke; run runC \(named by run.json\): no sign"):
         evaluate_folders(pred, sgnify_gt, model=body_model, progress=False)

@@ -18,7 +18,10 @@ mesh must have the vertex order and count of the body model whose regions are us
 A sign folder written by ``dexavatar fit`` has a ``fit.json`` that lists every file of its run
 with a SHA-256 (and the run id, which ``pred_dir/run.json`` shares): every mesh scored must be
 one of those files, unchanged, and every sign's fit must come from the same run, so meshes left
-over from another run are never credited to this one (:func:`check_run_files`).
+over from another run are never credited to this one (:func:`check_run_files`). Sign folders of
+different runs (copied together from several fits, or several methods) are refused, whether or
+not ``pred_dir/run.json`` exists, naming the runs and their signs; ``allow_mixed`` (``--allow-mixed``)
+scores them together knowingly (:func:`run_groups`; the runs are in ``Evaluation.info["runs"]``).
 """
 from __future__ import annotations
 
@@ -39,7 +42,7 @@ from dexavatar.staging import sha256_file
 from .metrics import Evaluation, evaluate_sequences
 
 __all__ = ["evaluate_folders", "evaluate_command", "main", "read_obj_vertices", "prediction_folder",
-           "EvaluationInputError", "check_run_files"]
+           "EvaluationInputError", "check_run_files", "run_groups"]
 
 _SHOW = 10
 
@@ -74,17 +77,68 @@ def prediction_folder(pred_dir, sign: str) -> Path | None:
     return base
 
 
+#: the run of a sign folder without fit.json (meshes from elsewhere), in :func:`run_groups`
+NO_FIT_JSON = "none (no fit.json)"
+
+
+def _read_run(path: Path):
+    """``(run_id or None, method or None)`` of a run.json / fit.json; a file that is not JSON
+    gives ``(None, None)`` (reported by :func:`check_run_files`)."""
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, OSError, UnicodeDecodeError):
+        return None, None
+    if not isinstance(meta, dict):
+        return None, None
+    return meta.get("run_id"), meta.get("method")
+
+
+def run_groups(pred_dir, signs) -> tuple[dict, str | None]:
+    """Which run each of ``signs`` comes from: ``({run: {"signs": [...], "methods": [...],
+    "run_json": bool}}, problem)``. A sign's run is its ``fit.json`` ``run_id``
+    (:data:`NO_FIT_JSON` without one); ``pred_dir/run.json``'s run joins the groups. ``problem``
+    (a message naming every run with its signs) when more than one run appears and at least one
+    sign names its run; None otherwise (one run, or meshes of unknown origin only)."""
+    pred_dir = Path(pred_dir)
+    groups: dict = {}
+    for sign in signs:
+        fit_json = pred_dir / sign / "fit.json"
+        run, method = _read_run(fit_json) if fit_json.is_file() else (None, None)
+        g = groups.setdefault(run if run is not None else NO_FIT_JSON, {"signs": [], "methods": [], "run_json": False})
+        g["signs"].append(sign)
+        if method and method not in g["methods"]:
+            g["methods"].append(method)
+    if (pred_dir / "run.json").is_file():
+        run, _ = _read_run(pred_dir / "run.json")
+        if run is not None:
+            groups.setdefault(run, {"signs": [], "methods": [], "run_json": False})["run_json"] = True
+    named = [r for r, g in groups.items() if r != NO_FIT_JSON and g["signs"]]
+    if len(groups) < 2 or not named:
+        return groups, None
+
+    def _line(run, g):
+        what = [f"method {', '.join(g['methods'])}"] if g["methods"] else []
+        what += ["named by run.json"] if g["run_json"] else []
+        signs_ = ", ".join(g["signs"][:_SHOW]) + (f" and {len(g['signs']) - _SHOW} more" if len(g["signs"]) > _SHOW else "")
+        return f"run {run}" + (f" ({'; '.join(what)})" if what else "") + f": {signs_ or 'no sign'}"
+
+    return groups, (f"predictions {pred_dir}: the sign folders come from {len(groups)} different runs (fits copied "
+                    "together from several runs or methods): " + "; ".join(_line(r, g) for r, g in groups.items())
+                    + ". Evaluate each run's folder on its own, or pass --allow-mixed (allow_mixed=True) to score "
+                    "them together knowingly")
+
+
 def check_run_files(pred_dir, plan: dict) -> list[str]:
     """Problems with the provenance of the meshes in ``plan`` (``{sign: [(frame, mesh, gt), ...]}``):
     a mesh not listed in its sign's ``fit.json`` ``files``, or changed since (SHA-256), and a
-    sign whose ``run_id`` differs from ``pred_dir/run.json``'s. Folders without ``fit.json``
-    (meshes from elsewhere) and ``fit.json`` files without a ``files`` list are not checked."""
+    ``fit.json`` / ``run.json`` that is not JSON. Folders without ``fit.json`` (meshes from
+    elsewhere) and ``fit.json`` files without a ``files`` list are not checked. Whether the signs
+    come from one run is :func:`run_groups`'s question."""
     pred_dir = Path(pred_dir)
     problems = []
-    run_id = None
     if (pred_dir / "run.json").is_file():
         try:
-            run_id = json.loads((pred_dir / "run.json").read_text(encoding="utf-8")).get("run_id")
+            json.loads((pred_dir / "run.json").read_text(encoding="utf-8")).get("run_id")
         except (json.JSONDecodeError, AttributeError):
             problems.append("run.json: not valid JSON")
     for sign, rows in plan.items():
@@ -99,9 +153,6 @@ def check_run_files(pred_dir, plan: dict) -> list[str]:
         listed = meta.get("files") if isinstance(meta, dict) else None
         if not isinstance(listed, dict):
             continue
-        if run_id is not None and meta.get("run_id") != run_id:
-            problems.append(f"{sign}/: fit of run {meta.get('run_id')}, but run.json names run {run_id} "
-                            "(signs from different fits mixed in one folder)")
         for _f, mesh, _g in rows:
             rel = Path(mesh).relative_to(pred_dir / sign).as_posix()
             if rel not in listed:
@@ -152,7 +203,7 @@ def _resolve_model(model):
 
 
 def evaluate_folders(pred_dir, gt_dir, model=None, dominant: str = "right", allow_missing: bool = False,
-                     progress: bool = True) -> Evaluation:
+                     progress: bool = True, allow_mixed: bool = False) -> Evaluation:
     """TR-V2V / MPVPE of ``pred_dir`` against the SGNify folder ``gt_dir`` (layouts: module doc).
 
     ``model``: a body model or a model file path (None: ``load_body_model()``, the open model);
@@ -160,6 +211,8 @@ def evaluate_folders(pred_dir, gt_dir, model=None, dominant: str = "right", allo
     ``dominant``: the signer's dominant hand (``"right"``/``"left"``) for one-handed signs.
     ``allow_missing``: skip missing prediction frames / sign folders (listed in
     ``Evaluation.missing``) and ignore extra frames (``Evaluation.extra``) instead of failing.
+    ``allow_mixed``: score sign folders of different runs together (module doc) instead of
+    failing; ``Evaluation.info["runs"]`` names each run's signs either way.
 
     Every sign and frame is checked before any mesh is read; problems raise ONE
     :class:`EvaluationInputError` naming the sign folders / frame files (the first ten, then a
@@ -217,6 +270,9 @@ def evaluate_folders(pred_dir, gt_dir, model=None, dominant: str = "right", allo
             "(allow_missing=True / --allow-missing skips missing frames and ignores extra ones):\n" + _listing(problems))
     if not plan:
         raise EvaluationInputError(f"predictions {pred_dir}: no predicted frame to evaluate for any sign")
+    runs, mixed = run_groups(pred_dir, list(plan))
+    if mixed and not allow_mixed:
+        raise EvaluationInputError(mixed)
     foreign = check_run_files(pred_dir, plan)
     if foreign:
         raise EvaluationInputError(
@@ -236,12 +292,13 @@ def evaluate_folders(pred_dir, gt_dir, model=None, dominant: str = "right", allo
     result.extra = {k: list(v) for k, v in extra.items()}
     result.info = {"pred_dir": str(pred_dir), "gt_dir": str(gt_dir), "model": str(getattr(model, "path", "")),
                    "vertices": n_model, "dominant": dominant,
-                   "missing_frames": int(sum(len(v) for v in missing.values())) if allow_missing else 0}
+                   "missing_frames": int(sum(len(v) for v in missing.values())) if allow_missing else 0,
+                   "runs": {str(r): g["signs"] for r, g in runs.items() if g["signs"]}, "mixed_runs": bool(mixed)}
     return result
 
 
 def evaluate_command(pred_dir, gt_dir, out=None, model_path=None, dominant: str = "right",
-                     allow_missing: bool = False) -> int:
+                     allow_missing: bool = False, allow_mixed: bool = False) -> int:
     """``dexavatar evaluate PRED_DIR GT_DIR``: print the pooled table as Markdown; with ``out``
     write ``evaluation.csv``, ``evaluation_per_sign.csv`` and ``metrics.json`` there.
 
@@ -249,12 +306,15 @@ def evaluate_command(pred_dir, gt_dir, out=None, model_path=None, dominant: str 
     """
     try:
         result = evaluate_folders(pred_dir, gt_dir, model=model_path, dominant=dominant,
-                                  allow_missing=allow_missing)
+                                  allow_missing=allow_missing, allow_mixed=allow_mixed)
     except (EvaluationInputError, SgnifyFormatError, ValueError, FileNotFoundError, KeyError) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
         print(f"error: {' '.join(str(msg).split())}", file=sys.stderr)
         return 2
     print(result.markdown())
+    if result.info.get("mixed_runs"):
+        print(f"\n(--allow-mixed: the signs come from {len(result.info['runs'])} runs: "
+              + "; ".join(f"{r}: {', '.join(s)}" for r, s in result.info["runs"].items()) + ")")
     if result.missing:
         n = sum(len(v) for v in result.missing.values())
         print(f"\n(skipped {n} missing frame(s) in {len(result.missing)} sign(s))")
@@ -278,9 +338,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--model", default=None, help="body model file the meshes came from (default: the open model)")
     ap.add_argument("--dominant", default="right", choices=("right", "left"))
     ap.add_argument("--allow-missing", action="store_true", help="skip missing frames instead of failing")
+    ap.add_argument("--allow-mixed", action="store_true", help="score sign folders of different runs together")
     a = ap.parse_args(argv)
     return evaluate_command(a.pred_dir, a.gt_dir, out=a.out, model_path=a.model, dominant=a.dominant,
-                            allow_missing=a.allow_missing)
+                            allow_missing=a.allow_missing, allow_mixed=a.allow_mixed)
 
 
 if __name__ == "__main__":  # pragma: no cover
