@@ -13,10 +13,15 @@
 
 Exit codes: 0 success, 1 a notebook (or the model build) failed, 2 invalid input (unknown
 notebook, bad parameter file, unknown parameter), 130 interrupted.
+
+Every failure is one ``error: ...`` line naming the cause and what to do (a full disk, an
+unwritable or file-as-folder output, a YAML error, a scheduler that cannot start, too little
+memory, an unexpected error); ``--debug`` (or ``$DEXAVATAR_DEBUG=1``) shows the traceback instead.
 """
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import sys
 from pathlib import Path
@@ -185,6 +190,10 @@ def build_parser() -> argparse.ArgumentParser:
         _add_video(sub)
 
     sub.add_parser("info", help="show paths, the body model that would be used, and rendering support")
+    debug_help = "show the traceback of a failure instead of the one-line error (also $DEXAVATAR_DEBUG=1)"
+    parser.add_argument("--debug", action="store_true", help=debug_help)
+    for p in sub.choices.values():  # also after the command; SUPPRESS keeps the main parser's value
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=debug_help)
     return parser
 
 
@@ -527,22 +536,69 @@ def _main(argv: Sequence[str] | None) -> int:
     except SystemExit as exc:  # --help (0) or a usage error (2)
         return exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None else EXIT_USAGE)
 
+    debug = bool(getattr(args, "debug", False)) or os.environ.get("DEXAVATAR_DEBUG", "") not in ("", "0")
     try:
         return COMMANDS[args.command](args)
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        _error("interrupted")
+        return EXIT_INTERRUPTED
+    except ConnectionError as exc:  # --scheduler: nobody answers at the address, or it cannot start
+        if debug:
+            raise
+        _error(str(exc))
+        return EXIT_FAILED
     except (UsageError, ValueError, FileNotFoundError) as exc:
         # For run / reproduce these are raised before anything runs: unknown notebook (the runner's
         # ExperimentError is a ValueError), bad parameter file, unknown parameter. Failures inside a
         # notebook come back as a failed RunRecord, not as exceptions.
-        if args.command not in ("run", "reproduce", "fit", "evaluate", "fit-video", "train-priors") and not isinstance(exc, UsageError):
+        if debug:
             raise
-        _error(str(exc))
-        return EXIT_USAGE
-    except ConnectionError as exc:  # --scheduler: nobody answers at the address
-        _error(str(exc))
-        return EXIT_FAILED
-    except KeyboardInterrupt:
-        _error("interrupted")
-        return EXIT_INTERRUPTED
+        if args.command in ("run", "reproduce", "fit", "evaluate", "fit-video", "train-priors") or isinstance(exc, UsageError):
+            _error(str(exc))
+            return EXIT_USAGE
+        message, code = describe_failure(exc, getattr(args, "out", None))
+        _error(message)
+        return code
+    except Exception as exc:  # noqa: BLE001 - one line for whatever else; the traceback with --debug
+        if debug:
+            raise
+        message, code = describe_failure(exc, getattr(args, "out", None))
+        _error(message)
+        return code
+
+
+def describe_failure(exc: BaseException, out=None) -> tuple[str, int]:
+    """``(one-line message, exit code)`` for an exception a command did not handle: what went
+    wrong and what to do. ``out``: the command's output folder, named for write errors."""
+    where = f" {exc.filename}" if isinstance(exc, OSError) and getattr(exc, "filename", None) else ""
+    target = f" (writing {_show(out)})" if out and not where else ""
+    if isinstance(exc, OSError):
+        code = exc.errno
+        if code in (errno.ENOSPC, getattr(errno, "EDQUOT", -1)):
+            what = "no space left on the device" if code == errno.ENOSPC else "disk quota exceeded"
+            return (f"{what}{where}{target}: free some space there, or write to another disk (--out, "
+                    f"$DEXAVATAR_RESULTS); the output folder keeps what it held before this run", EXIT_FAILED)
+        if code in (errno.EACCES, errno.EPERM):
+            return (f"permission denied:{where or ' a file'}{target}; choose a folder you can write (--out, "
+                    "$DEXAVATAR_RESULTS) or fix its permissions", EXIT_FAILED)
+        if code == errno.EROFS:
+            return f"read-only file system:{where}{target}; write to another folder (--out, $DEXAVATAR_RESULTS)", EXIT_FAILED
+        if code in (errno.ENOTDIR, errno.EEXIST, errno.EISDIR):
+            return (f"{exc.strerror or exc}:{where}{target}; a file stands where a folder is expected (or a folder "
+                    "where a file is): choose another output path", EXIT_USAGE)
+        return f"{exc.strerror or exc}{':' + where if where else ''}{target}", EXIT_FAILED
+    if type(exc).__module__.split(".")[0] == "yaml":
+        mark = getattr(exc, "problem_mark", None)
+        at = f" in {mark.name}, line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        return f"invalid YAML{at}: {problem}; fix the file", EXIT_USAGE
+    if isinstance(exc, MemoryError):
+        return (f"out of memory{' (' + str(exc) + ')' if str(exc) else ''}: the input or a size is too large for "
+                "this machine (e.g. --image-size, --max-frames); try smaller values", EXIT_FAILED)
+    return (f"unexpected {type(exc).__name__}: {exc} (rerun with --debug for the traceback, and report it if it "
+            "is not about your input or environment)", EXIT_FAILED)
 
 
 if __name__ == "__main__":

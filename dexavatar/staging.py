@@ -212,9 +212,13 @@ def staged_output(target, overwrite: bool = False, what: str = "output folder", 
                     os.rename(stage, failed)
             shutil.rmtree(stage, ignore_errors=True)
             raise
-        marker = {"run_id": run_id, "kind": kind, "files": file_hashes(stage, exclude=(MARKER,))}
-        atomic_write(stage / MARKER, json.dumps(marker, indent=1) + "\n")  # plain strings; io.jsonio is a layer above
-        normalize_modes(stage)
+        try:  # a full disk can strike here too: no staging folder is left behind then either
+            marker = {"run_id": run_id, "kind": kind, "files": file_hashes(stage, exclude=(MARKER,))}
+            atomic_write(stage / MARKER, json.dumps(marker, indent=1) + "\n")  # plain strings; io.jsonio is a layer above
+            normalize_modes(stage)
+        except BaseException:
+            shutil.rmtree(stage, ignore_errors=True)
+            raise
         _swap(stage, target)
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import types
@@ -166,3 +167,100 @@ def test_shipped_notebooks_declare_their_count_ranges():
         spec = notebook_parameters(paths.notebooks_dir() / f"{name}.ipynb")[key]
         (op, limit, text), = declared_range(spec.help)
         assert text == ">= 1" and not op(-3, limit) and op(spec.default, limit)
+
+
+# ---------------------------------------------------------------- one clear line for every failure
+def _only_line(err: str) -> str:
+    lines = [line for line in err.strip().splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error:") and "Traceback" not in err, err
+    return lines[0]
+
+
+def test_a_full_disk_is_one_line_and_leaves_nothing(tmp_path, monkeypatch, capsys):
+    """Issue 31: a full disk in fit printed an OSError traceback (errno 28)."""
+    import errno
+
+    import numpy as np
+
+    import dexavatar.staging as staging
+
+    out = tmp_path / "fits"
+    argv = ["fit", "synthetic:tiny", "--out", str(out), "--method", "init_only", "--signs", "E000_base_K",
+            "--no-progress"]
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    for where, name in ((np, "savez_compressed"), (staging, "atomic_write")):  # a sign's params, the run's marker
+        with monkeypatch.context() as mp:
+            mp.setattr(where, name, full)
+            assert cli.main(argv) == 1
+        line = _only_line(capsys.readouterr().err)
+        assert "no space left on the device" in line and "fits" in line and "free some space" in line
+        assert not out.exists() and [p.name for p in tmp_path.iterdir()] == [".fits.lock"]
+    with monkeypatch.context() as mp:  # --debug: the traceback instead
+        mp.setattr(np, "savez_compressed", full)
+        with pytest.raises(OSError):
+            cli.main(["--debug", *argv])
+
+
+def test_file_as_folder_and_unexpected_errors_are_one_line(tmp_path, monkeypatch, capsys):
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    assert cli.main(["fit", "synthetic:tiny", "--out", str(blocker / "sub"), "--method", "init_only",
+                     "--signs", "E000_base_K", "--no-progress"]) == 2
+    assert "a file stands where a folder is expected" in _only_line(capsys.readouterr().err)
+    # evaluate --out naming a file: refused before anything is scored (the inputs are not even read)
+    assert cli.main(["evaluate", str(tmp_path / "pred"), str(tmp_path / "gt"), "--out", str(blocker)]) == 2
+    assert "is a file" in _only_line(capsys.readouterr().err)
+    assert cli.main(["evaluate", str(tmp_path / "pred"), str(tmp_path / "gt"), "--out", str(blocker / "x")]) == 2
+    assert "is a file, not a folder" in _only_line(capsys.readouterr().err)
+    import dexavatar.experiments.fitting_runs as fitting_runs
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("something inside broke")
+
+    monkeypatch.setattr(fitting_runs, "synthetic_source", broken)
+    assert cli.main(["fit", "synthetic:tiny", "--out", str(tmp_path / "f2"), "--no-progress"]) == 1
+    line = _only_line(capsys.readouterr().err)
+    assert "unexpected RuntimeError: something inside broke" in line and "--debug" in line
+    with pytest.raises(RuntimeError):
+        cli.main(["fit", "synthetic:tiny", "--out", str(tmp_path / "f2"), "--no-progress", "--debug"])
+
+
+def test_absurd_image_size_and_yaml_errors_are_one_line(kit: Path, capsys: pytest.CaptureFixture):
+    assert cli.main(["fit-video", "kp.json", "--out", "o", "--image-size", "100000x100000"]) == 2
+    assert "at most 16384 pixels a side" in _only_line(capsys.readouterr().err)
+    (kit / "params" / "00_good.yaml").write_text("x: [1, 2\n")
+    assert cli.main(["run", "00_good", "--no-progress"]) == 2
+    assert "00_good.yaml" in _only_line(capsys.readouterr().err)
+    bad = kit / "bad_cluster.yaml"
+    bad.write_text("kind: slurm\njobs: [1\n")
+    assert cli.main(["reproduce", "--only", "00_good", "--scheduler", str(bad), "--no-progress"]) == 2
+    line = _only_line(capsys.readouterr().err)
+    assert "bad_cluster.yaml: not valid YAML at line" in line
+
+
+def test_a_cluster_file_whose_submit_command_is_missing_fails_at_once(tmp_path):
+    """Issue 31: a valid SLURM cluster file on a machine without sbatch printed tracebacks and
+    never exited (the cluster's shutdown hung). Now: one line naming the command, within 30 s."""
+    import shutil
+    import time
+
+    pytest.importorskip("dask_jobqueue")
+    path = os.pathsep.join([str(Path(sys.executable).parent), "/usr/bin", "/bin"])
+    if shutil.which("sbatch", path=path) or shutil.which("scancel", path=path):
+        pytest.skip("this machine has SLURM's commands")
+    cfg = tmp_path / "slurm.yaml"
+    cfg.write_text("kind: slurm\njobs: 2\ncores: 1\nprocesses: 1\nmemory: 1GB\nwalltime: '00:10:00'\n")
+    env = {**os.environ, "PATH": path, "DEXAVATAR_RESULTS": str(tmp_path / "results")}
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "dexavatar", "reproduce", "--only", "00_body_model", "--scheduler",
+                           str(cfg), "--no-progress"], capture_output=True, text=True, timeout=60, env=env,
+                          cwd=Path(cli.__file__).parents[1])
+    elapsed = time.perf_counter() - t0
+    assert elapsed < 30, elapsed
+    assert proc.returncode == 1, proc.stderr
+    line = _only_line(proc.stderr)
+    assert "`sbatch` is not on this machine's PATH" in line and "--scheduler local" in line
+    assert not (tmp_path / "results" / "00_body_model").exists()

@@ -302,8 +302,15 @@ def evaluate_command(pred_dir, gt_dir, out=None, model_path=None, dominant: str 
     """``dexavatar evaluate PRED_DIR GT_DIR``: print the pooled table as Markdown; with ``out``
     write ``evaluation.csv``, ``evaluation_per_sign.csv`` and ``metrics.json`` there.
 
-    Returns 0, or 2 after printing one ``error: ...`` line (stderr) for invalid input.
+    Returns 0, or 2 after printing one ``error: ...`` line (stderr) for invalid input (an ``out``
+    that is a file, or below one, is refused before anything is scored).
     """
+    if out is not None:
+        problem = _not_a_folder(Path(out))
+        if problem:
+            print(f"error: --out {out}: {problem}; pass a folder for evaluation.csv, evaluation_per_sign.csv and "
+                  "metrics.json", file=sys.stderr)
+            return 2
     try:
         result = evaluate_folders(pred_dir, gt_dir, model=model_path, dominant=dominant,
                                   allow_missing=allow_missing, allow_mixed=allow_mixed)
@@ -325,6 +332,17 @@ def evaluate_command(pred_dir, gt_dir, out=None, model_path=None, dominant: str 
         result.per_sign.to_csv(out / "evaluation_per_sign.csv")
         write_json(out / "metrics.json", result.to_dict())
     return 0
+
+
+def _not_a_folder(path: Path) -> str | None:
+    """Why ``path`` cannot be (or become) a folder: it, or the nearest existing folder above it,
+    is a file; None when it can."""
+    for p in (path, *path.parents):
+        if p.exists():
+            if p.is_dir():
+                return None
+            return "is a file" if p == path else f"{p} is a file, not a folder"
+    return None
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -26,13 +26,14 @@ from __future__ import annotations
 import atexit
 import contextlib
 import os
+import shutil
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from dexavatar.paths import positive_int_env, scoped_env
 
 __all__ = ["SCHEDULER_ENV", "scheduler_setting", "get_client", "close_client", "run_units", "describe",
-           "local_workers", "shared_scheduler", "jobqueue_spec"]
+           "local_workers", "shared_scheduler", "jobqueue_spec", "ClusterStartError"]
 
 #: environment variable naming the scheduler (``serial``, ``local``, an address or a cluster file)
 SCHEDULER_ENV = "DEXAVATAR_SCHEDULER"
@@ -40,6 +41,11 @@ SCHEDULER_ENV = "DEXAVATAR_SCHEDULER"
 CONNECT_TIMEOUT = 10
 
 _STATE: dict = {"client": None, "cluster": None, "setting": None}
+
+
+class ClusterStartError(ConnectionError):
+    """The scheduler could not be started (a LocalCluster without a network, a batch system whose
+    commands are missing); the message says what to run instead."""
 
 
 def local_workers() -> int:
@@ -81,8 +87,14 @@ def _start_local(workers: int | None = None, threads: int = 1):
 
     n = workers or local_workers()
     # worker processes read their thread counts at start: pin torch / BLAS to `threads`
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           env=_threads_env(threads), silence_logs=40)
+    try:
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                               env=_threads_env(threads), silence_logs=40)
+    except Exception as e:  # noqa: BLE001 - distributed raises RuntimeError, OSError, TimeoutError ...
+        raise ClusterStartError(
+            f"could not start a LocalCluster of {n} workers on this machine ({type(e).__name__}: {e}); run with "
+            "--scheduler serial (one unit after another in this process), or point --scheduler at a running "
+            "scheduler (tcp://HOST:PORT)") from e
     return cluster, Client(cluster)
 
 
@@ -92,11 +104,23 @@ def jobqueue_spec(path) -> tuple[type, dict, int]:
     import yaml
 
     path = Path(path)
-    spec = yaml.safe_load(path.read_text()) or {}
+    try:
+        spec = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        raise ValueError(f"{path}: not valid YAML{where} ({getattr(e, 'problem', None) or e}); fix the file, see "
+                         "params/cluster.example.yaml") from None
     if not isinstance(spec, dict):
         raise ValueError(f"{path}: expected a mapping (kind, jobs, cores, memory, ...); see params/cluster.example.yaml")
     kind = str(spec.pop("kind", "")).lower()
-    jobs = int(spec.pop("jobs", 1))
+    try:
+        jobs = int(spec.pop("jobs", 1))
+    except (TypeError, ValueError):
+        jobs = 0
+    if jobs < 1:
+        raise ValueError(f"{path}: 'jobs' must be a whole number >= 1 (the batch jobs to request); see "
+                         "params/cluster.example.yaml")
     classes = {"slurm": "SLURMCluster", "pbs": "PBSCluster", "sge": "SGECluster", "lsf": "LSFCluster"}
     if kind not in classes:
         raise ValueError(f"{path}: 'kind' must be one of {sorted(classes)} (the batch system), got {kind!r}; "
@@ -106,11 +130,32 @@ def jobqueue_spec(path) -> tuple[type, dict, int]:
     return getattr(dask_jobqueue, classes[kind]), spec, jobs
 
 
+def _check_batch_commands(cls, path: Path) -> None:
+    """Raise :class:`ClusterStartError` when the batch system's submit or cancel command of the
+    jobqueue class ``cls`` is not on PATH: every job submission would fail, and the cluster's
+    shutdown would wait on jobs it cannot cancel."""
+    job = getattr(cls, "job_cls", None)
+    for role in ("submit_command", "cancel_command"):
+        command = str(getattr(job, role, "") or "").split()
+        if command and shutil.which(command[0]) is None:
+            raise ClusterStartError(
+                f"{path}: a {cls.__name__} submits its workers with `{job.submit_command}` and cancels them with "
+                f"`{job.cancel_command}`, and `{command[0]}` is not on this machine's PATH; run on a login node of "
+                "that batch system, or use --scheduler local (this machine) or serial")
+
+
 def _start_jobqueue(path: Path):
     from distributed import Client
 
     cls, kwargs, jobs = jobqueue_spec(path)
-    cluster = cls(**kwargs)
+    _check_batch_commands(cls, path)  # before anything starts: nothing to wait for on shutdown
+    try:
+        cluster = cls(**kwargs)
+    except TypeError as e:  # an option the class does not take
+        raise ValueError(f"{path}: {e}; see params/cluster.example.yaml and https://jobqueue.dask.org") from None
+    except Exception as e:  # noqa: BLE001 - the scheduler could not start
+        raise ClusterStartError(f"{path}: could not start the {cls.__name__} scheduler ({type(e).__name__}: {e}); "
+                                "use --scheduler local or serial") from e
     cluster.scale(jobs=jobs)
     return cluster, Client(cluster)
 

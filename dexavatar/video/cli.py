@@ -13,7 +13,10 @@ from pathlib import Path
 
 # the command imports the video pipeline when it runs (as dexavatar.cli does: `--help` stays fast)
 
-__all__ = ["add_parser", "run", "parse_image_size"]
+__all__ = ["add_parser", "run", "parse_image_size", "MAX_IMAGE_SIDE"]
+
+#: the largest image side --image-size takes (16K video; a frame then is 0.75 GiB as RGB)
+MAX_IMAGE_SIDE = 16384
 
 
 def parse_image_size(text: str | None):
@@ -27,6 +30,9 @@ def parse_image_size(text: str | None):
         raise ValueError(f"--image-size expects WIDTHxHEIGHT in pixels, e.g. 640x480, got {text!r}") from None
     if w < 1 or h < 1:
         raise ValueError(f"--image-size expects positive sizes, got {text!r}")
+    if max(w, h) > MAX_IMAGE_SIDE:
+        raise ValueError(f"--image-size {text}: at most {MAX_IMAGE_SIDE} pixels a side (a {w}x{h} RGB frame alone "
+                         f"is {3 * w * h / 2 ** 30:.1f} GiB); give the size of the images the keypoints come from")
     return w, h
 
 
