@@ -292,8 +292,10 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-#: what marks a folder as an earlier ``dexavatar fit`` output (run.json, or sign folders with fit.json)
-_FIT_OUTPUT = ("run.json", "*/fit.json")
+#: what marks a folder as an earlier ``dexavatar fit`` output: sign folders with fit.json. Not
+#: run.json alone: a fit-video output and a notebook's results folder hold one too, and fit
+#: never deletes what it did not write.
+_FIT_OUTPUT = ("*/fit.json",)
 
 
 def _read_sign_frames(sign_dir: Path, obs):

@@ -252,6 +252,14 @@ def test_fit_video_never_replaces_other_kit_outputs(tmp_path, capsys):
             err = capsys.readouterr().err.strip().splitlines()
             assert len(err) == 1 and "never merged into or deleted" in err[0]
         assert sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*")) == before
+    # and the other way round: fit never replaces a fit-video output (run.json, report.json, fit.json)
+    video_out = tmp_path / "video_fit"
+    video_out.mkdir()
+    for name in ("run.json", "report.json", "fit.json", "params.npz"):
+        (video_out / name).write_text("{}")
+    assert main(["fit", "synthetic:tiny", "--out", str(video_out), "--overwrite", "--method", "init_only",
+                 "--no-progress"]) == 2
+    assert "no */fit.json" in capsys.readouterr().err and len(list(video_out.iterdir())) == 4
 
 
 def _mmpose_file(path, frames=3, far=None):
