@@ -264,3 +264,20 @@ def test_a_cluster_file_whose_submit_command_is_missing_fails_at_once(tmp_path):
     line = _only_line(proc.stderr)
     assert "`sbatch` is not on this machine's PATH" in line and "--scheduler local" in line
     assert not (tmp_path / "results" / "00_body_model").exists()
+
+
+def test_a_cluster_that_cannot_start_is_one_line(tmp_path, monkeypatch, capsys):
+    """Issue 31: a LocalCluster without a loopback network raised a RuntimeError traceback."""
+    distributed = pytest.importorskip("distributed")
+
+    def no_network(*args, **kwargs):
+        raise RuntimeError("Cluster failed to start: no loopback interface")
+
+    monkeypatch.setattr(distributed, "LocalCluster", no_network)
+    monkeypatch.setenv("DEXAVATAR_WORKERS", "2")
+    out = tmp_path / "fits"
+    assert cli.main(["fit", "synthetic:tiny", "--out", str(out), "--method", "init_only", "--scheduler", "local",
+                     "--chunk-signs", "1", "--no-progress"]) == 1
+    line = _only_line(capsys.readouterr().err)
+    assert "could not start a LocalCluster of 2 workers" in line and "--scheduler serial" in line
+    assert not out.exists()
