@@ -247,7 +247,10 @@ def test_a_cluster_file_whose_submit_command_is_missing_fails_at_once(tmp_path):
     import shutil
     import time
 
-    pytest.importorskip("dask_jobqueue")
+    import importlib.util
+
+    if importlib.util.find_spec("dask_jobqueue") is None:  # not imported here: it takes over Ctrl-C
+        pytest.skip("dask_jobqueue is not installed")
     path = os.pathsep.join([str(Path(sys.executable).parent), "/usr/bin", "/bin"])
     if shutil.which("sbatch", path=path) or shutil.which("scancel", path=path):
         pytest.skip("this machine has SLURM's commands")
@@ -281,3 +284,36 @@ def test_a_cluster_that_cannot_start_is_one_line(tmp_path, monkeypatch, capsys):
     line = _only_line(capsys.readouterr().err)
     assert "could not start a LocalCluster of 2 workers" in line and "--scheduler serial" in line
     assert not out.exists()
+
+
+def test_ctrl_c_prints_only_the_kits_line(kit: Path, capfd: pytest.CaptureFixture):
+    """Issue 31: Ctrl-C kept the results and exited 130, but the kernel's shutdown errors
+    (ZMQError tracebacks) came before the kit's line. The kernel's own stderr is now relayed
+    after a run, and dropped after an interrupt."""
+    import _thread
+    import threading
+
+    make_notebook(kit / "notebooks" / "03_slow.ipynb", ["import time\nfor _ in range(120):\n    time.sleep(0.5)\n"])
+    timer = threading.Timer(10.0, _thread.interrupt_main)
+    timer.start()
+    try:
+        code = cli.main(["run", "03_slow", "--no-progress"])
+    finally:
+        timer.cancel()
+    err = capfd.readouterr().err
+    assert code == 130
+    line = _only_line(err)
+    assert "interrupted" in line and "ZMQError" not in err
+
+
+def test_importing_dask_jobqueue_leaves_ctrl_c_alone():
+    """dask_jobqueue replaces the SIGINT handler on import with one that calls sys.exit(): Ctrl-C
+    in a run on a jobqueue cluster would then exit 0. The kit imports it keeping the handler."""
+    import signal
+
+    from dexavatar.experiments.cluster import jobqueue_spec
+
+    pytest.importorskip("yaml")
+    before = signal.getsignal(signal.SIGINT)
+    cls, _, _ = jobqueue_spec(Path(cli.__file__).parents[1] / "params" / "cluster.example.yaml")
+    assert cls.__name__ == "SLURMCluster" and signal.getsignal(signal.SIGINT) is before

@@ -125,9 +125,23 @@ def jobqueue_spec(path) -> tuple[type, dict, int]:
     if kind not in classes:
         raise ValueError(f"{path}: 'kind' must be one of {sorted(classes)} (the batch system), got {kind!r}; "
                          f"see params/cluster.example.yaml")
+    dask_jobqueue = _import_jobqueue()
+    return getattr(dask_jobqueue, classes[kind]), spec, jobs
+
+
+def _import_jobqueue():
+    """``dask_jobqueue``, imported without its side effect on Ctrl-C: importing it replaces the
+    SIGINT handler with one that calls ``sys.exit()`` (exit code 0, no KeyboardInterrupt), so the
+    handler it found is put back."""
+    import signal
+
+    previous = signal.getsignal(signal.SIGINT)
     import dask_jobqueue
 
-    return getattr(dask_jobqueue, classes[kind]), spec, jobs
+    if previous is not None and signal.getsignal(signal.SIGINT) is not previous:
+        with contextlib.suppress(ValueError):  # only the main thread may set handlers
+            signal.signal(signal.SIGINT, previous)
+    return dask_jobqueue
 
 
 def _check_batch_commands(cls, path: Path) -> None:

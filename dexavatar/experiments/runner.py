@@ -107,6 +107,18 @@ class CurrentInterpreterKernelManager(AsyncKernelManager):
             self.transport = "ipc"
             self.ip = ipc
 
+    #: where the kernel process's own stderr goes (ipykernel's log lines; what a cell prints goes
+    #: to the notebook): a file :func:`_execute` relays once the run is over and drops when the
+    #: run was interrupted (the kernel's shutdown errors, ZMQError and the like, are noise then).
+    #: None: inherited from this process.
+    stderr_log: str | None = None
+
+    async def start_kernel(self, **kw: Any):  # type: ignore[override]
+        if self.stderr_log is None or "stderr" in kw:
+            return await super().start_kernel(**kw)
+        with open(self.stderr_log, "ab") as fh:  # the kernel keeps its own copy of the descriptor
+            return await super().start_kernel(stderr=fh, **kw)
+
     @property
     def kernel_spec(self):  # type: ignore[override]
         spec = super().kernel_spec
@@ -336,6 +348,24 @@ class _RunFailed(Exception):
     """The notebook failed: leave the staging folder as results/NAME.failed, keep results/NAME."""
 
 
+def _relay_kernel_log(path: str, show: bool) -> None:
+    """Pass on what the kernel process wrote to its stderr (``show``; to this process's stderr
+    descriptor, where the kernel's own writes went before) and remove the file."""
+    try:
+        if show:
+            data = Path(path).read_bytes()
+            if data:
+                sys.stderr.flush()
+                os.write(2, data)
+    except OSError:
+        pass
+    finally:
+        try:
+            os.unlink(path)
+        except OSError:
+            pass
+
+
 def _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, profile, overrides, kernel,
              progress, timeout, start_timeout, outcome) -> None:
     """Run the notebook into the staging folder ``stage``; fills ``outcome`` (status, error, ...).
@@ -384,6 +414,10 @@ def _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, pro
     write_json(prov_path, provenance)
 
     status, error, failed_cell, exc_to_raise = "ok", None, None, None
+    log_fd, kernel_log = tempfile.mkstemp(prefix="dexavatar-kernel-", suffix=".log")
+    os.close(log_fd)
+    manager = type("CurrentInterpreterKernelManager", (CurrentInterpreterKernelManager,), {"stderr_log": kernel_log})
+    interrupted = False
     start = time.perf_counter()
     saved_env = {k: os.environ.get(k) for k in _THREAD_VARS}
     os.environ.update({k: str(threads) for k in _THREAD_VARS})  # the kernel inherits them
@@ -400,12 +434,13 @@ def _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, pro
             start_timeout=start_timeout,
             execution_timeout=timeout,
             cwd=str(paths.REPO_ROOT),
-            kernel_manager_class=CurrentInterpreterKernelManager,
+            kernel_manager_class=manager,
         )
     except PapermillExecutionError as exc:
         status, failed_cell, exc_to_raise = "failed", exc.exec_count, exc
         error = f"{exc.ename}: {exc.evalue}" if exc.evalue else str(exc.ename)
     except KeyboardInterrupt:
+        interrupted = True
         provenance.update(status="interrupted", error="KeyboardInterrupt", end_time=now_iso(),
                           results_dir=str(failed_dir), executed_notebook=final(executed, False), html=None,
                           duration_s=round(time.perf_counter() - start, 3))  # fmt: skip
@@ -421,6 +456,7 @@ def _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, pro
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+        _relay_kernel_log(kernel_log, show=not interrupted)
     duration = time.perf_counter() - start
 
     ok = status == "ok"
