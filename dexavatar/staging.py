@@ -190,8 +190,8 @@ def check_target(target, overwrite: bool, what: str = "output folder", recognise
         return
     if not any(any(target.glob(pattern)) for pattern in recognise):
         raise OutputExistsError(
-            f"{what} {target} already holds files that are not a DexAvatar run's outputs (no {MARKER}); "
-            "choose a new or empty folder (it is never merged into or deleted)"
+            f"{what} {target} already holds files that are not a DexAvatar run's outputs of this kind (no "
+            f"{' or '.join(recognise)}); choose a new or empty folder (it is never merged into or deleted)"
         )
     if not overwrite:
         raise OutputExistsError(
@@ -235,9 +235,15 @@ def staged_output(
                     os.rename(stage, failed)
             shutil.rmtree(stage, ignore_errors=True)
             raise
-        marker = {"run_id": run_id, "kind": kind, "files": file_hashes(stage, exclude=(MARKER,))}
-        atomic_write(stage / MARKER, json.dumps(marker, indent=1) + "\n")  # plain strings; io.jsonio is a layer above
-        normalize_modes(stage)
+        try:  # a full disk can strike here too: no staging folder is left behind then either
+            marker = {"run_id": run_id, "kind": kind, "files": file_hashes(stage, exclude=(MARKER,))}
+            atomic_write(
+                stage / MARKER, json.dumps(marker, indent=1) + "\n"
+            )  # plain strings; io.jsonio is a layer above
+            normalize_modes(stage)
+        except BaseException:
+            shutil.rmtree(stage, ignore_errors=True)
+            raise
         _swap(stage, target)
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import types
@@ -127,3 +128,191 @@ def test_python_m_dexavatar():
     assert done.returncode == 0 and "reproduce" in done.stdout and "build-model" in done.stdout
     done = subprocess.run([sys.executable, "-m", "dexavatar", "run"], capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "Traceback" not in done.stderr
+
+
+def test_counts_and_declared_ranges_are_checked_before_anything_runs(kit: Path, capsys: pytest.CaptureFixture):
+    """Issue 31: --chunk-signs 0 / -1 were taken silently, and --set turntable_views=-3 passed
+    the type check and failed 29 s later inside a cell. A parameter's comment may declare its
+    range ([>= 1], [lo, hi], ...), checked with the types before a kernel starts."""
+    for bad in ("0", "-1", "two"):
+        assert cli.main(["fit", "synthetic:tiny", "--out", str(kit / "fits"), "--chunk-signs", bad]) == 2
+        line = _one_error_line(capsys.readouterr().err)
+        assert "--chunk-signs" in line and ">= 1" in line
+    assert not (kit / "fits").exists()
+    make_notebook(kit / "notebooks" / "02_ranged.ipynb", [RECORD_CELL])
+    nb = nbformat.read(str(kit / "notebooks" / "02_ranged.ipynb"), as_version=4)
+    nb.cells[0].source = ('x: int = 1  # the input value [1, ...]\nr: float = 0.5  # a share [0, 1]\n'
+                          'g: float = 1.0  # a gain [> 0]\n'
+                          'results_dir: str = "results/tiny"  # where outputs go\n')
+    nbformat.write(nb, str(kit / "notebooks" / "02_ranged.ipynb"))
+    for item, words in (("x=-3", "'x' (from --set) must be >= 1"), ("x=0", "must be >= 1"),
+                        ("r=1.5", "'r' (from --set) must be <= 1"), ("r=-0.1", "must be >= 0"),
+                        ("g=0", "'g' (from --set) must be > 0")):
+        assert cli.main(["run", "02_ranged", "--set", item, "--no-progress"]) == 2
+        line = _one_error_line(capsys.readouterr().err)
+        assert words in line, line
+    (kit / "params" / "02_ranged.yaml").write_text("x: 0\n")
+    assert cli.main(["run", "02_ranged", "--no-progress"]) == 2
+    assert "02_ranged.yaml) must be >= 1" in _one_error_line(capsys.readouterr().err)
+    assert not (kit / "results" / "02_ranged").exists()  # refused before a kernel started
+    (kit / "params" / "02_ranged.yaml").write_text("x: 1\n")
+    assert cli.main(["run", "02_ranged", "--set", "x=2", "r=1", "g=0.1", "--no-progress"]) == 0
+
+
+def test_shipped_notebooks_declare_their_count_ranges():
+    from dexavatar.experiments.params import declared_range, notebook_parameters
+
+    for name, key in (("00_body_model", "turntable_views"), ("05_fit_sign", "turntable_views"),
+                      ("11_fit_your_video", "stride")):
+        spec = notebook_parameters(paths.notebooks_dir() / f"{name}.ipynb")[key]
+        (op, limit, text), = declared_range(spec.help)
+        assert text == ">= 1" and not op(-3, limit) and op(spec.default, limit)
+
+
+# ---------------------------------------------------------------- one clear line for every failure
+def _only_line(err: str) -> str:
+    lines = [line for line in err.strip().splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error:") and "Traceback" not in err, err
+    return lines[0]
+
+
+def test_a_full_disk_is_one_line_and_leaves_nothing(tmp_path, monkeypatch, capsys):
+    """Issue 31: a full disk in fit printed an OSError traceback (errno 28)."""
+    import errno
+
+    import numpy as np
+
+    import dexavatar.staging as staging
+
+    out = tmp_path / "fits"
+    argv = ["fit", "synthetic:tiny", "--out", str(out), "--method", "init_only", "--signs", "E000_base_K",
+            "--no-progress"]
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    for where, name in ((np, "savez_compressed"), (staging, "atomic_write")):  # a sign's params, the run's marker
+        with monkeypatch.context() as mp:
+            mp.setattr(where, name, full)
+            assert cli.main(argv) == 1
+        line = _only_line(capsys.readouterr().err)
+        assert "no space left on the device" in line and "fits" in line and "free some space" in line
+        assert not out.exists() and [p.name for p in tmp_path.iterdir()] == [".fits.lock"]
+    with monkeypatch.context() as mp:  # --debug: the traceback instead
+        mp.setattr(np, "savez_compressed", full)
+        with pytest.raises(OSError):
+            cli.main(["--debug", *argv])
+
+
+def test_file_as_folder_and_unexpected_errors_are_one_line(tmp_path, monkeypatch, capsys):
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    assert cli.main(["fit", "synthetic:tiny", "--out", str(blocker / "sub"), "--method", "init_only",
+                     "--signs", "E000_base_K", "--no-progress"]) == 2
+    assert "a file stands where a folder is expected" in _only_line(capsys.readouterr().err)
+    # evaluate --out naming a file: refused before anything is scored (the inputs are not even read)
+    assert cli.main(["evaluate", str(tmp_path / "pred"), str(tmp_path / "gt"), "--out", str(blocker)]) == 2
+    assert "is a file" in _only_line(capsys.readouterr().err)
+    assert cli.main(["evaluate", str(tmp_path / "pred"), str(tmp_path / "gt"), "--out", str(blocker / "x")]) == 2
+    assert "is a file, not a folder" in _only_line(capsys.readouterr().err)
+    import dexavatar.experiments.fitting_runs as fitting_runs
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("something inside broke")
+
+    monkeypatch.setattr(fitting_runs, "synthetic_source", broken)
+    assert cli.main(["fit", "synthetic:tiny", "--out", str(tmp_path / "f2"), "--no-progress"]) == 1
+    line = _only_line(capsys.readouterr().err)
+    assert "unexpected RuntimeError: something inside broke" in line and "--debug" in line
+    with pytest.raises(RuntimeError):
+        cli.main(["fit", "synthetic:tiny", "--out", str(tmp_path / "f2"), "--no-progress", "--debug"])
+
+
+def test_absurd_image_size_and_yaml_errors_are_one_line(kit: Path, capsys: pytest.CaptureFixture):
+    assert cli.main(["fit-video", "kp.json", "--out", "o", "--image-size", "100000x100000"]) == 2
+    assert "at most 16384 pixels a side" in _only_line(capsys.readouterr().err)
+    (kit / "params" / "00_good.yaml").write_text("x: [1, 2\n")
+    assert cli.main(["run", "00_good", "--no-progress"]) == 2
+    assert "00_good.yaml" in _only_line(capsys.readouterr().err)
+    bad = kit / "bad_cluster.yaml"
+    bad.write_text("kind: slurm\njobs: [1\n")
+    assert cli.main(["reproduce", "--only", "00_good", "--scheduler", str(bad), "--no-progress"]) == 2
+    line = _only_line(capsys.readouterr().err)
+    assert "bad_cluster.yaml: not valid YAML at line" in line
+
+
+def test_a_cluster_file_whose_submit_command_is_missing_fails_at_once(tmp_path):
+    """Issue 31: a valid SLURM cluster file on a machine without sbatch printed tracebacks and
+    never exited (the cluster's shutdown hung). Now: one line naming the command, within 30 s."""
+    import importlib.util
+    import shutil
+    import time
+
+    if importlib.util.find_spec("dask_jobqueue") is None:  # not imported here: it takes over Ctrl-C
+        pytest.skip("dask_jobqueue is not installed")
+    path = os.pathsep.join([str(Path(sys.executable).parent), "/usr/bin", "/bin"])
+    if shutil.which("sbatch", path=path) or shutil.which("scancel", path=path):
+        pytest.skip("this machine has SLURM's commands")
+    cfg = tmp_path / "slurm.yaml"
+    cfg.write_text("kind: slurm\njobs: 2\ncores: 1\nprocesses: 1\nmemory: 1GB\nwalltime: '00:10:00'\n")
+    env = {**os.environ, "PATH": path, "DEXAVATAR_RESULTS": str(tmp_path / "results")}
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "dexavatar", "reproduce", "--only", "00_body_model", "--scheduler",
+                           str(cfg), "--no-progress"], capture_output=True, text=True, timeout=60, env=env,
+                          cwd=Path(cli.__file__).parents[1])
+    elapsed = time.perf_counter() - t0
+    assert elapsed < 30, elapsed
+    assert proc.returncode == 1, proc.stderr
+    line = _only_line(proc.stderr)
+    assert "`sbatch` is not on this machine's PATH" in line and "--scheduler local" in line
+    assert not (tmp_path / "results" / "00_body_model").exists()
+
+
+def test_a_cluster_that_cannot_start_is_one_line(tmp_path, monkeypatch, capsys):
+    """Issue 31: a LocalCluster without a loopback network raised a RuntimeError traceback."""
+    distributed = pytest.importorskip("distributed")
+
+    def no_network(*args, **kwargs):
+        raise RuntimeError("Cluster failed to start: no loopback interface")
+
+    monkeypatch.setattr(distributed, "LocalCluster", no_network)
+    monkeypatch.setenv("DEXAVATAR_WORKERS", "2")
+    out = tmp_path / "fits"
+    assert cli.main(["fit", "synthetic:tiny", "--out", str(out), "--method", "init_only", "--scheduler", "local",
+                     "--chunk-signs", "1", "--no-progress"]) == 1
+    line = _only_line(capsys.readouterr().err)
+    assert "could not start a LocalCluster of 2 workers" in line and "--scheduler serial" in line
+    assert not out.exists()
+
+
+def test_ctrl_c_prints_only_the_kits_line(kit: Path, capfd: pytest.CaptureFixture):
+    """Issue 31: Ctrl-C kept the results and exited 130, but the kernel's shutdown errors
+    (ZMQError tracebacks) came before the kit's line. The kernel's own stderr is now relayed
+    after a run, and dropped after an interrupt."""
+    import _thread
+    import threading
+
+    make_notebook(kit / "notebooks" / "03_slow.ipynb", ["import time\nfor _ in range(120):\n    time.sleep(0.5)\n"])
+    timer = threading.Timer(10.0, _thread.interrupt_main)
+    timer.start()
+    try:
+        code = cli.main(["run", "03_slow", "--no-progress"])
+    finally:
+        timer.cancel()
+    err = capfd.readouterr().err
+    assert code == 130
+    line = _only_line(err)
+    assert "interrupted" in line and "ZMQError" not in err
+
+
+def test_importing_dask_jobqueue_leaves_ctrl_c_alone():
+    """dask_jobqueue replaces the SIGINT handler on import with one that calls sys.exit(): Ctrl-C
+    in a run on a jobqueue cluster would then exit 0. The kit imports it keeping the handler."""
+    import signal
+
+    from dexavatar.experiments.cluster import jobqueue_spec
+
+    pytest.importorskip("yaml")
+    before = signal.getsignal(signal.SIGINT)
+    cls, _, _ = jobqueue_spec(Path(cli.__file__).parents[1] / "params" / "cluster.example.yaml")
+    assert cls.__name__ == "SLURMCluster" and signal.getsignal(signal.SIGINT) is before

@@ -213,7 +213,10 @@ def test_two_runs_into_one_folder_leave_only_the_second(env, clip, body_model, t
     kw = dict(body_model=body_model, priors=env["priors"], progress=False, method_overrides={"lbfgs": {"iterations": 1}})
     fit_video(clip[0], out=out, max_frames=4, videos=False, **kw)
     assert len(list((out / "meshes").glob("*.obj"))) == 4 and (out / "avatar.glb").is_file()
-    second = fit_video(clip[0], out=out, max_frames=1, export=False, videos=False, **kw)
+    with pytest.raises(ValueError, match="earlier run; pass --overwrite"):  # its own output: only with overwrite
+        fit_video(clip[0], out=out, max_frames=1, export=False, videos=False, **kw)
+    assert len(list((out / "meshes").glob("*.obj"))) == 4
+    second = fit_video(clip[0], out=out, max_frames=1, export=False, videos=False, overwrite=True, **kw)
     assert not (out / "meshes").exists() and not (out / "avatar.glb").exists()
     with np.load(out / "params.npz") as z:
         assert z["body_pose"].shape[0] == 1
@@ -228,3 +231,74 @@ def test_two_runs_into_one_folder_leave_only_the_second(env, clip, body_model, t
     with pytest.raises(ValueError, match="not a DexAvatar run"):  # a folder of other files: refused, untouched
         fit_video(clip[0], out=mine, max_frames=1, export=False, videos=False, **kw)
     assert (mine / "notes.txt").read_text() == "keep"
+
+
+def test_fit_video_never_replaces_other_kit_outputs(tmp_path, capsys):
+    """Issue 31: fit-video replaced any folder holding a run.json, so fitting a video into a
+    `fit` output deleted its sign folders, and into a notebook's results folder its notebook.
+    Refused (before anything is read) with the message `fit` gives, with or without --overwrite."""
+    from dexavatar.cli import main
+    from dexavatar.video.fit_video import fit_video
+
+    fit_out = tmp_path / "fits"
+    (fit_out / "A01").mkdir(parents=True)
+    (fit_out / "run.json").write_text('{"run_id": "x", "kind": "fit", "files": {}}')
+    (fit_out / "A01" / "fit.json").write_text("{}")
+    results = tmp_path / "results" / "05_table1"
+    results.mkdir(parents=True)
+    (results / "run.json").write_text('{"run_id": "y", "kind": "run", "files": {}}')
+    (results / "05_table1.ipynb").write_text("{}")
+    for folder in (fit_out, results):
+        before = sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*"))
+        for overwrite in (False, True):
+            with pytest.raises(ValueError, match="not a DexAvatar run's outputs of this kind .no report.json."):
+                fit_video(tmp_path / "clip.mp4", out=folder, overwrite=overwrite, progress=False)
+            argv = ["fit-video", str(tmp_path / "clip.mp4"), "--out", str(folder)] + (["--overwrite"] if overwrite else [])
+            assert main(argv) == 2
+            err = capsys.readouterr().err.strip().splitlines()
+            assert len(err) == 1 and "never merged into or deleted" in err[0]
+        assert sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*")) == before
+    # and the other way round: fit never replaces a fit-video output (run.json, report.json, fit.json)
+    video_out = tmp_path / "video_fit"
+    video_out.mkdir()
+    for name in ("run.json", "report.json", "fit.json", "params.npz"):
+        (video_out / name).write_text("{}")
+    assert main(["fit", "synthetic:tiny", "--out", str(video_out), "--overwrite", "--method", "init_only",
+                 "--no-progress"]) == 2
+    assert "no */fit.json" in capsys.readouterr().err and len(list(video_out.iterdir())) == 4
+
+
+def _mmpose_file(path, frames=3, far=None):
+    """An MMPose --save-predictions file of a plausible upper body in a 640x480 image; ``far``:
+    indices of points put at (10^6, 10^6) px in every frame."""
+    rng = np.random.default_rng(0)
+    entries = []
+    for t in range(frames):
+        xy = np.column_stack([rng.uniform(200, 440, 133), rng.uniform(100, 400, 133)])
+        if far is not None:
+            xy[far] = 1e6
+        entries.append({"frame_id": t, "instances": [{"keypoints": xy.tolist(), "keypoint_scores": [0.9] * 133,
+                                                      "bbox": [[0, 0, 640, 480]], "bbox_score": 1.0}]})
+    path.write_text(json.dumps(entries))
+    return path
+
+
+def test_fit_video_checks_keypoint_ranges_as_fit_does(tmp_path, capsys):
+    """Issue 31: fit-video fitted keypoints at 10^6 px (two points, or all of them), wrote every
+    output and exited 0; fit refuses the same input. The same check (check_keypoint_range) and
+    the same --offimage-keypoints choice now apply to fit-video's inputs."""
+    from dexavatar.cli import main
+    from dexavatar.video.inputs import load_video_input
+
+    for far in ([9, 10], slice(None)):
+        f = _mmpose_file(tmp_path / "kp.json", far=far)
+        out = tmp_path / "out"
+        assert main(["fit-video", str(f), "--out", str(out), "--image-size", "640x480", "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "far outside the 640x480 image in 3 frame(s)" in err[0], err
+        assert "--offimage-keypoints drop" in err[0] and not out.exists()
+    f = _mmpose_file(tmp_path / "kp.json", far=[9, 10])
+    inp = load_video_input(f, image_size=(640, 480), offimage_keypoints="drop")
+    assert inp["offimage_frames"] == [0, 1, 2]
+    assert (inp["keypoints"].conf[:, [9, 10]] == 0).all() and (inp["keypoints"].conf[:, :9] > 0).all()
+    assert load_video_input(_mmpose_file(tmp_path / "ok.json"), image_size=(640, 480))["offimage_frames"] == []

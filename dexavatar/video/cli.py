@@ -13,7 +13,10 @@ from pathlib import Path
 
 # the command imports the video pipeline when it runs (as dexavatar.cli does: `--help` stays fast)
 
-__all__ = ["add_parser", "run", "parse_image_size"]
+__all__ = ["add_parser", "run", "parse_image_size", "MAX_IMAGE_SIDE"]
+
+#: the largest image side --image-size takes (16K video; a frame then is 0.75 GiB as RGB)
+MAX_IMAGE_SIDE = 16384
 
 
 def parse_image_size(text: str | None):
@@ -27,6 +30,9 @@ def parse_image_size(text: str | None):
         raise ValueError(f"--image-size expects WIDTHxHEIGHT in pixels, e.g. 640x480, got {text!r}") from None
     if w < 1 or h < 1:
         raise ValueError(f"--image-size expects positive sizes, got {text!r}")
+    if max(w, h) > MAX_IMAGE_SIDE:
+        raise ValueError(f"--image-size {text}: at most {MAX_IMAGE_SIDE} pixels a side (a {w}x{h} RGB frame alone "
+                         f"is {3 * w * h / 2 ** 30:.1f} GiB); give the size of the images the keypoints come from")
     return w, h
 
 
@@ -42,6 +48,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         "of frames, .pose file, MMPose .json, an OpenPose *_keypoints.json, or a folder of "
                         "Sapiens / OpenPose keypoint JSON files")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (written only when the fit succeeded)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier fit-video output in --out whole (without it a used --out is refused; "
+                        "a folder that is not a fit-video output never is)")
     p.add_argument("--method", default="dexavatar", help="preset in params/methods or a YAML path (default: dexavatar)")
     p.add_argument("--max-frames", type=int, metavar="N", help="fit at most N frames (after --stride)")
     p.add_argument("--stride", type=int, default=1, metavar="K", help="keep every K-th frame (default 1)")
@@ -59,6 +68,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--keypoints", metavar="FILE",
                    help="keypoints for VIDEO's frames instead of MediaPipe, e.g. the OpenPose *_keypoints.json "
                         "of one image (BODY25 + hands + face)")
+    p.add_argument("--offimage-keypoints", default="error", choices=["error", "drop"],
+                   help="keypoints far outside the image: fail naming the frame (default), or give them "
+                        "confidence 0 (as dexavatar fit)")
     p.add_argument("--no-hand-fallback", action="store_true",
                    help="do not look for the hands Holistic misses with MediaPipe Hands (frame and wrist crop) "
                         "nor bridge short gaps")
@@ -117,7 +129,9 @@ def run(args: argparse.Namespace) -> int:
                     hand_fallback=not getattr(args, "no_hand_fallback", False),
                     fit_shape=getattr(args, "fit_shape", None), whole_body=getattr(args, "whole_body", "auto"),
                     schedule=getattr(args, "schedule", None), window=getattr(args, "window", None),
-                    shipped_priors=not getattr(args, "no_shipped_priors", False))
+                    shipped_priors=not getattr(args, "no_shipped_priors", False),
+                    overwrite=bool(getattr(args, "overwrite", False)),
+                    offimage_keypoints=getattr(args, "offimage_keypoints", "error"))
     r = fit.report
     spf, rep = r["seconds_per_frame"], r["reprojection_px"]
     print(f"{fit.name}: {r['frames']} frames ({r['image_size'][0]}x{r['image_size'][1]}, {r['fps']:.1f} fps), "

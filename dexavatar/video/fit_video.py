@@ -358,17 +358,20 @@ def _nan_none(x):
 
 
 # ------------------------------------------------------------------------------------ outputs
-#: what marks a folder as an earlier fit-video output (replaced whole by the next run)
-_VIDEO_OUTPUT = ("run.json", "report.json")
+#: what marks a folder as an earlier fit-video output (replaced whole by the next run with
+#: ``overwrite``): its report.json. Not run.json alone: every fit output and notebook results
+#: folder holds one, and fit-video never deletes what it did not write.
+_VIDEO_OUTPUT = ("report.json",)
 
 
-def _check_out(out) -> Path | None:
-    """``out`` as a Path (None stays None), refused early when it is a file or a folder holding
-    files that are not an earlier fit-video run (:func:`dexavatar.staging.check_target`)."""
+def _check_out(out, overwrite: bool = False) -> Path | None:
+    """``out`` as a Path (None stays None), refused early when it is a file, a folder holding
+    files that are not an earlier fit-video run, or (without ``overwrite``) an earlier fit-video
+    run (:func:`dexavatar.staging.check_target`)."""
     if out is None:
         return None
     out = Path(out).expanduser()
-    check_target(out, True, "--out", recognise=_VIDEO_OUTPUT)
+    check_target(out, overwrite, "--out", recognise=_VIDEO_OUTPUT)
     return out
 
 
@@ -417,7 +420,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
               orientation_sigma_deg: dict | None = None, hip_conf: float = 0.6, keypoints=None,
               hand_fallback: bool = True, fit_shape: bool | None = None,
               bad_fit_share: float = BAD_FIT_SHARE, whole_body: str | bool | None = "auto",
-              schedule: str | None = None, window: int | None = None, shipped_priors: bool = True) -> VideoFit:
+              schedule: str | None = None, window: int | None = None, shipped_priors: bool = True,
+              overwrite: bool = False, offimage_keypoints: str = "error") -> VideoFit:
     """Fit SMPL-X to a video (or its keypoints) on a CPU; see the module doc for the steps.
 
     Parameters
@@ -503,6 +507,12 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         True (default): a prior missing from ``results/checkpoints`` (or trained with a weaker
         budget than ``train_if_missing``) is taken from the checkpoints shipped with the kit
         (:mod:`dexavatar.priors.ready`) instead of being trained; False: trained.
+    overwrite : bool
+        Replace an earlier fit-video output in ``out`` (one with report.json) whole; without it a
+        used ``out`` is refused. Any other folder (a ``fit`` output, a notebook's results) never is.
+    offimage_keypoints : ``"error"`` (default) or ``"drop"``
+        Keypoints far outside the image, as ``dexavatar fit --offimage-keypoints``: fail naming
+        the frame, or give them confidence 0 (:func:`load_video_input`).
 
     Returns
     -------
@@ -534,7 +544,7 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         Missing or unreadable input, no person in any frame, mediapipe not installed,
         rendering unavailable with ``videos=True``, an unknown method; nothing is written then.
     """
-    out = _check_out(out)
+    out = _check_out(out, overwrite)
     if videos and out is not None:
         if not rendering_available():
             raise ValueError("rendering the overlay videos needs off-screen OpenGL (OSMesa), which is not "
@@ -551,7 +561,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
                                                       "free": [k for k in method.free if k != "global_orient"]})
     t_start = time.perf_counter()
     inp = load_video_input(source, max_frames=max_frames, stride=stride, image_size=image_size, fps=fps,
-                           progress=progress, keypoints=keypoints, hand_fallback=hand_fallback)
+                           progress=progress, keypoints=keypoints, hand_fallback=hand_fallback,
+                           offimage_keypoints=offimage_keypoints)
     kp, offimage = weaken_offimage(inp["keypoints"])
     T = kp.num_frames
     person = (kp.conf > _MIN_CONF).any(axis=1)
@@ -599,6 +610,11 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     flagged = {int(t): f for t, f in result.flagged_frames().items()}
     for t in far["frames"]:
         flagged[t] = sorted(set(flagged.get(t, [])) | {"hand_far_from_detection"})
+    row_of = {int(f): t for t, f in enumerate(kp.frame_ids)}
+    for f in inp.get("offimage_frames") or []:  # points far off the image, dropped (--offimage-keypoints drop)
+        t = row_of.get(int(f))
+        if t is not None:
+            flagged[t] = sorted(set(flagged.get(t, [])) | {"offimage_keypoints"})
     counts: dict[str, int] = {}
     for f in flagged.values():
         for x in f:
@@ -609,8 +625,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
                      "window": int(method.window) if method.temporal and method.schedule == "sequence" else None,
                      "iterations": int(method.lbfgs["iterations"])},
         "image_size": list(kp.image_size), "one_handed": one_handed, "threads": torch.get_num_threads(),
-        "offimage_keypoints": {"points": int(offimage.sum()), "frames": int((offimage > 0).sum()),
-                               "conf_scale": OFFIMAGE_CONF_SCALE, "margin": OFFIMAGE_MARGIN},
+        "outside_image": {"points": int(offimage.sum()), "frames": int((offimage > 0).sum()),
+                          "conf_scale": OFFIMAGE_CONF_SCALE, "margin": OFFIMAGE_MARGIN},
         "seconds": {"read": round(inp["seconds_read"], 3), "detect": round(inp["seconds_detect"], 3),
                     "init": round(t_fit - t_init, 3), "fit": round(seconds_fit, 3)},
         "seconds_per_frame": {"detection": round(inp["seconds_detect"] / T, 4),
@@ -643,7 +659,7 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
 
     # built in a staging folder beside out, swapped in whole on success (an earlier run's files
     # never survive beside the new ones); out is untouched when anything fails
-    with staged_output(out, overwrite=True, what="--out", kind="fit-video", recognise=_VIDEO_OUTPUT) as staging:
+    with staged_output(out, overwrite=overwrite, what="--out", kind="fit-video", recognise=_VIDEO_OUTPUT) as staging:
         t_out = time.perf_counter()
         files = _write_outputs(fit, staging, body_model, export, videos, progress)
         report["seconds"]["outputs"] = round(time.perf_counter() - t_out, 3)
