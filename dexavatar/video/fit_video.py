@@ -120,6 +120,8 @@ BODY_INIT_OVERRIDES = {
                 "hand_joints": [0.0], "face_joints": [1.0], "collision": [0.0], "shape": [0.0],
                 "temporal": [0.0], "body_biomech": [0.0], "hand_biomech": [0.0]},
 }
+#: robust scale of the body init's keypoint term, in image heights (nearly least squares)
+BODY_INIT_SIGMA_HEIGHTS = 10.0
 _MIN_CONF = 0.3
 #: a fit whose mean reprojection error (all points, confidence > 0.3) exceeds this share of the
 #: image height is flagged ``bad_fit`` in report.json and warned about on the command line. 5 %:
@@ -282,10 +284,11 @@ def initialise(keypoints, body_model, priors: dict, method=None, progress: bool 
     if not isinstance(base, str):
         prior_override = {"body_prior": base.body_prior}  # a whole-body fit swaps the preset's prior
         base = base.source or base.name
-    # the keypoint term's robust scale at the image height: a hand at the face with the arm still at
-    # the prior's mean is hundreds of pixels off in a close-up, where the paper's 100 px saturates
+    # the keypoint term nearly quadratic across the image (robust scale 10 image heights): a hand at
+    # the face with the arm still at the prior's mean is hundreds of pixels off in a close-up, where
+    # the paper's 100 px saturates and leaves the arm down
     body_method = load_method(base, **BODY_INIT_OVERRIDES, **prior_override,
-                              sigma_px=float(keypoints.image_size[1]))
+                              sigma_px=BODY_INIT_SIGMA_HEIGHTS * float(keypoints.image_size[1]))
     obs = SignObservations("body_init", keypoints.xy, keypoints.conf, camera, init, lower_body=bool(lower_body))
     t0 = time.perf_counter()
     res = fit_signs([obs], body_method, body_model, priors=priors, progress=progress)[0]
@@ -472,10 +475,10 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     hip_conf : float
         Confidence a detected hip needs for the torso stage to use it (cropped videos: the
         detector guesses hips out of the image at low confidence).
-    keypoints : str or Path, optional
+    keypoints : str, Path or Keypoints2D, optional
         Keypoints for the frames of ``source`` instead of MediaPipe: an OpenPose
-        ``*_keypoints.json`` (BODY25 + hands + face) for one image, or another keypoint input
-        with as many frames (:func:`load_video_input`).
+        ``*_keypoints.json`` (BODY25 + hands + face) for one image, another keypoint input
+        with as many frames (:func:`load_video_input`), or detections already in memory.
     hand_fallback : bool
         True (default): MediaPipe Hands on the frames / sides where Holistic found no hand, on the
         frame and on a wrist crop, and short gaps bridged (:mod:`dexavatar.video.hands`).

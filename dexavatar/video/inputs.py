@@ -129,7 +129,10 @@ def _read_input(source, max_frames, stride, image_size, fps, progress, keypoints
     kind = info["kind"]
     t1 = time.perf_counter()
     H, W = frames.shape[1:3]
-    if keypoints is not None:
+    if isinstance(keypoints, Keypoints2D):  # already detected (e.g. a cache of earlier detections)
+        kp, kpath = keypoints, Path(str(keypoints.source or "keypoints"))
+        kp = Keypoints2D(kp.xy, kp.conf, kp.layout, kp.image_size, kp.source, list(kp.frame_ids))
+    elif keypoints is not None:
         kpath = Path(keypoints).expanduser()
         if not kpath.exists():
             raise FileNotFoundError(f"{kpath}: no such keypoint file")
@@ -138,6 +141,7 @@ def _read_input(source, max_frames, stride, image_size, fps, progress, keypoints
             kp = load_openpose_file(kpath, image_size=(W, H))
         else:
             kp, _ = _load_keypoint_file(kpath, (W, H))
+    if keypoints is not None:
         if kp.image_size is not None and tuple(kp.image_size) != (W, H):
             raise ValueError(f"{kpath}: the keypoints are for a {kp.image_size[0]}x{kp.image_size[1]} image, "
                              f"{path} is {W}x{H} (after its orientation metadata); pass the matching image")

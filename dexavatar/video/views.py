@@ -100,28 +100,29 @@ def plot_losses(fit: VideoFit, terms=("total", "data", "init", "body_prior", "ha
     return fig
 
 
-def footage_panel(kept: dict, locations=("chin", "forehead", "chest"), height: int = 240) -> np.ndarray:
-    """The footage benchmark's fits to look at: one row per clip (``kept`` as
-    :func:`~dexavatar.video.benchmark.run_footage_benchmark` fills it), the overlay of the first
-    frame where the hand holds each of ``locations`` (frames marked red: a hand far from its
-    detection), each image scaled to ``height`` px; uint8."""
+def footage_panel(kept: dict, locations=("chin", "forehead", "chest"), height: int = 240, per_row: int = 4) -> np.ndarray:
+    """The footage benchmark's fits to look at (``kept`` as
+    :func:`~dexavatar.video.benchmark.run_footage_benchmark` fills it): for each clip, the overlay
+    of the middle frame of its first hold at each of ``locations`` (frames framed red: a hand far
+    from its detection), each scaled to ``height`` px, ``per_row`` images a row; uint8."""
     from PIL import Image
 
-    rows = []
+    images, titles = [], []
     for name, (clip, fit) in kept.items():
-        picks, titles = [], []
+        picks = []
         for loc in locations:
             t = np.flatnonzero(clip.locations == loc)
             if len(t):
                 picks.append(int(t[len(t) // 2]))
-                titles.append(f"{name} {loc} (frame {picks[-1]})")
+                titles.append(f"{name}: {loc} ({picks[-1]})")
         if not picks:
             continue
-        images = overlay_frames(fit.background()[picks], fit.vertices[picks], fit.faces, fit.observations.camera,
-                                keypoints=None, progress=False, marked=fit.far_frames()[picks])
-        w = int(round(images.shape[2] * height / images.shape[1]))
-        rows.append(side_by_side([np.asarray(Image.fromarray(im).resize((w, height))) for im in images], titles=titles))
-    if not rows:
+        over = overlay_frames(fit.background()[picks], fit.vertices[picks], fit.faces, fit.observations.camera,
+                              keypoints=None, progress=False, marked=fit.far_frames()[picks])
+        w = int(round(over.shape[2] * height / over.shape[1]))
+        images += [np.asarray(Image.fromarray(im).resize((w, height))) for im in over]
+    if not images:
         raise ValueError("footage_panel: no kept clip holds any of the locations " + ", ".join(locations))
+    rows = [side_by_side(images[i:i + per_row], titles=titles[i:i + per_row]) for i in range(0, len(images), per_row)]
     width = max(r.shape[1] for r in rows)
     return np.concatenate([np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0)), constant_values=255) for r in rows])
