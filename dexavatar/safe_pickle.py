@@ -27,7 +27,9 @@ import io
 import pickle
 import warnings
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -51,7 +53,7 @@ def _torch_storage(data: bytes):
 #: ``(module, name)`` a pickle may name -> where the object is taken from: ``"module:name"``
 #: candidates tried in order (numpy 1 / 2 and scipy's old / new module names), or a callable
 #: used in its place.
-_ALLOWED: dict[tuple[str, str], tuple | object] = {
+_ALLOWED: dict[tuple[str, str], tuple[str, ...] | Callable[..., Any]] = {
     **{("builtins", n): (f"builtins:{n}",) for n in
        ("dict", "list", "tuple", "set", "frozenset", "str", "bytes", "bytearray", "int", "float", "complex",
         "bool", "object")},
@@ -100,7 +102,7 @@ def _resolve(module: str, name: str, source: str):
     target = _ALLOWED.get((module, name))
     if target is None:
         raise _refuse(module, name, source)
-    if callable(target):
+    if not isinstance(target, tuple):  # a reconstructor of the kit's own
         return target
     for candidate in target:
         mod, _, attr = candidate.partition(":")
@@ -172,7 +174,7 @@ def _load_joblib(path: Path):
                          "lacks the reader the kit restricts; install joblib 1.4 or newer")
     source = str(path)
 
-    class _Restricted(base):
+    class _Restricted(base):  # type: ignore[misc, valid-type]  # joblib's class, found at run time
         def find_class(self, module, name):
             if (module, name) == _JOBLIB_WRAPPER:
                 return jnp.NumpyArrayWrapper
