@@ -537,7 +537,7 @@ _FIT_COMMANDS = ("fit", "fit-video", "evaluate")
 
 def _limit_threads() -> None:
     """Torch / BLAS on ``$DEXAVATAR_THREADS`` threads (default 1), as the notebook kernels: on a
-    shared machine one thread is several times faster than all cores fighting another job."""
+    shared machine one thread beats all cores fighting another job (docs/decisions.md)."""
     import torch
 
     n = paths.positive_int_env("DEXAVATAR_THREADS", 1, "torch threads of the fitting commands")

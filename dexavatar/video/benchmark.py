@@ -165,26 +165,20 @@ def run_footage_benchmark(framings=tuple(FRAMINGS), scripts=tuple(SCRIPTS), max_
     with tempfile.TemporaryDirectory(prefix="dexavatar-footage-") as tmp:
         for clip in bar:
             bar.set_postfix_str(clip.name)
-            path = save_video(clip.frames, Path(tmp) / f"{clip.name}.mp4", fps=clip.fps)
-            t0 = time.perf_counter()
-            fit = fit_video(path, out=None, videos=False, progress=False, priors=priors, body_model=body_model,
-                            one_handed=None, keypoints=_detections(clip, path, detections), **fit_kwargs)
-            row = score_footage_fit(fit, clip, body_model, regions)
-            row["wall_s"] = time.perf_counter() - t0
-            rows.append(row)
-            if keep is not None:
-                keep[clip.name] = (clip, fit)
-            if photos:  # one frame of the clip as a photo: the hand at its first location
+            # the clip as a video, and one of its frames as a photo (the hand at its first location)
+            todo = [(clip, save_video(clip.frames, Path(tmp) / f"{clip.name}.mp4", fps=clip.fps))]
+            if photos:
                 photo = photo_of(clip)
-                path = save_png(photo.frames[0], Path(tmp) / f"{photo.name}.png")
+                todo.append((photo, save_png(photo.frames[0], Path(tmp) / f"{photo.name}.png")))
+            for item, path in todo:
                 t0 = time.perf_counter()
                 fit = fit_video(path, out=None, videos=False, progress=False, priors=priors, body_model=body_model,
-                                one_handed=None, keypoints=_detections(photo, path, detections), **fit_kwargs)
-                row = score_footage_fit(fit, photo, body_model, regions)
+                                one_handed=None, keypoints=_detections(item, path, detections), **fit_kwargs)
+                row = score_footage_fit(fit, item, body_model, regions)
                 row["wall_s"] = time.perf_counter() - t0
                 rows.append(row)
                 if keep is not None:
-                    keep[photo.name] = (photo, fit)
+                    keep[item.name] = (item, fit)
     return pd.DataFrame(rows)
 
 
@@ -207,7 +201,7 @@ def photo_of(clip: FootageClip) -> FootageClip:
 def summarise_footage(rows: pd.DataFrame) -> pd.DataFrame:
     """Per framing, pooled over its clips: TR-V2V (mm; UBody(-F), the scored hands), mean
     reprojection (px; body, hands, over clips), the share of detected-hand frames above
-    :data:`LOST_HAND_PX`, body reprojection as a share of the image height, fit s/frame."""
+    :data:`LOST_HAND_PX`, body reprojection as a share of the image height, fit seconds per frame."""
     out = []
     for framing, g in rows.groupby("framing", sort=False):
         r = {"framing": framing, "clips": len(g), "frames": int(g["frames"].sum())}
