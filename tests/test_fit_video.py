@@ -22,21 +22,29 @@ pytestmark = [
 T = 6
 #: a fast fit: 3 LBFGS iterations a stage, latents started at the encoder's mean of the targets
 ITER = {"lbfgs": {"iterations": 3}, "latent_init": "encode"}
-#: Bounds for the tiny priors trained here. With the orientation free (before issue 11) the fit
-#: reached all 25.5 / body 22.4 / hands 26.3 px on the 6-frame demo clip, but only by pitching the
-#: body ~80 degrees over: the tiny body prior cannot raise the forearms of an upright body. Upright
-#: (orientation from the torso), the tiny priors give all 94 px, body ~30, hands ~111 (measured,
-#: 3 iterations); the fit-budget priors of results/checkpoints give all 4.5, body 6.4, hands 4.0 px
-#: upright (4 frames, 10 iterations, tiny hand prior). The bounds guard against a broken fit, not
-#: the accuracy, which the tiny priors do not have.
-MAX_REPROJ = {"all": 120.0, "body": 45.0, "hands": 140.0}
-#: fitted vs rendered wrists (px), same caveat
-MAX_WRIST_PX = 150.0
+#: Bounds for the fits with the priors shipped with the kit (as a fresh clone's fit-video uses
+#: them) at 3 iterations: measured all 23.0 / body 11.0 / hands 26.1 px and the wrists at most
+#: 42 px from the rendered ones on the 6-frame demo clip (10 iterations: all 6.0). The tiny priors
+#: trained here cannot raise the forearms of an upright body (hands 190 px): the bounds were loose
+#: for them, and a fit that moved the body away from the camera to hide that passed them.
+MAX_REPROJ = {"all": 40.0, "body": 20.0, "hands": 45.0}
+#: fitted vs rendered wrists (px)
+MAX_WRIST_PX = 70.0
 
 
 @pytest.fixture(scope="module")
 def env(tiny_prior_env):
     return tiny_prior_env
+
+
+@pytest.fixture(scope="module")
+def shipped(env, body_model):
+    """The DexAvatar preset's priors as fit-video finds them here: the tiny checkpoints of ``env``
+    are weaker than the fit budget, so the shipped ones."""
+    from dexavatar.fitting.fit import load_priors
+    from dexavatar.fitting.methods import load_method
+
+    return load_priors(load_method("dexavatar"), body_model, train_if_missing="fit", shipped=True)
 
 
 @pytest.fixture(scope="module")
@@ -47,11 +55,11 @@ def clip(env, body_model, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def fitted(env, clip, body_model, tmp_path_factory):
+def fitted(env, shipped, clip, body_model, tmp_path_factory):
     from dexavatar.video.fit_video import fit_video
 
     out = tmp_path_factory.mktemp("fit") / "out"
-    return fit_video(clip[0], out=out, body_model=body_model, priors=env["priors"], progress=False,
+    return fit_video(clip[0], out=out, body_model=body_model, priors=shipped, progress=False,
                      method_overrides=ITER)
 
 
@@ -106,14 +114,14 @@ def test_demo_clip_fit_stays_upright(fitted, clip):
 
 
 @pytest.fixture(scope="module")
-def tilted(env, body_model, tmp_path_factory):
+def tilted(env, shipped, body_model, tmp_path_factory):
     """A 4-frame clip of the signer leaning 15 degrees sideways (to the image left), fitted."""
     from dexavatar.video.demo import demo_clip
     from dexavatar.video.fit_video import fit_video
 
     path, truth = demo_clip(tmp_path_factory.mktemp("tilted") / "tilted.mp4", body_model, frames=4,
                             tilt_deg=15.0, return_truth=True)
-    fit = fit_video(path, out=None, body_model=body_model, priors=env["priors"], progress=False, videos=False,
+    fit = fit_video(path, out=None, body_model=body_model, priors=shipped, progress=False, videos=False,
                     method_overrides=ITER)
     return fit, truth
 

@@ -146,8 +146,18 @@ def test_exif_photo_fits_like_upright(env, rendered, body_model, tmp_path):
 
 
 # ------------------------------------------------------------------------- image + OpenPose JSON
+@pytest.fixture(scope="module")
+def shipped(env, body_model):
+    """The DexAvatar preset's priors as fit-video finds them here (the tiny checkpoints of ``env``
+    are weaker than the fit budget): the shipped ones."""
+    from dexavatar.fitting.fit import load_priors
+    from dexavatar.fitting.methods import load_method
+
+    return load_priors(load_method("dexavatar"), body_model, train_if_missing="fit", shipped=True)
+
+
 @needs_render
-def test_image_with_openpose_json(env, rendered, body_model, tmp_path):
+def test_image_with_openpose_json(env, shipped, rendered, body_model, tmp_path):
     """One image + an OpenPose *_keypoints.json (BODY25, hands, 70-point face; written from the
     rendered model's projected keypoints, confidence 0.9): the fit lands near them."""
     from PIL import Image
@@ -174,13 +184,12 @@ def test_image_with_openpose_json(env, rendered, body_model, tmp_path):
     kp = load_openpose_file(js, image_size=(384, 288))
     assert kp.xy.shape == (1, 133, 2) and np.allclose(kp.xy[0, 9], truth["uv"][2, 20], atol=1e-3)  # left wrist
     fit = fit_video(tmp_path / "signer.png", keypoints=js, out=tmp_path / "out", body_model=body_model,
-                    priors=env["priors"], progress=False, method_overrides=ITER, fit_shape=True)
+                    priors=shipped, progress=False, method_overrides=ITER, fit_shape=True)
     r = fit.report
     assert r["input"] == "image+keypoints" and r["frames"] == 1 and r["hands"] is None
-    # bounds for the tiny priors, which cannot bend the fingers far from their mean (test_fit_video's
-    # MAX_REPROJ caveat); measured with the shape fit on: body 26.1, hands 16.6, all 19.9 px (off: body
-    # 22.3, hands 28.4, all 26.2 px; the fit-budget priors: on 5.61 / 1.53 / 2.97, off 6.58 / 2.33 / 3.83)
-    assert r["reprojection_px"]["body"] < 45.0 and r["reprojection_px"]["hands"] < 300.0, r["reprojection_px"]
+    # the shipped priors, shape fit on: measured body 5.7, hands 6.8, all 6.6 px (with the tiny priors
+    # the arm cannot be raised: body 85 px)
+    assert r["reprojection_px"]["body"] < 15.0 and r["reprojection_px"]["hands"] < 20.0, r["reprojection_px"]
     assert r["fit_quality"]["bad_fit"] == (r["fit_quality"]["reprojection_share_of_height"]["all"] > 0.05)
     files = {p.name for p in (tmp_path / "out").iterdir()}
     assert {"params.npz", "avatar.glb", "meshes", "overlay.png", "report.json"} <= files

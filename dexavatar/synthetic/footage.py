@@ -21,7 +21,7 @@ motion blur (sub-frame renders averaged). The motion, the IK and the range-of-mo
 the body corpus's own (:mod:`~dexavatar.synthetic.body_corpus`), so the signers sign as the
 corpora and the evaluation set do.
 
-Cameras (:func:`framing_camera`) are placed from the signer's rest joints: a framing names its
+Cameras (:func:`footage_camera`) are placed from the signer's rest joints: a framing names its
 image size, its vertical field of view, where it looks, the direction it looks from, and where
 the top of the head lands in the image; the distance follows. The focal length differs from the
 one the video fit assumes (``max(W, H)``, :func:`dexavatar.video.initialise.default_focal`), as
@@ -45,7 +45,7 @@ from dexavatar.synthetic.common import keyframe_trajectory
 from dexavatar.synthetic.handshapes import handshape_angles
 from dexavatar.synthetic.signing_space import arm_poses, local_to_body_pose, rest_joints, signer_location
 
-__all__ = ["Framing", "FRAMINGS", "SignScript", "SCRIPTS", "FootageClip", "framing_camera", "footage_motion",
+__all__ = ["Framing", "FRAMINGS", "SignScript", "SCRIPTS", "FootageClip", "footage_camera", "footage_motion",
            "render_footage", "footage_clips"]
 
 
@@ -140,7 +140,7 @@ class FootageClip:
 
 
 # ----------------------------------------------------------------------------------- cameras
-def framing_camera(framing: Framing | str, rest_keypoints: np.ndarray, rest_vertices: np.ndarray) -> PinholeCamera:
+def footage_camera(framing: Framing | str, rest_keypoints: np.ndarray, rest_vertices: np.ndarray) -> PinholeCamera:
     """The camera of ``framing`` for a signer whose rest pose has ``rest_keypoints`` (K, 3) (the
     layer's keypoints, SMPL-X joints first) and ``rest_vertices`` (V, 3), world metres.
 
@@ -261,7 +261,7 @@ def render_footage(body_model, framing: Framing | str, script: SignScript | str,
         out = body_model(betas=betas_t, **pose)
     verts = out.vertices.double().numpy()
     kp = out.keypoints.double().numpy()
-    camera = framing_camera(fr, rest.keypoints[0].double().numpy(), rest.vertices[0].double().numpy())
+    camera = footage_camera(fr, rest.keypoints[0].double().numpy(), rest.vertices[0].double().numpy())
     faces = body_model.faces_np
     blur = max(1, int(sc.blur))
     images = []

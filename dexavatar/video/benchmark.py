@@ -101,9 +101,9 @@ def _clip_key(clip: FootageClip) -> str:
     camera, the framing, the script, blur) and the detector's version."""
     import importlib.metadata as md
 
-    h = hashlib.sha256()
-    for a in (clip.vertices, clip.camera.K, clip.camera.R, clip.camera.t):
-        h.update(np.ascontiguousarray(np.asarray(a, np.float32)).tobytes())
+    h = hashlib.sha256()  # rounded (0.1 mm, 1e-6), so that a last-bit change of the model's floats keeps the key
+    for a, decimals in ((clip.vertices, 4), (clip.camera.K, 3), (clip.camera.R, 6), (clip.camera.t, 6)):
+        h.update(np.ascontiguousarray(np.round(np.asarray(a, np.float64), decimals) + 0.0).tobytes())
     spec = {"name": clip.name, "framing": dataclasses.asdict(FRAMINGS[clip.framing.removesuffix("_photo")]),
             "script": dataclasses.asdict(SCRIPTS[clip.script]), "size": list(clip.frames.shape)}
     try:

@@ -103,8 +103,8 @@ def plot_losses(fit: VideoFit, terms=("total", "data", "init", "body_prior", "ha
 def footage_panel(kept: dict, locations=("chin", "forehead", "chest"), height: int = 240, per_row: int = 4) -> np.ndarray:
     """The footage benchmark's fits to look at (``kept`` as
     :func:`~dexavatar.video.benchmark.run_footage_benchmark` fills it): for each clip, the overlay
-    of the middle frame of its first hold at each of ``locations`` (frames framed red: a hand far
-    from its detection), each scaled to ``height`` px, ``per_row`` images a row; uint8."""
+    of the middle frame of its first hold at each of ``locations`` (its middle frame when it holds
+    none of them; frames framed red: a hand far from its detection), each scaled to ``height`` px, ``per_row`` images a row; uint8."""
     from PIL import Image
 
     images, titles = [], []
@@ -115,14 +115,15 @@ def footage_panel(kept: dict, locations=("chin", "forehead", "chest"), height: i
             if len(t):
                 picks.append(int(t[len(t) // 2]))
                 titles.append(f"{name}: {loc} ({picks[-1]})")
-        if not picks:
-            continue
+        if not picks:  # a clip too short to reach a location: its middle frame
+            picks.append(clip.num_frames // 2)
+            titles.append(f"{name} ({picks[-1]})")
         over = overlay_frames(fit.background()[picks], fit.vertices[picks], fit.faces, fit.observations.camera,
                               keypoints=None, progress=False, marked=fit.far_frames()[picks])
         w = int(round(over.shape[2] * height / over.shape[1]))
         images += [np.asarray(Image.fromarray(im).resize((w, height))) for im in over]
     if not images:
-        raise ValueError("footage_panel: no kept clip holds any of the locations " + ", ".join(locations))
+        raise ValueError("footage_panel: no clip was kept (run_footage_benchmark(..., keep=dict) fills it)")
     rows = [side_by_side(images[i:i + per_row], titles=titles[i:i + per_row]) for i in range(0, len(images), per_row)]
     width = max(r.shape[1] for r in rows)
     return np.concatenate([np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0)), constant_values=255) for r in rows])
