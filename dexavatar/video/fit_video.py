@@ -28,8 +28,12 @@ what a CPU can do without them:
    - body: the body prior's mean pose (``prior.decode(z = 0)``) refined on the 2D torso and arm
      keypoints by one short LBFGS stage, the DexAvatar preset with the overrides of
      :data:`BODY_INIT_OVERRIDES`: only the data term (body joints: shoulders, elbows, wrists;
-     face points: nose, eyes, ears; hands and lower body off) and the body latent prior,
-     free = body latent + translation (the orientation held), frames independent;
+     face points: nose, eyes, ears; hands and lower body off; robust scale
+     :data:`BODY_INIT_SIGMA_HEIGHTS` image heights, nearly least squares) and the body latent
+     prior, free = the body latent only (orientation and translation held), frames independent;
+   - points outside the image (beyond 2 % of its size) have their confidence scaled by 0.1
+     first (:func:`~dexavatar.video.detect.weaken_offimage`): a detector's guesses for joints
+     the frame cuts off;
    - hands: the hand prior's mean pose (``prior.decode_hand(z = 0, side)``), which is also the
      hand "regressor" target of the init supervision (the ``hands`` of the observations).
 
