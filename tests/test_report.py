@@ -222,6 +222,23 @@ def test_every_region_and_across_tables():
     assert c["verdict"] == "holds" and c["intervals"] is False and "means only, no interval" in c["detail"]
 
 
+def test_seeded_rows_are_decided_over_the_same_seeds_and_signs():
+    base, n = _signs(seed=2)
+
+    def seeded(offsets):  # one block of rows per training seed: the seed's effect shifts every sign
+        t = pd.concat([_long({name: _shift(base, off[k]) for name, off in offsets.items()}, n).assign(seed=k)
+                       for k in range(3)], ignore_index=True)
+        return t
+
+    # BP_f 2 mm better than BP_u under every seed, seeds spreading each by 4 mm: paired, it holds
+    t2 = seeded({"BP_u": [0.0, 4.0, -4.0], "BP_f": [-2.0, 2.0, -6.0]})
+    got = _claims({"table2": t2})["table2_bpf_better"]
+    assert got["verdict"] == "holds" and "over 3 seeds and the signs" in got["detail"]
+    # the same mean gap, but the seeds' effects unpaired (BP_f's seed 0 is its best, BP_u's its worst): noise
+    t2 = seeded({"BP_u": [-4.0, 0.0, 4.0], "BP_f": [2.0, -2.0, -6.0]})
+    assert _claims({"table2": t2})["table2_bpf_better"]["verdict"] == "within noise"
+
+
 def test_report_prints_verdicts_and_intervals(tmp_path):
     from dexavatar.evaluation.bootstrap import INTERVAL_METHOD
     from dexavatar.experiments import scan

@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from dexavatar.evaluation.bootstrap import bootstrap_pooled, bootstrap_seeds_signs, seed_sign_arrays
 from dexavatar.evaluation.metrics import REGIONS, sign_regions, tr_v2v_sums
 from dexavatar.render import side_by_side, turntable
 
 __all__ = ["per_frame_errors", "plot_per_frame_errors", "method_overlay_strip", "result_turntable",
-           "plot_method_bars", "plot_robustness", "plot_detection_quality"]
+           "plot_method_bars", "plot_robustness", "plot_detection_quality", "plot_seed_spread"]
 
 
 def per_frame_errors(vertices: dict, gt: np.ndarray, regions: dict, one_handed: bool = False,
@@ -142,5 +143,36 @@ def plot_detection_quality(det: pd.DataFrame):
         if c not in ("kp_error_px", "kp_error_common_px"):
             ax.set_ylim(-0.03, 1.03)
     axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_seed_spread(per_sign: pd.DataFrame, regions=("UBody(-F)",), title: str = ""):
+    """The prior-seed spread of a long per-sign table with a ``seed`` column: per method (x) and
+    region (panel) the pooled TR-V2V of each training seed (dots, numbered) and the two-level
+    95 % interval over seeds and signs (bar) around the value pooled over the seeds."""
+    import matplotlib.pyplot as plt
+
+    regions = [r for r in regions if r in per_sign]
+    methods = list(dict.fromkeys(per_sign["method"]))
+    fig, axes = plt.subplots(1, len(regions), figsize=((2.0 + 1.2 * len(methods)) * len(regions), 3.6), squeeze=False)
+    for ax, r in zip(axes[0], regions):
+        shown = set()
+        for x, m in enumerate(methods):
+            means, counts, seeds = seed_sign_arrays(per_sign[per_sign["method"] == m], r)
+            p, lo, hi = bootstrap_seeds_signs(means, counts)
+            ax.errorbar([x], [p], yerr=[[p - lo], [hi - p]], fmt="s", color="0.3", capsize=4, ms=5,
+                        label=None if shown else "pooled, 95 % over seeds and signs")
+            shown.add("bar")
+            for j, (k, mk, nk) in enumerate(zip(seeds, means, counts)):
+                ax.scatter([x + 0.15 + 0.07 * j], [bootstrap_pooled(mk, nk)[0]], s=20, color=f"C{k % 10}", zorder=3,
+                           label=None if k in shown else f"seed {k}")
+                shown.add(k)
+        ax.set_xticks(range(len(methods)))
+        ax.set_xticklabels(methods, rotation=20, ha="right", fontsize=8)
+        ax.set_title(f"TR-V2V {r} (mm) per prior training seed", fontsize=9)
+        ax.legend(fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     return fig

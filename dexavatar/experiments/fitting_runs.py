@@ -25,9 +25,11 @@ from dexavatar.io.jsonio import write_json
 __all__ = ["EvalSource", "synthetic_source", "real_source", "run_method", "run_methods", "compare_methods", "MethodRun",
            "fit_unit", "fit_chunks", "FIT_CHUNK_SIGNS", "train_missing_priors",
            "decision_report", "hand_decision_metrics", "sign_frames", "sign_overlays", "sign_errors",
-           "evaluate_results", "stage_trace", "orientation_errors"]
+           "evaluate_results", "stage_trace", "orientation_errors", "seeded_checkpoint_path", "train_seeded_priors",
+           "seed_run_name", "SEEDED_PARTS"]
 
 from dexavatar.body_model.regions import vertex_regions
+from dexavatar.config import profile_entry
 from dexavatar.evaluation import evaluate_sequences
 from dexavatar.evaluation.folders import read_obj_vertices
 from dexavatar.evaluation.views import per_frame_errors
@@ -46,7 +48,9 @@ from dexavatar.fitting.methods import Method, load_method
 from dexavatar.fitting.observations import eval_set_observations, load_observations
 from dexavatar.fitting.outputs import load_fit, render_overlays, save_fit
 from dexavatar.io.sgnify import SgnifyEvalSet
-from dexavatar.priors.explore import load_or_train_prior, needs_training
+from dexavatar.priors import data_hash, load_checkpoint, prior_dataset, save_checkpoint, train_config, train_prior
+from dexavatar.priors.evaluation import latent_calibration
+from dexavatar.priors.explore import BUDGET_RANK, load_or_train_prior, needs_training
 from dexavatar.priors.models import prior_config_from_name
 from dexavatar.synthetic.eval_export import render_sign_frames
 from dexavatar.synthetic.eval_set import EvalSetConfig, corrupted_config, generate_eval_set
@@ -133,6 +137,7 @@ class MethodRun:
     seconds_per_frame: float
     folder: Path | None
     reused: bool = False
+    seed: int = 0           # training seed of the seeded prior (0: the unseeded checkpoint, trained with seed 0)
 
     def row(self) -> dict:
         t = self.evaluation.table.iloc[0].to_dict()
@@ -183,6 +188,7 @@ class _Plan:
     chunks: list
     done: dict = field(default_factory=dict)     # chunk index -> list of FitResult
     reused: MethodRun | None = None
+    seed: int = 0                                # training seed of the seeded prior (0: unseeded)
 
     @property
     def todo(self) -> list[int]:
@@ -190,7 +196,7 @@ class _Plan:
 
 
 def _plan(method, source: EvalSource, model, reuse: bool, priors, train_if_missing, chunk_signs: int,
-          overrides: dict) -> _Plan:
+          overrides: dict, seed: int = 0, part: str = "body") -> _Plan:
     m = method if isinstance(method, Method) else load_method(method, **overrides)
     spec = {k: v for k, v in m.to_dict().items() if k not in ("name", "source", "label", "description")}
     if priors is None and m.kind != "init_only" and (train_if_missing or _prior_files(m)):
@@ -198,10 +204,22 @@ def _plan(method, source: EvalSource, model, reuse: bool, priors, train_if_missi
         priors = load_priors(m, model, train_if_missing)
     chunks = _chunks(len(source.observations), chunk_signs) if m.kind != "init_only" else [
         list(range(len(source.observations)))]
-    key = _hash({"method": spec, "source": source.key, "priors": _prior_files(m), "chunk_signs": int(chunk_signs)})
+    what = {"method": spec, "source": source.key, "priors": _prior_files(m), "chunk_signs": int(chunk_signs)}
+    tag = ""
+    if seed:  # the ``part`` prior of training seed ``seed`` replaces the unseeded one (train_seeded_priors)
+        name = getattr(m, f"{part}_prior")
+        path = seeded_checkpoint_path(name, seed)
+        prior, _, _ = load_checkpoint(path, expected_config=prior_config_from_name(name))
+        prior.eval()
+        for q in prior.parameters():
+            q.requires_grad_(False)
+        priors = {**(priors or {}), part: prior}
+        what["seeded_prior"] = [part, name, int(seed), path.stat().st_mtime]
+        tag = f"seed{int(seed)}__"
+    key = _hash(what)
     fits = paths.results_root() / "fits"
-    folder = fits / f"{m.name}__{source.name}__{key}"
-    plan = _Plan(m, key, folder, priors, chunks)
+    folder = fits / f"{m.name}__{tag}{source.name}__{key}"
+    plan = _Plan(m, key, folder, priors, chunks, seed=int(seed))
     done = folder / "run.json"
     if reuse and not done.exists():  # the same fits under another preset's name
         same = sorted(fits.glob(f"*__{source.name}__{key}/run.json")) if fits.is_dir() else []
@@ -212,7 +230,7 @@ def _plan(method, source: EvalSource, model, reuse: bool, priors, train_if_missi
         results = [load_fit(plan.folder / o.name) for o in source.observations]
         ev = evaluate_results(results, source, model)
         plan.reused = MethodRun(m.name, m.label, results, ev, meta["seconds"], meta["seconds_per_frame"], plan.folder,
-                                True)
+                                True, int(seed))
         return plan
     if reuse:  # chunks an interrupted run finished (each marked after its fits were written)
         for i, idx in enumerate(chunks):
@@ -286,6 +304,95 @@ def train_missing_priors(methods, model, budget: str | None, scheduler: str | No
     return names
 
 
+#: which prior of a preset a seed replaces: the body prior (Table 2) or the hand prior (Tables 3, S3)
+SEEDED_PARTS = ("body", "hand")
+
+
+def seeded_checkpoint_path(name: str, seed: int) -> Path:
+    """Where the prior ``name`` trained with seed ``seed`` lives: seed 0 is the unseeded checkpoint
+    (``results/checkpoints/NAME.pt``, trained with seed 0), every other seed
+    ``results/checkpoints/seeds/NAME__seed<k>.pt`` (a name no lookup by configuration ever reaches,
+    so it never shadows or replaces the unseeded or shipped priors)."""
+    if int(seed) == 0:
+        return paths.checkpoint_path(name)
+    return paths.checkpoint_path(f"seeds/{name}__seed{int(seed)}")
+
+
+def _seeded_is_current(name: str, seed: int, budget: str) -> bool:
+    path = seeded_checkpoint_path(name, seed)
+    if not path.exists():
+        return False
+    _, cfg, meta = load_checkpoint(path)
+    tc = meta.get("train_config")
+    return (cfg == prior_config_from_name(name) and tc is not None and int(tc.seed) == int(seed)
+            and BUDGET_RANK.get(tc.profile or "tiny", 0) >= BUDGET_RANK[budget])
+
+
+def train_seeded_prior_unit(name: str, budget: str, seed: int, threads: int, model=None) -> bytes:
+    """Train the prior ``name`` with the ``budget`` profile and training seed ``seed`` (weight init,
+    data order, noise: :class:`~dexavatar.priors.training.TrainConfig`) on the embedded corpus, as
+    :func:`~dexavatar.priors.explore.load_or_train_prior` does for seed 0; the checkpoint's bytes.
+    Runs on Dask workers."""
+    import tempfile
+
+    import torch
+
+    if torch.get_num_threads() != threads:
+        torch.set_num_threads(threads)
+    cfg = prior_config_from_name(name)
+    corpus = "tiny" if budget == "tiny" else "quick"
+    data = prior_dataset(cfg.kind, cfg.variant, model, profile=corpus, **profile_entry(budget, "prior_data"))
+    result = train_prior(cfg, train_config(budget, seed=int(seed)), data, model, progress=False)
+    with tempfile.TemporaryDirectory(prefix="dexavatar-seed-") as tmp:
+        path = Path(tmp) / "prior.pt"
+        save_checkpoint(path, result.model, result.prior_config, result.train_config, data_hash(data), result.history,
+                        extra={"latent_calibration": latent_calibration(result.model, data), "seed": int(seed)})
+        return path.read_bytes()
+
+
+def _seeded_names(methods, part: str, overrides: dict | None) -> list[str]:
+    names = []
+    for method in methods:
+        m = method if isinstance(method, Method) else load_method(method, **(overrides or {}))
+        name = getattr(m, f"{part}_prior", "") if m.kind != "init_only" else ""
+        if name and name not in names:
+            names.append(name)
+    return names
+
+
+def train_seeded_priors(methods, model, budget: str, seeds, part: str = "body", scheduler: str | None = None,
+                        progress: bool = True, overrides: dict | None = None) -> list[tuple[str, int]]:
+    """Train, as parallel units, the ``part`` prior of every preset of ``methods`` with every
+    training seed of ``seeds`` other than 0 whose checkpoint (:func:`seeded_checkpoint_path`) is
+    missing, weaker than ``budget`` or of another seed; the (name, seed) pairs trained."""
+    import torch
+
+    if part not in SEEDED_PARTS:
+        raise ValueError(f"seeded prior part must be one of {SEEDED_PARTS}, not {part!r}")
+    if not budget:
+        raise ValueError("seeded priors need a training budget (prior_training: tiny, quick, fit or full)")
+    todo = [(n, int(k)) for n in _seeded_names(methods, part, overrides) for k in seeds
+            if int(k) != 0 and not _seeded_is_current(n, int(k), budget)]
+
+    def save(i, data):
+        path = seeded_checkpoint_path(*todo[i])
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_bytes(data)
+        tmp.replace(path)
+
+    if todo:
+        run_units(train_seeded_prior_unit, [(n, budget, k, torch.get_num_threads()) for n, k in todo],
+                  shared={"model": model}, scheduler=scheduler, on_result=save, progress=progress,
+                  desc=f"train {len(todo)} seeded priors")
+    return todo
+
+
+def seed_run_name(name: str, seed: int) -> str:
+    """The key of a seeded run in :func:`run_methods`' result: the preset name, ``@seed<k>`` after it for k > 0."""
+    return name if int(seed) == 0 else f"{name}@seed{int(seed)}"
+
+
 def fit_chunks(observations, method, model, priors: dict | None = None, scheduler: str | None = None,
                chunk_signs: int = FIT_CHUNK_SIGNS, progress: bool = True) -> list:
     """:func:`~dexavatar.fitting.fit.fit_signs` of ``observations`` in chunks of ``chunk_signs``
@@ -349,12 +456,13 @@ def _finish(p: _Plan, source: EvalSource, model, seconds: float) -> MethodRun:
                {"method": p.method.name, "label": p.method.label, "source": source.label, "seconds": compute,
                 "seconds_per_frame": spf, "wall_seconds": seconds, "chunks": p.chunks,
                 "evaluation": ev.to_dict()}, indent=1)
-    return MethodRun(p.method.name, p.method.label, results, ev, compute, spf, p.folder, False)
+    return MethodRun(p.method.name, p.method.label, results, ev, compute, spf, p.folder, False, p.seed)
 
 
 def run_methods(methods, source: EvalSource, model, reuse: bool = True, progress: bool = True, priors=None,
                 train_if_missing: str | None = "fit", scheduler: str | None = None,
-                chunk_signs: int = FIT_CHUNK_SIGNS, **overrides) -> dict:
+                chunk_signs: int = FIT_CHUNK_SIGNS, prior_seeds=(0,), seeded_part: str = "body",
+                seeded_methods=None, **overrides) -> dict:
     """Fit every preset of ``methods`` (names or Methods) on ``source``, score them, cache the fits:
     ``{name: MethodRun}`` in the order given.
 
@@ -366,14 +474,30 @@ def run_methods(methods, source: EvalSource, model, reuse: bool = True, progress
     resumes from the chunks it finished. The cache key ignores the preset's name, label and
     description: two presets with the same settings (``dexavatar_bp_f_bio`` and ``dexavatar``)
     share one set of fits. Missing prior checkpoints are trained with the ``train_if_missing``
-    budget (:func:`~dexavatar.fitting.fit.load_priors`) before any unit starts."""
+    budget (:func:`~dexavatar.fitting.fit.load_priors`) before any unit starts.
+
+    ``prior_seeds``: the training seeds of the ``seeded_part`` prior ("body" or "hand") of the presets
+    ``seeded_methods`` (names; None: all of ``methods``). Seed 0 is the unseeded checkpoint; every
+    other seed's prior is trained as a unit first (:func:`train_seeded_priors`) and fitted with, its
+    run keyed :func:`seed_run_name` (``NAME@seed<k>``) with :attr:`MethodRun.seed` set."""
     t0 = time.perf_counter()
+
+    def _name(x):
+        return x if isinstance(x, str) else x.name
+
+    seeds = [int(k) for k in dict.fromkeys(prior_seeds or (0,))]
+    seeded = [x for x in methods if seeded_methods is None or _name(x) in set(seeded_methods)]
+    seeded_names = {_name(x) for x in seeded}
     if priors is None:  # the missing priors of all presets at once (each then loads in _plan)
         train_missing_priors(methods, model, train_if_missing, scheduler, progress, overrides)
+        if any(seeds):
+            train_seeded_priors(seeded, model, train_if_missing, seeds, seeded_part, scheduler, progress, overrides)
     plans = {}
     for name in methods:
-        label = name if isinstance(name, str) else name.name
-        plans[label] = _plan(name, source, model, reuse, priors, train_if_missing, chunk_signs, overrides)
+        label = _name(name)
+        for k in (seeds if label in seeded_names else [0]):
+            plans[seed_run_name(label, k)] = _plan(name, source, model, reuse, priors, train_if_missing, chunk_signs,
+                                                   overrides, seed=k, part=seeded_part)
     first: dict = {}  # presets with the same settings (same key) share one set of fits
     for name, p in plans.items():
         if p.reused is None:
@@ -392,7 +516,7 @@ def run_methods(methods, source: EvalSource, model, reuse: bool = True, progress
         else:
             r = done[first[p.key]]
             out[name] = MethodRun(p.method.name, p.method.label, r.results, r.evaluation, r.seconds,
-                                  r.seconds_per_frame, r.folder, True)
+                                  r.seconds_per_frame, r.folder, True, p.seed)
     return out
 
 

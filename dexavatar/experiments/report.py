@@ -20,7 +20,13 @@ from pathlib import Path
 
 import pandas as pd
 
-from dexavatar.evaluation.bootstrap import INTERVAL_METHOD, paired_region_difference, verdict
+from dexavatar.evaluation.bootstrap import (
+    INTERVAL_METHOD,
+    SEED_INTERVAL_METHOD,
+    paired_region_difference,
+    paired_seed_region_difference,
+    verdict,
+)
 
 from .. import paths
 from .provenance import fmt_duration, git_info
@@ -178,6 +184,10 @@ def _means_only(comps, tables) -> tuple[list, list]:
     return verdicts, details
 
 
+def _seeds_of(d: pd.DataFrame) -> int:
+    return int(d["seed"].nunique()) if "seed" in d else 1
+
+
 def _paired(comps, per_sign) -> tuple[list, list, int]:
     verdicts, details, signs = [], [], 0
     for region, ta, ra, na, tb, rb, nb in comps:
@@ -186,12 +196,18 @@ def _paired(comps, per_sign) -> tuple[list, list, int]:
             verdicts.append(None)
             details.append(f"{region}: {na} vs {nb}: no per-sign rows")
             continue
-        d, lo, hi = paired_region_difference(a, b, region)  # raises on different signs
-        signs = max(signs, len(a))
+        ka, kb = _seeds_of(a), _seeds_of(b)
+        if max(ka, kb) > 1:  # seeds, then signs: the same seeds and signs for both (raises on different signs)
+            d, lo, hi = paired_seed_region_difference(a.reset_index(drop=True), b.reset_index(drop=True), region)
+            seeds = f" over {max(ka, kb)} seeds and the signs"
+        else:
+            d, lo, hi = paired_region_difference(a, b, region)  # raises on different signs
+            seeds = ""
+        signs = max(signs, a["sign"].nunique() if "sign" in a else len(a))
         v = verdict(lo, hi, "lower")
         verdicts.append(v)
         details.append(f"{region}: {na} {_fmt(_pooled(a, region))} vs {nb} {_fmt(_pooled(b, region))}, "
-                       f"difference {d:+.2f} [{lo:+.2f}, {hi:+.2f}] mm ({v or 'n/a'})")
+                       f"difference {d:+.2f} [{lo:+.2f}, {hi:+.2f}] mm{seeds} ({v or 'n/a'})")
     return verdicts, details, signs
 
 
@@ -423,6 +439,10 @@ def build_report(results_root=None, profile: str | None = "quick") -> Path:
               "side of 0, **does not hold** when on the other side, **within noise** when it contains 0; a claim "
               "over several methods or regions holds when every comparison holds, does not hold when any does not.",
               ""]
+    seeded = [k for k, d in per_sign.items() if d is not None and "seed" in d and d["seed"].nunique() > 1]
+    if seeded:
+        lines += [f"Rows whose prior was trained with several seeds ({', '.join(seeded)}; the seed spread tables "
+                  f"below): {SEED_INTERVAL_METHOD}; their verdicts pair the same seeds and signs.", ""]
     for c in check_orderings(tables, per_sign):
         lines.append(f"- {c['claim']}: {VERDICT_WORDS[c['verdict']]} ({c['detail']})")
     lines.append("")

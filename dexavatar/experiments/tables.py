@@ -26,8 +26,16 @@ import numpy as np
 import pandas as pd
 
 from dexavatar.config import profile_entry
-from dexavatar.evaluation.bootstrap import INTERVAL_METHOD, format_interval, region_interval
+from dexavatar.evaluation.bootstrap import (
+    INTERVAL_METHOD,
+    SEED_INTERVAL_METHOD,
+    format_interval,
+    region_interval,
+    seed_region_interval,
+    seed_spread,
+)
 from dexavatar.evaluation.paper import with_paper_rows
+from dexavatar.evaluation.plausibility import PLAUSIBILITY_METRICS, Plausibility, plausibility_cells
 from dexavatar.evaluation.views import method_overlay_strip
 from dexavatar.experiments.fitting_runs import (
     compare_methods,
@@ -40,7 +48,8 @@ from dexavatar.experiments.fitting_runs import (
 __all__ = ["TABLE1_PRESETS", "TABLE2_PRESETS", "TABLE3_PRESETS", "TABLES3_PRESETS", "ROBUSTNESS_PRESETS",
            "ALL_REGIONS", "PAPER_ROWS", "evaluation_source", "kit_label", "fit_options", "method_table", "beside_paper",
            "interval_columns", "run_intervals", "per_sign_table", "interval_metrics", "table_metrics", "check_table",
-           "method_overlays", "source_size"]
+           "method_overlays", "source_size", "seed_spread_table", "reused_runs", "plausibility_per_sign",
+           "plausibility_table", "GROUND_TRUTH_ROW"]
 
 TABLE1_PRESETS = ["init_only", "smplifyx", "eva_like", "dexavatar"]
 TABLE2_PRESETS = ["dexavatar_bp_u", "dexavatar_bp_f", "dexavatar_bp_f_bio", "dexavatar_no_biomech"]
@@ -119,31 +128,85 @@ def run_intervals(runs: dict, regions=ALL_REGIONS, **kw) -> pd.DataFrame:
 
 
 def method_table(presets, src, model, reuse: bool = True, lbfgs_iterations: int = 0, prior_training: str = "fit",
-                 progress: bool = True) -> tuple[pd.DataFrame, dict]:
+                 progress: bool = True, prior_seeds=(0,), seeded_part: str = "body",
+                 seeded_methods=None) -> tuple[pd.DataFrame, dict]:
     """Fit (or reuse) every preset on ``src``: the table indexed by method label (TR-V2V per
     region in mm, MPVPE, seconds per frame, whether the fits were reused, then the 95 %
     bootstrap interval over signs of every region, columns ``<region> lo`` / ``<region> hi``:
-    :func:`run_intervals`) and the runs."""
+    :func:`run_intervals`) and the runs.
+
+    With ``prior_seeds`` beyond ``(0,)`` the ``seeded_part`` prior of ``seeded_methods`` (default:
+    every preset) is trained once per seed and fitted with each
+    (:func:`~dexavatar.experiments.fitting_runs.run_methods`): a seeded row holds the values pooled
+    over its seeds (column ``seeds``: how many) and the two-level interval over seeds and signs
+    (:func:`~dexavatar.evaluation.bootstrap.bootstrap_seeds_signs`); the runs hold every seed."""
+    extra = {} if tuple(prior_seeds or (0,)) == (0,) else {
+        "prior_seeds": tuple(int(k) for k in prior_seeds), "seeded_part": seeded_part,
+        "seeded_methods": None if seeded_methods is None else list(seeded_methods)}
     table, runs = compare_methods(list(presets), src, model, reuse=reuse, progress=progress,
-                                  **fit_options(lbfgs_iterations, prior_training))
-    cols = [c for c in ALL_REGIONS if c in table] + [c for c in table if c not in ALL_REGIONS]
-    intervals = run_intervals(runs, [c for c in ALL_REGIONS if c in table])
-    return table[cols].join(intervals), runs
+                                  **fit_options(lbfgs_iterations, prior_training), **extra)
+    regions = [c for c in ALL_REGIONS if c in table]
+    cols = regions + [c for c in table if c not in ALL_REGIONS]
+    if not extra:
+        intervals = run_intervals(runs, regions)
+        return table[cols].join(intervals), runs
+    # seeded: one row per label, the mean over its seeds (equal counts per seed: = the pooled value)
+    seeds = table.groupby(level=0, sort=False).size().rename("seeds")
+    pooled = table[cols].groupby(level=0, sort=False).mean(numeric_only=True)
+    long = per_sign_table(runs, rename={})
+    rows = {}
+    for label in pooled.index:
+        d = long[long["method"] == label]
+        row = {}
+        for r in regions:
+            _, lo, hi = seed_region_interval(d, r) if "seed" in d else region_interval(d.set_index("sign"), r)
+            row.update(zip(interval_columns(r), (lo, hi)))
+        rows[label] = row
+    intervals = pd.DataFrame.from_dict(rows, orient="index")
+    intervals.index.name = "method"
+    return pooled.join(seeds).join(intervals), runs
+
+
+def seed_spread_table(runs: dict, regions=("UBody(-F)",), paper_name: str = "", rename: dict | None = None) -> pd.DataFrame:
+    """The seed spread of every seeded row of ``runs`` (:func:`method_table` with seeds): per
+    method and region the pooled TR-V2V of each seed (``seed <k>`` columns), their ``range``
+    (max - min), the width of the two-level interval (``width seeds+signs``), the mean width of
+    the single seeds' sign-only intervals (``width signs``) and the ``seed share`` of the width
+    (:func:`~dexavatar.evaluation.bootstrap.seed_spread`); methods with one seed are left out."""
+    long = per_sign_table(runs, paper_name, rename)
+    if "seed" not in long:
+        return pd.DataFrame(columns=["method", "region"])
+    out = []
+    for method in dict.fromkeys(long["method"]):
+        d = long[long["method"] == method]
+        if d["seed"].nunique() < 2:
+            continue
+        for r in regions:
+            sp = seed_spread(d, r)
+            out.append({"method": method, "region": r, "seeds": len(sp["per_seed"]),
+                        **{f"seed {k}": v for k, v in sp["per_seed"].items()}, "range": sp["range"],
+                        "width seeds+signs": sp["width_seeds_signs"], "width signs": sp["width_signs"],
+                        "seed share": sp["seed_share"]})
+    return pd.DataFrame(out)
 
 
 def per_sign_table(runs: dict, paper_name: str = "", rename: dict | None = None) -> pd.DataFrame:
     """Every run's per-sign errors as one long table: a row per (method, sign), columns
-    ``method``, ``sign``, ``one_handed``, ``frames``, the region means (mm) and their vertex-frame
+    ``method``, ``sign`` (then ``seed``, the prior's training seed, when some run is seeded: a row per
+    (method, seed, sign)), ``one_handed``, ``frames``, the region means (mm) and their vertex-frame
     sample counts ``n_<region>`` (:attr:`~dexavatar.evaluation.metrics.Evaluation.per_sign`).
     Methods are named as in :func:`beside_paper` (``rename``, default :data:`PAPER_ROWS` of
     ``paper_name``), so the report pairs them with the rows of the saved table."""
     names = PAPER_ROWS.get(paper_name, {}) if rename is None else rename
     regions = ALL_REGIONS
+    seeded = any(getattr(run, "seed", 0) for run in runs.values())
     frames = []
     for run in runs.values():
         ps = run.evaluation.per_sign
         cols = [c for c in ("one_handed", "frames") if c in ps] + [c for r in regions for c in (r, f"n_{r}") if c in ps]
         d = ps[cols].copy()
+        if seeded:  # one row per (method, seed, sign): the prior's training seed of the fit
+            d.insert(0, "seed", int(getattr(run, "seed", 0)))
         d.insert(0, "sign", [str(i) for i in ps.index])
         d.insert(0, "method", names.get(run.label, run.label))
         frames.append(d.reset_index(drop=True))
@@ -182,7 +245,10 @@ def interval_metrics(table: pd.DataFrame, regions=ALL_REGIONS) -> dict:
             if r in table and lo in table and hi in table:
                 cells[r] = {"mean": float(row[r]), "lo": float(row[lo]), "hi": float(row[hi])}
         out[str(i)] = cells
-    return {"method": INTERVAL_METHOD, "rows": out}
+    seeded = "seeds" in table and (pd.to_numeric(table["seeds"], errors="coerce") > 1).any()
+    return {"method": INTERVAL_METHOD, "rows": out,
+            **({"seeded_method": SEED_INTERVAL_METHOD,
+                "seeds": {str(i): int(v) for i, v in table["seeds"].items()}} if seeded else {})}
 
 
 def table_metrics(table: pd.DataFrame) -> dict:
@@ -203,10 +269,16 @@ def check_table(table: pd.DataFrame, regions=("UBody(-F)",)) -> None:
             raise ValueError(f"non-finite {r} for {bad}")
 
 
+def reused_runs(runs: dict) -> dict:
+    """``{label: reused}`` of every run (a seeded run ``label@seed<k>``), for ``metrics.json``."""
+    return {(r.label if not getattr(r, "seed", 0) else f"{r.label}@seed{r.seed}"): r.reused for r in runs.values()}
+
+
 def method_overlays(runs: dict, src, model, sign: int = 0, frames=None, n_frames: int = 3, corruption=None) -> np.ndarray:
     """One image: a row per run of ``runs`` (its fit drawn over the frames of ``sign``, with
-    the detections), plus the plain frames first when the source has images; ``n_frames``
-    columns spread over the sign."""
+    the detections; of seeded runs only seed 0's), plus the plain frames first when the source
+    has images; ``n_frames`` columns spread over the sign."""
+    runs = {k: r for k, r in runs.items() if not getattr(r, "seed", 0)}
     sign = int(sign) % len(src.observations)
     if frames is None:
         frames = sign_frames(src, sign, model, corruption=corruption)
@@ -217,3 +289,56 @@ def method_overlays(runs: dict, src, model, sign: int = 0, frames=None, n_frames
     T = src.observations[sign].num_frames
     cols = sorted({int(round(x)) for x in np.linspace(0, T - 1, max(1, min(n_frames, T)))})
     return method_overlay_strip(images, frames=tuple(cols))
+
+
+#: the plausibility tables' reference row: the evaluation set's own ground-truth motion
+GROUND_TRUTH_ROW = "ground truth"
+
+
+def plausibility_per_sign(runs: dict, src, model, paper_name: str = "", rename: dict | None = None,
+                          ground_truth: bool = True, progress: bool = False) -> pd.DataFrame:
+    """The plausibility of every run's fits per sign (:mod:`dexavatar.evaluation.plausibility`):
+    a row per (method, sign) (and ``seed`` where some run is seeded), the metrics of
+    :data:`~dexavatar.evaluation.plausibility.PLAUSIBILITY_METRICS` with their counts ``frames`` /
+    ``accel_frames``; first the rows of the source's true motion (:data:`GROUND_TRUTH_ROW`) when it
+    has true parameters and ``ground_truth``. Methods named as in :func:`per_sign_table`."""
+    from tqdm.auto import tqdm
+
+    names = PAPER_ROWS.get(paper_name, {}) if rename is None else rename
+    seeded = any(getattr(r, "seed", 0) for r in runs.values())
+    ctx = Plausibility(model)
+    groups = []
+    if ground_truth and all(o.gt is not None for o in src.observations):
+        groups.append((GROUND_TRUTH_ROW, 0, [dict(o.gt) for o in src.observations]))
+    groups += [(names.get(r.label, r.label), int(getattr(r, "seed", 0)), [f.params for f in r.results])
+               for r in runs.values()]
+    rows = []
+    for label, seed, params in tqdm(groups, desc="plausibility", disable=not progress):
+        for s, p in zip(src.signs, params):
+            row = {"method": label, "sign": str(s["name"]), **({"seed": seed} if seeded else {})}
+            rows.append({**row, **ctx(p, bool(s["one_handed"]), s.get("dominant") or "right")})
+    return pd.DataFrame(rows)
+
+
+def plausibility_table(per_sign: pd.DataFrame, digits: int = 2) -> pd.DataFrame:
+    """One row per method of a :func:`plausibility_per_sign` table, cells ``"mean [lo, hi]"``:
+    shares in percent (body / hand violation, penetration: of frames; penetrating vertices: of the
+    mesh's vertices), jitter in mm / frame², the 95 % bootstrap over signs (seeds and signs for a
+    seeded row); ``jitter / GT``: the pooled jitter over the ground truth's."""
+    labels = {"body_violation": "body violation %", "hand_violation": "hand violation %",
+              "penetration": "penetration %", "penetrating_vertices": "penetrating vertices %",
+              "jitter": "jitter mm/frame^2"}
+    rows, gt_jitter = [], None
+    for method in dict.fromkeys(per_sign["method"]):
+        cells = plausibility_cells(per_sign[per_sign["method"] == method])
+        row = {"method": method}
+        for metric in PLAUSIBILITY_METRICS:
+            scale = 1.0 if metric == "jitter" else 100.0
+            m, lo, hi = (scale * x for x in cells[metric])
+            row[labels[metric]] = format_interval(m, lo, hi, digits)
+        if method == GROUND_TRUTH_ROW:
+            gt_jitter = cells["jitter"][0]
+        row["jitter / GT"] = (f"{cells['jitter'][0] / gt_jitter:.2f}" if gt_jitter and math.isfinite(gt_jitter)
+                              else "-")
+        rows.append(row)
+    return pd.DataFrame(rows)
