@@ -6,8 +6,11 @@ corpus_profile: quick
 limits: released          # or clinical, or a path to your own table (params/limits/ layout)
 n_render: 4
 seed: 0
+eval_profile: quick      # the evaluation set whose true poses the premise check judges
 profiles:
   quick:
     corpus_profile: quick
+    eval_profile: quick
   full:
     corpus_profile: full
+    eval_profile: full

@@ -10,6 +10,8 @@ corpus_profile: quick
 training: quick
 seed: 0
 n_render: 4
+premise_variants: [u, f]   # the data variants the premise check trains and compares (generic: [u])
+eval_profile: quick
 profiles:
-  quick: {training: quick, corpus_profile: quick}
-  full: {training: full, corpus_profile: full}
+  quick: {training: quick, corpus_profile: quick, eval_profile: quick}
+  full: {training: full, corpus_profile: full, eval_profile: full}

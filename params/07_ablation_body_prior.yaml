@@ -1,6 +1,6 @@
 # 07_ablation_body_prior: paper Table 2 (BP_u / BP_f / BP_f+bio, plus no biomech in fitting).
 # Same evaluation source as 06 for the same profile: DexAvatar (= BP_f+bio) is reused from 06.
-# quick: 16 signs x 16 frames; 3 new fits.
+# quick: 16 signs x 16 frames; 3 new fits, and 6 more for the seeds 1-2 of BP_u / BP_f / BP_f+bio.
 body_model_path: ""
 source: ""
 eval_profile: quick
@@ -10,6 +10,8 @@ methods: [dexavatar_bp_u, dexavatar_bp_f, dexavatar_bp_f_bio, dexavatar_no_biome
 reuse: true
 lbfgs_iterations: 0
 prior_training: fit
+prior_seeds: [0, 1, 2]          # training seeds of each body-prior variant (0: the unseeded checkpoint)
+seeded_methods: [dexavatar_bp_u, dexavatar_bp_f, dexavatar_bp_f_bio]
 profiles:
   quick: {eval_profile: quick, prior_training: fit}
   full: {eval_profile: full, prior_training: full}

@@ -34,6 +34,9 @@ FAST = {"eval_profile": "tiny", "lbfgs_iterations": 1, "prior_training": "tiny"}
 SMALL = {**FAST, "eval_signs": 2, "eval_frames": 3}  # 2 signs (1 one-handed) x 3 frames
 ROBUST = {**FAST, "robust_signs": 2, "robust_frames": 3, "levels": [0, 1]}  # the same 2 x 3 true poses, rendered
 
+# two training seeds of the tiny-budget variants only (a seeded shipped prior would be a tiny one past seed 0)
+SEEDS07 = {"prior_seeds": [0, 1], "seeded_methods": ["dexavatar_bp_u"]}
+SEEDS08 = {"prior_seeds": [0, 1], "seeded_methods": ["dexavatar_hp_u"], "vposer_prior_seeds": [0, 1]}
 BODY = ("FBody", "UBody", "UBody(-H)", "UBody(-F)")
 HANDS = ("LHand", "RHand")
 ALL = (*BODY, *HANDS, "MPVPE")
@@ -140,13 +143,13 @@ def nb06(tree):
 @pytest.fixture(scope="module")
 def nb07(tree, nb06):
     _needs(nb06, "06_main_table")
-    return _run(tree, "07_ablation_body_prior", SMALL)
+    return _run(tree, "07_ablation_body_prior", {**SMALL, **SEEDS07})
 
 
 @pytest.fixture(scope="module")
 def nb08(tree, nb06):
     _needs(nb06, "06_main_table")
-    return _run(tree, "08_ablation_hand_prior", SMALL)
+    return _run(tree, "08_ablation_hand_prior", {**SMALL, **SEEDS08})
 
 
 @pytest.fixture(scope="module")
@@ -177,6 +180,12 @@ def test_06_main_table(tree, nb06, baselines):
     assert d["one_handed_signs"] == 1 and d["released_rule"] is not None
     assert d["track_rule"]["accuracy"] == 1.0 and d["track_rule_labels"] == d["truth"] == {"E000_one_U": "right"}, d
     assert m["hand_decision_accuracy"] == 1.0 and m["hand_decision_wrong"] == [], m["hand_decision_wrong"]
+    # the same one-handed sign once right- and once left-dominant: one row per (hand, rule)
+    hands = pd.DataFrame(m["hand_decision_per_hand"])
+    assert sorted(set(zip(hands["dominant"], hands["rule"]))) == [("left", "released"), ("left", "track"),
+                                                                ("right", "released"), ("right", "track")]
+    assert (hands["signs"] == 1).all()
+    assert list(m["plausibility"]) == ["ground truth", *labels]
     out = tree / "06_main_table"
     csv = (out / "tables" / "table1.csv").read_text().splitlines()
     assert csv[0].startswith("method,source,UBody(-F)") and len(csv) == 1 + 9 + 4  # 9 paper rows + 4 kit rows
@@ -210,6 +219,18 @@ def test_07_ablation_body_prior(tree, nb07, baselines):
     assert m["reused"]["BP_f+bio"] is True  # the same settings as DexAvatar, fitted by 06
     for r in ALL:
         assert t["BP_f+bio"][r] == pytest.approx(dex[r]), r
+    # BP_u trained with two seeds: a per-sign row per seed, a spread row per region, a seeded interval
+    tables = tree / "07_ablation_body_prior" / "tables"
+    ps = pd.read_csv(tables / "table2_per_sign.csv")
+    assert sorted(set(ps[ps["method"] == "BP_u"]["seed"])) == [0, 1]
+    assert set(ps[ps["method"] == "BP_f"]["seed"]) == {0}
+    assert t["BP_u"]["seeds"] == 2 and m["table2_intervals"]["seeds"]["BP_u"] == 2
+    spread = pd.read_csv(tables / "table2_seed_spread.csv")
+    assert set(spread["method"]) == {"BP_u"} and (spread["range"] >= 0).all()
+    assert m["reused"]["BP_u@seed1"] is False
+    plaus = pd.read_csv(tables / "table2_plausibility.csv")
+    assert list(plaus["method"]) == ["ground truth", "BP_u", "BP_f", "BP_f+bio", "DexAvatar, no biomech in fitting"]
+    assert (tree / "07_ablation_body_prior" / "figures" / "table2_seed_spread.png").exists()
 
 
 def test_08_ablation_hand_prior(tree, nb08, baselines):

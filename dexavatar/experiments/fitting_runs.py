@@ -26,7 +26,7 @@ __all__ = ["EvalSource", "synthetic_source", "real_source", "run_method", "run_m
            "fit_unit", "fit_chunks", "FIT_CHUNK_SIGNS", "train_missing_priors",
            "decision_report", "hand_decision_metrics", "sign_frames", "sign_overlays", "sign_errors",
            "evaluate_results", "stage_trace", "orientation_errors", "seeded_checkpoint_path", "train_seeded_priors",
-           "seed_run_name", "SEEDED_PARTS"]
+           "seed_run_name", "SEEDED_PARTS", "hand_decision_by_dominant"]
 
 from dexavatar.body_model.regions import vertex_regions
 from dexavatar.config import profile_entry
@@ -593,6 +593,35 @@ def hand_decision_metrics(source: EvalSource, method="dexavatar") -> dict:
             "hand_decision_wrong": [s["name"] for ok, (_, s) in zip(right, one) if not ok],
             "hand_decision_released_accuracy": (float(np.mean([p == s["dominant"] for p, (_, s) in
                                                                zip(released, one)])) if n else float("nan"))}
+
+
+def hand_decision_by_dominant(source: EvalSource, model, method="dexavatar") -> pd.DataFrame:
+    """The Hand Decision Maker's accuracy per dominant hand on one-handed signs: the right-dominant
+    ones of the synthetic ``source`` and the left-dominant ones of the same set drawn with every
+    signer left-handed (its config with ``left_handed_share=1``: the same signs, mirrored
+    dominance), so both hands are tested on as many signs. One row per (dominant hand, rule):
+    ``signs``, ``correct``, ``accuracy`` for the preset's rule and the released one, and which set.
+    A rule that always answers "right" scores 0 on the left. Empty for a real source (no generator)."""
+    import dataclasses
+
+    cols = ["dominant", "rule", "signs", "correct", "accuracy", "set", "sign names"]
+    if source.eval_set is None:
+        return pd.DataFrame(columns=cols)
+    m = method if isinstance(method, Method) else load_method(method)
+    left = generate_eval_set(dataclasses.replace(source.eval_set.config, left_handed_share=1.0), model)
+    sets = [("right", source.observations, source.signs, source.name),
+            ("left", eval_set_observations(left), left.signs, f"{source.name} with every signer left-handed")]
+    rows = []
+    for hand, observations, signs, where in sets:
+        one = [(o, s) for o, s in zip(observations, signs) if s["one_handed"] and s.get("dominant") == hand]
+        for rule in dict.fromkeys([m.decision, "released"]):
+            picks = [resolve(decide_hand(*((o.kp2d, o.conf) if rule == "released" else o.decision_input()), rule))
+                     for o, _ in one]
+            right = [p == s["dominant"] for p, (_, s) in zip(picks, one)]
+            rows.append({"dominant": hand, "rule": rule, "signs": len(one), "correct": int(sum(right)),
+                         "accuracy": float(np.mean(right)) if one else float("nan"), "set": where,
+                         "sign names": ", ".join(s["name"] for _, s in one)})
+    return pd.DataFrame(rows, columns=cols)
 
 
 def sign_frames(source: EvalSource, i: int, model, corruption=None):
