@@ -151,3 +151,11 @@ def test_paths_inside_a_staging_folder_name_the_final_folder():
     assert portable(str(staged)) == "results/01_body_filtering/filtered_corpus"
     assert portable({"a": [str(staged)]}) == {"a": ["results/01_body_filtering/filtered_corpus"]}
     assert portable("/data/.hidden/x") == "/data/.hidden/x"  # other dot-folders are left alone
+
+
+def test_fit_cache_bookkeeping_is_not_a_result(tmp_path):
+    # whether a fit came from the cache depends on which notebooks ran first (``--only``), not on the code
+    ref, new = tmp_path / "ref", tmp_path / "new"
+    _write(ref, metrics={**METRICS, "reused": {"DexAvatar": True}})
+    _write(new, metrics={**METRICS, "reused": {"DexAvatar": False}})
+    assert compare_results(reference_results(ref), new) == []

@@ -6,7 +6,7 @@ were committed (``git show HEAD:...``; without git, as they are on disk before t
 :func:`compare_results` compares them with what a run wrote, cell by cell and metric by metric,
 exactly (the runs are deterministic on one machine: a difference is a change, not noise).
 Timing columns and keys (seconds, per-frame times, throughput, dates) are left out: they measure
-the machine, not the method.
+the machine, not the method; so is the ``reused`` bookkeeping of the fit cache.
 """
 from __future__ import annotations
 
@@ -134,6 +134,11 @@ def _leaves(obj, prefix: str = ""):
         yield prefix, obj
 
 
+#: metric keys that record the run's bookkeeping, not a result: ``reused`` says whether a fit came
+#: from the cache, which depends on the notebooks run before (``--only``), not on the code
+_BOOKKEEPING_KEYS = {"reused"}
+
+
 def _compare_json(rel: str, old: str, new: str) -> list[Difference]:
     try:
         a, b = dict(_leaves(json.loads(old))), dict(_leaves(json.loads(new)))
@@ -141,7 +146,8 @@ def _compare_json(rel: str, old: str, new: str) -> list[Difference]:
         return [Difference(rel, f"not valid JSON ({exc})", None, None)]
     diffs = []
     for key in sorted(set(a) | set(b)):
-        if any(is_timing(part) for part in re.split(r"[.\[\]]", key) if part):
+        parts = [part for part in re.split(r"[.\[\]]", key) if part]
+        if any(is_timing(part) for part in parts) or (parts and parts[0] in _BOOKKEEPING_KEYS):
             continue
         va, vb = a.get(key, ...), b.get(key, ...)
         if va != vb:
