@@ -138,6 +138,45 @@ def test_a_hand_far_from_its_detection_is_flagged(body_model):
     assert np.isnan(far["per_frame_px"]["left"][3]) and far["per_frame_px"]["right"][0] < 1e-3
 
 
+def test_a_frame_that_lost_its_torso_is_refit(body_model, shipped_priors):
+    """refit_lost_frames: a frame whose fitted spine folded (the head 100+ px from its detection,
+    the initialisation on it) is found, fitted again from the initialisation and flagged; the
+    other frames keep their fit."""
+    import torch
+
+    from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
+    from dexavatar.camera import project
+    from dexavatar.fitting.fit import FitResult
+    from dexavatar.fitting.methods import load_method
+    from dexavatar.fitting.observations import SignObservations
+    from dexavatar.video.initialise import video_camera
+    from dexavatar.video.refit import TORSO_LOST_SHARE, refit_lost_frames, torso_lost
+
+    T = 3
+    params = {"betas": np.zeros(10, np.float32), "global_orient": np.zeros((T, 3), np.float32),
+              "transl": np.tile(np.float32([0.0, -0.2, -1.2]), (T, 1)), "body_pose": np.zeros((T, 21, 3), np.float32),
+              "left_hand_pose": np.zeros((T, 15, 3), np.float32), "right_hand_pose": np.zeros((T, 15, 3), np.float32)}
+    camera = video_camera((640, 480))
+    with torch.no_grad():
+        kp = body_model(**{k: torch.as_tensor(v) for k, v in params.items() if k != "betas"}).keypoints.numpy()
+    uv, valid = select(project(kp.astype(np.float64), camera), COCO_WHOLEBODY)
+    conf = np.where(valid[None], 1.0, 0.0).repeat(T, 0).astype(np.float32)
+    obs = SignObservations("s", uv.astype(np.float32), conf, camera, {k: v.copy() for k, v in params.items()})
+    folded = {k: v.copy() for k, v in params.items()}
+    folded["body_pose"][1, [2, 5, 8]] = [0.7, 0.0, 0.0]  # frame 1: spine1-3 bent forward 40 degrees each
+    result = FitResult("s", "m", folded, flags=[[] for _ in range(T)])
+    lost = torso_lost(result, obs, body_model, 480)
+    assert lost["frames"] == [1]
+    assert lost["fit_px"][1] > TORSO_LOST_SHARE * 480 and lost["init_px"][1] < 1.0
+    method = load_method("dexavatar", lbfgs={"iterations": 10})
+    fixed, info = refit_lost_frames(result, obs, method, body_model, shipped_priors, 480)
+    assert info["frames"] == [1] and info["kept"] == [1]
+    assert info["torso_px_after"][0] < 0.5 * TORSO_LOST_SHARE * 480
+    assert fixed.flags[1] == ["refit_torso_lost"] and fixed.flags[0] == []
+    np.testing.assert_array_equal(fixed.params["body_pose"][[0, 2]], folded["body_pose"][[0, 2]])
+    assert not np.allclose(fixed.params["body_pose"][1], folded["body_pose"][1])
+
+
 @needs_render
 def test_overlay_marks_frames(body_model):
     import torch

@@ -1,4 +1,4 @@
-"""The staged LBFGS fit (paper §3.4, DESIGN §4.6): observations + a method preset -> SMPL-X per frame.
+"""The staged LBFGS fit (paper §3.4; docs/conventions.md, Fitting): observations + a method preset -> SMPL-X per frame.
 
 :func:`fit_signs` fits a list of :class:`~dexavatar.fitting.observations.SignObservations` with
 a :class:`~dexavatar.fitting.methods.Method`. Two schedules:

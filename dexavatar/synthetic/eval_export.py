@@ -1,4 +1,4 @@
-"""Write the synthetic evaluation set in the real tools' layouts (DESIGN §5: "the synthetic world
+"""Write the synthetic evaluation set in the real tools' layouts (docs/conventions.md, the synthetic signing world: "the synthetic world
 writes the same formats the real loaders read, so the whole kit runs on it unchanged").
 
 :func:`export_eval_set` writes, under ``folder``::

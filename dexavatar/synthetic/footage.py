@@ -284,8 +284,11 @@ def render_footage(body_model, framing: Framing | str, script: SignScript | str,
 def footage_clips(body_model, framings=tuple(FRAMINGS), scripts=tuple(SCRIPTS), max_frames: int | None = None,
                   seed: int = 0, betas_std: float = 0.8, progress: bool = False):
     """Yield every (framing, script) clip; each script has its own signer (shape drawn with
-    ``betas_std`` from ``seed``; ``fast`` signed with the left hand), the same across framings."""
-    for i, sc in enumerate(scripts):
+    ``betas_std`` from ``seed`` and the script's place in :data:`SCRIPTS`, so a clip is the same
+    whichever other scripts are asked for; ``fast`` signed with the left hand), the same across
+    framings."""
+    for sc in scripts:
+        i = list(SCRIPTS).index(sc)
         rng = np.random.default_rng([int(seed), 30, i])
         betas = rng.normal(0.0, betas_std, 10)
         betas[2:] *= 0.5

@@ -8,12 +8,16 @@
   ``pose-format`` package (MediaPipe Holistic or OpenPose layout).
 - :mod:`~dexavatar.video.initialise`: :func:`camera_from_torso`, a camera and per-frame body
   translation from the detected torso, without learned regressors.
-- :mod:`~dexavatar.video.whole_body`: whole-body input (issue 18): when the hips and legs are
+- :mod:`~dexavatar.video.whole_body`: whole-body input: when the hips and legs are
   used (:func:`plan_body_parts`), the camera from the torso's width and height, the generic prior.
 - :mod:`~dexavatar.video.overlay`: :func:`overlay_video` and :func:`side_by_side_video`.
 - :mod:`~dexavatar.video.inputs`: :func:`load_video_input` (a video, images, or keypoints only).
 - :mod:`~dexavatar.video.fit_video`: :func:`fit_video` (the whole pipeline: input, detection,
   regressor-free initialisation, DexAvatar fit, outputs; ``dexavatar fit-video``).
+- :mod:`~dexavatar.video.refit`: :func:`refit_lost_frames` (frames whose fit lost the head and
+  shoulders, fitted again with the hands weaker).
+- :mod:`~dexavatar.video.benchmark`: :func:`run_footage_benchmark` (fit-video on the synthetic
+  signers filmed as users film themselves, scored against their ground truth).
 - :mod:`~dexavatar.video.demo`: :func:`demo_clip` (a clip rendered from the open model signing).
 - :mod:`~dexavatar.video.views`: the figures of notebook 11.
 

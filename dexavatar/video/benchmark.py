@@ -9,7 +9,9 @@ with its defaults, and scored against its ground truth:
 - TR-V2V (mm; UBody(-F), the hands) in the camera's frame (the fit's world is its own camera's,
   so both meshes are taken to their camera's coordinates first; the region centroids absorb the
   depth), with the evaluation protocol's one-handed rule (the other hand is not scored);
-- reprojection error (px; body, hands) against the detections, as ``report.json`` gives it;
+- reprojection error (px; body, hands) against the detections, as ``report.json`` gives it, and
+  the ground truth's own body reprojection error (:func:`detector_floor_px`: the detector's
+  offset from the model's keypoints, which no fit is measured below);
 - the share of frames with a detected hand whose hand error exceeds 100 px (a hand "lost": the
   arm left hanging while the hand is at the face);
 - seconds per frame of the fit (detection and initialisation apart).
@@ -31,9 +33,11 @@ import pandas as pd
 
 from dexavatar import paths
 from dexavatar.body_model import load_body_model
+from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
 from dexavatar.body_model.regions import vertex_regions
 from dexavatar.camera import world_to_camera
 from dexavatar.evaluation.metrics import sign_regions, tr_v2v_sums
+from dexavatar.fitting.objective import COCO_LOWER_BODY
 from dexavatar.io.detections import Keypoints2D
 from dexavatar.render import save_png, save_video
 from dexavatar.synthetic.footage import FRAMINGS, SCRIPTS, FootageClip, footage_clips
@@ -41,7 +45,7 @@ from dexavatar.video.fit_video import fit_video
 from dexavatar.video.inputs import load_video_input
 
 __all__ = ["LOST_HAND_PX", "score_footage_fit", "run_footage_benchmark", "summarise_footage", "photo_of",
-           "footage_detections_dir"]
+           "footage_detections_dir", "detector_floor_px"]
 
 #: a frame whose detected hand is this far (px) from the fitted hand counts as a lost hand
 LOST_HAND_PX = 100.0
@@ -82,11 +86,28 @@ def score_footage_fit(fit, clip: FootageClip, body_model, regions: dict | None =
     row["lost_hand_frames"] = int((hands[seen] > LOST_HAND_PX).sum())
     row["lost_hand_share"] = row["lost_hand_frames"] / row["hand_frames"] if row["hand_frames"] else np.nan
     row["reproj_body_share_of_height"] = (rep["reprojection_px"]["body"] or np.nan) / clip.frames.shape[1]
+    row["gt_reproj_body_px"] = detector_floor_px(clip, fit.observations)
+    row["gt_body_share_of_height"] = row["gt_reproj_body_px"] / clip.frames.shape[1]
     row["flagged_frames"] = len(rep["flagged_frames"])
     row["fit_s_per_frame"] = rep["seconds_per_frame"]["fit"]
     row["init_s_per_frame"] = rep["seconds_per_frame"]["init"]
     row["detection_s_per_frame"] = rep["seconds_per_frame"]["detection"]
     return row
+
+
+def detector_floor_px(clip: FootageClip, observations, min_conf: float = 0.3) -> float:
+    """The ground truth's own body reprojection error (px) against the detections, counted as
+    ``report.json`` counts the fit's (confidence > ``min_conf``; the lower body only where the
+    fit uses it): how far the detector's points lie from the model's keypoints, a floor that a
+    fit's reprojection figure does not measure the fit below."""
+    uv, valid = select(np.asarray(clip.uv, np.float64), COCO_WHOLEBODY)
+    seen = valid.copy()
+    seen[23:] = False
+    if not observations.lower_body:
+        seen[list(COCO_LOWER_BODY)] = False
+    ok = (observations.conf > min_conf) & seen[None]
+    err = np.linalg.norm(uv - observations.kp2d, axis=-1)
+    return float(err[ok].mean()) if ok.any() else float("nan")
 
 
 def footage_detections_dir(results_dir=None) -> Path:
@@ -213,6 +234,7 @@ def summarise_footage(rows: pd.DataFrame) -> pd.DataFrame:
         hf = g["hand_frames"].sum()
         r["lost hands %"] = 100.0 * g["lost_hand_frames"].sum() / hf if hf else np.nan
         r["body % of height"] = 100.0 * g["reproj_body_share_of_height"].astype(float).mean()
+        r["GT body % of height"] = 100.0 * g["gt_body_share_of_height"].astype(float).mean()
         r["fit s/frame"] = g["fit_s_per_frame"].astype(float).mean()
         out.append(r)
     return pd.DataFrame(out)

@@ -1,7 +1,7 @@
 """Fit your own video on a CPU: one call from a clip (or its keypoints) to fitted SMPL-X meshes.
 
 :func:`fit_video` chains the pieces of :mod:`dexavatar.video` with the DexAvatar fit
-(DESIGN §4.6), replacing the learned regressors (SMPLer-X, HaMeR) the paper starts from by
+(docs/architecture.md), replacing the learned regressors (SMPLer-X, HaMeR) the paper starts from by
 what a CPU can do without them:
 
 1. **Input** (:func:`load_video_input`): a video file or a folder of frames (read with
@@ -43,7 +43,11 @@ what a CPU can do without them:
    preset that frees it (``free_orientation=True`` lets the preset decide); ``report.json``
    records how far the fitted trunk leans from the image's vertical in every frame
    (``orientation``, :func:`~dexavatar.video.upright.body_tilt`). ``one_handed=True`` lets the Hand Decision Maker (released rule) pick the
-   dominant hand from the wrists' motion; ``None`` / ``False`` fits both hands.
+   dominant hand from the wrists' motion; ``None`` / ``False`` fits both hands. Frames whose
+   fitted torso points ended far from their detections and from the initialisation (a hand the
+   arm could not reach pulled the spine over) are fitted again with the hands weaker
+   (:func:`~dexavatar.video.refit.refit_lost_frames`; ``report.json``'s ``refit``, flag
+   ``refit_torso_lost``).
 4. **Outputs** in ``out/``, written only after the fit succeeded (built in a temporary folder
    next to ``out`` and moved into place):
 
@@ -77,10 +81,11 @@ import torch
 from dexavatar.body_model import load_body_model
 from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
 from dexavatar.camera import project
-from dexavatar.fitting.fit import fit_signs, fit_vertices, load_priors, reprojection_errors
+from dexavatar.fitting.fit import FitResult, fit_signs, fit_vertices, load_priors, reprojection_errors
 from dexavatar.fitting.methods import load_method
 from dexavatar.fitting.observations import SignObservations
 from dexavatar.fitting.outputs import save_fit
+from dexavatar.io.detections import Keypoints2D
 from dexavatar.io.jsonio import write_json
 from dexavatar.io.meshes import export_gltf, export_obj_sequence
 from dexavatar.render import rendering_available, save_video
@@ -89,6 +94,7 @@ from dexavatar.video.detect import OFFIMAGE_CONF_SCALE, OFFIMAGE_MARGIN, weaken_
 from dexavatar.video.initialise import _running_median, camera_from_torso
 from dexavatar.video.inputs import load_video_input
 from dexavatar.video.overlay import overlay_frames, side_by_side_video
+from dexavatar.video.refit import refit_lost_frames
 from dexavatar.video.shape import fit_clip_shape
 from dexavatar.video.upright import ORIENT_SIGMA_DEG, body_tilt, fit_orientation, tilt_summary
 from dexavatar.video.whole_body import (
@@ -128,34 +134,18 @@ BODY_INIT_OVERRIDES = {
 BODY_INIT_SIGMA_HEIGHTS = 10.0
 _MIN_CONF = 0.3
 #: a fit whose mean reprojection error (all points, confidence > 0.3) exceeds this share of the
-#: image height is flagged ``bad_fit`` in report.json and warned about on the command line. 5 %:
-#: the fits of the rendered test clips with the fit-budget priors reach 1.6 % (4.5 px of 288);
-#: a photo read on its side (EXIF ignored) gave 30 % (issue 19).
+#: image height is flagged ``bad_fit`` in report.json and warned about on the command line: well
+#: above what good fits of rendered clips reach, well below a photo read on its side
+#: (docs/decisions.md)
 BAD_FIT_SHARE = 0.05
-#: fit_video's default for the clip shape fit (``fit_shape=None``). Off, from measurement (issue 19,
-#: :mod:`dexavatar.video.shape`'s weighting, the stage's pose and translation handed to the fit;
-#: all / body / hands px, mean shape -> fitted): with the fit-budget priors (10 iterations) it
-#: lowers the error of rendered 4-frame clips (upper body: signer 20 % taller 6.61 -> 6.23 /
-#: 8.96 -> 7.71 / 5.88 -> 5.77, mean signer 4.98 -> 4.61 / 7.21 -> 7.28 / 4.39 -> 3.91; whole body
-#: 5.25 -> 4.49, 2.62 -> 2.48) and of the real 41-frame ASL clip (4 iterations: 16.52 -> 16.02 /
-#: 19.54 -> 16.38 / 15.59 -> 15.90; 1.12x the mean height); with the tiny test priors the fits after
-#: it get worse (upper body, tall: body 40.7 -> 49.5). The height is observable only with the legs
-#: in view (whole body: the taller signer 1.087x, the mean one 1.033x).
+#: fit_video's default for the clip shape fit (``fit_shape=None``): off, since it lowers the
+#: reprojection error but not the 3D error, and the height is observable only with the legs in
+#: view (docs/decisions.md)
 FIT_SHAPE_DEFAULT = False
 #: fit_video's schedule for temporal presets when ``schedule=None`` (preset keys ``schedule`` /
 #: ``window``, :mod:`dexavatar.fitting.methods`), with ``iterations``: LBFGS iterations a stage of
-#: the sequence windows (used unless the call overrides ``lbfgs.iterations``). Measured (issue 13,
-#: tests/benchmarks/measure_sequence_schedule.py, quick set 16 signs x 16 frames, paired bootstrap
-#: over signs, sequence - frame, mm): windows of 16 at the preset's 30 iterations were worse on the
-#: hands (one window per batch: LHand +0.88 [+0.19, +1.52], RHand +0.25 [-0.27, +0.71], UBody(-F)
-#: -4.20 [-9.73, +0.57]); at 60 iterations no worse anywhere (UBody(-F) -5.85 [-11.49, -1.10],
-#: LHand +0.54 [-0.10, +1.16], RHand -0.41 [-0.92, +0.05]), so that is the default. fit-video's fit
-#: on a rendered 40-frame clip (tests/benchmarks/bm_video_speed.py, 2 cores, one thread, machine
-#: otherwise idle, commit ceeeebf): this default 0.31 s/frame (reprojection all / body / hands 3.34 /
-#: 8.42 / 2.01 px), frame after frame 1.43 s/frame (2.99 / 7.77 / 1.74 px). Before L_pen's
-#: detection fix (commit 22a3e3a) the whole clip as one window (``window=0``) took 0.50 s/frame
-#: against 0.62 for windows of 16, and fitted slightly worse (3.42 / 8.55 / 2.08 px); one LBFGS over
-#: a long clip also shares its iterations among all its frames, so windows stay the default.
+#: the sequence windows (used unless the call overrides ``lbfgs.iterations``). Windows of 16 at 60
+#: iterations fit no worse than frame after frame, about 5x faster (docs/decisions.md).
 VIDEO_SCHEDULE_DEFAULT = {"schedule": "sequence", "window": 16, "iterations": 60}
 
 
@@ -173,9 +163,9 @@ class VideoFit:
 
     name: str
     source: str
-    result: object
-    observations: object
-    keypoints: object
+    result: FitResult
+    observations: SignObservations
+    keypoints: Keypoints2D
     frames: np.ndarray | None
     fps: float
     vertices: np.ndarray
@@ -528,7 +518,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         ``seconds`` (read, detect, init, fit, outputs), ``seconds_per_frame`` (``detection``,
         ``init``, ``fit``), ``reprojection_px`` (``all`` / ``body`` / ``hands``, confidence >
         0.3), ``per_frame_reprojection_px``, ``frames_without_person``, ``flagged_frames``
-        (frame -> flags), ``decision`` (Hand Decision Maker), ``files`` and ``orientation``:
+        (frame -> flags), ``decision`` (Hand Decision Maker), ``refit`` (the frames whose torso
+        was lost and fitted again, :func:`~dexavatar.video.refit.refit_lost_frames`), ``files`` and ``orientation``:
         how the fitted body leans (:func:`~dexavatar.video.upright.body_tilt`; per frame
         ``tilt_deg``, the trunk's angle to the image's vertical, with ``roll_deg``,
         ``pitch_deg``, ``yaw_deg``, ``orient_tilt_deg``; ``tilt_median_deg``, ``tilt_max_deg``,
@@ -607,6 +598,8 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
                            hands=info["hands"], frame_ids=np.asarray(kp.frame_ids), lower_body=parts["legs"])
     t_fit = time.perf_counter()
     result = fit_signs([obs], method, body_model, priors=priors, progress=progress)[0]
+    # frames where a hand pulled the head and shoulders away are fitted again with the hands weaker
+    result, refit = refit_lost_frames(result, obs, method, body_model, priors, kp.image_size[1])
     seconds_fit = time.perf_counter() - t_fit
     vertices = fit_vertices(result, body_model)
     rep = per_frame_reprojection(result, obs, body_model)
@@ -649,6 +642,7 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         "hands": inp.get("hands"),
         "shape": shape_info,
         "fit_quality": fit_quality(rep, kp.image_size, bad_fit_share),
+        "refit": refit,
         "hands_far": {"threshold_px": far["threshold_px"], "share_of_height": HAND_FAR_SHARE, "frames": far["frames"],
                       "per_frame_px": {k: [_nan_none(x) for x in v] for k, v in far["per_frame_px"].items()}},
         "body_parts": parts["body_parts"], "body_parts_reason": parts["reason"],

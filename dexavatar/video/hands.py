@@ -1,8 +1,8 @@
 """Hands that MediaPipe Holistic misses: MediaPipe Hands on the frame and on a wrist crop, then short gaps bridged.
 
 Holistic finds a hand only from a region its pose model proposes; on real footage it loses the
-signing hand on blurred frames and where the hand moves fast (issue 19: 20 of ~33 frames of a
-phone clip; 7 of 41 frames of an ASL clip). :func:`recover_hands` works on the frames and sides
+signing hand on blurred frames and where the hand moves fast (on real phone and ASL clips, a fifth
+to over half of the signing hand's frames). :func:`recover_hands` works on the frames and sides
 where Holistic returned no hand:
 
 1. **Full frame**: MediaPipe Hands (palm detector + hand landmarks, ``static_image_mode``,

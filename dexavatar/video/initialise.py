@@ -1,6 +1,6 @@
 """Initialise a video fit without learned regressors: one camera, a body translation per frame.
 
-Conventions (:mod:`dexavatar.camera`, DESIGN §3):
+Conventions (:mod:`dexavatar.camera`, docs/conventions.md):
 
 - The camera sits at the world origin and looks along world -z, image up = world +y (the
   :func:`~dexavatar.camera.front_camera` orientation, ``R = diag(1, -1, -1)``, ``t = 0``); the

@@ -22,31 +22,14 @@ keypoint's scatter about the model's joint (:data:`NOISE_SHARE` of the image hei
 population, :mod:`dexavatar.body_model.open_model`). A detector's points are not the model's
 joints, and most of that offset repeats in every frame (:data:`FRAME_CORRELATION`), so T frames
 count as ``n_eff`` independent ones (Kish's design effect): the evidence for the clip's shape
-grows with the frames, but towards ``1 / frame_correlation`` frames, not without bound (summed
-as if independent, the real 41-frame ASL clip of the reference material was fitted 1.70x the mean
-height, betas[0] = 10.3; 1.12x so). The earlier weighting, a mean over the points against
-``(0.01 H)^2 |betas|^2`` (7-8x this prior at 13 points a frame), held every shape at the mean (a
-signer 20 % taller 1.007x, the mean signer 1.010x; started from the true shape and pose, back to
-1.01x); its pose term, ``(0.03 H)^2`` per rad^2, is kept: ``pose_sigma`` 0.13 gives the same
-balance against 13-17 points at ``noise_px`` = 1.5 % of H.
+grows with the frames, but towards ``1 / frame_correlation`` frames, not without bound.
 
-Height, measured (issue 19, tests/test_real_footage.py): a monocular view fixes proportions, not
-absolute size (a body twice as large twice as far projects the same); the open model's shape space
-ties size to proportions, so the height comes from the proportions the keypoints show. In the
-upper-body framing of the signing clips it is not observable: the points MediaPipe finds on a
-signer 20 % taller (same shoulder-joint width) are those on the mean signer scaled by 1.14
-(head, shoulders, elbows, wrists: residual 1.2-2.3 px RMS after the best scale, below the
-detector's own 4.2-4.7 px per axis about the true model's keypoints; MediaPipe puts the mean
-signer's shoulders 13 % inside its shoulder joints, the tall one's 4 %), and both are fitted
-about 1.05x (1.047x / 1.054x). With the legs in view the proportions differ (thigh +33 %, shin
-+15 % for +0 % shoulders) and are seen: the tall signer is fitted 1.087x, the mean one 1.033x
-(fit-budget priors; 1.060x / 1.025x with the tiny test priors). The estimate is shrunk towards the
-mean by the prior and pulled up a few % by the detector's landmarks, so it ranks signers by
-height more than it measures it.
-
-The fit then starts from the stage's pose and translation (its translation was fitted with that
-pose: on the real ASL clip the stage's translation with the initialisation's pose put the hands
-40.4 px off, with the stage's pose 15.9 px, without the stage 15.6 px).
+Height: a monocular view fixes proportions, not absolute size (a body twice as large twice as
+far projects the same); the open model's shape space ties size to proportions, so the height comes
+from the proportions the keypoints show: barely in the upper-body framing, better with the legs in
+view. The estimate is shrunk towards the mean by the prior, so it ranks signers by height more than
+it measures it (figures in docs/decisions.md). The fit then starts from the stage's pose and
+translation (the translation was fitted with that pose).
 
 Used by :func:`dexavatar.video.fit_video.fit_video` (``fit_shape``) between the initialisation and
 the fit; the fit then holds these ``betas`` (none of the method presets frees them).

@@ -9,7 +9,7 @@ orientation from the torso alone (shoulders, hips where the detector is confiden
 ears; never the arms) under a prior that is weak for what the torso shows well and strong for
 what it barely shows, and the fit keeps that orientation (:func:`~dexavatar.video.fit_video.fit_video`).
 
-Conventions (DESIGN §3, :mod:`dexavatar.video.initialise`): the body's up axis is +y, its
+Conventions (docs/conventions.md, :mod:`dexavatar.video.initialise`): the body's up axis is +y, its
 forward axis +z, its left +x. The *camera's* axes in world coordinates come from its rotation
 ``R`` (world-to-camera): image right = ``R[0]``, image up = ``-R[1]`` (pixel rows go down),
 toward the camera = ``-R[2]``. For the video camera (``R = diag(1, -1, -1)``) these are world

@@ -1,7 +1,7 @@
-"""Whole-body input for the video / image path: use the hips and legs when they are visible (issue 18).
+"""Whole-body input for the video / image path: use the hips and legs when they are visible.
 
 The paper's fitting treats every input as an upper-body sign-language frame (cropped above the
-pelvis): the lower-body keypoints get weight 0 (DESIGN §4.6) and the video camera's depth comes
+pelvis): the lower-body keypoints get weight 0 (docs/conventions.md, Fitting) and the video camera's depth comes
 from the shoulder width alone (:func:`~dexavatar.video.initialise.camera_from_torso`). A person
 filmed or photographed whole shows more: the hips, knees and ankles pin the scale, the trunk's
 orientation and the legs' pose. This module decides when an input is such a whole-body one and
@@ -297,7 +297,7 @@ def standing_pose() -> dict:
     """A standing pose with the legs and arms off the rest pose, ``{"body_pose": (21, 3)}``
     float32 axis-angle: arms lowered 55 degrees from the T-pose with the elbows bent 30, the left
     knee bent 25 degrees with its hip flexed 15 (one foot a little forward), the right hip
-    abducted 8 degrees. The frames' conventions are DESIGN §3 (x = the body's left, y = up)."""
+    abducted 8 degrees. The frames' conventions are docs/conventions.md's (x = the body's left, y = up)."""
     body = np.zeros((21, 3), np.float32)
     for joint, rot in (("left_shoulder", (("z", -55.0),)), ("right_shoulder", (("z", 55.0),)),
                        ("left_elbow", (("y", -30.0),)), ("right_elbow", (("y", 30.0),)),

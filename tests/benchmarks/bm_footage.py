@@ -16,7 +16,8 @@ reprojection figures and seconds per frame. Nothing is read from outside unless 
 ``--busy``: run everything with a second CPU-bound process spinning beside it (a shared machine).
 
 Run: ``python tests/benchmarks/bm_footage.py [--framings webcam,selfie,upper,whole]
-[--scripts face,two_hands,fast] [--max-frames N] [--real CLIP] [--out DIR] [--busy]``.
+[--scripts face,two_hands,fast] [--max-frames N] [--real CLIP] [--out DIR] [--busy]
+[--detections DIR]``.
 Asserts nothing; say whether the machine was shared when quoting the figures.
 """
 from __future__ import annotations
@@ -103,6 +104,8 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=None, help="write the tables (CSV) and the real clip's outputs here")
     ap.add_argument("--no-photos", action="store_true", help="skip the one-frame photos of each clip")
     ap.add_argument("--busy", action="store_true", help="a second CPU-bound process spins beside the benchmark")
+    ap.add_argument("--detections", type=Path, default=None,
+                    help="cache each clip's MediaPipe detections here (an A/B of two settings fits the same keypoints)")
     args = ap.parse_args()
 
     import pandas as pd
@@ -126,7 +129,8 @@ def main() -> None:
         out = args.out or Path(tempfile.mkdtemp(prefix="bm-footage-"))
         if not args.real_only:
             rows = run_footage_benchmark(args.framings.split(","), args.scripts.split(","), max_frames=args.max_frames,
-                                         body_model=model, priors=priors, photos=not args.no_photos)
+                                         body_model=model, priors=priors, photos=not args.no_photos,
+                                         detections=args.detections)
             cols = ["clip", "frames", "UBody(-F)", "Hands", "reproj_body_px", "reproj_hands_px", "hand_frames",
                     "lost_hand_frames", "flagged_frames", "fit_s_per_frame", "init_s_per_frame", "wall_s"]
             print(rows[cols].round(3).to_string(index=False))

@@ -5,7 +5,7 @@ One in-memory representation, SMPL-X parameters per frame, whatever the file hel
 ==================  ==========  ===============================================
 global_orient       (T, 3)      root orientation, axis-angle
 body_pose           (T, 21, 3)  joints 1-21 (SMPL-H and SMPL-X share them)
-left_hand_pose      (T, 15, 3)  flat-hand mean (DESIGN §3), MANO finger order
+left_hand_pose      (T, 15, 3)  flat-hand mean (docs/conventions.md), MANO finger order
 right_hand_pose     (T, 15, 3)  index, middle, pinky, ring, thumb
 jaw_pose            (T, 3)      zeros for SMPL-H files
 transl              (T, 3)
@@ -50,7 +50,7 @@ hands are read and written unchanged. SignAvatars' viewer builds its SMPL-X laye
 ``flat_hand_mean=False``, i.e. its hand values are relative to SMPL-X's ``hands_mean``
 (the relaxed hand); see :func:`load_signavatars_pkl` for what the loader does about it.
 
-World frame. AMASS is z-up (pelvis height is ``trans[:, 2]``); the kit is y-up (DESIGN §3);
+World frame. AMASS is z-up (pelvis height is ``trans[:, 2]``); the kit is y-up (docs/conventions.md);
 SignAvatars' translation is in the camera frame. Loaders never rotate; they record
 ``meta["up_axis"]`` / ``meta["transl_frame"]``, and :meth:`MotionSequence.rotate_world` converts.
 
