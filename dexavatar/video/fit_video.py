@@ -25,7 +25,7 @@ what a CPU can do without them:
      :mod:`dexavatar.video.whole_body`): depth from the torso height as well as the shoulder
      width, the orientation started from hips and shoulders, the leg points in the data terms of
      the body step and the fit, and the generic full-body prior in place of SignBPoser;
-   - body: the body prior's mean pose (``prior.decode(z = 0)``) refined on the 2D torso and arm
+   - body: the body prior's mean pose (:func:`prior_mean_pose`, in rotation space) refined on the 2D torso and arm
      keypoints by one short LBFGS stage, the DexAvatar preset with the overrides of
      :data:`BODY_INIT_OVERRIDES`: only the data term (body joints: shoulders, elbows, wrists;
      face points: nose, eyes, ears; hands and lower body off; robust scale
@@ -107,7 +107,7 @@ from dexavatar.video.whole_body import (
 )
 
 __all__ = ["VideoFit", "fit_video", "fit_quality", "BAD_FIT_SHARE", "FIT_SHAPE_DEFAULT", "initialise",
-           "per_frame_reprojection", "BODY_INIT_OVERRIDES", "VIDEO_SCHEDULE_DEFAULT", "HAND_FAR_SHARE", "hands_far"]
+           "per_frame_reprojection", "prior_mean_pose", "BODY_INIT_OVERRIDES", "VIDEO_SCHEDULE_DEFAULT", "HAND_FAR_SHARE", "hands_far"]
 
 #: Overrides of the DexAvatar preset for the body initialisation (one stage: data on the torso /
 #: arm / face points + the body latent prior; only the body latent free). The global orientation
@@ -120,7 +120,7 @@ BODY_INIT_OVERRIDES = {
     "free": ["body"],
     "temporal": False,
     "warm_start": False,
-    "latent_init": "zero",
+    "latent_init": "encode",
     "one_handed": "off",
     "hand_target": "regressor",
     "batch_size": 256,
@@ -217,6 +217,25 @@ class VideoFit:
 
 
 # ------------------------------------------------------------------------------- the demo clip
+#: decoded samples of the body prior whose rotation mean starts the body init (:func:`prior_mean_pose`)
+PRIOR_MEAN_SAMPLES = 1024
+
+
+def prior_mean_pose(prior, samples: int = PRIOR_MEAN_SAMPLES, seed: int = 0) -> np.ndarray:
+    """The body prior's mean pose in rotation space, ``(21, 3)`` axis-angle float32: per joint,
+    the rotation nearest the mean of the rotation matrices of ``samples`` decoded draws
+    ``z ~ N(0, I)`` (fixed ``seed``). Not ``decode(z = 0)``: a decoder maps the latent mean to
+    a blend that need not look like its poses (the shipped SignBPoser's puts the wrists 0.36 m
+    out to the sides, its samples' median wrist is in front of the belly), and an arm the
+    detector does not see stays where the init starts it."""
+    import roma
+
+    with torch.no_grad():
+        z = torch.randn(int(samples), prior.latent_dim, generator=torch.Generator().manual_seed(int(seed)))
+        R = roma.rotvec_to_rotmat(prior.decode(z)["pose"].double())
+        return roma.rotmat_to_rotvec(roma.special_procrustes(R.mean(0))).float().numpy()
+
+
 def initialise(keypoints, body_model, priors: dict, method=None, progress: bool = False,
                orientation_sigma_deg: dict | None = None, hip_conf: float = 0.6,
                orientation_window: int = 5, lower_body: bool = False) -> tuple[dict, object, dict]:
@@ -254,7 +273,7 @@ def initialise(keypoints, body_model, priors: dict, method=None, progress: bool 
     body_prior, hand_prior = priors.get("body"), priors.get("hand")
     with torch.no_grad():
         if body_prior is not None:
-            body_mean = body_prior.decode(torch.zeros(1, body_prior.latent_dim))["pose"][0].float().numpy()
+            body_mean = prior_mean_pose(body_prior)
         else:
             body_mean = np.zeros((21, 3), np.float32)
         hand_mean = {}
