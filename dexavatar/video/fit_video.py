@@ -107,12 +107,14 @@ from dexavatar.video.whole_body import (
 )
 
 __all__ = ["VideoFit", "fit_video", "fit_quality", "BAD_FIT_SHARE", "FIT_SHAPE_DEFAULT", "initialise",
-           "per_frame_reprojection", "prior_mean_pose", "BODY_INIT_OVERRIDES", "VIDEO_SCHEDULE_DEFAULT", "HAND_FAR_SHARE", "hands_far"]
+           "per_frame_reprojection", "prior_mean_pose", "BODY_INIT_OVERRIDES", "VIDEO_SCHEDULE_DEFAULT",
+           "HAND_FAR_SHARE", "hands_far"]
 
 #: Overrides of the DexAvatar preset for the body initialisation (one stage: data on the torso /
-#: arm / face points + the body latent prior; only the body latent free). The global orientation
-#: and the translation stay where the torso stage (:func:`~dexavatar.video.upright.fit_orientation`)
-#: put them: a free orientation let the arm points turn the whole body over, and a free
+#: arm / face points + the body latent prior + the pull to the starting pose of the joints outside
+#: the core, so that an arm the detector does not see stays at the prior's mean; only the body
+#: latent free). The global orientation and the translation stay where the torso stage
+#: (:func:`~dexavatar.video.upright.fit_orientation`) put them: a free orientation let the arm points turn the whole body over, and a free
 #: translation let them push the body away from the camera (a smaller body explains a hand at the
 #: face with the arm down), which the fit, holding the translation, could not undo.
 BODY_INIT_OVERRIDES = {
@@ -125,7 +127,7 @@ BODY_INIT_OVERRIDES = {
     "hand_target": "regressor",
     "batch_size": 256,
     "lbfgs": {"iterations": 40},
-    "weights": {"data": [1.0], "init_body_core": [0.0], "init_body_rest": [0.0], "init_lhand": [0.0],
+    "weights": {"data": [1.0], "init_body_core": [0.0], "init_body_rest": [1200.0], "init_lhand": [0.0],
                 "init_rhand": [0.0], "body_prior": [4.78], "hand_prior": [0.0], "body_joints": [1.0],
                 "hand_joints": [0.0], "face_joints": [1.0], "collision": [0.0], "shape": [0.0],
                 "temporal": [0.0], "body_biomech": [0.0], "hand_biomech": [0.0]},
