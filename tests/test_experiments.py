@@ -262,6 +262,15 @@ def test_reproduce_continues_after_failure(tmp_path: Path, nb_dir: Path):
     assert [r["status"] for r in summary["runs"]] == ["failed", "ok"]
     assert "1 ok, 1 failed" in (results / "reproduce_summary.md").read_text()
 
+    # a partial rerun (--only) keeps the other notebook's row from the earlier run
+    reproduce(["01_good"], profile="quick", params_dir=params_dir, notebooks_dir=nb_dir, results_root=results,
+              progress=False, stream=io.StringIO())
+    summary = json.loads((results / "reproduce_summary.json").read_text())
+    assert [(r["name"], r["status"]) for r in summary["runs"]] == [("00_bad", "failed"), ("01_good", "ok")]
+    assert summary["rerun"] == ["01_good"] and summary["runs"][1]["results_dir"] == "01_good"
+    assert summary["runs"][0]["run_started"] != summary["runs"][1]["run_started"]
+    assert "rerun here: 01_good" in (results / "reproduce_summary.md").read_text()
+
 
 def test_kernel_threads_default_to_one_and_reject_nonsense(monkeypatch):
     from dexavatar.experiments.runner import kernel_threads

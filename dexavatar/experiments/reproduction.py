@@ -119,6 +119,9 @@ def reproduce(
     with shared_scheduler(scheduler):
         records, failed = _run_all(selected, root, profile, params_dir, kernel_name, cell_progress, notebooks_dir,
                                    timeout, continue_on_error, progress)
+    rerun = [r.name for r in records]
+    if names is not None:  # a partial run keeps the earlier rows of the notebooks it did not run
+        records = _with_earlier_runs(records, root, started)
     summary = format_summary(records)
     n_failed = sum(r.status == "failed" for r in records)
     write_json(
@@ -133,11 +136,13 @@ def reproduce(
             "n_skipped": sum(r.status == "skipped" for r in records),
             "scheduler": where,
             "git": git_info(),
-            "runs": [r.to_dict() for r in records],
+            "rerun": rerun if names is not None else None,
+            "runs": [_summary_row(r, root, started) for r in records],
         },
     )
+    note = "" if names is None else f"; rerun here: {', '.join(rerun)} (the other rows are from earlier runs)"
     (root / f"{SUMMARY_STEM}.md").write_text(
-        f"# Reproduce summary\n\nprofile: `{profile}`, started {started}\n\n{summary}", encoding="utf-8"
+        f"# Reproduce summary\n\nprofile: `{profile}`, started {started}{note}\n\n{summary}", encoding="utf-8"
     )
     print(f"\n{summary}", end="", file=stream)
     if names is None or len(records) > 1:
@@ -149,6 +154,37 @@ def reproduce(
             print(f"report: not written ({type(exc).__name__}: {exc})", file=stream)
     stream.flush() if hasattr(stream, "flush") else None
     return records
+
+
+def _summary_row(record: RunRecord, root: Path, started: str) -> dict:
+    """A run's row of the summary (its metrics and parameters are in its own folder), its paths
+    relative to the results folder (the summary is committed with the results), and the start of
+    the run that made it."""
+    row = {k: v for k, v in record.to_dict().items() if k not in ("metrics", "parameters")}  # in NAME/ already
+    for key in ("results_dir", "executed_notebook", "html"):
+        if row.get(key):
+            try:
+                row[key] = str(Path(row[key]).resolve().relative_to(root))
+            except ValueError:
+                pass
+    row["run_started"] = getattr(record, "run_started", None) or started
+    return row
+
+
+def _with_earlier_runs(records: list[RunRecord], root: Path, started: str) -> list[RunRecord]:
+    """``records`` with the earlier summary's rows of the notebooks not rerun whose results are
+    still there, in notebook order (each row keeps the start of its own run)."""
+    rerun = {r.name for r in records}
+    kept = []
+    for row in load_summary(root).get("runs", []):
+        name = row.get("name")
+        if not name or name in rerun or not ((root / name).is_dir() or (root / f"{name}.failed").is_dir()):
+            continue
+        rec = RunRecord(name=name, status=str(row.get("status", "unknown")), duration_s=float(row.get("duration_s") or 0.0),
+                        results_dir=root / name, error=row.get("error"), failed_cell=row.get("failed_cell"))
+        rec.run_started = row.get("run_started")  # type: ignore[attr-defined]  # for _summary_row
+        kept.append(rec)
+    return sorted(kept + list(records), key=lambda r: _order_key(r.name))
 
 
 def load_summary(results_root: str | Path | None = None) -> dict:
