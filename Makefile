@@ -16,11 +16,12 @@ CHECK ?=
 SCHEDULER ?=
 STAMP := $(VENV)/.installed
 
-.PHONY: reproduce test lint setup osmesa model detect benchmarks clean-results nbstripout browser
+.PHONY: reproduce test lint setup osmesa model detect benchmarks clean-results nbstripout lab browser
 
 # the output-stripping git filter of notebooks/*.ipynb (.gitattributes): a notebook saved from
 # JupyterLab is committed without outputs, execution counts, widget state or Lab's language_info
-# additions; cell ids are kept (the committed sources' ids stay stable)
+# additions; cell ids are kept (the committed sources' ids stay stable). The same keys are
+# dexavatar/experiments/lab.py's STRIP_KEYS (the save hook of `make lab`; a test keeps them equal)
 NBSTRIP_KEYS := metadata.widgets metadata.language_info.codemirror_mode metadata.language_info.file_extension \
 	metadata.language_info.mimetype metadata.language_info.nbconvert_exporter \
 	metadata.language_info.pygments_lexer metadata.language_info.version metadata.papermill \
@@ -36,7 +37,7 @@ test: setup osmesa browser model
 	@if [ "$$(id -u)" = 0 ]; then export DEXAVATAR_REQUIRE_BROWSER=$${DEXAVATAR_REQUIRE_BROWSER:-1}; fi; \
 		$(PY) -m pytest -q
 
-setup: $(STAMP) nbstripout
+setup: $(STAMP) nbstripout lab
 
 # the fast lane of .ci/run (CONTRIBUTING.md): ruff on everything, ruff format and mypy on the lower
 # layers (mypy's file list is in pyproject.toml; io/motion joins both once the work on it has landed)
@@ -51,6 +52,11 @@ nbstripout: $(STAMP)
 	@if git rev-parse --is-inside-work-tree >/dev/null 2>&1; then \
 		git config filter.nbstripout.clean "$(NBSTRIP)" && git config filter.nbstripout.smudge cat && \
 		git config diff.ipynb.textconv "$(NBSTRIP) -t"; fi
+
+# JupyterLab of the .venv: a notebook of notebooks/ saved from Lab stays its committed source
+# (outputs to results/lab/NAME/), Markdown opens rendered (dexavatar/experiments/lab.py)
+lab: $(STAMP)
+	@$(PY) -m dexavatar.experiments.lab >/dev/null
 
 # the browser test (tests/test_browser.py) drives the system chromium through playwright
 browser:

@@ -2,7 +2,7 @@
 
 ::
 
-    dexavatar run NAME [--params FILE] [--profile quick|full] [--set key=value ...]
+    dexavatar run NAME [--params FILE] [--profile classroom|quick|full] [--set key=value ...]
     dexavatar reproduce [--profile quick|full] [--only NAME ...]
     dexavatar build-model [--force]
     dexavatar fit INPUT --out DIR [--method dexavatar] [--meshes] [--overlays] [--overwrite] [--prior-budget B]
@@ -111,7 +111,8 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="execute one notebook into results/NAME/")
     run.add_argument("name", metavar="NAME", help="notebook name, e.g. 00_body_model (or a unique prefix: 00)")
     run.add_argument("--params", metavar="FILE", help="YAML parameter file (default: params/NAME.yaml if present)")
-    run.add_argument("--profile", choices=["quick", "full"], help="profile of the parameter file to apply")
+    run.add_argument("--profile", choices=["classroom", "quick", "full"],
+                     help="profile of the parameter file to apply (classroom: what JupyterLab runs, notebooks 00, 05, 10, 11)")
     run.add_argument(
         "--set", dest="overrides", metavar="KEY=VALUE", nargs="+", action="extend", default=[],
         help="override a parameter (YAML value: 3, 0.5, true, [1, 2]); a dotted key sets one entry of a mapping",
@@ -200,23 +201,18 @@ def build_parser() -> argparse.ArgumentParser:
 def _announce_prior_training(method, budget: str | None, shipped: bool = False) -> None:
     """Say, before it starts, which priors ``fit`` must train (missing, or trained with a smaller
     budget than ``budget``), with what budget, and how to avoid it."""
-    from .priors.explore import BUDGET_RANK, checkpoint_budget
-    from .priors.models import prior_config_from_name
-    from .priors.ready import shipped_checkpoint
+    from .priors.explore import checkpoint_budget
+    from .priors.ready import find_prior
 
     if not budget:
         return
     for part in ("body", "hand"):
         name = getattr(method, f"{part}_prior", None)
-        if not name:
-            continue
-        if shipped and shipped_checkpoint(name, at_least=budget, config=prior_config_from_name(name)) is not None:
-            continue  # load_priors takes the shipped one (and says so) if results/ lacks it
+        if not name or find_prior(name, budget, shipped) is not None:
+            continue  # load_priors takes that one (and says so when it is the shipped one)
         path = paths.checkpoint_path(name)
         if path.exists():
             have = checkpoint_budget(path) or "tiny"
-            if BUDGET_RANK.get(have, 0) >= BUDGET_RANK[budget]:
-                continue
             why = f"{_show(path)} was trained with the {have!r} budget"
         else:
             why = f"{_show(path)} does not exist"

@@ -5,7 +5,8 @@ ask this module. Environment variables override the defaults:
 
 - ``DEXAVATAR_CACHE``: the user cache folder (default ``~/.cache/dexavatar``); the open body
   model and anny's own build cache live below it.
-- ``DEXAVATAR_RESULTS``: where experiment outputs go (default ``<repo>/results``).
+- ``DEXAVATAR_RESULTS``: where experiment outputs go (default ``<repo>/results``); notebooks run
+  by hand write below it in ``lab/`` (:func:`resolve_results_dir`).
 - ``DEXAVATAR_SMPLX_MODEL``: a licensed SMPL-X ``.npz`` to use instead of the open model
   (a parameter file's ``body_model.path`` takes precedence).
 """
@@ -29,12 +30,15 @@ __all__ = [
     "checkpoint_path",
     "results_root",
     "results_dir",
+    "LAB_FOLDER",
+    "lab_results_root",
     "resolve_results_dir",
     "notebooks_dir",
     "notebook_path",
     "params_dir",
     "params_path",
     "smplx_model_from_env",
+    "portable_path",
 ]
 
 PACKAGE_ROOT = Path(__file__).resolve().parent
@@ -72,20 +76,35 @@ def results_dir(name: str) -> Path:
     return results_root() / name
 
 
+#: the folder below the results root that notebooks run by hand write to (git ignores it)
+LAB_FOLDER = "lab"
+
+
+def lab_results_root() -> Path:
+    """Where notebooks run by hand (JupyterLab, ``jupyter nbconvert --execute``) write:
+    ``results/lab/`` (below ``$DEXAVATAR_RESULTS`` when that is set), ignored by git."""
+    return results_root() / LAB_FOLDER
+
+
 def resolve_results_dir(results_dir: str | os.PathLike) -> Path:
     """A notebook's ``results_dir`` parameter as an absolute folder, wherever the notebook runs.
 
-    An absolute path (what the runner injects) is kept. A relative one is taken from the
-    repository root, not from the kernel's working directory: a notebook opened by hand in
-    JupyterLab (working directory ``notebooks/``) with its default ``"results/NAME"`` writes into
-    ``<repo>/results/NAME``, the folder ``dexavatar run`` and the report use (below
-    ``$DEXAVATAR_RESULTS`` when that is set)."""
+    An absolute path (what the runner injects: ``make reproduce``, ``dexavatar run``) is kept:
+    the runner writes the reference results ``results/NAME``. A relative one means the notebook
+    runs by hand, e.g. opened in JupyterLab with its default ``"results/NAME"``: it writes to
+    ``results/lab/NAME`` (:func:`lab_results_root`, not tracked), so a lesson never changes the
+    committed results or what REPORT.md shows. Other relative paths are taken from the repository
+    root, not from the kernel's working directory (``notebooks/`` in JupyterLab). The caches
+    (``results/checkpoints``, ``results/fits``) stay shared: prior checkpoints are looked up by
+    training budget, and fits by a key of their inputs."""
     path = Path(results_dir).expanduser()
     if path.is_absolute():
         return path
     parts = path.parts
     if parts and parts[0] == "results":
-        return results_root().joinpath(*parts[1:]) if len(parts) > 1 else results_root()
+        if len(parts) > 1 and parts[1] == LAB_FOLDER:
+            parts = parts[1:]
+        return lab_results_root().joinpath(*parts[1:])
     return REPO_ROOT / path
 
 
@@ -154,3 +173,15 @@ def scoped_env(values: dict):
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def portable_path(path: str | os.PathLike) -> str:
+    """``path`` as notes and reports show it: relative to the repository (``results/x``,
+    ``dexavatar/priors/shipped/y.pt``), else below the home folder as ``~/...``, else as given."""
+    p = Path(path).expanduser()
+    for base, prefix in ((REPO_ROOT, ""), (Path.home(), "~/")):
+        try:
+            return prefix + p.resolve().relative_to(base.resolve()).as_posix()
+        except (ValueError, OSError):
+            continue
+    return str(path)

@@ -172,7 +172,8 @@ def render_shapes(model, betas_list, titles=None, pose: str = "arms_down") -> np
 def render_turntable(model, pose: str = "signer_space", n_views: int = 12) -> list[np.ndarray]:
     """RGBA frames of a posed body seen from ``n_views`` angles around it."""
     v, f, _ = _mesh(model, demo_pose(pose, model))
-    return render.turntable(v, f, n_views=n_views, camera=cam.body_camera(300, 520), target=(0.0, -0.35, 0.0))
+    camera, target = render.turntable_camera(v, n_views, 300, 520)  # the whole body in every view
+    return render.turntable(v, f, n_views=n_views, camera=camera, target=target)
 
 
 def _index(params: dict, i: int) -> dict:

@@ -15,8 +15,12 @@ change. :func:`frame_viewer` also keeps its 3D view's output (the plotly mime bu
 """
 from __future__ import annotations
 
+import contextlib
 import io
 import json
+import os
+import sys
+import tempfile
 from collections.abc import Sequence
 
 import numpy as np
@@ -27,10 +31,11 @@ from dexavatar import render
 from dexavatar.anatomy.poses import demo_pose
 from dexavatar.body_model import joint_index
 from dexavatar.fitting.fit import fit_vertices
+from dexavatar.paths import portable_path
 from dexavatar.video.overlay import overlay_frames
 
-__all__ = ["png_bytes", "mesh_figure", "MeshView", "mesh_view", "body_panel", "latent_panel", "interpolation_panel",
-           "prior_warning", "frame_viewer", "fit_viewer"]
+__all__ = ["png_bytes", "framed_scene", "mesh_figure", "MeshView", "mesh_view", "body_panel", "latent_panel", "interpolation_panel",
+           "prior_warning", "prior_note", "quiet_native_logs", "frame_viewer", "fit_viewer"]
 
 #: body joints offered by the joint panel of notebook 00 (the arms move the most)
 PANEL_JOINTS = ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist",
@@ -52,20 +57,78 @@ def _vertices(body_model, params: dict) -> np.ndarray:
         return body_model(**params).vertices[0].detach().numpy()
 
 
-def mesh_figure(vertices, faces, title: str = "", color: str = _SKIN):
-    """A plotly figure of one mesh (``Mesh3d``, y up as in SMPL-X, equal axes)."""
+#: plotly's 3D views: vertical field of view of its perspective camera (45 degrees)
+_PLOTLY_HALF_FOV_TAN = float(np.tan(np.pi / 8))
+
+
+def _plotly_axes(v: np.ndarray) -> np.ndarray:
+    """Model coordinates (y up) as the 3D views' axes (x = the model's -x, y = its z, z = its y)."""
+    return np.stack([-v[..., 0], v[..., 2], v[..., 1]], axis=-1)
+
+
+def framed_scene(points, width: int, height: int, fill: float = 0.9, elevation: float = 0.15) -> dict:
+    """A plotly ``scene`` that frames ``points`` (model coordinates, any shape ``(..., 3)``; e.g.
+    every frame of a sequence, so the view holds still while a slider moves) from the front:
+    fixed axis ranges on their bounding box (equal scale), and the camera at the distance where
+    the whole box fills ``fill`` of the ``width`` x ``height`` view, slightly from above.
+
+    The camera is the scene's own and also the figure template's default, so plotly's "reset
+    camera" buttons come back to it (they drop the camera to the template's, else plotly's
+    diagonal default). Plotly's scene box spans ``aspectratio / 2`` either side of its centre and
+    its perspective camera sees 45 degrees vertically."""
+    p = _plotly_axes(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+    lo, hi = p.min(0), p.max(0)
+    pad = 0.03 * max(float((hi - lo).max()), 1e-3)
+    lo, hi = lo - pad, hi + pad
+    ext = hi - lo
+    ratio = ext / ext.max()
+    half = ratio / 2
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+    direction = np.array([0.0, 1.0, elevation]) / np.hypot(1.0, elevation)
+    up = np.array([0.0, 0.0, 1.0])
+    tan_y, tan_x = _PLOTLY_HALF_FOV_TAN * fill, _PLOTLY_HALF_FOV_TAN * fill * width / height
+
+    def fits(d: float) -> bool:
+        eye = direction * d
+        f = -eye / np.linalg.norm(eye)
+        r = np.cross(f, up)
+        r /= np.linalg.norm(r)
+        u = np.cross(r, f)
+        rel = corners - eye
+        z = rel @ f
+        return bool((z > 0).all() and (np.abs(rel @ r / z) <= tan_x).all() and (np.abs(rel @ u / z) <= tan_y).all())
+
+    near, far = 0.05, 50.0
+    for _ in range(40):  # the nearest distance at which the box fits
+        mid = 0.5 * (near + far)
+        near, far = (near, mid) if fits(mid) else (mid, far)
+    eye = direction * far
+    camera = {"eye": dict(zip("xyz", map(float, eye))), "up": {"x": 0.0, "y": 0.0, "z": 1.0},
+              "center": {"x": 0.0, "y": 0.0, "z": 0.0}}
+    axes = {f"{a}axis": {"visible": False, "range": [float(lo[i]), float(hi[i])], "autorange": False}
+            for i, a in enumerate("xyz")}
+    return {"aspectmode": "manual", "aspectratio": dict(zip("xyz", map(float, ratio))), "camera": camera,
+            "uirevision": "dexavatar", **axes}
+
+
+def mesh_figure(vertices, faces, title: str = "", color: str = _SKIN, frame=None):
+    """A plotly figure of one mesh (``Mesh3d``, y up as in SMPL-X, equal axes), seen from the front
+    and framed whole (:func:`framed_scene`) on ``frame``: points to keep in view (default the
+    mesh's own vertices; a sequence's every frame, so the view does not jump between frames)."""
     import plotly.graph_objects as go
 
     v = np.asarray(vertices, dtype=np.float32)
     f = np.asarray(faces, dtype=np.int32)
-    mesh = go.Mesh3d(x=-v[:, 0], y=v[:, 2], z=v[:, 1], i=f[:, 0], j=f[:, 1], k=f[:, 2], color=color,
+    p = _plotly_axes(v)
+    mesh = go.Mesh3d(x=p[:, 0], y=p[:, 1], z=p[:, 2], i=f[:, 0], j=f[:, 1], k=f[:, 2], color=color,
                      flatshading=False, lighting={"ambient": 0.45, "diffuse": 0.8, "specular": 0.15},
                      hoverinfo="skip", name=title or "mesh")
     fig = go.Figure(mesh)
-    hidden = {"visible": False}
-    fig.update_layout(title=title or None, width=460, height=520, margin={"l": 0, "r": 0, "t": 30 if title else 0, "b": 0},
-                      scene={"aspectmode": "data", "xaxis": hidden, "yaxis": hidden, "zaxis": hidden,
-                             "camera": {"eye": {"x": 0.0, "y": 2.0, "z": 0.3}, "up": {"x": 0, "y": 0, "z": 1}}})
+    width, height, top = 460, 520, 30 if title else 0
+    scene = framed_scene(v if frame is None else frame, width, height - top)
+    fig.update_layout(title=title or None, width=width, height=height, margin={"l": 0, "r": 0, "t": top, "b": 0},
+                      scene=scene, uirevision="dexavatar", modebar={"orientation": "v"},  # not over the title
+                      template={"layout": {"scene": {"camera": scene["camera"]}}})  # what "reset camera" returns to
     return fig
 
 
@@ -89,12 +152,17 @@ def mesh_view(body_model, pose: str | dict = "signer_space", title: str | None =
     return MeshView(mesh_figure(_vertices(body_model, params), body_model.faces_np, name))
 
 
+#: the body panels' fixed camera: the whole body with room above the head for a raised hand and a
+#: tall shape (beta 0 = +3 puts the head 0.34 m higher) and to the sides for outstretched arms
+_PANEL_CAMERA = {"width": 400, "height": 520, "target": (0.0, -0.2, 0.0), "extent": 2.6}
+
+
 def _render_body(body_model, params: dict, kind: str = "body") -> bytes:
     v = _vertices(body_model, params)
     if kind == "hand":
         camera = camera_views.hand_camera(body_model, "right", None, 320, 280)
     else:
-        camera = camera_views.body_camera(320, 520)
+        camera = camera_views.front_camera(**_PANEL_CAMERA)
     return png_bytes(render.render_mesh(v, body_model.faces_np, camera, supersample=2))
 
 
@@ -205,10 +273,10 @@ def interpolation_panel(prior, kind: str, body_model, pose_a: torch.Tensor, pose
     return _panel([t], view, f"{kind} prior: from the first pose (t = 0) to the second (t = 1)")
 
 
-def _mesh_output(vertices, faces, title: str) -> dict:
+def _mesh_output(vertices, faces, title: str, frame=None) -> dict:
     """One display_data output holding the plotly mime bundle of a mesh (what an Output widget shows)."""
     return {"output_type": "display_data", "metadata": {},
-            "data": MeshView(mesh_figure(vertices, faces, title))._repr_mimebundle_()}
+            "data": MeshView(mesh_figure(vertices, faces, title, frame=frame))._repr_mimebundle_()}
 
 
 def _render_frame(vertices, faces, camera) -> bytes:
@@ -236,6 +304,8 @@ def frame_viewer(vertices, faces, overlays=None, title: str = "fit", frame: int 
     camera = None
     if overlays is None:
         camera = camera_views.framing_camera(v.reshape(-1, 3), (0.0, 0.0, 1.0), 320, 400, fill=0.9, distance=3.0)
+    lo, hi = v.reshape(-1, 3).min(0), v.reshape(-1, 3).max(0)  # every frame in view: the 3D view holds still
+    bounds = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     slider = w.IntSlider(value=int(frame) % T, min=0, max=T - 1, step=1, description="frame",
                          continuous_update=False)
     view = w.Image(format="png", layout={"width": "360px"})
@@ -244,7 +314,7 @@ def frame_viewer(vertices, faces, overlays=None, title: str = "fit", frame: int 
     def redraw(*_):
         t = int(slider.value)
         view.value = png_bytes(overlays[t]) if overlays is not None else _render_frame(v[t], f, camera)
-        mesh.outputs = (_mesh_output(v[t], f, f"{title} · frame {t}"),)
+        mesh.outputs = (_mesh_output(v[t], f, f"{title} · frame {t}", frame=bounds),)
 
     slider.observe(redraw, names="value")
     redraw()
@@ -274,6 +344,81 @@ def fit_viewer(fit, body_model=None, overlays=None, sign: int = 0):
     label = getattr(fit, "label", "fit")
     images = overlays.get(label) if isinstance(overlays, dict) else overlays
     return frame_viewer(fit_vertices(fit.results[sign], body_model), body_model.faces_np, images, title=label)
+
+
+@contextlib.contextmanager
+def quiet_native_logs():
+    """Keep what native libraries write straight to the process's stderr (MediaPipe's TFLite and
+    absl lines: "INFO: Created TensorFlow Lite XNNPACK delegate", "W0000 ... inference_feedback_
+    manager") out of the notebook cell; Python's own stderr (warnings, progress bars) still shows.
+    When the block raises, the captured lines are shown after all, since they may say why."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as captured:
+        os.dup2(captured.fileno(), 2)
+        failed = False
+        try:
+            yield
+        except BaseException:
+            failed = True
+            raise
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            if failed:
+                captured.seek(0)
+                text = captured.read().decode("utf-8", "replace")
+                if text:
+                    sys.stderr.write(text)
+                    sys.stderr.flush()
+
+
+_SOURCES = {"shipped": "shipped with the kit", "results": "from results/checkpoints"}
+
+
+def _prior_lines(priors) -> list[tuple[str, dict]]:
+    """``(label, info)`` pairs of info dicts given as a list, ``{label: info}`` or
+    ``{label: {part: info}}``."""
+    if isinstance(priors, dict) and "name" in priors:
+        return [("", priors)]
+    if isinstance(priors, dict):
+        out = []
+        for label, v in priors.items():
+            if isinstance(v, dict) and "name" not in v:
+                out += [(f"{label} {part}" if label else str(part), i) for part, i in v.items() if i]
+            elif v:
+                out.append((str(label), v))
+        return out
+    return [(i.get("kind", ""), i) for i in priors if i]
+
+
+def prior_note(*priors):
+    """A short note naming the checkpoint each prior came from (shipped with the kit, from
+    ``results/checkpoints`` or trained here, and its training budget), with
+    :func:`prior_warning`'s box when one is tiny. ``priors``: the info dicts of
+    :func:`~dexavatar.priors.ready.load_ready_prior` / the priors' ``checkpoint_info``
+    (:func:`~dexavatar.fitting.fit.load_priors`), or one mapping ``{label: info}`` /
+    ``{label: {part: info}}`` (notebook 05's runs)."""
+    from html import escape
+
+    from IPython.display import HTML
+
+    lines = []
+    for given in priors:
+        lines += _prior_lines(given)
+    if not lines:
+        return HTML("<p><i>No learned priors used.</i></p>")
+    items = []
+    for label, info in lines:
+        where = "trained here" if info.get("trained_here") else _SOURCES.get(info.get("source"), info.get("source") or "")
+        budget = info.get("train_profile") or "unknown"
+        items.append(f"<li>{escape(label) + ': ' if label else ''}<code>{escape(str(info.get('name')))}</code>, "
+                     f"{escape(where)} (<code>{escape(portable_path(info.get('checkpoint') or ''))}</code>, "
+                     f"{escape(budget)} budget)</li>")
+    warning = prior_warning(*(i for _, i in lines))
+    return HTML('<div class="dexavatar-priors"><b>Priors used</b> (looked up by training budget: a weaker '
+                "checkpoint never replaces a shipped one)<ul style=\"margin:2px 0\">" + "".join(items) + "</ul></div>"
+                + (warning.data if warning is not None else ""))
 
 
 def prior_warning(*infos: dict):

@@ -5,6 +5,8 @@ hand_vertex_file: ""          # MANO_SMPLX_vertex_ids.pkl, licensed model only
 part_segmentation_file: ""    # smplx_vert_segmentation.json, licensed model only
 turntable_views: 12
 profiles:
+  classroom:            # the notebook's defaults (JupyterLab)
+    turntable_views: 12
   quick:
     turntable_views: 8
   full:

@@ -14,5 +14,6 @@ footage_framings: [webcam, selfie, upper]   # the footage benchmark's framings (
 footage_scripts: [face]                             # its sign scripts (face, two_hands, fast)
 footage_frames: 24                                  # frames of each clip (0: whole clips)
 profiles:
+  classroom: {max_frames: 8, iterations: 10, demo_frames: 8}   # the notebook's defaults (JupyterLab)
   quick: {max_frames: 8, iterations: 10, demo_frames: 8}
   full: {max_frames: 0, iterations: 30, demo_frames: 16, footage_framings: [webcam, selfie, upper, whole], footage_scripts: [face, two_hands, fast], footage_frames: 0}

@@ -14,14 +14,42 @@ import torch
 from dexavatar import paths
 
 
-def test_resolve_results_dir_is_from_the_repository_root(monkeypatch, tmp_path):
+def test_resolve_results_dir_sends_runs_by_hand_to_the_lab_folder(monkeypatch, tmp_path):
+    """A notebook run by hand (its relative default ``results/NAME``) writes to ``results/lab/NAME``,
+    which git ignores; only the runner's absolute path reaches the committed ``results/NAME``."""
+    import subprocess
+
     monkeypatch.delenv("DEXAVATAR_RESULTS", raising=False)
     monkeypatch.chdir(tmp_path)  # as JupyterLab runs a notebook: cwd = notebooks/ (anywhere)
-    assert paths.resolve_results_dir("results/00_body_model") == paths.REPO_ROOT / "results" / "00_body_model"
+    lab = paths.REPO_ROOT / "results" / "lab"
+    assert paths.lab_results_root() == lab
+    assert paths.resolve_results_dir("results/00_body_model") == lab / "00_body_model"
+    assert paths.resolve_results_dir("results/lab/00_body_model") == lab / "00_body_model"  # not lab/lab
     assert paths.resolve_results_dir("other/x") == paths.REPO_ROOT / "other" / "x"
     assert paths.resolve_results_dir(tmp_path / "abs") == tmp_path / "abs"  # what the runner injects
     monkeypatch.setenv("DEXAVATAR_RESULTS", str(tmp_path / "res"))
-    assert paths.resolve_results_dir("results/10_explore_priors") == tmp_path / "res" / "10_explore_priors"
+    assert paths.resolve_results_dir("results/10_explore_priors") == tmp_path / "res" / "lab" / "10_explore_priors"
+    if (paths.REPO_ROOT / ".git").exists():
+        for f in ("results/lab/05_fit_sign/figures/x.png", "results/lab/05_fit_sign/metrics.json"):
+            ignored = subprocess.run(["git", "check-ignore", "-q", f], cwd=paths.REPO_ROOT)
+            assert ignored.returncode == 0, f"{f} must be ignored by git (results/lab/)"
+
+
+def test_classroom_profiles_are_the_notebook_defaults():
+    """``--profile classroom`` runs what JupyterLab runs: the notebook's own defaults; quick (the
+    reproduce run) trains its priors and traces 05 on the sign's own set."""
+    from dexavatar.experiments.params import notebook_parameters
+    from dexavatar.experiments.runner import prepare_params
+
+    for name in ("00_body_model", "05_fit_sign", "10_explore_priors", "11_fit_your_video"):
+        defaults = {k: v.default for k, v in notebook_parameters(paths.notebook_path(name)).items()}
+        classroom = prepare_params(paths.notebook_path(name), paths.params_path(name), None, "classroom")
+        assert {k: v for k, v in classroom.items() if v != defaults[k]} == {}, name
+    for name in ("05_fit_sign", "10_explore_priors"):
+        quick = prepare_params(paths.notebook_path(name), paths.params_path(name), None, "quick")
+        assert quick["shipped_priors"] is False, name
+    assert prepare_params(paths.notebook_path("05_fit_sign"), paths.params_path("05_fit_sign"), None,
+                          "quick")["trace_profile"] == ""
 
 
 def _code(name):
@@ -170,6 +198,8 @@ def test_index_links_reports_and_report_sections(tmp_path):
     index = write_index(tmp_path).read_text(encoding="utf-8")
     assert 'href="00_body_model/00_body_model.html"' in index and 'href="10_explore_priors/10_explore_priors.html"' in index
     assert "failed" in index
+    # every notebook of notebooks/ is listed, those without a report or an HTML export by name only
+    assert "11_fit_your_video" in index and 'href="11_fit_your_video/11_fit_your_video.html"' not in index
     assert 'href="REPORT.html#table-1-main"' in index and 'href="REPORT.html#body-prior"' in index
     report = (tmp_path / "REPORT.html").read_text(encoding="utf-8")
     assert 'id="table-1-main"' in report and 'src="00_body_model/figures/x.png"' in report
@@ -270,3 +300,18 @@ def test_hand_closeups_frame_the_hand_alone(body_model, rendering):
     # the figure is those pictures side by side, titled
     figure = scenes.render_hands(body_model, names)
     assert figure.shape[1] >= 3 * closeups[0][2].width
+
+
+def test_the_committed_index_lists_every_notebook_with_pages_that_exist():
+    """results/index.html (committed): a row per notebook of notebooks/, each with its section of
+    REPORT.html; every link it holds points at a file of the checkout."""
+    index = paths.REPO_ROOT / "results" / "index.html"
+    assert index.is_file() and (paths.REPO_ROOT / "results" / "REPORT.html").is_file()
+    text = index.read_text(encoding="utf-8")
+    report = (paths.REPO_ROOT / "results" / "REPORT.html").read_text(encoding="utf-8")
+    for nb in sorted(paths.notebooks_dir().glob("[0-9][0-9]_*.ipynb")):
+        assert f'href="REPORT.html#{nb.stem}"' in text and f'id="{nb.stem}"' in report, nb.stem
+    import re
+
+    for href in re.findall(r'href="([^"#]+)', text):
+        assert (index.parent / href).exists(), href

@@ -147,7 +147,7 @@ def test_10_explore_priors(sweep_run, monkeypatch):
     monkeypatch.setenv("DEXAVATAR_RESULTS", str(root))
     record = run_notebook("10_explore_priors", results_root=root, progress=False,
                           overrides={"hand_variant": "f", "hand_latent": 6, "body_latent": 5, "n_samples": 2,
-                                     "traverse_dims": [0]})
+                                     "traverse_dims": [0], "prior_budget": ""})  # any checkpoint: 04's sweeps too
     assert record.ok, record.error
     m = json.loads((root / "10_explore_priors" / "metrics.json").read_text())
     assert m["hand_prior"]["trained_here"] is False and m["body_prior"]["trained_here"] is True

@@ -14,14 +14,13 @@ from dexavatar.priors.ready import SHIPPED_PRIORS, compare_checkpoints, shipped_
 def _no_training(monkeypatch):
     """Any prior training fails the test."""
     import dexavatar.experiments.fitting_runs as fitting_runs
-    import dexavatar.fitting.fit as fit_module
     import dexavatar.priors as priors_pkg
     import dexavatar.priors.explore as explore
 
     def boom(*a, **k):
         raise AssertionError("a prior was trained; the shipped one should have been used")
 
-    for module in (explore, fit_module, fitting_runs):  # every module that calls it (imported at module level)
+    for module in (explore, ready, fitting_runs):  # every module that calls it (imported at module level)
         monkeypatch.setattr(module, "load_or_train_prior", boom)
     monkeypatch.setattr(explore, "train_prior", boom)
     monkeypatch.setattr(priors_pkg, "train_prior", boom)
@@ -43,7 +42,7 @@ def test_shipped_files_match_the_manifest():
         _, cfg, meta = load_checkpoint(path, expected_config=prior_config_from_name(name))
         assert meta["data_hash"] == e["data_hash"] and meta["train_config"].profile == e["budget"] == "fit"
         total += path.stat().st_size
-    assert total < 6e6, f"shipped priors take {total / 1e6:.1f} MB"
+    assert total < 12e6, f"shipped priors take {total / 1e6:.1f} MB"
 
 
 def test_load_priors_takes_the_shipped_ones_and_says_so_once(tmp_path, monkeypatch, capsys):
@@ -118,3 +117,48 @@ def test_cli_train_priors_usage_errors(capsys):
     assert main(["train-priors", "--names", "nope"]) == 2
     assert "nope" in capsys.readouterr().err
     assert main(["train-priors", "--check", "--out", "x"]) == 2
+
+
+def test_find_prior_takes_the_strongest_and_never_a_weaker_one(tmp_path, monkeypatch):
+    """The lookup by budget: a tiny checkpoint in results/checkpoints never takes over the shipped
+    (fit) one, a stronger one (full) does, a tie goes to results/checkpoints; without shipped
+    priors (the reproduce run) only results/checkpoints counts."""
+    import dataclasses
+    import shutil
+
+    from dexavatar import paths
+    from dexavatar.priors import build_prior, load_checkpoint, save_checkpoint, train_config
+    from dexavatar.priors.ready import find_prior
+
+    monkeypatch.setenv("DEXAVATAR_RESULTS", str(tmp_path / "results"))
+    name = SHIPPED_PRIORS[1]
+    shipped = shipped_dir() / f"{name}.pt"
+    assert find_prior(name, "fit")["source"] == "shipped"
+    assert find_prior(name, "fit", shipped=False) is None
+    assert find_prior(name, "full") is None  # nothing that strong: train
+    model, cfg, meta = load_checkpoint(shipped)
+    path = paths.checkpoint_path(name)
+    path.parent.mkdir(parents=True)
+    for budget, at_least, source in (("tiny", "tiny", "shipped"), ("tiny", None, "shipped"), ("quick", "quick", "shipped"),
+                                     ("fit", "fit", "results"), ("full", "fit", "results"), ("full", "full", "results")):
+        save_checkpoint(path, model, cfg, train_config(budget), meta["data_hash"])
+        found = find_prior(name, at_least)
+        assert found["source"] == source and found["train_profile"] == (budget if source == "results" else "fit"), \
+            (budget, at_least, found)
+    save_checkpoint(path, model, cfg, train_config("tiny"), meta["data_hash"])
+    assert find_prior(name, None, shipped=False)["source"] == "results"  # what is there (the reproduce run's rule)
+    assert find_prior(name, "quick", shipped=False) is None
+    other = dataclasses.replace(cfg, c6=cfg.c6 + 1.0)  # another configuration under the name: never taken
+    save_checkpoint(path, build_prior(other), other, train_config("full"), meta["data_hash"])
+    assert find_prior(name, "fit")["source"] == "shipped"
+    shutil.rmtree(path.parent)
+
+
+def test_every_shipped_prior_is_float32_and_small():
+    from dexavatar.priors import load_checkpoint
+
+    for name in SHIPPED_PRIORS:
+        model, _, _ = load_checkpoint(shipped_dir() / shipped_manifest()["priors"][name]["file"])
+        dtypes = {p.dtype for p in model.parameters()}
+        assert dtypes == {torch.float32}, (name, dtypes)
+        assert (shipped_dir() / f"{name}.pt").stat().st_size < 4e6, name

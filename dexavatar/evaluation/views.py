@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 
 from dexavatar.evaluation.metrics import REGIONS, sign_regions, tr_v2v_sums
-from dexavatar.render import side_by_side, turntable
+from dexavatar.render import side_by_side, turntable, turntable_camera
 
 __all__ = ["per_frame_errors", "plot_per_frame_errors", "method_overlay_strip", "result_turntable",
            "plot_method_bars", "plot_robustness", "plot_detection_quality"]
@@ -52,9 +52,11 @@ def method_overlay_strip(images: dict, frames=(0, -1), pad: int = 4):
     return np.concatenate(rows, axis=0)
 
 
-def result_turntable(vertices: np.ndarray, faces, n_views: int = 12):
-    """Turntable views of one fitted frame ``vertices (V, 3)``."""
-    return turntable(vertices, faces, n_views=n_views)
+def result_turntable(vertices: np.ndarray, faces, n_views: int = 12, width: int = 320, height: int = 480):
+    """Turntable views of one fitted frame ``vertices (V, 3)``: the whole body in every view
+    (:func:`~dexavatar.render.views.turntable_camera`), portrait."""
+    camera, target = turntable_camera(vertices, n_views, width, height)
+    return turntable(vertices, faces, n_views=n_views, camera=camera, target=target)
 
 
 def plot_method_bars(table: pd.DataFrame, regions=("UBody(-F)", "LHand", "RHand"), paper: pd.DataFrame | None = None,

@@ -31,7 +31,7 @@ from dexavatar.body_model.regions import vertex_regions
 from dexavatar.evaluation import evaluate_sequences
 from dexavatar.evaluation.folders import read_obj_vertices
 from dexavatar.evaluation.views import per_frame_errors
-from dexavatar.experiments.cluster import run_units
+from dexavatar.experiments.cluster import get_client, run_units
 from dexavatar.fitting.fit import FitResult, fit_signs, fit_vertices, load_priors
 from dexavatar.fitting.hand_decision import (
     HandClassifier,
@@ -46,8 +46,9 @@ from dexavatar.fitting.methods import Method, load_method
 from dexavatar.fitting.observations import eval_set_observations, load_observations
 from dexavatar.fitting.outputs import load_fit, render_overlays, save_fit
 from dexavatar.io.sgnify import SgnifyEvalSet
-from dexavatar.priors.explore import load_or_train_prior, needs_training
+from dexavatar.priors.explore import load_or_train_prior
 from dexavatar.priors.models import prior_config_from_name
+from dexavatar.priors.ready import find_prior, shipped_manifest
 from dexavatar.synthetic.eval_export import render_sign_frames
 from dexavatar.synthetic.eval_set import EvalSetConfig, corrupted_config, generate_eval_set
 
@@ -84,15 +85,17 @@ def _hash(obj) -> str:
     return hashlib.sha1(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:10]
 
 
-def synthetic_source(profile="quick", model=None, corruption: tuple | None = None, **overrides) -> EvalSource:
+def synthetic_source(profile="quick", model=None, corruption: tuple | None = None, progress: bool = False,
+                     **overrides) -> EvalSource:
     """The embedded evaluation set of ``profile`` (``eval_set`` of :data:`dexavatar.config.PROFILES`) with ``overrides`` of
-    :class:`~dexavatar.synthetic.eval_set.EvalSetConfig` fields, optionally ``corruption = (kind, level)``."""
+    :class:`~dexavatar.synthetic.eval_set.EvalSetConfig` fields, optionally ``corruption = (kind, level)``
+    (``progress``: a bar over its signs while it is generated)."""
     if model is None:
         raise ValueError("synthetic_source needs the body model")
     cfg = EvalSetConfig.from_profile(profile, **overrides)
     if corruption is not None and corruption[1]:
         cfg = corrupted_config(cfg, corruption[0], corruption[1])
-    es = generate_eval_set(cfg, model)
+    es = generate_eval_set(cfg, model, progress=progress)
     obs = eval_set_observations(es)
     signs = [{"name": s["name"], "one_handed": bool(s["one_handed"]), "dominant": s["dominant"]} for s in es.signs]
 
@@ -133,19 +136,32 @@ class MethodRun:
     seconds_per_frame: float
     folder: Path | None
     reused: bool = False
+    priors: dict = field(default_factory=dict)  # part -> the checkpoint used (load_priors' checkpoint_info)
 
     def row(self) -> dict:
         t = self.evaluation.table.iloc[0].to_dict()
         return {"method": self.label, **t, "s_per_frame": self.seconds_per_frame}
 
 
-def _prior_files(method) -> list:
+def _prior_files(method, priors: dict | None = None) -> list:
+    """What the fit cache key knows of the priors: per prior, its name and the mtime of
+    ``results/checkpoints/NAME.pt`` (None when missing), or the sha256 of the shipped checkpoint
+    when ``priors`` (as :func:`~dexavatar.fitting.fit.load_priors` returns them) took that one."""
     out = []
-    for name in (method.body_prior, method.hand_prior):
+    for part, name in (("body", method.body_prior), ("hand", method.hand_prior)):
         if name:
+            if _prior_infos(priors).get(part, {}).get("source") == "shipped":
+                out.append([name, "shipped " + shipped_manifest()["priors"][name]["sha256"]])
+                continue
             p = paths.checkpoint_path(name)
             out.append([name, p.stat().st_mtime if p.exists() else None])
     return out
+
+
+def _prior_infos(priors: dict | None) -> dict:
+    """``{part: checkpoint_info}`` of loaded priors (the checkpoint each came from)."""
+    return {part: dict(info) for part, prior in (priors or {}).items()
+            if (info := getattr(prior, "checkpoint_info", None))}
 
 
 def evaluate_results(results, source: EvalSource, model):
@@ -190,15 +206,15 @@ class _Plan:
 
 
 def _plan(method, source: EvalSource, model, reuse: bool, priors, train_if_missing, chunk_signs: int,
-          overrides: dict) -> _Plan:
+          overrides: dict, shipped: bool = False) -> _Plan:
     m = method if isinstance(method, Method) else load_method(method, **overrides)
     spec = {k: v for k, v in m.to_dict().items() if k not in ("name", "source", "label", "description")}
     if priors is None and m.kind != "init_only" and (train_if_missing or _prior_files(m)):
         # loads them, or trains missing / weaker ones and saves them first: the key sees the result
-        priors = load_priors(m, model, train_if_missing)
+        priors = load_priors(m, model, train_if_missing, shipped=shipped)
     chunks = _chunks(len(source.observations), chunk_signs) if m.kind != "init_only" else [
         list(range(len(source.observations)))]
-    key = _hash({"method": spec, "source": source.key, "priors": _prior_files(m), "chunk_signs": int(chunk_signs)})
+    key = _hash({"method": spec, "source": source.key, "priors": _prior_files(m, priors), "chunk_signs": int(chunk_signs)})
     fits = paths.results_root() / "fits"
     folder = fits / f"{m.name}__{source.name}__{key}"
     plan = _Plan(m, key, folder, priors, chunks)
@@ -212,7 +228,7 @@ def _plan(method, source: EvalSource, model, reuse: bool, priors, train_if_missi
         results = [load_fit(plan.folder / o.name) for o in source.observations]
         ev = evaluate_results(results, source, model)
         plan.reused = MethodRun(m.name, m.label, results, ev, meta["seconds"], meta["seconds_per_frame"], plan.folder,
-                                True)
+                                True, _prior_infos(priors))
         return plan
     if reuse:  # chunks an interrupted run finished (each marked after its fits were written)
         for i, idx in enumerate(chunks):
@@ -224,23 +240,25 @@ def _plan(method, source: EvalSource, model, reuse: bool, priors, train_if_missi
     return plan
 
 
-def fit_unit(observations, method, threads: int, model=None, priors=None) -> list:
+def fit_unit(observations, method, threads: int, model=None, priors=None, progress: bool = False) -> list:
     """One fit unit: :func:`~dexavatar.fitting.fit.fit_signs` of ``observations`` (one chunk of
     signs) with ``method`` and loaded ``priors``, with ``threads`` torch threads (the caller's,
-    so a worker computes exactly what the caller would). Runs on Dask workers."""
+    so a worker computes exactly what the caller would). Runs on Dask workers (``progress``: the
+    fit's own bar, for a unit run in the caller's process)."""
     import torch
 
 
     if torch.get_num_threads() != threads:
         torch.set_num_threads(threads)
-    return fit_signs(observations, method, model, priors=priors, progress=False, train_if_missing=None)
+    return fit_signs(observations, method, model, priors=priors, progress=progress, train_if_missing=None)
 
 
-def train_prior_unit(name: str, budget: str, threads: int, model=None) -> bytes:
+def train_prior_unit(name: str, budget: str, threads: int, progress_topic: str | None = None, model=None) -> bytes:
     """Train the prior checkpoint ``name`` with ``budget`` (what
     :func:`~dexavatar.fitting.fit.load_priors` would train) in a scratch results folder, with
     ``threads`` torch threads; the checkpoint file's bytes (the caller saves them, so workers
-    need no shared disk). Runs on Dask workers."""
+    need no shared disk). Runs on Dask workers; ``progress_topic``: where its steps are reported
+    (:func:`train_missing_priors` shows a bar per prior)."""
     import tempfile
 
     import torch
@@ -248,16 +266,85 @@ def train_prior_unit(name: str, budget: str, threads: int, model=None) -> bytes:
 
     if torch.get_num_threads() != threads:
         torch.set_num_threads(threads)
+    report = _step_reporter(progress_topic, name)
+    report(0, 0)  # preparing the training data (the corpus: minutes the first time)
     with tempfile.TemporaryDirectory(prefix="dexavatar-prior-") as tmp, paths.scoped_env({"DEXAVATAR_RESULTS": tmp}):
-        load_or_train_prior(prior_config_from_name(name), model, training=budget, at_least=budget)
+        load_or_train_prior(prior_config_from_name(name), model, training=budget, at_least=budget, on_step=report)
         return paths.checkpoint_path(name).read_bytes()
 
 
+#: the bars of the priors trained in this process, by progress topic (serial runs)
+_LOCAL_PROGRESS: dict = {}
+
+
+def _step_reporter(topic: str | None, name: str):
+    """``report(done, total)`` for one prior: a Dask event on ``topic`` from a worker (at most about
+    one a second), a direct call of the bar's handler in this process, nothing without a topic."""
+    if topic is None:
+        return lambda done, total: None
+    try:
+        from distributed import get_worker
+
+        worker = get_worker()
+    except (ImportError, ValueError):
+        worker = None
+    last = [0.0]
+
+    def report(done: int, total: int) -> None:
+        now = time.perf_counter()
+        if total and done < total and now - last[0] < 1.0:
+            return
+        last[0] = now
+        msg = {"name": name, "done": int(done), "total": int(total)}
+        if worker is not None:
+            worker.log_event(topic, msg)
+        elif topic in _LOCAL_PROGRESS:
+            _LOCAL_PROGRESS[topic](msg)
+
+    return report
+
+
+def _prior_bars(names: list, progress: bool, scheduler):
+    """One progress bar per prior being trained: ``(topic, close)``; the units report to ``topic``."""
+    import uuid
+
+    from tqdm.auto import tqdm
+
+    topic = f"dexavatar-prior-steps-{uuid.uuid4().hex[:8]}"
+    bars = {n: tqdm(total=None, desc=f"{n}: preparing its training data", unit="step", disable=not progress,
+                    leave=True) for n in names}
+
+    def handle(msg: dict) -> None:
+        bar = bars.get(msg.get("name"))
+        if bar is None or not msg.get("total"):
+            return
+        if bar.total != msg["total"]:
+            bar.reset(total=msg["total"])
+            bar.set_description(f"train {msg['name']}")
+        bar.n = msg["done"]
+        bar.refresh()
+
+    _LOCAL_PROGRESS[topic] = handle
+    client = get_client(scheduler) if progress and len(names) > 1 else None
+    if client is not None:
+        client.subscribe_topic(topic, lambda event: handle(event[1]))
+
+    def close() -> None:
+        _LOCAL_PROGRESS.pop(topic, None)
+        if client is not None:
+            client.unsubscribe_topic(topic)
+        for bar in bars.values():
+            bar.close()
+
+    return topic, close
+
+
 def train_missing_priors(methods, model, budget: str | None, scheduler: str | None = None,
-                         progress: bool = True, overrides: dict | None = None) -> list[str]:
-    """Train, as parallel units, every prior checkpoint the presets ``methods`` need that is
-    missing or weaker than ``budget`` (:func:`~dexavatar.priors.explore.needs_training`), and save
-    them under ``results/checkpoints``; the names trained."""
+                         progress: bool = True, overrides: dict | None = None, shipped: bool = False) -> list[str]:
+    """Train, as parallel units, every prior checkpoint the presets ``methods`` need that the
+    lookup by budget does not find (:func:`~dexavatar.priors.ready.find_prior`: missing or weaker
+    than ``budget`` in ``results/checkpoints``, and, with ``shipped``, not shipped at that budget
+    either), and save them under ``results/checkpoints``; the names trained."""
     import torch
 
 
@@ -269,9 +356,9 @@ def train_missing_priors(methods, model, budget: str | None, scheduler: str | No
         if m.kind == "init_only":
             continue
         for name in (m.body_prior, m.hand_prior):
-            if name and name not in names and needs_training(prior_config_from_name(name), budget):
+            if name and name not in names and find_prior(name, budget, shipped, prior_config_from_name(name)) is None:
                 names.append(name)
-    if len(names) < 2:  # one prior: load_priors trains it in place
+    if not names:
         return []
 
     def save(i, data):
@@ -281,8 +368,13 @@ def train_missing_priors(methods, model, budget: str | None, scheduler: str | No
         tmp.write_bytes(data)
         tmp.replace(path)
 
-    run_units(train_prior_unit, [(n, budget, torch.get_num_threads()) for n in names], shared={"model": model},
-              scheduler=scheduler, on_result=save, progress=progress, desc=f"train {len(names)} priors")
+    topic, close = _prior_bars(names, progress, scheduler)
+    try:
+        run_units(train_prior_unit, [(n, budget, torch.get_num_threads(), topic) for n in names],
+                  shared={"model": model}, scheduler=scheduler, on_result=save, progress=False,
+                  desc=f"train {len(names)} priors")
+    finally:
+        close()
     return names
 
 
@@ -331,12 +423,14 @@ def _fit_plans(plans: list[_Plan], source: EvalSource, model, progress: bool, sc
 
     priors_by = {pi: p.priors for pi, p in enumerate(plans)}
     names = ", ".join(dict.fromkeys(p.method.label for p in plans if p.todo))
-    run_units(_fit_unit_of_plan, units, shared={"model": model, "priors_by": priors_by}, scheduler=scheduler,
-              on_result=written, progress=progress, desc=f"fit {names}" if names else "fit")
+    # one unit runs in this process (run_units): its own bar shows the frames instead
+    run_units(_fit_unit_of_plan, units, shared={"model": model, "priors_by": priors_by, "progress": progress and len(units) == 1},
+              scheduler=scheduler, on_result=written, progress=progress, desc=f"fit {names}" if names else "fit")
 
 
-def _fit_unit_of_plan(observations, method, threads, plan_index, model=None, priors_by=None):
-    return fit_unit(observations, method, threads, model=model, priors=(priors_by or {}).get(plan_index))
+def _fit_unit_of_plan(observations, method, threads, plan_index, model=None, priors_by=None, progress=False):
+    return fit_unit(observations, method, threads, model=model, priors=(priors_by or {}).get(plan_index),
+                    progress=progress)
 
 
 def _finish(p: _Plan, source: EvalSource, model, seconds: float) -> MethodRun:
@@ -349,12 +443,12 @@ def _finish(p: _Plan, source: EvalSource, model, seconds: float) -> MethodRun:
                {"method": p.method.name, "label": p.method.label, "source": source.label, "seconds": compute,
                 "seconds_per_frame": spf, "wall_seconds": seconds, "chunks": p.chunks,
                 "evaluation": ev.to_dict()}, indent=1)
-    return MethodRun(p.method.name, p.method.label, results, ev, compute, spf, p.folder, False)
+    return MethodRun(p.method.name, p.method.label, results, ev, compute, spf, p.folder, False, _prior_infos(p.priors))
 
 
 def run_methods(methods, source: EvalSource, model, reuse: bool = True, progress: bool = True, priors=None,
                 train_if_missing: str | None = "fit", scheduler: str | None = None,
-                chunk_signs: int = FIT_CHUNK_SIGNS, **overrides) -> dict:
+                chunk_signs: int = FIT_CHUNK_SIGNS, shipped: bool = False, **overrides) -> dict:
     """Fit every preset of ``methods`` (names or Methods) on ``source``, score them, cache the fits:
     ``{name: MethodRun}`` in the order given.
 
@@ -366,14 +460,16 @@ def run_methods(methods, source: EvalSource, model, reuse: bool = True, progress
     resumes from the chunks it finished. The cache key ignores the preset's name, label and
     description: two presets with the same settings (``dexavatar_bp_f_bio`` and ``dexavatar``)
     share one set of fits. Missing prior checkpoints are trained with the ``train_if_missing``
-    budget (:func:`~dexavatar.fitting.fit.load_priors`) before any unit starts."""
+    budget (:func:`~dexavatar.fitting.fit.load_priors`) before any unit starts; ``shipped``: the
+    priors shipped with the kit count as found (the classroom notebooks run by hand; the reproduce
+    run trains its own). Each run's ``priors`` names the checkpoints it used."""
     t0 = time.perf_counter()
     if priors is None:  # the missing priors of all presets at once (each then loads in _plan)
-        train_missing_priors(methods, model, train_if_missing, scheduler, progress, overrides)
+        train_missing_priors(methods, model, train_if_missing, scheduler, progress, overrides, shipped)
     plans = {}
     for name in methods:
         label = name if isinstance(name, str) else name.name
-        plans[label] = _plan(name, source, model, reuse, priors, train_if_missing, chunk_signs, overrides)
+        plans[label] = _plan(name, source, model, reuse, priors, train_if_missing, chunk_signs, overrides, shipped)
     first: dict = {}  # presets with the same settings (same key) share one set of fits
     for name, p in plans.items():
         if p.reused is None:
@@ -392,26 +488,28 @@ def run_methods(methods, source: EvalSource, model, reuse: bool = True, progress
         else:
             r = done[first[p.key]]
             out[name] = MethodRun(p.method.name, p.method.label, r.results, r.evaluation, r.seconds,
-                                  r.seconds_per_frame, r.folder, True)
+                                  r.seconds_per_frame, r.folder, True, _prior_infos(p.priors))
     return out
 
 
 def run_method(method, source: EvalSource, model, reuse: bool = True, progress: bool = True, priors=None,
-               train_if_missing: str | None = "fit", scheduler: str | None = None, **overrides) -> MethodRun:
+               train_if_missing: str | None = "fit", scheduler: str | None = None, shipped: bool = False,
+               **overrides) -> MethodRun:
     """Fit ``method`` (a preset name or Method) on ``source``, score it, cache the fits
     (:func:`run_methods` with one preset)."""
     return next(iter(run_methods([method], source, model, reuse=reuse, progress=progress, priors=priors,
-                                 train_if_missing=train_if_missing, scheduler=scheduler, **overrides).values()))
+                                 train_if_missing=train_if_missing, scheduler=scheduler, shipped=shipped,
+                                 **overrides).values()))
 
 
 def compare_methods(methods, source: EvalSource, model, reuse: bool = True, progress: bool = True,
-                    train_if_missing: str | None = "fit", scheduler: str | None = None,
+                    train_if_missing: str | None = "fit", scheduler: str | None = None, shipped: bool = False,
                     **overrides) -> tuple[pd.DataFrame, dict]:
     """Run each preset of ``methods`` (``overrides`` passed to every preset, e.g.
     ``lbfgs={"iterations": 5}``) with :func:`run_methods`; the table (one row per method, TR-V2V
     per region in mm, MPVPE, seconds per frame) and the runs by preset name."""
     runs = run_methods(methods, source, model, reuse=reuse, progress=progress, train_if_missing=train_if_missing,
-                       scheduler=scheduler, **overrides)
+                       scheduler=scheduler, shipped=shipped, **overrides)
     table = pd.DataFrame([r.row() for r in runs.values()]).set_index("method")
     return table, runs
 

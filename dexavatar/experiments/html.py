@@ -3,15 +3,18 @@
 :func:`export_html` prepares the executed notebook before nbconvert's HTML exporter sees it:
 
 - every image output (PNG, JPEG and GIF: nbconvert has no GIF template, so turntables used to
-  come out as ``<IPython.core.display.Image object>``) becomes an inline ``<img>`` with alt text
-  (the output's ``alt`` metadata, else the section heading above it and the figure's number);
+  come out as ``<IPython.core.display.Image object>``) becomes an ``<img>`` with alt text (the
+  output's ``alt`` metadata, else the section heading above it and the figure's number): a link
+  to the run's own file when the image is one of ``figures/`` beside the HTML (the committed PNGs,
+  so the committed HTML stays small and shows them in a fresh clone), else inline;
 - absolute paths in the injected parameters cell and in text outputs (the ``results_dir`` the
   runner injects, the user's cache) are written relative to the repository (``results/NAME``) or
   the home folder (``~/...``);
 - widget outputs (they need a running kernel) are replaced by a short note.
 
-:func:`write_index` writes ``results/index.html``: every notebook's report and REPORT.md's
-sections (REPORT.md is rendered beside it as ``REPORT.html``, with anchors).
+:func:`write_index` writes ``results/index.html``: every notebook with its section of the report,
+its HTML report and its files, and REPORT.md's sections (REPORT.md is rendered beside it as
+``REPORT.html``, with anchors). The three are committed with the quick run's results.
 """
 from __future__ import annotations
 
@@ -44,17 +47,38 @@ def _heading(source: str) -> str | None:
     return found[-1].strip() if found else None
 
 
-def _img(mime: str, data, alt: str) -> str:
+def _img(mime: str, data, alt: str, files: dict | None = None) -> str:
     if isinstance(data, list):
         data = "".join(data)
     data = str(data).replace("\n", "")
-    return (f'<img src="data:{mime};base64,{data}" alt="{_html.escape(alt, quote=True)}" '
-            'style="max-width:100%">')
+    src = (files or {}).get(_digest(data)) or f"data:{mime};base64,{data}"
+    return f'<img src="{_html.escape(src, quote=True)}" alt="{_html.escape(alt, quote=True)}" style="max-width:100%">'
 
 
-def prepare_notebook(nb, title: str = ""):
+def _digest(b64: str) -> str:
+    import base64
+    import hashlib
+
+    try:
+        return hashlib.sha256(base64.b64decode(b64)).hexdigest()
+    except ValueError:
+        return ""
+
+
+def _figure_files(folder: Path | None) -> dict:
+    """``{sha256: "figures/NAME.png"}`` of the PNG figures in ``folder/figures``."""
+    import hashlib
+
+    if folder is None or not (Path(folder) / "figures").is_dir():
+        return {}
+    return {hashlib.sha256(f.read_bytes()).hexdigest(): f"figures/{f.name}"
+            for f in sorted((Path(folder) / "figures").glob("*.png"))}
+
+
+def prepare_notebook(nb, title: str = "", figures: dict | None = None):
     """The HTML-ready copy of an executed notebook node (see the module docstring); ``nb`` is changed
-    in place and returned."""
+    in place and returned. ``figures``: ``{sha256: relative path}`` of image files to link instead
+    of embedding."""
     section = title
     figure = 0
     for cell in nb.cells:
@@ -79,7 +103,7 @@ def prepare_notebook(nb, title: str = ""):
                 figure += 1
                 alt = (out.get("metadata", {}).get(image, {}) or {}).get("alt") or out.get("metadata", {}).get("alt")
                 alt = alt or f"{section or title}: figure {figure}"
-                out["data"] = {"text/html": _img(image, data[image], alt), "text/plain": alt}
+                out["data"] = {"text/html": _img(image, data[image], alt, figures), "text/plain": alt}
                 out["metadata"] = {}
             elif _WIDGET in data:
                 out["data"] = {"text/html": '<p class="dexavatar-widget-note"><i>(Interactive widget: open the '
@@ -93,13 +117,14 @@ def prepare_notebook(nb, title: str = ""):
 
 
 def export_html(executed: Path, html_path: Path) -> Path:
-    """Export an executed notebook to HTML (images inline with alt text, no machine paths)."""
+    """Export an executed notebook to HTML (images with alt text, linked when they are figures beside
+    ``html_path``, else inline; no machine paths)."""
     import nbformat
     from nbconvert import HTMLExporter
 
     nb = nbformat.read(str(executed), as_version=4)
     nb.metadata.get("widgets", {}).clear() if isinstance(nb.metadata.get("widgets"), dict) else None
-    prepare_notebook(nb, Path(executed).stem)
+    prepare_notebook(nb, Path(executed).stem, _figure_files(Path(html_path).parent))
     quiet = logging.getLogger("dexavatar.html_export")
     quiet.setLevel(logging.ERROR)
     body, _ = HTMLExporter(log=quiet).from_notebook_node(nb, resources={"metadata": {"name": Path(executed).stem}})
@@ -138,25 +163,56 @@ def _page(title: str, body: str) -> str:
             "padding:2px 6px}</style></head><body>\n" + body + "\n</body></html>\n")
 
 
-def write_index(results_root: str | Path | None = None) -> Path:
-    """``results/index.html``: a link to every notebook's HTML report (with its status and wall
-    time from ``provenance.json``) and to each section of REPORT.md (rendered as REPORT.html)."""
+def _report_rows(report_md: Path) -> dict:
+    """``{notebook: (status, wall time)}`` of REPORT.md's table of notebooks (for a fresh clone,
+    whose results folders hold no provenance.json)."""
+    rows = {}
+    if report_md.is_file():
+        for line in report_md.read_text(encoding="utf-8").splitlines():
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            if len(cells) >= 3 and re.fullmatch(r"\d\d_\w+", cells[0]):
+                rows.setdefault(cells[0], (cells[1], cells[2]))
+    return rows
+
+
+def write_index(results_root: str | Path | None = None, notebooks=None) -> Path:
+    """``results/index.html``: every notebook (``notebooks``, default those of ``notebooks/`` and
+    the results folders) with its section of the report (REPORT.md rendered as REPORT.html, with
+    anchors), its HTML report (``NAME/NAME.html``, when there is one: the reproduce run writes
+    and commits them), its source, status and wall time (REPORT.md's table, else ``provenance.json``),
+    and each section of REPORT.md. Links only to files that exist, so the committed page
+    works in a fresh clone."""
     root = Path(results_root) if results_root is not None else paths.results_root()
+    report_md = root / "REPORT.md"
+    sections = _render_report(report_md, root / "REPORT.html") if report_md.is_file() else []
+    anchors = {sid for _, _, sid in sections}
+    names = list(notebooks) if notebooks is not None else [p.stem for p in paths.notebooks_dir().glob("[0-9][0-9]_*.ipynb")]
+    names += [p.name for p in sorted(root.iterdir()) if p.is_dir() and re.match(r"\d\d_", p.name) and p.name not in names]
+    in_report = _report_rows(report_md)
     rows = []
-    for folder in sorted(p for p in root.iterdir() if p.is_dir() and re.match(r"\d\d_", p.name)):
-        name = folder.name
+    for name in sorted(dict.fromkeys(names)):
+        folder = root / name
         prov_file = folder / "provenance.json"
         prov = json.loads(prov_file.read_text(encoding="utf-8")) if prov_file.is_file() else {}
+        status, wall = in_report.get(name, ("not run", ""))
+        if prov and name not in in_report:  # REPORT.md's run first: the committed page is that run's
+            status = str(prov.get("status", status))
+            dur = prov.get("duration_s")
+            wall = "" if dur is None else f"{dur:.0f} s"
         report = folder / f"{name}.html"
-        link = (f'<a href="{name}/{name}.html">{name}</a>' if report.is_file() else f"{name} (no HTML report)")
-        dur = prov.get("duration_s")
-        rows.append(f"<tr><td>{link}</td><td>{_html.escape(str(prov.get('status', 'not run')))}</td>"
-                    f"<td>{'' if dur is None else f'{dur:.0f} s'}</td></tr>")
-    parts = ["<h1>DexAvatar kit: results</h1>", "<h2>Notebook reports</h2>",
-             "<table><tr><th>notebook</th><th>status</th><th>wall time</th></tr>", *rows, "</table>"]
-    report_md = root / "REPORT.md"
-    if report_md.is_file():
-        sections = _render_report(report_md, root / "REPORT.html")
+        links = [f'<a href="{name}/{name}.html">HTML report</a>' if report.is_file() else "",
+                 f'<a href="REPORT.html#{_slug(name)}">in the report</a>' if _slug(name) in anchors else "",
+                 f'<a href="{name}/metrics.json">metrics</a>' if (folder / "metrics.json").is_file() else "",
+                 f'<a href="../notebooks/{name}.ipynb">notebook</a>' if paths.notebook_path(name).is_file() else ""]
+        title = f'<a href="{name}/{name}.html">{name}</a>' if report.is_file() else name
+        rows.append(f"<tr><td>{title}</td><td>{' · '.join(x for x in links if x)}</td>"
+                    f"<td>{_html.escape(status)}</td><td>{_html.escape(wall)}</td></tr>")
+    parts = ["<h1>DexAvatar kit: results</h1>",
+             "<p>The reference results of <code>make reproduce</code> (quick profile, embedded default). "
+             "Notebooks run by hand in JupyterLab write to <code>results/lab/</code> instead.</p>",
+             "<h2>Notebooks</h2>",
+             "<table><tr><th>notebook</th><th>pages</th><th>status</th><th>wall time</th></tr>", *rows, "</table>"]
+    if sections:
         parts += ['<h2>Report (<a href="REPORT.html">REPORT.html</a>, <a href="REPORT.md">REPORT.md</a>)</h2>', "<ul>"]
         parts += [f'<li style="margin-left:{(lvl - 2) * 1.5}em"><a href="REPORT.html#{sid}">{_html.escape(text)}</a></li>'
                   for lvl, text, sid in sections if lvl >= 2]

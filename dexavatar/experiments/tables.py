@@ -62,10 +62,12 @@ def _is_interval_column(name) -> bool:
     return any(str(name) in interval_columns(r) for r in ALL_REGIONS)
 
 
-def evaluation_source(model, source: str = "", eval_profile: str = "quick", corruption=None, **overrides):
+def evaluation_source(model, source: str = "", eval_profile: str = "quick", corruption=None, progress: bool = False,
+                      **overrides):
     """The real SGNify-layout folder ``source`` or, when empty, the embedded synthetic set of
     ``eval_profile`` with :class:`~dexavatar.synthetic.eval_set.EvalSetConfig` ``overrides`` (sizes:
-    ``num_signs``, ``frames_per_sign``; None values are ignored) and optional ``corruption``."""
+    ``num_signs``, ``frames_per_sign``; None values are ignored) and optional ``corruption``
+    (``progress``: a bar while the synthetic set is generated)."""
     if source:
         if corruption is not None and corruption[1]:
             raise ValueError("corruptions act on the synthetic set's detector model; a real source cannot be "
@@ -78,7 +80,7 @@ def evaluation_source(model, source: str = "", eval_profile: str = "quick", corr
         n0 = prof.get("num_signs", 57)
         one0 = prof.get("one_handed", 15)
         overrides.setdefault("one_handed", max(1, min(overrides["num_signs"] - 1, round(overrides["num_signs"] * one0 / n0))))
-    return synthetic_source(eval_profile, model, corruption=corruption, **overrides)
+    return synthetic_source(eval_profile, model, corruption=corruption, progress=progress, **overrides)
 
 
 def kit_label(src) -> str:
@@ -119,12 +121,13 @@ def run_intervals(runs: dict, regions=ALL_REGIONS, **kw) -> pd.DataFrame:
 
 
 def method_table(presets, src, model, reuse: bool = True, lbfgs_iterations: int = 0, prior_training: str = "fit",
-                 progress: bool = True) -> tuple[pd.DataFrame, dict]:
+                 progress: bool = True, shipped_priors: bool = False) -> tuple[pd.DataFrame, dict]:
     """Fit (or reuse) every preset on ``src``: the table indexed by method label (TR-V2V per
     region in mm, MPVPE, seconds per frame, whether the fits were reused, then the 95 %
     bootstrap interval over signs of every region, columns ``<region> lo`` / ``<region> hi``:
-    :func:`run_intervals`) and the runs."""
-    table, runs = compare_methods(list(presets), src, model, reuse=reuse, progress=progress,
+    :func:`run_intervals`) and the runs. ``shipped_priors``: the priors shipped with the kit count
+    as found (:func:`~dexavatar.experiments.fitting_runs.run_methods`' ``shipped``)."""
+    table, runs = compare_methods(list(presets), src, model, reuse=reuse, progress=progress, shipped=shipped_priors,
                                   **fit_options(lbfgs_iterations, prior_training))
     cols = [c for c in ALL_REGIONS if c in table] + [c for c in table if c not in ALL_REGIONS]
     intervals = run_intervals(runs, [c for c in ALL_REGIONS if c in table])

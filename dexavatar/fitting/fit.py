@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -78,10 +79,11 @@ from dexavatar.fitting.objective import (
     temporal_loss,
 )
 from dexavatar.fitting.observations import SignObservations
+from dexavatar.paths import portable_path
 from dexavatar.priors import load_checkpoint
-from dexavatar.priors.explore import BUDGET_RANK, checkpoint_budget, load_or_train_prior
+from dexavatar.priors.explore import checkpoint_budget
 from dexavatar.priors.models import prior_config_from_name
-from dexavatar.priors.ready import announce, shipped_checkpoint
+from dexavatar.priors.ready import announce, find_prior, load_ready_prior
 
 __all__ = ["FitResult", "fit_signs", "fit_sign", "load_priors", "fit_vertices", "FIT_TERMS", "FIT_FLAGS",
            "reprojection_error", "reprojection_errors"]
@@ -136,16 +138,21 @@ def load_priors(method: Method, body_model=None, train_if_missing: str | None = 
                 shipped: bool = False) -> dict:
     """The priors a preset names, ``{"body": prior or None, "hand": prior or None}``.
 
-    Checkpoints come from ``results/checkpoints/NAME.pt``. One that is missing, or was trained
-    with a weaker budget than ``train_if_missing`` (tiny < quick < fit < full), is trained now
-    with that budget on the embedded corpus and saved (the fitting budget "fit" by default: the
-    quick sweep priors reconstruct too coarsely for a latent-space fit). ``None``: use what is
-    there, and a missing checkpoint is an error that says which notebook writes it.
+    Each is looked up by budget (:func:`~dexavatar.priors.ready.find_prior`): the checkpoint
+    ``results/checkpoints/NAME.pt`` when it was trained with at least the ``train_if_missing``
+    budget (tiny < quick < fit < full); one that is missing or weaker is trained now with that
+    budget on the embedded corpus and saved (the fitting budget "fit" by default: the quick sweep
+    priors reconstruct too coarsely for a latent-space fit). ``None``: use what is there, and a
+    missing checkpoint is an error that says which notebook writes it.
 
-    ``shipped=True`` (the ``fit`` / ``fit-video`` commands): before training, or instead of the
-    error, use the checkpoint shipped with the kit (:mod:`dexavatar.priors.ready`) when it has the
-    same configuration and a budget of at least ``train_if_missing``, and say so once (stderr).
-    The notebooks keep the default False: a reproduce run trains its own.
+    ``shipped=True`` (the ``fit`` / ``fit-video`` commands, the classroom notebooks run by hand):
+    the checkpoint shipped with the kit (:mod:`dexavatar.priors.ready`) is a candidate too, and
+    the stronger of the two is used (a tie: ``results/checkpoints``), before any training or
+    instead of the error; using it is said once (stderr). The reproduce run keeps the default
+    False: it trains its own.
+
+    Each prior carries ``checkpoint_info``: the lookup's ``{"name", "checkpoint", "source",
+    "train_profile", "trained_here"}``, so a notebook can say and record which checkpoint it used.
     """
     out = {}
     for part in ("body", "hand"):
@@ -153,29 +160,28 @@ def load_priors(method: Method, body_model=None, train_if_missing: str | None = 
         if not name:
             out[part] = None
             continue
-        path = paths.checkpoint_path(name)
-        ready = None
-        if shipped:
-            have = path.exists()
-            weaker = (have and train_if_missing is not None
-                      and BUDGET_RANK.get(checkpoint_budget(path) or "tiny", 0) < BUDGET_RANK[train_if_missing])
-            if not have or weaker:
-                ready = shipped_checkpoint(name, at_least=train_if_missing, config=prior_config_from_name(name))
-                if ready is not None:
-                    announce(name, ready, f"{path} {'was trained with a weaker budget' if weaker else 'does not exist'}")
-        if ready is not None:
-            prior, _, _ = load_checkpoint(ready, expected_config=prior_config_from_name(name))
-        elif train_if_missing:
-            prior, _ = load_or_train_prior(prior_config_from_name(name), body_model, training=train_if_missing,
-                                           progress=progress, at_least=train_if_missing)
-        elif path.exists():
-            prior, _, _ = load_checkpoint(path)
+        config = prior_config_from_name(name)
+        if train_if_missing:
+            prior, info = load_ready_prior(config, body_model, at_least=train_if_missing, shipped=shipped,
+                                           training=train_if_missing, progress=progress)
         else:
-            raise FileNotFoundError(f"method {method.name!r} needs the prior checkpoint {path}; train it with "
-                                    f"`dexavatar run 03_train_prior` (or pass a training budget)")
+            path = paths.checkpoint_path(name)
+            info = find_prior(name, None, shipped, config)
+            if info is None and path.exists():  # what is there, whatever it holds
+                info = {"name": name, "checkpoint": str(path), "source": "results",
+                        "train_profile": checkpoint_budget(path)}
+            if info is None:
+                raise FileNotFoundError(f"method {method.name!r} needs the prior checkpoint {path}; train it with "
+                                        f"`dexavatar run 03_train_prior` (or pass a training budget)")
+            if info["source"] == "shipped":
+                announce(name, Path(info["checkpoint"]), f"{portable_path(path)} does not exist")
+            prior, _, _ = load_checkpoint(info["checkpoint"], expected_config=config if info["source"] == "shipped"
+                                          else None)
+            info = {**info, "trained_here": False}
         prior.eval()
         for p in prior.parameters():
             p.requires_grad_(False)
+        prior.checkpoint_info = info
         out[part] = prior
     return out
 

@@ -43,7 +43,7 @@ def needs_training(config: PriorConfig, at_least: str) -> bool:
 
 
 def load_or_train_prior(config: PriorConfig, body_model, training: str = "tiny", progress: bool = False,
-                        at_least: str | None = None):
+                        at_least: str | None = None, on_step=None):
     """The prior of ``config`` from ``results/checkpoints`` (written by notebook 03 and the
     fitting notebooks; without ``at_least`` also ``results/checkpoints/sweeps``, notebook 04), or,
     when that checkpoint does not exist yet (or, with ``at_least``, was trained with a weaker
@@ -51,7 +51,8 @@ def load_or_train_prior(config: PriorConfig, body_model, training: str = "tiny",
     (tiny for the tiny budget, else quick) and saved. A checkpoint whose stored configuration differs
     from ``config`` is retrained too. The metadata's ``extra["latent_calibration"]`` records
     :func:`~dexavatar.priors.evaluation.latent_calibration` (``E|mu|²`` on TRAIN / DEV, the
-    ``decode(0)`` distance to the TRAIN mean pose). Returns ``(prior, info)``."""
+    ``decode(0)`` distance to the TRAIN mean pose). ``on_step``: :func:`train_prior`'s. Returns
+    ``(prior, info)``."""
     path = paths.checkpoint_path(config.name)
     sweep = paths.checkpoint_path(f"sweeps/{config.name}")
     if at_least is None and not path.exists() and sweep.exists():
@@ -67,7 +68,7 @@ def load_or_train_prior(config: PriorConfig, body_model, training: str = "tiny",
         path = paths.checkpoint_path(config.name)
     corpus = "tiny" if training == "tiny" else "quick"
     data = prior_dataset(config.kind, config.variant, body_model, profile=corpus, **profile_entry(training, "prior_data"))
-    result = train_prior(config, train_config(training), data, body_model, progress=progress)
+    result = train_prior(config, train_config(training), data, body_model, progress=progress, on_step=on_step)
     extra = {"latent_calibration": latent_calibration(result.model, data)}
     save_checkpoint(path, result.model, result.prior_config, result.train_config, data_hash(data), result.history,
                     extra=extra)

@@ -8,11 +8,17 @@ sha256 of its training data (:func:`~dexavatar.priors.data.data_hash`). ``manife
 records, per prior: ``file``, ``budget``, ``prior_config``, ``train_config``, ``data_hash``,
 ``sha256`` and ``bytes`` of the file, ``torch`` version and ``threads`` of the training.
 
-Who uses them: :func:`~dexavatar.fitting.fit.load_priors` with ``shipped=True`` (the ``fit`` and
-``fit-video`` commands, :func:`~dexavatar.video.fit_video.fit_video`) takes the shipped
-checkpoint when ``results/checkpoints/NAME.pt`` is missing (or trained with a weaker budget than
-asked), instead of training one (minutes on a CPU), and says so once. The notebooks (reproduce
-run) never do: they train their own (``shipped=False``, the default of ``load_priors``).
+Who uses them: :func:`find_prior` looks every prior up by budget, and with ``shipped=True``
+(the ``fit`` and ``fit-video`` commands, :func:`~dexavatar.video.fit_video.fit_video`, and the
+classroom notebooks 05, 10 and 11 run by hand) takes the shipped checkpoint when
+``results/checkpoints/NAME.pt`` is missing or was trained with a weaker budget, instead of
+training one (minutes on a CPU), and says so once. The reproduce run (the notebooks' ``quick`` /
+``full`` profiles) never does: it trains its own (``shipped=False``, the default of
+:func:`~dexavatar.fitting.fit.load_priors`).
+
+Shipped: the two priors of the ``dexavatar`` preset, the generic VPoser-like prior of the
+SMPLify-X / EVA*-like presets (notebook 05, and 11's whole-body framing) and the SignBPoser on
+``f`` data that notebook 10 explores, all at the ``fit`` budget.
 
 :func:`train_priors` (``dexavatar train-priors``) rebuilds them with the current code and
 reports, per prior, whether the shipped one differs from what the code trains now
@@ -26,9 +32,11 @@ import sys
 import tempfile
 from pathlib import Path
 
+from dexavatar import paths
 from dexavatar.body_model import load_body_model
 from dexavatar.config import profile_entry
 from dexavatar.io.jsonio import write_json
+from dexavatar.paths import portable_path
 from dexavatar.priors import (
     data_hash,
     load_checkpoint,
@@ -38,14 +46,16 @@ from dexavatar.priors import (
     train_prior,
 )
 from dexavatar.priors.evaluation import latent_calibration
-from dexavatar.priors.explore import BUDGET_RANK
+from dexavatar.priors.explore import BUDGET_RANK, checkpoint_budget, load_or_train_prior
 from dexavatar.priors.models import prior_config_from_name
 
-__all__ = ["SHIPPED_PRIORS", "shipped_dir", "shipped_manifest", "shipped_checkpoint", "train_checkpoint",
-           "compare_checkpoints", "train_priors", "write_shipped_manifest"]
+__all__ = ["SHIPPED_PRIORS", "shipped_dir", "shipped_manifest", "shipped_checkpoint", "find_prior", "load_ready_prior",
+           "train_checkpoint", "compare_checkpoints", "train_priors", "write_shipped_manifest"]
 
-#: the priors of the ``dexavatar`` preset (the default of ``fit`` and ``fit-video``)
-SHIPPED_PRIORS = ("signbposer_f+bio_z33_b1.5", "signhposer_f+bio_z23_b1.5")
+#: the priors shipped with the kit: the ``dexavatar`` preset's two (the default of ``fit`` and
+#: ``fit-video``) first, then what the classroom notebooks need besides (05's SMPLify-X / EVA*-like
+#: generic prior, 10's SignBPoser on f data)
+SHIPPED_PRIORS = ("signbposer_f+bio_z33_b1.5", "signhposer_f+bio_z23_b1.5", "vposer_like_u_z32", "signbposer_f_z33")
 _MANIFEST = "manifest.json"
 _announced: set = set()
 
@@ -78,13 +88,69 @@ def shipped_checkpoint(name: str, at_least: str | None = None, config=None, fold
     return folder / entry["file"]
 
 
+def _rank(budget: str | None) -> int:
+    return BUDGET_RANK.get(budget or "tiny", 0)
+
+
+def find_prior(name: str, at_least: str | None = None, shipped: bool = True, config=None) -> dict | None:
+    """Look prior ``name`` up by budget: the checkpoint a fit or a notebook should load, or None
+    when none will do (then it is trained).
+
+    The candidates are ``results/checkpoints/NAME.pt`` and, with ``shipped``, the kit's own
+    (:func:`shipped_checkpoint`), each only when it holds the configuration of ``name`` (or
+    ``config``) and was trained with a budget of at least ``at_least`` (tiny < quick < fit < full;
+    None: any). The strongest budget wins and a tie goes to ``results/checkpoints`` (the reproduce
+    run's training, or yours), so a weaker checkpoint, such as the tiny ones a quick lesson
+    trains, never takes over a shipped one. Returns ``{"name", "checkpoint" (path), "source"
+    ("results" or "shipped"), "train_profile"}``."""
+    config = config if config is not None else prior_config_from_name(name)
+    found = []
+    path = paths.checkpoint_path(name)
+    if path.is_file():
+        budget = checkpoint_budget(path)
+        if (at_least is None or _rank(budget) >= _rank(at_least)) and load_checkpoint(path)[1] == config:
+            found.append({"name": name, "checkpoint": str(path), "source": "results", "train_profile": budget})
+    ready = shipped_checkpoint(name, at_least=at_least, config=config) if shipped else None
+    if ready is not None:
+        budget = shipped_manifest()["priors"][name].get("budget")
+        found.append({"name": name, "checkpoint": str(ready), "source": "shipped", "train_profile": budget})
+    return max(found, key=lambda f: _rank(f["train_profile"]), default=None)  # max keeps the first of a tie
+
+
+def load_ready_prior(config, body_model, at_least: str | None = "fit", shipped: bool = True,
+                     training: str | None = None, progress: bool = False):
+    """``(prior, info)``: the checkpoint :func:`find_prior` picks, else one trained now with
+    ``training`` (default ``at_least``, else tiny) by
+    :func:`~dexavatar.priors.explore.load_or_train_prior` (which, without ``at_least``, also
+    takes notebook 04's sweep checkpoint of the configuration). ``info`` as :func:`find_prior`'s,
+    with ``trained_here``."""
+    info = find_prior(config.name, at_least, shipped, config)
+    if info is None:
+        prior, info = load_or_train_prior(config, body_model, training=training or at_least or "tiny",
+                                          progress=progress, at_least=at_least)
+        return prior, {"source": "results", **info}
+    if info["source"] == "shipped":
+        path = paths.checkpoint_path(config.name)
+        announce(config.name, Path(info["checkpoint"]),
+                 f"{portable_path(path)} {'holds a weaker or another prior' if path.exists() else 'does not exist'}")
+    prior, _, _ = load_checkpoint(info["checkpoint"], expected_config=config)
+    return prior, {**info, "trained_here": False}
+
+
+def _in_kernel() -> bool:
+    return type(sys.stderr).__module__.startswith("ipykernel")
+
+
 def announce(name: str, path: Path, why: str) -> None:
-    """Say once per process that the shipped prior ``name`` is used (stderr)."""
+    """Say once per process that the shipped prior ``name`` is used (stderr; nothing in a notebook
+    kernel, where the classroom notebooks show and record the priors they used themselves)."""
     if name in _announced:
         return
     _announced.add(name)
-    print(f"using the prior {name} shipped with the kit ({path}; {why}); `dexavatar train-priors` rebuilds it, "
-          f"notebook 03_train_prior trains your own", file=sys.stderr, flush=True)
+    if _in_kernel():
+        return
+    print(f"using the prior {name} shipped with the kit ({portable_path(path)}; {why}); `dexavatar train-priors` "
+          f"rebuilds it, notebook 03_train_prior trains your own", file=sys.stderr, flush=True)
 
 
 def _sha256(path: Path) -> str:

@@ -156,9 +156,10 @@ def _skin_all(body_model, poses, ctx, batch_size) -> torch.Tensor:
 
 
 def train_prior(prior_config: PriorConfig, train_config: TrainConfig, data: dict, body_model,
-                progress: bool = True) -> TrainResult:
+                progress: bool = True, on_step=None) -> TrainResult:
     """Train the prior of ``prior_config`` on ``data["train"]`` (``(N, J, 3)`` canonical axis-angle,
-    e.g. :func:`~dexavatar.priors.data.prior_dataset`), scoring ``data["dev"]`` every epoch."""
+    e.g. :func:`~dexavatar.priors.data.prior_dataset`), scoring ``data["dev"]`` every epoch.
+    ``on_step(done, total)``: called after every optimiser step (a progress bar elsewhere)."""
     t_start = time.perf_counter()
     cfg, tc = prior_config, train_config
     J = cfg.num_joints
@@ -188,6 +189,7 @@ def train_prior(prior_config: PriorConfig, train_config: TrainConfig, data: dict
             rows, best, best_state, best_epoch, bad, stopped = [], math.inf, None, 0, 0, False
             step_seconds, seen = 0.0, 0
             bar = tqdm(total=tc.epochs * steps, desc=cfg.name, disable=not progress, leave=False)
+            done_steps = 0
             for epoch in range(1, tc.epochs + 1):
                 model.train()
                 perm = torch.randperm(n, generator=gen)
@@ -210,6 +212,9 @@ def train_prior(prior_config: PriorConfig, train_config: TrainConfig, data: dict
                     epoch_seen += b - a
                     bar.update(1)
                     bar.set_postfix(loss=f"{float(terms['total']):.4f}", refresh=False)
+                    done_steps += 1
+                    if on_step is not None:
+                        on_step(done_steps, tc.epochs * steps)
                 step_seconds += time.perf_counter() - t0
                 seen += epoch_seen
                 row = {"epoch": epoch, **{f"train_{k}": v / epoch_seen for k, v in sums.items()}}

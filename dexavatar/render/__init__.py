@@ -41,7 +41,7 @@ from dexavatar.render.scene import (
     rendering_available,
     visible_points,
 )
-from dexavatar.render.views import turntable
+from dexavatar.render.views import turntable, turntable_camera
 
 __all__ = [
     "RenderUnavailable",
@@ -62,6 +62,7 @@ __all__ = [
     "with_colorbar",
     "side_by_side",
     "turntable",
+    "turntable_camera",
     "save_png",
     "save_gif",
     "save_video",

@@ -3,11 +3,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from dexavatar.camera import PinholeCamera, front_camera, orbit_camera
+from dexavatar.camera import PinholeCamera, front_camera, orbit_camera, project
 from dexavatar.render.checks import _check_mesh
 from dexavatar.render.scene import SKIN_COLOR, render_mesh
 
-__all__ = ["turntable"]
+__all__ = ["turntable", "turntable_camera"]
 
 # turntables and files
 # ----------------------------------------------------------------------------------------------
@@ -49,3 +49,25 @@ def turntable(vertices, faces, n_views: int = 8, camera: PinholeCamera | None = 
         frames.append(render_mesh(vertices, faces, view, vertex_colors=vertex_colors, color=color,
                                   background=background, supersample=supersample, smooth=smooth))
     return frames
+
+
+
+def turntable_camera(vertices, n_views: int = 8, width: int = 320, height: int = 480, fill: float = 0.92,
+                     target=None) -> tuple[PinholeCamera, np.ndarray]:
+    """``(camera, target)`` for :func:`turntable` that keeps the whole mesh in every one of the
+    ``n_views`` views: a front camera on the vertical axis through ``target`` (default the centre
+    of the vertices' bounding box), its focal length set so that the mesh, turned to every view,
+    spans at most ``fill`` of the image (an arm reaching toward the camera looks bigger)."""
+    import dataclasses
+
+    points = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    target = (points.min(axis=0) + points.max(axis=0)) / 2.0 if target is None else np.asarray(target, np.float64)
+    n = max(int(n_views), 1)
+    start = front_camera(width=width, height=height, target=target, extent=1.6 * (float(np.ptp(points[:, 1])) or 1.0))
+    reach = 1e-9  # the farthest projected point, as a share of the half image, over all views
+    for i in range(n):
+        uv = np.asarray(project(points, orbit_camera(360.0 * i / n, camera=start, target=target)))
+        reach = max(reach, float(np.abs(uv[:, 0] - start.cx).max() / (width / 2)),
+                    float(np.abs(uv[:, 1] - start.cy).max() / (height / 2)))
+    scale = fill / reach
+    return dataclasses.replace(start, fx=start.fx * scale, fy=start.fy * scale), target
