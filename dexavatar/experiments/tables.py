@@ -71,10 +71,12 @@ def _is_interval_column(name) -> bool:
     return any(str(name) in interval_columns(r) for r in ALL_REGIONS)
 
 
-def evaluation_source(model, source: str = "", eval_profile: str = "quick", corruption=None, **overrides):
+def evaluation_source(model, source: str = "", eval_profile: str = "quick", corruption=None, progress: bool = False,
+                      **overrides):
     """The real SGNify-layout folder ``source`` or, when empty, the embedded synthetic set of
     ``eval_profile`` with :class:`~dexavatar.synthetic.eval_set.EvalSetConfig` ``overrides`` (sizes:
-    ``num_signs``, ``frames_per_sign``; None values are ignored) and optional ``corruption``."""
+    ``num_signs``, ``frames_per_sign``; None values are ignored) and optional ``corruption``
+    (``progress``: a bar while the synthetic set is generated)."""
     if source:
         if corruption is not None and corruption[1]:
             raise ValueError("corruptions act on the synthetic set's detector model; a real source cannot be "
@@ -87,7 +89,7 @@ def evaluation_source(model, source: str = "", eval_profile: str = "quick", corr
         n0 = prof.get("num_signs", 57)
         one0 = prof.get("one_handed", 15)
         overrides.setdefault("one_handed", max(1, min(overrides["num_signs"] - 1, round(overrides["num_signs"] * one0 / n0))))
-    return synthetic_source(eval_profile, model, corruption=corruption, **overrides)
+    return synthetic_source(eval_profile, model, corruption=corruption, progress=progress, **overrides)
 
 
 def kit_label(src) -> str:
@@ -129,11 +131,12 @@ def run_intervals(runs: dict, regions=ALL_REGIONS, **kw) -> pd.DataFrame:
 
 def method_table(presets, src, model, reuse: bool = True, lbfgs_iterations: int = 0, prior_training: str = "fit",
                  progress: bool = True, prior_seeds=(0,), seeded_part: str = "body",
-                 seeded_methods=None) -> tuple[pd.DataFrame, dict]:
+                 seeded_methods=None, shipped_priors: bool = False) -> tuple[pd.DataFrame, dict]:
     """Fit (or reuse) every preset on ``src``: the table indexed by method label (TR-V2V per
     region in mm, MPVPE, seconds per frame, whether the fits were reused, then the 95 %
     bootstrap interval over signs of every region, columns ``<region> lo`` / ``<region> hi``:
-    :func:`run_intervals`) and the runs.
+    :func:`run_intervals`) and the runs. ``shipped_priors``: the priors shipped with the kit count
+    as found (:func:`~dexavatar.experiments.fitting_runs.run_methods`' ``shipped``).
 
     With ``prior_seeds`` beyond ``(0,)`` the ``seeded_part`` prior of ``seeded_methods`` (default:
     every preset) is trained once per seed and fitted with each
@@ -143,7 +146,7 @@ def method_table(presets, src, model, reuse: bool = True, lbfgs_iterations: int 
     extra = {} if tuple(prior_seeds or (0,)) == (0,) else {
         "prior_seeds": tuple(int(k) for k in prior_seeds), "seeded_part": seeded_part,
         "seeded_methods": None if seeded_methods is None else list(seeded_methods)}
-    table, runs = compare_methods(list(presets), src, model, reuse=reuse, progress=progress,
+    table, runs = compare_methods(list(presets), src, model, reuse=reuse, progress=progress, shipped=shipped_priors,
                                   **fit_options(lbfgs_iterations, prior_training), **extra)
     regions = [c for c in ALL_REGIONS if c in table]
     cols = regions + [c for c in table if c not in ALL_REGIONS]
