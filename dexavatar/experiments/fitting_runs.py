@@ -228,7 +228,7 @@ def _plan(method, source: EvalSource, model, reuse: bool, priors, train_if_missi
         results = [load_fit(plan.folder / o.name) for o in source.observations]
         ev = evaluate_results(results, source, model)
         plan.reused = MethodRun(m.name, m.label, results, ev, meta["seconds"], meta["seconds_per_frame"], plan.folder,
-                                True, _prior_infos(priors))
+                                True, priors=_prior_infos(priors))
         return plan
     if reuse:  # chunks an interrupted run finished (each marked after its fits were written)
         for i, idx in enumerate(chunks):
@@ -443,7 +443,7 @@ def _finish(p: _Plan, source: EvalSource, model, seconds: float) -> MethodRun:
                {"method": p.method.name, "label": p.method.label, "source": source.label, "seconds": compute,
                 "seconds_per_frame": spf, "wall_seconds": seconds, "chunks": p.chunks,
                 "evaluation": ev.to_dict()}, indent=1)
-    return MethodRun(p.method.name, p.method.label, results, ev, compute, spf, p.folder, False, _prior_infos(p.priors))
+    return MethodRun(p.method.name, p.method.label, results, ev, compute, spf, p.folder, False, priors=_prior_infos(p.priors))
 
 
 def run_methods(methods, source: EvalSource, model, reuse: bool = True, progress: bool = True, priors=None,
@@ -488,7 +488,7 @@ def run_methods(methods, source: EvalSource, model, reuse: bool = True, progress
         else:
             r = done[first[p.key]]
             out[name] = MethodRun(p.method.name, p.method.label, r.results, r.evaluation, r.seconds,
-                                  r.seconds_per_frame, r.folder, True, _prior_infos(p.priors))
+                                  r.seconds_per_frame, r.folder, True, priors=_prior_infos(p.priors))
     return out
 
 
