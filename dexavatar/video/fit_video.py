@@ -603,7 +603,7 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
         priors = load_priors(method, body_model, train_if_missing=train_if_missing, progress=progress,
                              shipped=shipped_priors)
     elif method.body_prior != own_prior:
-        priors = whole_body_priors(method, priors, body_model, train_if_missing, progress)
+        priors = whole_body_priors(method, priors, body_model, train_if_missing, progress, shipped=shipped_priors)
     t_init = time.perf_counter()
     init, camera, info = initialise(kp, body_model, priors, method=method, progress=progress,
                                     orientation_sigma_deg=orientation_sigma_deg, hip_conf=hip_conf,

@@ -273,13 +273,14 @@ def orientation_from_torso(keypoints, min_conf: float = 0.3, hip_conf: float = L
 
 
 def whole_body_priors(method, priors: dict | None, body_model, train_if_missing: str | None = "quick",
-                      progress: bool = False) -> dict | None:
+                      progress: bool = False, shipped: bool = True) -> dict | None:
     """The priors of a whole-body fit whose preset :func:`whole_body_method` changed.
 
     ``priors`` None: None (the caller loads the preset's priors as usual). Given: its ``"hand"``
     kept, its ``"body"`` replaced by ``priors["whole_body"]`` when the dict carries one (tests,
     notebooks that loaded it already), else by the preset's body prior loaded (or trained with
-    ``train_if_missing``; :func:`~dexavatar.fitting.fit.load_priors`)."""
+    ``train_if_missing``; :func:`~dexavatar.fitting.fit.load_priors`; ``shipped``: the one shipped
+    with the kit counts as found)."""
     if priors is None:
         return None
     if priors.get("whole_body") is not None:
@@ -288,7 +289,7 @@ def whole_body_priors(method, priors: dict | None, body_model, train_if_missing:
         body = None
     else:
         body = load_priors(dataclasses.replace(method, options={**method.options, "hand_prior": ""}), body_model,
-                           train_if_missing=train_if_missing, progress=progress)["body"]
+                           train_if_missing=train_if_missing, progress=progress, shipped=shipped)["body"]
     return {**priors, "body": body}
 
 
