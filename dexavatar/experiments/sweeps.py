@@ -123,7 +123,7 @@ def _sweep_row(run: SweepRun, base: dict, root: str) -> dict:
     cfg = PriorConfig(run.kind, run.variant, latent_dim=run.latent_dim, c6=run.biomech_weight)
     overrides = dict(base) | {"kind": run.kind, "variant": run.variant, "latent_dim": run.latent_dim,
                               "biomech_weight": run.biomech_weight, "checkpoint_name": f"sweeps/{cfg.name}",
-                              "n_render": 1}
+                              "n_render": 1, "premise_variants": []}  # the premise is notebook 03's own run's
     record = run_notebook("03_train_prior", overrides=overrides, results_root=Path(root) / run.name, progress=False)
     return {"run": run.name, "kind": run.kind, "variant": run.variant, "latent_dim": run.latent_dim,
             "biomech_weight": run.biomech_weight if run.variant == "f+bio" else None,
