@@ -1,4 +1,4 @@
-"""A lesson in JupyterLab (issue 27): the save hook keeps the committed notebook sources, the kit's
+"""A lesson in JupyterLab: the save hook keeps the committed notebook sources, the kit's
 Jupyter settings, the classroom notebooks' prior lookup (a tiny checkpoint a lesson leaves never
 replaces a shipped one, and each notebook records the checkpoints it used)."""
 from __future__ import annotations
