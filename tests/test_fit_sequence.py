@@ -74,9 +74,20 @@ def test_windows_are_chained_and_packed(body_model, no_prior_preset):
         assert (last >= 0).all() and np.isfinite(last).all()
 
 
+def test_a_window_fits_the_same_alone_and_packed_with_another(body_model64, no_prior_preset):
+    """Sequence schedule with the per-problem LBFGS: a sign's window is one problem (its frames
+    coupled by the temporal term), packed beside another sign's window in one batch or alone."""
+    obs = [_clip(body_model64, 4, seed=s, moved=2 if s else None) for s in (0, 1)]
+    for i, o in enumerate(obs):
+        o.name = f"s{i}"
+    m = _method(no_prior_preset, schedule="sequence", window=4, batch_size=8, lbfgs={"optimizer": "batched"})
+    none = {"body": None, "hand": None}
+    alone = fit_signs(obs[:1], m, body_model64, priors=none, progress=False)[0]
+    packed = fit_signs(obs, m, body_model64, priors=none, progress=False)[0]
+    assert np.abs(alone.params["body_pose"] - packed.params["body_pose"]).max() < 1e-9
+
+
 def test_sequence_preset_errors(no_prior_preset):
-    with pytest.raises(ValueError, match="lbfgs.optimizer"):
-        load_method(no_prior_preset, schedule="sequence", lbfgs={"optimizer": "batched"})
     with pytest.raises(ValueError, match="temporal: true"):
         load_method(no_prior_preset, schedule="sequence", temporal=False)
     with pytest.raises(ValueError, match="schedule must be"):

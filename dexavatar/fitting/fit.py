@@ -6,33 +6,32 @@ a :class:`~dexavatar.fitting.methods.Method`. Two schedules:
 - **temporal** presets (DexAvatar), ``schedule: frame`` (the released protocol, the default):
   frame after frame, each frame's body pose pulled towards the previous frame's fit (frame 0:
   towards the regressor's pose), every sign's frame t optimised together in one batch (the signs
-  are independent problems; one LBFGS over the sum of their losses, which is what lets two cores
-  work on 10+ signs at once);
+  are independent problems, each its own L-BFGS in one set of tensor operations, which is what
+  lets two cores work on 10+ signs at once);
 - **temporal** presets with ``schedule: sequence`` (preset key ``window``, W frames, 0 = the whole
   clip): the frames of a window ``[kW, (k+1)W)`` are the elements of one batch and one joint
   problem. The temporal term of frame t pulls its body pose ``(21, 3)`` towards frame t-1's pose
   *of the same batch* (differentiable both ways, so each frame is pulled by both neighbours);
   the window's first frame is pulled to the previous window's last fit (fixed), the clip's first
   frame to the regressor's pose. Windows of several signs are packed into one batch up to
-  ``batch_size`` frames (whole windows, at least one). The optimizer is one
-  ``torch.optim.LBFGS`` (strong Wolfe) over the batch's summed loss: with the coupling term a
-  window is one problem whose gradient of frame t includes frame t+1's temporal term, so the
-  per-element :class:`~dexavatar.fitting.lbfgs.BatchedLBFGS` (independent problems, per-element
-  line searches on per-element losses) does not apply; the preset loader refuses that pairing.
-  Every frame starts as ``latent_init`` says (no warm start from the previous frame: the frames
+  ``batch_size`` frames (whole windows, at least one). A sign's window is one L-BFGS problem
+  (the gradient of frame t includes frame t+1's temporal term), the windows of a batch are
+  independent problems. Every frame starts as ``latent_init`` says (no warm start from the previous frame: the frames
   of a window are solved together). A clip of T frames costs ceil(T / W) optimisations instead of
   T;
 - **independent** presets (SMPLify-X, EVA*-like): every frame of every sign on its own, in
   batches of ``batch_size``.
 
-Per stage: ``torch.optim.LBFGS`` (strong-Wolfe line search, ``lr``, ``iterations``, tolerances
-from the preset) over the free variables: the priors' latents (or axis-angle poses where a
-preset has no prior), optionally global orientation, translation and shape. The loss terms are
-those of :mod:`dexavatar.fitting.objective` and :mod:`dexavatar.fitting.collision`, weighted as
-:mod:`dexavatar.fitting.methods` documents.
+Per stage: L-BFGS with a strong-Wolfe line search (``lr``, ``iterations``, tolerances from the
+preset), by default :class:`~dexavatar.fitting.lbfgs.BatchedLBFGS`, one problem per frame of a sign
+(or per window of a sign), so that a sign's fit does not depend on what else is in its batch
+(``lbfgs.optimizer: torch``: one ``torch.optim.LBFGS`` over the batch's summed loss), over the free
+variables: the priors' latents (or axis-angle poses where a preset has no prior), optionally global
+orientation, translation and shape. The loss terms are those of :mod:`dexavatar.fitting.objective`
+and :mod:`dexavatar.fitting.collision`, weighted as :mod:`dexavatar.fitting.methods` documents.
 
-Guards: a batch element whose loss or gradient turns non-finite gets a zero gradient (it cannot
-poison the others through the shared line search), and after each stage an element whose
+Guards: a batch element whose loss or gradient turns non-finite gets a zero gradient and its
+trial point counts as failed (it cannot poison the others), and after each stage an element whose
 variables are non-finite is reset to its values before the stage and flagged. Frames without
 keypoints still finish (priors and init supervision decide them) and are flagged. Per-term loss
 histories are kept for every evaluation (``stage`` -1: the camera initialisation).
@@ -270,6 +269,7 @@ class _Batch:
         # hand_free "dominant": in one-handed signs the other hand's variables stay at their start
         self.hand_frozen = {side: torch.as_tensor([method.hand_free == "dominant" and decisions[s]["used"] not in (None, side)
                                                    for s, _ in rows]) for side in ("left", "right")}
+        self.problem = None       # (B,) long: the LBFGS problem of each element (None: each its own)
         self.temporal_ref = None  # (B, 21, 3) fixed reference body pose of each element's temporal term
         self.prev_index = None    # (B,) long: row of the element's previous frame in this batch, -1: none
 
@@ -473,10 +473,10 @@ class _Fitter:
             guess = transl.detach().clone()
         orient.requires_grad_(True)
         transl.requires_grad_(True)
-        opt = torch.optim.LBFGS([orient, transl], lr=self.m.lbfgs["lr"], max_iter=int(ci["iterations"]),
-                                tolerance_grad=self.m.lbfgs["tolerance_grad"],
-                                tolerance_change=self.m.lbfgs["tolerance_change"],
-                                history_size=int(self.m.lbfgs["history_size"]), line_search_fn="strong_wolfe")
+        opt = BatchedLBFGS([orient, transl], lr=self.m.lbfgs["lr"], max_iter=int(ci["iterations"]),
+                           tolerance_grad=self.m.lbfgs["tolerance_grad"],
+                           tolerance_change=self.m.lbfgs["tolerance_change"],
+                           history_size=int(self.m.lbfgs["history_size"]))
         gate = good.to(self.dtype)
         scale = 1000.0 / b.H
         state = {"evals": 0}
@@ -497,9 +497,9 @@ class _Fitter:
             rec = zeros.clone()
             rec[:, FIT_TERMS.index("total")] = total.detach()
             rec[:, FIT_TERMS.index("data")] = (gate * data).detach()
-            history.append((-1, state["evals"], rec.numpy()))
+            history.append((-1, state["evals"], rec.numpy(), opt.live.numpy().copy()))
             state["evals"] += 1
-            return loss
+            return total.detach()
 
         snapshot = {k: v[k].detach().clone() for k in ("global_orient", "transl")}
         try:
@@ -545,8 +545,9 @@ class _Fitter:
             state = {"evals": 0, "pairs": None}
             lb = m.lbfgs
             if lb.get("optimizer", "batched") == "batched":
-                opt = BatchedLBFGS(params, lr=lb["lr"], max_iter=int(lb["iterations"]), tolerance_grad=lb["tolerance_grad"],
-                                   tolerance_change=lb["tolerance_change"], history_size=int(lb["history_size"]))
+                opt = BatchedLBFGS(params, groups=b.problem, lr=lb["lr"], max_iter=int(lb["iterations"]),
+                                   tolerance_grad=lb["tolerance_grad"], tolerance_change=lb["tolerance_change"],
+                                   history_size=int(lb["history_size"]))
             else:
                 opt = torch.optim.LBFGS(params, lr=lb["lr"], max_iter=int(lb["iterations"]),
                                         tolerance_grad=lb["tolerance_grad"], tolerance_change=lb["tolerance_change"],
@@ -584,21 +585,34 @@ class _Fitter:
                 if bad.any():
                     for i in torch.nonzero(bad).flatten().tolist():
                         flags[i].add("nonfinite_loss")
-                history.append((si, state["evals"], torch.stack([T[k].detach() for k in FIT_TERMS], -1).numpy().copy()))
+                live = opt.live.numpy().copy() if isinstance(opt, BatchedLBFGS) else None
+                history.append((si, state["evals"], torch.stack([T[k].detach() for k in FIT_TERMS], -1).numpy().copy(),
+                                live))
                 state["evals"] += 1
                 state["sum"] = loss
                 return total.detach()  # per element (BatchedLBFGS); torch's LBFGS gets the sum
 
             try:
-                prev = None
-                summed = isinstance(opt, torch.optim.LBFGS)
-                step_closure = (lambda: (closure(), state["sum"])[1]) if summed else closure
-                for _ in range(int(m.lbfgs.get("steps", 1))):  # the released loop: step until the loss stalls
-                    out = opt.step(step_closure).detach()
-                    loss = float(out if summed else torch.where(torch.isfinite(out), out, torch.zeros_like(out)).sum())
-                    if prev is not None and abs(prev - loss) <= m.lbfgs["tolerance_change"] * max(abs(prev), abs(loss), 1.0):
-                        break
-                    prev = loss
+                tol = m.lbfgs["tolerance_change"]
+                if isinstance(opt, torch.optim.LBFGS):
+                    prev = None
+                    for _ in range(int(m.lbfgs.get("steps", 1))):  # the released loop: step until the loss stalls
+                        loss = float(opt.step(lambda: (closure(), state["sum"])[1]).detach())
+                        if prev is not None and abs(prev - loss) <= tol * max(abs(prev), abs(loss), 1.0):
+                            break
+                        prev = loss
+                else:
+                    going, prev_g = None, None  # the same loop per problem: each stops when its own loss stalls
+                    for _ in range(int(m.lbfgs.get("steps", 1))):
+                        out = opt.step(closure, active=going)
+                        if prev_g is not None:
+                            stalled = (prev_g - out).abs() <= tol * torch.maximum(prev_g.abs(), out.abs()).clamp_min(1.0)
+                            going = going & ~stalled
+                            if not bool(going.any()):
+                                break
+                        else:
+                            going = torch.isfinite(out)
+                        prev_g = out
             except (RuntimeError, ValueError):
                 for k, x in v.items():
                     with torch.no_grad():
@@ -742,6 +756,7 @@ def fit_signs(observations, method, body_model, priors: dict | None = None, prog
         if sequence:
             where = {row: i for i, row in enumerate(rows)}
             b.prev_index = torch.as_tensor([where.get((s, t - 1), -1) for s, t in rows], dtype=torch.long)
+            b.problem = torch.as_tensor([s for s, _ in rows], dtype=torch.long)  # a sign's window: one problem
             ref = [prev_pose.get(s, obs_list[s].init["body_pose"][0]) for s, _ in rows]
             b.temporal_ref = torch.as_tensor(np.stack(ref), dtype=fitter.dtype)
         elif method.temporal:
@@ -772,9 +787,10 @@ def fit_signs(observations, method, body_model, priors: dict | None = None, prog
                     stage_params[s][j][k][t] = sp[k][i].numpy()
             prev_vars[s] = {k: x[i].detach() for k, x in v.items()}
             prev_pose[s] = p["body_pose"][i].detach().numpy()
-        for si, step, vals in history:
+        for si, step, vals, live in history:
             for i, (s, t) in enumerate(rows):
-                hist_rows[s].append((t, si, step, *vals[i].tolist()))
+                if live is None or live[i]:  # an evaluation of the element's own problem
+                    hist_rows[s].append((t, si, step, *vals[i].tolist()))
         dt = time.perf_counter() - t0
         for s, _ in rows:
             seconds[s] += dt / len(rows)

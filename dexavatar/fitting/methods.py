@@ -21,9 +21,8 @@ Keys (defaults in :data:`DEFAULTS`):
                     frame's *fixed* fit) or ``sequence`` (windows of ``window`` frames fitted as one
                     joint problem: the temporal term couples neighbouring frames *inside* the batch,
                     differentiable both ways; a window's first frame is pulled to the previous
-                    window's last fit, the clip's first frame to the regressor's pose). The
-                    sequence schedule needs ``lbfgs.optimizer: torch`` (one LBFGS over the
-                    window's summed loss: the coupled frames are one problem, not independent ones)
+                    window's last fit, the clip's first frame to the regressor's pose). A sign's
+                    window is one L-BFGS problem (its frames are coupled)
 ``window``          frames per window of ``schedule: sequence`` (default 16; 0 = the whole clip);
                     windows are chained, not overlapping; ``batch_size`` caps the frames of one
                     batch (windows of several signs are packed together up to it, at least one
@@ -55,13 +54,13 @@ Keys (defaults in :data:`DEFAULTS`):
                     SMPLify-X's depth term). Depth by similar triangles, then global orientation
                     and translation fitted to those points; they stay free afterwards only if
                     ``free`` names them
-``lbfgs``           ``optimizer``: ``torch`` (default: one ``torch.optim.LBFGS``, strong Wolfe, over
-                    the batch's summed loss: the elements share curvature pairs and step lengths,
-                    so a fit depends somewhat on its batch) or ``batched`` (every element its own
-                    L-BFGS, history and backtracking line search,
-                    :class:`~dexavatar.fitting.lbfgs.BatchedLBFGS`: a fit does not depend on its
-                    batch, but without strong Wolfe's extrapolation it gets less far in 30
-                    iterations, docs/decisions.md); ``lr`` (first trial step),
+``lbfgs``           ``optimizer``: ``batched`` (default: every problem of the batch, a frame of a
+                    sign or a sign's window, its own L-BFGS with its own history and strong-Wolfe
+                    line search, :class:`~dexavatar.fitting.lbfgs.BatchedLBFGS`: a sign's fit does
+                    not depend on the other signs of its batch) or ``torch`` (one
+                    ``torch.optim.LBFGS``, strong Wolfe, over the batch's summed loss: the signs
+                    share curvature pairs and step lengths, so a fit depends on its batch mates;
+                    docs/decisions.md); ``lr`` (first trial step),
                     ``iterations`` (LBFGS iterations of one ``optimizer.step``),
                     ``steps`` (``optimizer.step`` calls per stage, default 1; the released code, like
                     SMPLify-X's, calls step up to 30 times with 30 inner iterations each and stops
@@ -122,7 +121,7 @@ DEFAULTS = {
     "penetration": {"refresh": 10, "max_pairs": 4000, "unit_m": 0.01},
     "camera_init": {"enabled": False, "points": [5, 6, 11, 12], "min_conf": 0.3, "iterations": 30,
                     "depth_weight": 100.0},
-    "lbfgs": {"optimizer": "torch", "lr": 0.5, "iterations": 30, "steps": 1, "tolerance_grad": 1e-9, "tolerance_change": 1e-9, "history_size": 100},
+    "lbfgs": {"optimizer": "batched", "lr": 0.5, "iterations": 30, "steps": 1, "tolerance_grad": 1e-9, "tolerance_change": 1e-9, "history_size": 100},
     "batch_size": 64,
     "weights": {k: 0.0 for k in WEIGHT_KEYS},
 }
@@ -243,10 +242,6 @@ def load_method(name_or_path, **overrides) -> Method:
         if not opts["temporal"]:
             raise ValueError(f"method preset {path}: schedule 'sequence' couples neighbouring frames by the "
                              "temporal term; set temporal: true (and a temporal weight), or use schedule: frame")
-        if lb["optimizer"] != "torch":
-            raise ValueError(f"method preset {path}: schedule 'sequence' is one joint problem per window (the "
-                             "temporal term couples its frames), which lbfgs.optimizer 'batched' (independent "
-                             "per-element problems) cannot solve; use lbfgs.optimizer: torch")
     bad_free = sorted(set(opts["free"]) - set(FREE_KEYS))
     if bad_free:
         raise ValueError(f"method preset {path}: free may hold {FREE_KEYS}, got {bad_free}")

@@ -716,9 +716,6 @@ def _with_schedule(method, schedule: str | None, window: int | None, keep_iterat
         raise ValueError(f"schedule must be 'frame' or 'sequence', got {chosen['schedule']!r}")
     if not isinstance(chosen["window"], int) or chosen["window"] < 0:
         raise ValueError(f"window must be a whole number of frames >= 1 (0: the whole clip), got {chosen['window']!r}")
-    if chosen["schedule"] == "sequence" and method.lbfgs.get("optimizer") != "torch":
-        raise ValueError(f"schedule 'sequence' needs lbfgs.optimizer 'torch'; the preset {method.name!r} has "
-                         f"{method.lbfgs.get('optimizer')!r} (independent per-frame problems)")
     options = {**method.options, **chosen}
     iters = VIDEO_SCHEDULE_DEFAULT.get("iterations")
     if chosen["schedule"] == "sequence" and not own and not keep_iterations and iters:
