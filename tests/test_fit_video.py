@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -117,13 +118,66 @@ def test_demo_clip_fit_stays_upright(fitted, clip):
 def tilted(env, shipped, body_model, tmp_path_factory):
     """A 4-frame clip of the signer leaning 15 degrees sideways (to the image left), fitted."""
     from dexavatar.video.demo import demo_clip
-    from dexavatar.video.fit_video import fit_video
+    from dexavatar.video.fit_video import VideoFitOptions, fit_video
 
     path, truth = demo_clip(tmp_path_factory.mktemp("tilted") / "tilted.mp4", body_model, frames=4,
                             tilt_deg=15.0, return_truth=True)
-    fit = fit_video(path, out=None, body_model=body_model, priors=shipped, progress=False, videos=False,
-                    method_overrides=ITER)
+    options = VideoFitOptions(body_model=body_model, priors=shipped, progress=False, videos=True,
+                              method_overrides=ITER)
+    fit = fit_video(path, options=options, videos=False)  # a keyword replaces the option's field
     return fit, truth
+
+
+#: report.json's keys and value types on the demo clip (dicts whose keys are frames, flags or
+#: files only as "dict"), written by fit_video when its report was a plain dict
+REPORT_STRUCTURE = Path(__file__).parent / "fixtures" / "video_report_structure.json"
+_VARIABLE_KEYS = {"flagged_frames", "flag_counts", "file_hashes"}
+
+
+def _structure(d: dict) -> dict:
+    return {k: _structure(v) if isinstance(v, dict) and k not in _VARIABLE_KEYS else type(v).__name__
+            for k, v in d.items()}
+
+
+def test_report_json_keeps_its_keys_and_types(fitted):
+    """VideoReport.to_dict() is report.json, key for key in the same order and types as the
+    dict the report was before; dict-style reads of the report give the same values."""
+    from dexavatar.video.report import StepSeconds, VideoReport
+
+    report = fitted.report
+    assert isinstance(report, VideoReport) and isinstance(report.seconds, StepSeconds)
+    on_disk = json.loads((fitted.out / "report.json").read_text())
+    expected = json.loads(REPORT_STRUCTURE.read_text())
+    assert _structure(on_disk) == expected
+    assert list(_structure(on_disk)) == list(expected) and list(on_disk["seconds"]) == list(expected["seconds"])
+    assert json.loads(json.dumps(report.to_dict())) == on_disk
+    assert report["reprojection_px"] == on_disk["reprojection_px"] == {
+        "all": report.reprojection_px.all, "body": report.reprojection_px.body, "hands": report.reprojection_px.hands}
+    assert report.get("nothing") is None and "files" in report and "nothing" not in report
+    with pytest.raises(KeyError):
+        report["nothing"]
+
+
+def test_report_without_out_has_no_file_keys(tilted):
+    report = tilted[0].report
+    assert "files" not in report and report.get("files", []) == [] and report.files is None
+    assert list(report["seconds"]) == ["read", "detect", "init", "fit", "total"]
+
+
+def test_fit_video_refuses_unknown_keywords():
+    """A misspelt keyword fails at once, naming it and the valid ones; options are frozen."""
+    import dataclasses
+
+    from dexavatar.video.fit_video import VideoFitOptions, fit_video
+
+    with pytest.raises(TypeError, match="'max_frame'.*valid: .*max_frames"):
+        fit_video("nowhere.mp4", max_frame=3)
+    with pytest.raises(TypeError, match="expects a VideoFitOptions"):
+        fit_video("nowhere.mp4", options={"max_frames": 3})
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        VideoFitOptions().stride = 2  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        VideoFitOptions("dexavatar")  # type: ignore[misc]  # keyword-only
 
 
 def test_tilted_clip_tilt_recovered(tilted):
@@ -307,6 +361,6 @@ def test_fit_video_checks_keypoint_ranges_as_fit_does(tmp_path, capsys):
         assert "--offimage-keypoints drop" in err[0] and not out.exists()
     f = _mmpose_file(tmp_path / "kp.json", far=[9, 10])
     inp = load_video_input(f, image_size=(640, 480), offimage_keypoints="drop")
-    assert inp["offimage_frames"] == [0, 1, 2]
+    assert inp["offimage_frames"] == inp.offimage_frames == [0, 1, 2] and inp.kind == "keypoints"
     assert (inp["keypoints"].conf[:, [9, 10]] == 0).all() and (inp["keypoints"].conf[:, :9] > 0).all()
     assert load_video_input(_mmpose_file(tmp_path / "ok.json"), image_size=(640, 480))["offimage_frames"] == []

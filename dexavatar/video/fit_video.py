@@ -61,7 +61,7 @@ what a CPU can do without them:
    ``avatar.glb``        the animated mesh sequence (:func:`~dexavatar.io.meshes.export_gltf`; ``export``)
    ``overlay.mp4``       the fit over the input, detected keypoints drawn (``videos``)
    ``side_by_side.mp4``  the overlay beside a turning 3D view (``videos``)
-   ``report.json``       see :func:`fit_video`
+   ``report.json``       see :class:`~dexavatar.video.report.VideoReport`
    ====================  =====================================================================
 
 :func:`demo_clip` renders a short clip of the open model signing (both hands up, fingers
@@ -78,11 +78,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dexavatar.body_model import load_body_model
+from dexavatar.body_model import BodyModel, load_body_model
 from dexavatar.body_model.joint_maps import COCO_WHOLEBODY, select
 from dexavatar.camera import project
 from dexavatar.fitting.fit import FitResult, fit_signs, fit_vertices, load_priors, reprojection_errors
-from dexavatar.fitting.methods import load_method
+from dexavatar.fitting.methods import Method, load_method
 from dexavatar.fitting.observations import SignObservations
 from dexavatar.fitting.outputs import save_fit
 from dexavatar.io.detections import Keypoints2D
@@ -92,9 +92,20 @@ from dexavatar.render import rendering_available, save_video
 from dexavatar.staging import check_target, file_hashes, staged_output
 from dexavatar.video.detect import OFFIMAGE_CONF_SCALE, OFFIMAGE_MARGIN, weaken_offimage
 from dexavatar.video.initialise import _running_median, camera_from_torso
-from dexavatar.video.inputs import load_video_input
+from dexavatar.video.inputs import VideoInput, load_video_input
 from dexavatar.video.overlay import overlay_frames, side_by_side_video
 from dexavatar.video.refit import refit_lost_frames
+from dexavatar.video.report import (
+    FitQuality,
+    FitSchedule,
+    HandsFar,
+    OutsideImage,
+    PartErrors,
+    PartErrorsPerFrame,
+    SecondsPerFrame,
+    StepSeconds,
+    VideoReport,
+)
 from dexavatar.video.shape import fit_clip_shape
 from dexavatar.video.upright import ORIENT_SIGMA_DEG, body_tilt, fit_orientation, tilt_summary
 from dexavatar.video.whole_body import (
@@ -106,7 +117,7 @@ from dexavatar.video.whole_body import (
     whole_body_priors,
 )
 
-__all__ = ["VideoFit", "fit_video", "fit_quality", "BAD_FIT_SHARE", "FIT_SHAPE_DEFAULT", "initialise",
+__all__ = ["VideoFit", "VideoFitOptions", "video_fit_options", "fit_video", "fit_quality", "BAD_FIT_SHARE", "FIT_SHAPE_DEFAULT", "initialise",
            "per_frame_reprojection", "prior_mean_pose", "BODY_INIT_OVERRIDES", "VIDEO_SCHEDULE_DEFAULT",
            "HAND_FAR_SHARE", "hands_far"]
 
@@ -159,7 +170,7 @@ class VideoFit:
     :class:`~dexavatar.fitting.observations.SignObservations` fitted), ``keypoints``
     (:class:`~dexavatar.io.detections.Keypoints2D`, COCO-WholeBody), ``frames``
     ((T, H, W, 3) uint8, or None for keypoint-only inputs), ``fps``, ``vertices`` (T, V, 3),
-    ``faces``, ``report`` (the dict of ``report.json``), ``files`` (name -> path, empty when
+    ``faces``, ``report`` (:class:`~dexavatar.video.report.VideoReport`, ``report.json``), ``files`` (name -> path, empty when
     ``out`` was None), ``overlay_frames`` ((T, H, W, 3) uint8 when rendered, else None).
     """
 
@@ -172,7 +183,7 @@ class VideoFit:
     fps: float
     vertices: np.ndarray
     faces: np.ndarray
-    report: dict
+    report: VideoReport
     init: dict = field(default_factory=dict)
     files: dict = field(default_factory=dict)
     overlay_frames: np.ndarray | None = None
@@ -430,26 +441,14 @@ def _write_outputs(fit: VideoFit, folder: Path, body_model, export: bool, videos
 
 
 # ----------------------------------------------------------------------------------- the call
-def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames: int | None = None, stride: int = 1,
-              one_handed: bool | None = None, progress: bool = True, export: bool = True, videos: bool = True,
-              image_size=None, fps: float | None = None, priors: dict | None = None,
-              train_if_missing: str | None = "quick", name: str | None = None,
-              method_overrides: dict | None = None, free_orientation: bool = False,
-              orientation_sigma_deg: dict | None = None, hip_conf: float = 0.6, keypoints=None,
-              hand_fallback: bool = True, fit_shape: bool | None = None,
-              bad_fit_share: float = BAD_FIT_SHARE, whole_body: str | bool | None = "auto",
-              schedule: str | None = None, window: int | None = None, shipped_priors: bool = True,
-              overwrite: bool = False, offimage_keypoints: str = "error") -> VideoFit:
-    """Fit SMPL-X to a video (or its keypoints) on a CPU; see the module doc for the steps.
+@dataclass(frozen=True, kw_only=True)
+class VideoFitOptions:
+    """How :func:`fit_video` fits a clip; every field has today's default, and
+    ``fit_video(source, out, **fields)`` takes the same names as keywords.
 
-    Parameters
+    Attributes
     ----------
-    source : str or Path
-        A video file, a folder of frames, a ``.pose`` file, an MMPose ``.json``, or a folder of
-        Sapiens / OpenPose keypoint JSON files.
-    out : str or Path, optional
-        Output folder (module doc); None: nothing is written.
-    method : str or Method
+    method : str, Path or Method
         Fitting preset (``params/methods``), default ``dexavatar``.
     body_model : BodyModel, optional
         Default: the open model (or ``$DEXAVATAR_SMPLX_MODEL``).
@@ -531,167 +530,246 @@ def fit_video(source, out=None, method="dexavatar", body_model=None, max_frames:
     offimage_keypoints : ``"error"`` (default) or ``"drop"``
         Keypoints far outside the image, as ``dexavatar fit --offimage-keypoints``: fail naming
         the frame, or give them confidence 0 (:func:`load_video_input`).
-
-    Returns
-    -------
-    VideoFit
-        Its ``report`` (also ``out/report.json``) holds ``frames``, ``fps``, ``image_size``,
-        ``seconds`` (read, detect, init, fit, outputs), ``seconds_per_frame`` (``detection``,
-        ``init``, ``fit``), ``reprojection_px`` (``all`` / ``body`` / ``hands``, confidence >
-        0.3), ``per_frame_reprojection_px``, ``frames_without_person``, ``flagged_frames``
-        (frame -> flags), ``decision`` (Hand Decision Maker), ``refit`` (the frames whose torso
-        was lost and fitted again, :func:`~dexavatar.video.refit.refit_lost_frames`), ``files`` and ``orientation``:
-        how the fitted body leans (:func:`~dexavatar.video.upright.body_tilt`; per frame
-        ``tilt_deg``, the trunk's angle to the image's vertical, with ``roll_deg``,
-        ``pitch_deg``, ``yaw_deg``, ``orient_tilt_deg``; ``tilt_median_deg``, ``tilt_max_deg``,
-        ``yaw_abs_median_deg``, ``yaw_abs_max_deg``; ``hips_used`` per frame; ``held`` whether the
-        fit held the torso stage's orientation; the prior's ``sigma_deg``); ``input_orientation``:
-        the orientation metadata of the input (EXIF orientation of an image, rotation tag of a
-        video; :func:`~dexavatar.video.io.read_frames`), None for keypoint-only inputs; ``hands``:
-        the hand fallback's report (per-hand detection rate of Holistic, after the fallback and
-        after bridging, share of frames with the wrist in view; :func:`~dexavatar.video.hands.recover_hands`),
-        None where it did not run; ``shape``: the clip shape fit (``enabled``, betas, heights,
-        errors) or ``{"enabled": False}``; ``fit_quality``: ``reprojection_share_of_height``
-        (mean error all / body / hands over the image height), ``threshold``, ``bad_fit`` (bool),
-        ``bad_frames`` (frames whose own error exceeds the threshold), ``warning`` (text or None);
-        ``body_parts`` (``["upper"]`` or ``["upper", "legs"]``), ``body_parts_reason`` (why), and
-        ``whole_body`` (the decision's details, the body prior used and the camera depths).
-
-    Raises
-    ------
-    FileNotFoundError, ValueError
-        Missing or unreadable input, no person in any frame, mediapipe not installed,
-        rendering unavailable with ``videos=True``, an unknown method; nothing is written then.
     """
-    out = _check_out(out, overwrite)
-    if videos and out is not None:
-        if not rendering_available():
-            raise ValueError("rendering the overlay videos needs off-screen OpenGL (OSMesa), which is not "
-                             "available here; install the render extra, or pass videos=False (--no-videos)")
+
+    method: str | Path | Method = "dexavatar"
+    body_model: BodyModel | None = None
+    max_frames: int | None = None
+    stride: int = 1
+    one_handed: bool | None = None
+    progress: bool = True
+    export: bool = True
+    videos: bool = True
+    image_size: tuple[int, int] | None = None
+    fps: float | None = None
+    priors: dict | None = None
+    train_if_missing: str | None = "quick"
+    name: str | None = None
+    method_overrides: dict | None = None
+    free_orientation: bool = False
+    orientation_sigma_deg: dict | None = None
+    hip_conf: float = 0.6
+    keypoints: str | Path | Keypoints2D | None = None
+    hand_fallback: bool = True
+    fit_shape: bool | None = None
+    bad_fit_share: float = BAD_FIT_SHARE
+    whole_body: str | bool | None = "auto"
+    schedule: str | None = None
+    window: int | None = None
+    shipped_priors: bool = True
+    overwrite: bool = False
+    offimage_keypoints: str = "error"
+
+
+def video_fit_options(options: VideoFitOptions | None = None, overrides: dict | None = None) -> VideoFitOptions:
+    """``options`` (default: all defaults) with the fields in ``overrides`` replaced; a name that
+    is no field raises TypeError naming it and the valid ones."""
+    if options is not None and not isinstance(options, VideoFitOptions):
+        raise TypeError(f"fit_video(options=...) expects a VideoFitOptions, got {type(options).__name__}")
+    options = options or VideoFitOptions()
+    valid = [f.name for f in dataclasses.fields(VideoFitOptions)]
+    unknown = sorted(set(overrides or {}) - set(valid))
+    if unknown:
+        raise TypeError(f"fit_video() got unexpected keyword argument(s) {', '.join(map(repr, unknown))}; "
+                        f"valid: source, out, options, {', '.join(valid)}")
+    return dataclasses.replace(options, **overrides) if overrides else options
+
+
+def fit_video(source, out=None, options: VideoFitOptions | None = None, **overrides) -> VideoFit:
+    """Fit SMPL-X to a video (or its keypoints) on a CPU; see the module doc for the steps.
+
+    ``source`` is a video file, a folder of frames, a ``.pose`` file, an MMPose ``.json``, or a
+    folder of Sapiens / OpenPose keypoint JSON files; ``out`` the output folder (module doc;
+    None: nothing is written). ``options`` (:class:`VideoFitOptions`) says how to fit, and any of
+    its fields may be given as keywords instead (``fit_video(clip, out, max_frames=10)``),
+    replacing the field of ``options``.
+
+    Returns a :class:`VideoFit` whose ``report`` (:class:`~dexavatar.video.report.VideoReport`)
+    is also ``out/report.json``.
+
+    Raises FileNotFoundError or ValueError for a missing or unreadable input, no person in any
+    frame, mediapipe not installed, rendering unavailable with ``videos=True``, an unknown
+    method (nothing is written then), and TypeError for a keyword that is no option.
+    """
+    opts = video_fit_options(options, overrides)
+    out = _check_out(out, opts.overwrite)
+    if opts.videos and out is not None and not rendering_available():
+        raise ValueError("rendering the overlay videos needs off-screen OpenGL (OSMesa), which is not "
+                         "available here; install the render extra, or pass videos=False (--no-videos)")
+    method = _video_method(opts)
+    t_start = time.perf_counter()
+    inp, kp, offimage = _read_keypoints(source, opts)
+    parts = plan_body_parts(kp, opts.whole_body)
+    method, prior_note, body_model, priors = _model_and_priors(method, parts["legs"], opts)
+    t_init = time.perf_counter()
+    init, camera, info, shape_info = _initialise_clip(kp, body_model, priors, method, parts["legs"], opts)
+    name = opts.name or Path(str(source)).stem or "video"
+    obs = SignObservations(name, kp.xy, kp.conf, camera, init, one_handed=opts.one_handed,
+                           hands=info["hands"], frame_ids=np.asarray(kp.frame_ids), lower_body=parts["legs"])
+    t_fit = time.perf_counter()
+    result = fit_signs([obs], method, body_model, priors=priors, progress=opts.progress)[0]
+    # frames where a hand pulled the head and shoulders away are fitted again with the hands weaker
+    result, refit = refit_lost_frames(result, obs, method, body_model, priors, kp.image_size[1])
+    seconds = {"init": t_fit - t_init, "fit": time.perf_counter() - t_fit}
+    vertices = fit_vertices(result, body_model)
+    report = _video_report(source, inp, kp, offimage, method, opts, result, obs, body_model, info, parts,
+                           prior_note, shape_info, refit, seconds)
+    fit = VideoFit(name, str(source), result, obs, kp, inp.frames, float(inp.fps), vertices,
+                   np.asarray(body_model.faces_np), report, init=init)
+    if out is None:
+        if opts.videos:
+            fit.overlay_frames = overlay_frames(fit.background(), vertices, fit.faces, camera, keypoints=kp,
+                                                progress=opts.progress, marked=fit.far_frames())
+        report.seconds.total = round(time.perf_counter() - t_start, 3)
+        return fit
+    _write_fit(fit, out, body_model, opts, t_start)
+    return fit
+
+
+def _video_method(opts: VideoFitOptions) -> Method:
+    """The preset of ``opts`` with its overrides and the video schedule, its global orientation
+    held unless ``opts.free_orientation``."""
+    method, overrides = opts.method, opts.method_overrides or {}
     if isinstance(method, (str, Path)):
-        method = load_method(method, **(method_overrides or {}))
-    elif method_overrides:
-        method = load_method(method.source or method.name, **method_overrides)
-    user_iterations = "iterations" in ((method_overrides or {}).get("lbfgs") or {})
-    method = _with_schedule(method, schedule, window, keep_iterations=user_iterations)
-    held = not free_orientation
-    if held and "global_orient" in method.free:
+        method = load_method(method, **overrides)
+    elif overrides:
+        method = load_method(method.source or method.name, **overrides)
+    user_iterations = "iterations" in (overrides.get("lbfgs") or {})
+    method = _with_schedule(method, opts.schedule, opts.window, keep_iterations=user_iterations)
+    if not opts.free_orientation and "global_orient" in method.free:
         method = dataclasses.replace(method, options={**method.options,
                                                       "free": [k for k in method.free if k != "global_orient"]})
-    t_start = time.perf_counter()
-    inp = load_video_input(source, max_frames=max_frames, stride=stride, image_size=image_size, fps=fps,
-                           progress=progress, keypoints=keypoints, hand_fallback=hand_fallback,
-                           offimage_keypoints=offimage_keypoints)
-    kp, offimage = weaken_offimage(inp["keypoints"])
+    return method
+
+
+def _read_keypoints(source, opts: VideoFitOptions) -> tuple[VideoInput, Keypoints2D, np.ndarray]:
+    """Read and detect the input (:func:`load_video_input`), weaken the points outside the image;
+    returns the input, the keypoints fitted to and the (T,) count of points outside the image.
+    A clip without a confident person or shoulder in any frame is refused."""
+    inp = load_video_input(source, max_frames=opts.max_frames, stride=opts.stride, image_size=opts.image_size,
+                           fps=opts.fps, progress=opts.progress, keypoints=opts.keypoints,
+                           hand_fallback=opts.hand_fallback, offimage_keypoints=opts.offimage_keypoints)
+    kp, offimage = weaken_offimage(inp.keypoints)
     T = kp.num_frames
-    person = (kp.conf > _MIN_CONF).any(axis=1)
-    if not person.any():
+    if not (kp.conf > _MIN_CONF).any():
         raise ValueError(f"{source}: no person found in any of the {T} frames (no keypoint with confidence > "
                          f"{_MIN_CONF}); check that the signer is visible (upper body and hands in the image)")
-    shoulders = (kp.conf[:, [5, 6]] >= _MIN_CONF).any(axis=1)
-    if not shoulders.any():
+    if not (kp.conf[:, [5, 6]] >= _MIN_CONF).any():
         raise ValueError(f"{source}: no frame of {T} shows a shoulder confidently (confidence >= {_MIN_CONF}); "
                          f"the camera is placed from the torso, so the upper body must be in the image")
+    return inp, kp, offimage
 
-    parts = plan_body_parts(kp, whole_body)
+
+def _model_and_priors(method: Method, legs: bool, opts: VideoFitOptions) -> tuple[Method, str | None, BodyModel, dict]:
+    """The preset for the body parts in view (the generic prior's for whole-body input), the body
+    model and the priors; returns ``(method, prior_note, body_model, priors)``."""
     prior_note, own_prior = None, method.body_prior
-    if parts["legs"]:
+    if legs:
         method, prior_note = whole_body_method(method)
-    if body_model is None:
-        body_model = load_body_model()
+    body_model = opts.body_model if opts.body_model is not None else load_body_model()
+    priors = opts.priors
     if priors is None:
-        priors = load_priors(method, body_model, train_if_missing=train_if_missing, progress=progress,
-                             shipped=shipped_priors)
+        priors = load_priors(method, body_model, train_if_missing=opts.train_if_missing, progress=opts.progress,
+                             shipped=opts.shipped_priors)
     elif method.body_prior != own_prior:
-        priors = whole_body_priors(method, priors, body_model, train_if_missing, progress, shipped=shipped_priors)
-    t_init = time.perf_counter()
-    init, camera, info = initialise(kp, body_model, priors, method=method, progress=progress,
-                                    orientation_sigma_deg=orientation_sigma_deg, hip_conf=hip_conf,
-                                    lower_body=parts["legs"])
-    shape_info = {"enabled": False}
-    if FIT_SHAPE_DEFAULT if fit_shape is None else fit_shape:
+        priors = whole_body_priors(method, priors, body_model, opts.train_if_missing, opts.progress,
+                                   shipped=opts.shipped_priors)
+    return method, prior_note, body_model, priors
+
+
+def _initialise_clip(kp: Keypoints2D, body_model, priors: dict, method: Method, legs: bool,
+                     opts: VideoFitOptions) -> tuple[dict, object, dict, dict]:
+    """:func:`initialise`, then the clip shape fit where asked (``opts.fit_shape``); returns
+    ``(init, camera, info, shape_info)``, ``shape_info`` ``{"enabled": False}`` without it."""
+    init, camera, info = initialise(kp, body_model, priors, method=method, progress=opts.progress,
+                                    orientation_sigma_deg=opts.orientation_sigma_deg, hip_conf=opts.hip_conf,
+                                    lower_body=legs)
+    shape_info: dict = {"enabled": False}
+    if FIT_SHAPE_DEFAULT if opts.fit_shape is None else opts.fit_shape:
         betas, updated, shape_info = fit_clip_shape(kp, init, camera, body_model, min_conf=_MIN_CONF,
                                                     hip_conf=info["hip_conf"])
         shape_info = {"enabled": True, **shape_info}
         init = dict(init, betas=betas, transl=updated["transl"], body_pose=updated["body_pose"])
-    name = name or Path(str(source)).stem or "video"
-    obs = SignObservations(name, kp.xy, kp.conf, camera, init, one_handed=one_handed,
-                           hands=info["hands"], frame_ids=np.asarray(kp.frame_ids), lower_body=parts["legs"])
-    t_fit = time.perf_counter()
-    result = fit_signs([obs], method, body_model, priors=priors, progress=progress)[0]
-    # frames where a hand pulled the head and shoulders away are fitted again with the hands weaker
-    result, refit = refit_lost_frames(result, obs, method, body_model, priors, kp.image_size[1])
-    seconds_fit = time.perf_counter() - t_fit
-    vertices = fit_vertices(result, body_model)
-    rep = per_frame_reprojection(result, obs, body_model)
-    tilt = tilt_summary(body_tilt(result.params["global_orient"], result.params["body_pose"], camera))
-    tilt.update(hips_used=[bool(x) for x in info["hips_used"]], held=held, hip_conf=info["hip_conf"],
-                sigma_deg=info["orientation_sigma_deg"])
-    far = hands_far(result, obs, body_model, kp.image_size)
+    return init, camera, info, shape_info
+
+
+def _flagged_frames(result: FitResult, far: dict, inp: VideoInput, kp: Keypoints2D) -> dict[int, list[str]]:
+    """Frame -> flags: the fit's, ``hand_far_from_detection`` and ``offimage_keypoints`` (points
+    far off the image, dropped by ``offimage_keypoints="drop"``)."""
     flagged = {int(t): f for t, f in result.flagged_frames().items()}
     for t in far["frames"]:
         flagged[t] = sorted(set(flagged.get(t, [])) | {"hand_far_from_detection"})
     row_of = {int(f): t for t, f in enumerate(kp.frame_ids)}
-    for f in inp.get("offimage_frames") or []:  # points far off the image, dropped (--offimage-keypoints drop)
+    for f in inp.offimage_frames or []:
         t = row_of.get(int(f))
         if t is not None:
             flagged[t] = sorted(set(flagged.get(t, [])) | {"offimage_keypoints"})
-    counts: dict[str, int] = {}
-    for f in flagged.values():
-        for x in f:
-            counts[x] = counts.get(x, 0) + 1
-    report = {
-        "source": str(source), "input": inp["kind"], "method": method.name, "frames": T, "fps": inp["fps"],
-        "schedule": {"schedule": method.schedule if method.temporal else "independent",
-                     "window": int(method.window) if method.temporal and method.schedule == "sequence" else None,
-                     "iterations": int(method.lbfgs["iterations"])},
-        "image_size": list(kp.image_size), "one_handed": one_handed, "threads": torch.get_num_threads(),
-        "outside_image": {"points": int(offimage.sum()), "frames": int((offimage > 0).sum()),
-                          "conf_scale": OFFIMAGE_CONF_SCALE, "margin": OFFIMAGE_MARGIN},
-        "seconds": {"read": round(inp["seconds_read"], 3), "detect": round(inp["seconds_detect"], 3),
-                    "init": round(t_fit - t_init, 3), "fit": round(seconds_fit, 3)},
-        "seconds_per_frame": {"detection": round(inp["seconds_detect"] / T, 4),
-                              "init": round((t_fit - t_init) / T, 4), "fit": round(seconds_fit / T, 4)},
-        "reprojection_px": {k: _nan_none(rep[f"mean_{k}"]) for k in ("all", "body", "hands")},
-        "reprojection_min_conf": _MIN_CONF,
-        "per_frame_reprojection_px": {k: [_nan_none(x) for x in rep[k]] for k in ("all", "body", "hands")},
-        "frames_without_person": [int(t) for t in np.flatnonzero(~person)],
-        "flagged_frames": flagged, "flag_counts": counts,
-        "decision": result.decision,
-        "orientation": tilt,
-        "input_orientation": inp.get("orientation"),
-        "hands": inp.get("hands"),
-        "shape": shape_info,
-        "fit_quality": fit_quality(rep, kp.image_size, bad_fit_share),
-        "refit": refit,
-        "hands_far": {"threshold_px": far["threshold_px"], "share_of_height": HAND_FAR_SHARE, "frames": far["frames"],
-                      "per_frame_px": {k: [_nan_none(x) for x in v] for k, v in far["per_frame_px"].items()}},
-        "body_parts": parts["body_parts"], "body_parts_reason": parts["reason"],
-        "whole_body": {**{k: v for k, v in parts.items() if k not in ("body_parts", "reason")},
-                       "body_prior": method.body_prior or None, "prior_note": prior_note, "camera": info.get("camera")},
-    }
-    fit = VideoFit(name, str(source), result, obs, kp, inp["frames"], float(inp["fps"]), vertices,
-                   np.asarray(body_model.faces_np), report, init=init)
-    if out is None:
-        if videos:
-            fit.overlay_frames = overlay_frames(fit.background(), vertices, fit.faces, camera, keypoints=kp,
-                                                progress=progress, marked=fit.far_frames())
-        report["seconds"]["total"] = round(time.perf_counter() - t_start, 3)
-        return fit
+    return flagged
 
-    # built in a staging folder beside out, swapped in whole on success (an earlier run's files
-    # never survive beside the new ones); out is untouched when anything fails
-    with staged_output(out, overwrite=overwrite, what="--out", kind="fit-video", recognise=_VIDEO_OUTPUT) as staging:
+
+def _video_report(source, inp: VideoInput, kp: Keypoints2D, offimage: np.ndarray, method: Method,
+                  opts: VideoFitOptions, result: FitResult, obs: SignObservations, body_model, info: dict,
+                  parts: dict, prior_note: str | None, shape_info: dict, refit: dict,
+                  seconds: dict) -> VideoReport:
+    """The report of a finished fit (module doc; :class:`~dexavatar.video.report.VideoReport`);
+    ``seconds`` the wall seconds of the ``init`` and ``fit`` steps."""
+    T = kp.num_frames
+    rep = per_frame_reprojection(result, obs, body_model)
+    tilt = tilt_summary(body_tilt(result.params["global_orient"], result.params["body_pose"], obs.camera))
+    tilt.update(hips_used=[bool(x) for x in info["hips_used"]], held=not opts.free_orientation,
+                hip_conf=info["hip_conf"], sigma_deg=info["orientation_sigma_deg"])
+    far = hands_far(result, obs, body_model, kp.image_size)
+    flagged = _flagged_frames(result, far, inp, kp)
+    counts: dict[str, int] = {}
+    for flags in flagged.values():
+        for x in flags:
+            counts[x] = counts.get(x, 0) + 1
+    sequence = method.temporal and method.schedule == "sequence"
+    quality = fit_quality(rep, kp.image_size, opts.bad_fit_share)
+    return VideoReport(
+        source=str(source), input=inp.kind, method=method.name, frames=T, fps=inp.fps,
+        schedule=FitSchedule(method.schedule if method.temporal else "independent",
+                             int(method.window) if sequence else None, int(method.lbfgs["iterations"])),
+        image_size=list(kp.image_size), one_handed=opts.one_handed, threads=torch.get_num_threads(),
+        outside_image=OutsideImage(int(offimage.sum()), int((offimage > 0).sum()), OFFIMAGE_CONF_SCALE,
+                                   OFFIMAGE_MARGIN),
+        seconds=StepSeconds(round(inp.seconds_read, 3), round(inp.seconds_detect, 3), round(seconds["init"], 3),
+                            round(seconds["fit"], 3)),
+        seconds_per_frame=SecondsPerFrame(round(inp.seconds_detect / T, 4), round(seconds["init"] / T, 4),
+                                          round(seconds["fit"] / T, 4)),
+        reprojection_px=PartErrors(*(_nan_none(rep[f"mean_{k}"]) for k in ("all", "body", "hands"))),
+        reprojection_min_conf=_MIN_CONF,
+        per_frame_reprojection_px=PartErrorsPerFrame(*([_nan_none(x) for x in rep[k]] for k in ("all", "body", "hands"))),
+        frames_without_person=[int(t) for t in np.flatnonzero(~(kp.conf > _MIN_CONF).any(axis=1))],
+        flagged_frames=flagged, flag_counts=counts, decision=result.decision, orientation=tilt,
+        input_orientation=inp.orientation, hands=inp.hands, shape=shape_info,
+        fit_quality=FitQuality(**{**quality, "reprojection_share_of_height":
+                                  PartErrors(**quality["reprojection_share_of_height"])}),
+        refit=refit,
+        hands_far=HandsFar(far["threshold_px"], HAND_FAR_SHARE, far["frames"],
+                           {k: [_nan_none(x) for x in v] for k, v in far["per_frame_px"].items()}),
+        body_parts=parts["body_parts"], body_parts_reason=parts["reason"],
+        whole_body={**{k: v for k, v in parts.items() if k not in ("body_parts", "reason")},
+                    "body_prior": method.body_prior or None, "prior_note": prior_note, "camera": info.get("camera")},
+    )
+
+
+def _write_fit(fit: VideoFit, out: Path, body_model, opts: VideoFitOptions, t_start: float) -> None:
+    """Write the outputs and report.json into ``out``: built in a staging folder beside it and
+    swapped in whole on success (an earlier run's files never survive beside the new ones; ``out``
+    is untouched when anything fails). Sets the report's output seconds, files and hashes."""
+    report = fit.report
+    with staged_output(out, overwrite=opts.overwrite, what="--out", kind="fit-video",
+                       recognise=_VIDEO_OUTPUT) as staging:
         t_out = time.perf_counter()
-        files = _write_outputs(fit, staging, body_model, export, videos, progress)
-        report["seconds"]["outputs"] = round(time.perf_counter() - t_out, 3)
-        report["seconds"]["total"] = round(time.perf_counter() - t_start, 3)
-        report["files"] = sorted([p.name for p in files.values()] + ["report.json"])
-        report["file_hashes"] = file_hashes(staging)  # every file of the run (run.json aside) with its SHA-256
-        write_json(staging / "report.json", report, indent=1)
+        files = _write_outputs(fit, staging, body_model, opts.export, opts.videos, opts.progress)
+        report.seconds.outputs = round(time.perf_counter() - t_out, 3)
+        report.seconds.total = round(time.perf_counter() - t_start, 3)
+        report.files = sorted([p.name for p in files.values()] + ["report.json"])
+        report.file_hashes = file_hashes(staging)  # every file of the run (run.json aside) with its SHA-256
+        write_json(staging / "report.json", report.to_dict(), indent=1)
     fit.out = out
     fit.files = {k: out / Path(p).name for k, p in files.items()} | {"report": out / "report.json"}
-    return fit
 
 
 def _with_schedule(method, schedule: str | None, window: int | None, keep_iterations: bool = False):

@@ -2,8 +2,10 @@
 ``.pose`` file, an OpenPose / MMPose JSON file or folder), as frames and 2D keypoints."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -22,10 +24,32 @@ from dexavatar.video.detect import DetectorUnavailable, detect_holistic
 from dexavatar.video.hands import recover_hands
 from dexavatar.video.io import IMAGE_SUFFIXES, _check_args, read_frames
 from dexavatar.video.pose_file import _read, load_pose_file
+from dexavatar.video.report import DictReads
 
-__all__ = ['load_video_input', 'KEYPOINT_SUFFIXES']
+__all__ = ['load_video_input', 'KEYPOINT_SUFFIXES', 'VideoInput']
 
 KEYPOINT_SUFFIXES = (".pose", ".json")
+
+
+@dataclass
+class VideoInput(DictReads):
+    """What :func:`load_video_input` read: ``frames`` (T, H, W, 3) uint8 or None for keypoints
+    only, ``keypoints`` (COCO-WholeBody, ``image_size`` set), ``fps``, ``kind`` (``"video"``,
+    ``"frames"``, ``"image"``, ``"keypoints"`` or ``"<kind>+keypoints"`` for frames with a
+    keypoint file), the seconds of reading and of detection, ``orientation`` (the input's
+    orientation metadata, or None), ``hands`` (the hand fallback's report, or None) and
+    ``offimage_frames`` (frame numbers whose far off-image points were dropped). Also read as
+    the dict it was (``inp["keypoints"]``)."""
+
+    frames: np.ndarray | None
+    keypoints: Keypoints2D
+    fps: float
+    kind: str
+    seconds_read: float
+    seconds_detect: float
+    orientation: dict | None = None
+    hands: dict | None = None
+    offimage_frames: list[int] = field(default_factory=list)
 
 
 def _keypoints_only(path: Path) -> bool:
@@ -67,7 +91,7 @@ def _load_keypoint_file(path: Path, image_size):
 
 def load_video_input(source, max_frames: int | None = None, stride: int = 1, image_size=None,
                      fps: float | None = None, progress: bool = True, keypoints=None,
-                     hand_fallback: bool = True, offimage_keypoints: str = "error") -> dict:
+                     hand_fallback: bool = True, offimage_keypoints: str = "error") -> VideoInput:
     """Read ``source`` and detect (or load) its COCO-WholeBody keypoints.
 
     ``source`` may be one image (.jpg, .png, ...: a one-frame video, its EXIF orientation
@@ -80,11 +104,7 @@ def load_video_input(source, max_frames: int | None = None, stride: int = 1, ima
     (default) fails naming the frame, ``"drop"`` gives them confidence 0 (the frame numbers in
     ``"offimage_frames"``).
 
-    Returns ``{"frames": (T, H, W, 3) uint8 or None, "keypoints": Keypoints2D (image_size set),
-    "fps", "kind": "video" | "frames" | "image" | "keypoints" | "image+keypoints",
-    "seconds_read", "seconds_detect", "orientation" (the input's orientation metadata, or None),
-    "hands" (the fallback's report, or None), "offimage_frames" (frame numbers whose points were
-    dropped)}``.
+    Returns a :class:`VideoInput`.
     Raises ValueError / FileNotFoundError with a one-line message for every input problem
     (missing path, corrupt file, no image size for keypoints, keypoints far off the image,
     mediapipe missing).
@@ -92,15 +112,14 @@ def load_video_input(source, max_frames: int | None = None, stride: int = 1, ima
     if offimage_keypoints not in ("error", "drop"):
         raise ValueError(f"offimage_keypoints must be 'error' or 'drop', got {offimage_keypoints!r}")
     out = _read_input(source, max_frames, stride, image_size, fps, progress, keypoints, hand_fallback)
-    kp = out["keypoints"]
+    kp = out.keypoints
     ids = list(kp.frame_ids) if len(kp.frame_ids) == kp.num_frames else list(range(kp.num_frames))
     kp.conf, rows = check_keypoint_range(kp.xy, kp.conf, kp.image_size, frame_ids=ids,
                                          source=f"keypoints of {kp.source}", drop=offimage_keypoints == "drop")
-    out["offimage_frames"] = [int(ids[r]) for r in rows]
-    return out
+    return dataclasses.replace(out, offimage_frames=[int(ids[r]) for r in rows])
 
 
-def _read_input(source, max_frames, stride, image_size, fps, progress, keypoints, hand_fallback) -> dict:
+def _read_input(source, max_frames, stride, image_size, fps, progress, keypoints, hand_fallback) -> VideoInput:
     """:func:`load_video_input` before the range check."""
     _check_args(max_frames, stride)
     path = Path(source).expanduser()
@@ -123,8 +142,7 @@ def _read_input(source, max_frames, stride, image_size, fps, progress, keypoints
         kp = Keypoints2D(kp.xy[keep], kp.conf[keep], kp.layout, kp.image_size, kp.source,
                          [kp.frame_ids[i] for i in keep])
         rate = float(fps or file_fps or 25.0) / (1 if fps else stride)
-        return {"frames": None, "keypoints": kp, "fps": rate, "kind": "keypoints",
-                "seconds_read": time.perf_counter() - t0, "seconds_detect": 0.0, "orientation": None, "hands": None}
+        return VideoInput(None, kp, rate, "keypoints", time.perf_counter() - t0, 0.0)
     frames, rate, info = read_frames(path, max_frames=max_frames, stride=stride, progress=progress, return_info=True)
     kind = info["kind"]
     t1 = time.perf_counter()
@@ -149,9 +167,8 @@ def _read_input(source, max_frames, stride, image_size, fps, progress, keypoints
         if kp.num_frames != len(frames):
             raise ValueError(f"{kpath}: {kp.num_frames} keypoint frames for the {len(frames)} frames of {path}")
         kp.source = str(kpath)
-        return {"frames": frames, "keypoints": kp, "fps": float(fps or rate), "kind": f"{kind}+keypoints",
-                "seconds_read": t1 - t0, "seconds_detect": 0.0, "orientation": info.get("orientation"),
-                "hands": None}
+        return VideoInput(frames, kp, float(fps or rate), f"{kind}+keypoints", t1 - t0, 0.0,
+                          orientation=info.get("orientation"))
 
     try:
         kp, raw = detect_holistic(frames, progress=progress, return_raw=True, static_image_mode=len(frames) == 1)
@@ -161,9 +178,8 @@ def _read_input(source, max_frames, stride, image_size, fps, progress, keypoints
     except DetectorUnavailable as e:
         raise ValueError(str(e)) from None
     kp.source = str(path)
-    return {"frames": frames, "keypoints": kp, "fps": float(fps or rate), "kind": kind,
-            "seconds_read": t1 - t0, "seconds_detect": time.perf_counter() - t1,
-            "orientation": info.get("orientation"), "hands": hands}
+    return VideoInput(frames, kp, float(fps or rate), kind, t1 - t0, time.perf_counter() - t1,
+                      orientation=info.get("orientation"), hands=hands)
 
 
 # ------------------------------------------------------------------------------ initialisation
