@@ -247,6 +247,22 @@ def test_bridging_short_gap_not_long():
     assert (out.conf[5:7, 91:112] == 0).all() and rep["wrist_in_view"]["left"] == pytest.approx(39 / 40)
 
 
+def test_wrist_crop_maps_back_to_the_frame():
+    """The wrist crop is the frame's square around the hand, upscaled; pixels beyond the image
+    are black, and a crop wholly outside the image is None."""
+    from dexavatar.video.hands import CROP_SCALE, CROP_SIZE, wrist_crop
+
+    frame = np.zeros((120, 160, 3), np.uint8)
+    frame[50:70, 70:90] = 200  # the "hand", 20 px square at (80, 60)
+    big, (x0, y0), scale = wrist_crop(frame, (80.0, 60.0), 20.0)
+    assert big.shape == (CROP_SIZE, CROP_SIZE, 3) and scale == pytest.approx(CROP_SIZE / np.ceil(CROP_SCALE * 20.0))
+    u, v = (np.array([80.0, 60.0]) - [x0, y0]) * scale  # the hand's centre in the crop
+    assert big[int(v), int(u)].tolist() == [200, 200, 200]
+    edge, (ex, ey), _ = wrist_crop(frame, (2.0, 2.0), 20.0)  # at the corner: the outside stays black
+    assert ex < 0 and ey < 0 and (edge[:5, :5] == 0).all()
+    assert wrist_crop(frame, (-500.0, 60.0), 20.0) is None
+
+
 @needs_render
 @needs_mediapipe
 def test_hands_fallback_finds_masked_hands(rendered):

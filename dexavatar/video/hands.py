@@ -40,7 +40,7 @@ import numpy as np
 from dexavatar.io.detections import Keypoints2D
 from dexavatar.video.detect import LEFT_HAND_START, RIGHT_HAND_START, DetectorUnavailable, _mediapipe
 
-__all__ = ["recover_hands", "hands_landmarks", "wrist_in_view", "bridge_gaps", "assign_hands",
+__all__ = ["recover_hands", "hands_landmarks", "wrist_in_view", "bridge_gaps", "assign_hands", "wrist_crop",
            "MAX_BRIDGE_GAP", "BRIDGE_CONF", "FALLBACK_CONF", "CROP_SIZE", "CROP_SCALE", "ASSIGN_RADIUS"]
 
 #: longest run of missing frames that is bridged by interpolation
@@ -234,7 +234,6 @@ def recover_hands(frames, kp: Keypoints2D, raw: dict | None = None, crop: bool =
     if len(frames) != T:
         raise ValueError(f"recover_hands: {len(frames)} frames but {T} keypoint frames")
     xy, conf = kp.xy.astype(np.float32).copy(), kp.conf.astype(np.float32).copy()
-    H, W = frames.shape[1:3]
     in_view = wrist_in_view(kp)
     found = {s: conf[:, st] > 0 for s, st, _, _ in _SIDES}
     holistic = {s: f.copy() for s, f in found.items()}
@@ -249,60 +248,84 @@ def recover_hands(frames, kp: Keypoints2D, raw: dict | None = None, crop: bool =
 
             todo = tqdm(todo, desc="MediaPipe Hands fallback", unit="frame", leave=False)
         for t in todo:
-            for attempt in ("hands_full", "hands_crop"):
-                missing = {s: not found[s][t] for s in found}
-                if not any(missing.values()):
-                    break
-                pred = {s: _predicted(kp, raw, s, t, found[s], max_gap, xy) for s in found}
-                wrists = {s: pred[s][0] for s in pred}
-                sizes = {s: pred[s][2] for s in pred}
-                taken = {s: (xy[t, st:st + 21] if found[s][t] else None) for s, st, _, _ in _SIDES}
-                if attempt == "hands_full":
-                    cands = hands_landmarks(model, frames[t])
-                    got = assign_hands(cands, wrists, sizes, missing, taken)
-                else:
-                    if not crop:
-                        break
-                    got = {}
-                    for s, st, _, _ in _SIDES:
-                        if not missing[s] or not in_view[s][t]:
-                            continue
-                        centre, size = pred[s][1], pred[s][2]
-                        half = max(CROP_SCALE * size / 2.0, 12.0)
-                        x0, y0 = int(np.floor(centre[0] - half)), int(np.floor(centre[1] - half))
-                        side_px = int(np.ceil(2 * half))
-                        patch = np.zeros((side_px, side_px, 3), np.uint8)
-                        xa, ya, xb, yb = max(x0, 0), max(y0, 0), min(x0 + side_px, W), min(y0 + side_px, H)
-                        if xb <= xa or yb <= ya:
-                            continue
-                        patch[ya - y0:yb - y0, xa - x0:xb - x0] = frames[t, ya:yb, xa:xb]
-                        import cv2
-
-                        scale = CROP_SIZE / side_px
-                        big = cv2.resize(patch, (CROP_SIZE, CROP_SIZE), interpolation=cv2.INTER_CUBIC)
-                        cands = hands_landmarks(model, big, offset=(x0, y0), scale=scale)
-                        one = assign_hands(cands, wrists, sizes, {k: k == s for k in missing}, taken)
-                        got.update(one)
-                for s, c in got.items():
-                    st = LEFT_HAND_START if s == "left" else RIGHT_HAND_START
-                    xy[t, st:st + 21] = c["xy"]
-                    conf[t, st:st + 21] = FALLBACK_CONF
-                    found[s][t] = True
-                    by[s][t] = attempt
+            _fallback_frame(model, frames[t], t, kp, raw, xy, conf, found, by, in_view, crop, max_gap)
     finally:
         if own and model is not None:
             model.close()
     after_fallback = {s: f.copy() for s, f in found.items()}
-    bridged = {s: np.zeros(T, bool) for s in found}
     if bridge:
         for s, st, wi, _ in _SIDES:
             hx, hc = xy[:, st:st + 21], conf[:, st:st + 21]
-            bridged[s] = bridge_gaps(hx, hc, kp.xy[:, wi].astype(np.float64), in_view[s], found[s], max_gap)
+            bridged = bridge_gaps(hx, hc, kp.xy[:, wi].astype(np.float64), in_view[s], found[s], max_gap)
             xy[:, st:st + 21], conf[:, st:st + 21] = hx, hc
-            for t in np.flatnonzero(bridged[s]):
+            for t in np.flatnonzero(bridged):
                 by[s][t] = "bridged"
                 found[s][t] = True
     seconds = time.perf_counter() - t0
+    report = _fallback_report(T, max_gap, crop, bridge, in_view, {"holistic": holistic, "after_fallback": after_fallback,
+                                                                  "after_bridging": found}, by, seconds)
+    out = Keypoints2D(xy, conf, kp.layout, kp.image_size, kp.source, list(kp.frame_ids))
+    return out, report
+
+
+def _fallback_frame(model, frame: np.ndarray, t: int, kp: Keypoints2D, raw: dict | None, xy: np.ndarray,
+                    conf: np.ndarray, found: dict, by: dict, in_view: dict, crop: bool, max_gap: int) -> None:
+    """MediaPipe Hands on frame ``t`` (``frame`` (H, W, 3)) for the sides ``found`` lacks there:
+    on the whole frame, then on a wrist crop of each side still missing (``crop``). A hand found
+    is written into ``xy`` (T, 133, 2) and ``conf`` (T, 133), ``found`` and ``by`` (per side)."""
+    for attempt in ("hands_full", "hands_crop"):
+        missing = {s: not found[s][t] for s in found}
+        if not any(missing.values()):
+            break
+        pred = {s: _predicted(kp, raw, s, t, found[s], max_gap, xy) for s in found}
+        wrists = {s: pred[s][0] for s in pred}
+        sizes = {s: pred[s][2] for s in pred}
+        taken = {s: (xy[t, st:st + 21] if found[s][t] else None) for s, st, _, _ in _SIDES}
+        if attempt == "hands_full":
+            got = assign_hands(hands_landmarks(model, frame), wrists, sizes, missing, taken)
+        elif not crop:
+            break
+        else:
+            got = {}
+            for s in found:
+                patch = wrist_crop(frame, pred[s][1], pred[s][2]) if missing[s] and in_view[s][t] else None
+                if patch is None:
+                    continue
+                big, offset, scale = patch
+                cands = hands_landmarks(model, big, offset=offset, scale=scale)
+                got.update(assign_hands(cands, wrists, sizes, {k: k == s for k in missing}, taken))
+        for s, c in got.items():
+            st = LEFT_HAND_START if s == "left" else RIGHT_HAND_START
+            xy[t, st:st + 21] = c["xy"]
+            conf[t, st:st + 21] = FALLBACK_CONF
+            found[s][t] = True
+            by[s][t] = attempt
+
+
+def wrist_crop(frame: np.ndarray, centre, size: float) -> tuple[np.ndarray, tuple[int, int], float] | None:
+    """The square crop of ``frame`` (H, W, 3) around a hand's predicted ``centre`` (x, y) px, of
+    side :data:`CROP_SCALE` times its ``size`` (at least 24 px; zeros beyond the image), upscaled
+    to :data:`CROP_SIZE`. Returns ``(crop (CROP_SIZE, CROP_SIZE, 3), (x0, y0) its corner in the
+    frame, scale crop px / frame px)``, or None when the crop lies outside the image."""
+    import cv2
+
+    H, W = frame.shape[:2]
+    half = max(CROP_SCALE * size / 2.0, 12.0)
+    x0, y0 = int(np.floor(centre[0] - half)), int(np.floor(centre[1] - half))
+    side_px = int(np.ceil(2 * half))
+    patch = np.zeros((side_px, side_px, 3), np.uint8)
+    xa, ya, xb, yb = max(x0, 0), max(y0, 0), min(x0 + side_px, W), min(y0 + side_px, H)
+    if xb <= xa or yb <= ya:
+        return None
+    patch[ya - y0:yb - y0, xa - x0:xb - x0] = frame[ya:yb, xa:xb]
+    big = cv2.resize(patch, (CROP_SIZE, CROP_SIZE), interpolation=cv2.INTER_CUBIC)
+    return big, (x0, y0), CROP_SIZE / side_px
+
+
+def _fallback_report(T: int, max_gap: int, crop: bool, bridge: bool, in_view: dict, found_after: dict, by: dict,
+                     seconds: float) -> dict:
+    """:func:`recover_hands`'s report; ``found_after`` per step (``holistic``, ``after_fallback``,
+    ``after_bridging``) and side the (T,) bool of frames with the hand."""
 
     def rate(d, mask=None):
         out = {}
@@ -311,17 +334,13 @@ def recover_hands(frames, kp: Keypoints2D, raw: dict | None = None, crop: bool =
             out[s] = round(float(d[s][m].mean()), 4) if m.any() else None
         return out
 
-    report = {
+    return {
         "frames": T, "max_gap": int(max_gap), "crop": bool(crop), "bridge": bool(bridge),
         "wrist_in_view": {s: round(float(in_view[s].mean()), 4) for s in in_view},
-        "detection_rate": {"holistic": rate(holistic), "after_fallback": rate(after_fallback),
-                           "after_bridging": rate(found)},
-        "detection_rate_in_view": {"holistic": rate(holistic, in_view), "after_fallback": rate(after_fallback, in_view),
-                                   "after_bridging": rate(found, in_view)},
+        "detection_rate": {k: rate(f) for k, f in found_after.items()},
+        "detection_rate_in_view": {k: rate(f, in_view) for k, f in found_after.items()},
         "counts": {s: {k: int(sum(1 for b in by[s] if b == k)) for k in ("holistic", "hands_full", "hands_crop", "bridged")}
                    | {"missing": int(sum(1 for b in by[s] if b is None))} for s in by},
         "found_by": by,
         "seconds": round(seconds, 3), "seconds_per_frame": round(seconds / max(T, 1), 4),
     }
-    out = Keypoints2D(xy, conf, kp.layout, kp.image_size, kp.source, list(kp.frame_ids))
-    return out, report
