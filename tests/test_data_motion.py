@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import pickle
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -214,6 +215,22 @@ def test_amass_smplx_columns_and_split_keys(tmp_path):
     k = write_npz(tmp_path / "both_bad.npz", poses=poses, **bad, trans=marked_columns(3), mocap_frame_rate=np.array(60.0))
     with pytest.raises(ValueError, match=r"both_bad\.npz.*'left_hand_pose' disagrees"):
         load_amass_npz(k)
+
+
+def test_amass_split_keys_are_the_poses_columns():
+    """The split keys' reader gives, field for field, the columns of ``poses`` they were cut from."""
+    from dexavatar.io.motion.amass import _poses_columns, _split_pose_keys
+
+    poses = marked_columns(165)
+    split = dict(root_orient=poses[:, 0:3], pose_body=poses[:, 3:66], pose_jaw=poses[:, 66:69],
+                 pose_eye=poses[:, 69:75], pose_hand=poses[:, 75:165])
+    layout, columns = _poses_columns({"poses": poses}, Path("x.npz"))
+    parts = _split_pose_keys(split, set(split), Path("x.npz"))
+    assert layout == "smplx" and set(parts) == set(columns) == set(AMASS_SMPLX_COLUMNS)
+    for name in parts:
+        assert np.array_equal(parts[name], columns[name]), name
+    with pytest.raises(ValueError, match=r"x\.npz: 'poses' has shape \(4, 72\).*SMPL, which has no hands"):
+        _poses_columns({"poses": np.zeros((4, 72), np.float32)}, Path("x.npz"))
 
 
 @pytest.mark.parametrize("layout", ["smplx", "smplh"])

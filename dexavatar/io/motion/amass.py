@@ -73,81 +73,18 @@ def load_amass_npz(path: str | Path, fps: float | None = None, allow_pickle: boo
     path = Path(path)
     data = _read_npz(path, allow_pickle)
     keys = set(data)
-    split_keys = {"root_orient", "pose_body"}
-    if "poses" not in keys and not split_keys <= keys:
-        raise ValueError(
-            f"{path}: not an AMASS motion file; found keys {sorted(keys)}, expected 'poses' "
-            "(T,156) SMPL-H or (T,165) SMPL-X, or the split keys 'root_orient' and 'pose_body' "
-            "(+ 'pose_hand', 'pose_jaw', 'pose_eye'), together with 'trans' and a frame rate "
-            "('mocap_framerate' / 'mocap_frame_rate')."
-            + (" (A file with only shape parameters, like AMASS's shape.npz, holds no motion.)"
-               if keys and keys <= {"betas", "gender", "num_betas", "surface_model_type", "v_template"} else ""))
+    _check_motion_keys(keys, path)
     surface = _str_value(data.get("surface_model_type"), path, "surface_model_type")
     used = {"poses", "trans", "betas", "gender", "mocap_framerate", "mocap_frame_rate", "surface_model_type",
             "root_orient", "pose_body", "pose_hand", "pose_jaw", "pose_eye", "expression"}
-
-    parts: dict[str, np.ndarray] = {}
-    layout = None
-    if "poses" in keys:
-        poses = _array(data, "poses", path, ndim=2)
-        width = poses.shape[1]
-        if width == 156:
-            layout, columns = "smplh", AMASS_SMPLH_COLUMNS
-        elif width == 165:
-            layout, columns = "smplx", AMASS_SMPLX_COLUMNS
-        else:
-            raise ValueError(
-                f"{path}: 'poses' has shape {poses.shape}; expected (T, 156) for SMPL-H (root 3 + body 63 "
-                "+ hands 90) or (T, 165) for SMPL-X (root 3 + body 63 + jaw 3 + eyes 6 + hands 90)"
-                + (" (72 columns is SMPL, which has no hands: not supported)." if width == 72 else "."))
-        parts = {name: poses[:, a:b] for name, (a, b) in columns.items()}
-    if split_keys <= keys:
-        split = {"global_orient": _array(data, "root_orient", path, width=3),
-                 "body_pose": _array(data, "pose_body", path, width=63)}
-        if "pose_hand" in keys:
-            hand = _array(data, "pose_hand", path, width=90)
-            split["left_hand_pose"], split["right_hand_pose"] = hand[:, :45], hand[:, 45:]
-        if "pose_jaw" in keys:
-            split["jaw_pose"] = _array(data, "pose_jaw", path, width=3)
-        if "pose_eye" in keys:
-            eye = _array(data, "pose_eye", path, width=6)
-            split["leye_pose"], split["reye_pose"] = eye[:, :3], eye[:, 3:]
-        if layout is None:
-            layout = "smplx" if (surface == "smplx" or {"pose_jaw", "pose_eye"} & keys) else "smplh"
-            parts = split
-        else:
-            for name, value in split.items():
-                ref = parts.get(name)
-                if ref is None:  # e.g. split eyes next to SMPL-H poses: keep them
-                    parts[name] = value
-                    continue
-                if value.shape != ref.shape or not np.allclose(value, ref, atol=1e-5):
-                    raise ValueError(
-                        f"{path}: the split key for {name!r} disagrees with its columns of 'poses' "
-                        f"({layout} layout{'' if value.shape == ref.shape else f', shapes {value.shape} vs {ref.shape}'}); "
-                        "expected the same values (MoSh++ writes both from one full pose).")
-    if surface in _LAYOUTS and surface != layout:
-        raise ValueError(f"{path}: 'surface_model_type' says {surface!r} but the pose data has the {layout} layout.")
-
+    layout, parts = _pose_parts(data, keys, surface, path)
     trans = _array(data, "trans", path, width=3)
     T = _frames_of({**parts, "trans": trans}, path)
-    betas = _array(data, "betas", path) if "betas" in keys else np.zeros(16, np.float32)
-    if betas.ndim not in (1, 2) or (betas.ndim == 2 and betas.shape[0] not in (1, T)):
-        raise ValueError(f"{path}: 'betas' has shape {betas.shape}; expected (Nb,) or (T={T}, Nb).")
-    if betas.ndim == 2 and betas.shape[0] == 1:
-        betas = betas[0]
+    betas = _betas(data, keys, T, path)
     expression = _array(data, "expression", path, ndim=2) if "expression" in keys else None
     if expression is not None:
         _frames_of({"trans": trans, "expression": expression}, path)
-
-    file_fps = None
-    for key in ("mocap_framerate", "mocap_frame_rate"):
-        if key in keys:
-            file_fps = _scalar(data[key], path, key)
-            break
-    if fps is None and file_fps is None:
-        raise ValueError(f"{path}: no frame rate in the file (expected 'mocap_framerate' for SMPL-H or "
-                         "'mocap_frame_rate' for SMPL-X); pass fps= explicitly.")
+    file_fps = _file_fps(data, keys, fps, path)
     meta = _meta_from_npz(data, used)
     if fps is not None and file_fps is not None:
         meta["file_fps"] = file_fps
@@ -166,6 +103,105 @@ def load_amass_npz(path: str | Path, fps: float | None = None, allow_pickle: boo
         leye_pose=parts.get("leye_pose"), reye_pose=parts.get("reye_pose"),
     )
     return seq.validate()
+
+
+#: the split pose keys of an AMASS file that make it one without ``poses``
+_SPLIT_KEYS = {"root_orient", "pose_body"}
+
+
+def _check_motion_keys(keys: set, path: Path) -> None:
+    """Refuse a file with neither ``poses`` nor the split pose keys, naming what it holds."""
+    if "poses" not in keys and not _SPLIT_KEYS <= keys:
+        raise ValueError(
+            f"{path}: not an AMASS motion file; found keys {sorted(keys)}, expected 'poses' "
+            "(T,156) SMPL-H or (T,165) SMPL-X, or the split keys 'root_orient' and 'pose_body' "
+            "(+ 'pose_hand', 'pose_jaw', 'pose_eye'), together with 'trans' and a frame rate "
+            "('mocap_framerate' / 'mocap_frame_rate')."
+            + (" (A file with only shape parameters, like AMASS's shape.npz, holds no motion.)"
+               if keys and keys <= {"betas", "gender", "num_betas", "surface_model_type", "v_template"} else ""))
+
+
+def _pose_parts(data, keys: set, surface: str | None, path: Path) -> tuple[str, dict[str, np.ndarray]]:
+    """The layout (``"smplh"`` / ``"smplx"``) and the pose fields (name -> (T, 3k)) from
+    ``poses`` and / or the split keys; where both are present they must agree, and the layout
+    must be the one ``surface_model_type`` names."""
+    layout, parts = _poses_columns(data, path) if "poses" in keys else (None, {})
+    if _SPLIT_KEYS <= keys:
+        split = _split_pose_keys(data, keys, path)
+        if layout is None:
+            layout = "smplx" if (surface == "smplx" or {"pose_jaw", "pose_eye"} & keys) else "smplh"
+            parts = split
+        else:
+            for name, value in split.items():
+                ref = parts.get(name)
+                if ref is None:  # e.g. split eyes next to SMPL-H poses: keep them
+                    parts[name] = value
+                    continue
+                if value.shape != ref.shape or not np.allclose(value, ref, atol=1e-5):
+                    raise ValueError(
+                        f"{path}: the split key for {name!r} disagrees with its columns of 'poses' "
+                        f"({layout} layout{'' if value.shape == ref.shape else f', shapes {value.shape} vs {ref.shape}'}); "
+                        "expected the same values (MoSh++ writes both from one full pose).")
+    assert layout is not None  # _check_motion_keys: poses or the split keys
+    if surface in _LAYOUTS and surface != layout:
+        raise ValueError(f"{path}: 'surface_model_type' says {surface!r} but the pose data has the {layout} layout.")
+    return layout, parts
+
+
+def _poses_columns(data, path: Path) -> tuple[str, dict[str, np.ndarray]]:
+    """The layout and pose fields of ``poses``: (T, 156) SMPL-H, (T, 165) SMPL-X."""
+    poses = _array(data, "poses", path, ndim=2)
+    width = poses.shape[1]
+    if width == 156:
+        layout, columns = "smplh", AMASS_SMPLH_COLUMNS
+    elif width == 165:
+        layout, columns = "smplx", AMASS_SMPLX_COLUMNS
+    else:
+        raise ValueError(
+            f"{path}: 'poses' has shape {poses.shape}; expected (T, 156) for SMPL-H (root 3 + body 63 "
+            "+ hands 90) or (T, 165) for SMPL-X (root 3 + body 63 + jaw 3 + eyes 6 + hands 90)"
+            + (" (72 columns is SMPL, which has no hands: not supported)." if width == 72 else "."))
+    return layout, {name: poses[:, a:b] for name, (a, b) in columns.items()}
+
+
+def _split_pose_keys(data, keys: set, path: Path) -> dict[str, np.ndarray]:
+    """The pose fields of the split keys: ``root_orient``, ``pose_body``, and where present
+    ``pose_hand`` (left then right), ``pose_jaw``, ``pose_eye`` (left then right)."""
+    split = {"global_orient": _array(data, "root_orient", path, width=3),
+             "body_pose": _array(data, "pose_body", path, width=63)}
+    if "pose_hand" in keys:
+        hand = _array(data, "pose_hand", path, width=90)
+        split["left_hand_pose"], split["right_hand_pose"] = hand[:, :45], hand[:, 45:]
+    if "pose_jaw" in keys:
+        split["jaw_pose"] = _array(data, "pose_jaw", path, width=3)
+    if "pose_eye" in keys:
+        eye = _array(data, "pose_eye", path, width=6)
+        split["leye_pose"], split["reye_pose"] = eye[:, :3], eye[:, 3:]
+    return split
+
+
+def _betas(data, keys: set, T: int, path: Path) -> np.ndarray:
+    """``betas`` as (Nb,) or (T, Nb) (one row of (1, Nb) becomes (Nb,)); zeros(16) when absent."""
+    betas = _array(data, "betas", path) if "betas" in keys else np.zeros(16, np.float32)
+    if betas.ndim not in (1, 2) or (betas.ndim == 2 and betas.shape[0] not in (1, T)):
+        raise ValueError(f"{path}: 'betas' has shape {betas.shape}; expected (Nb,) or (T={T}, Nb).")
+    if betas.ndim == 2 and betas.shape[0] == 1:
+        betas = betas[0]
+    return betas
+
+
+def _file_fps(data, keys: set, fps: float | None, path: Path) -> float | None:
+    """The file's frame rate (``mocap_framerate`` or ``mocap_frame_rate``); a file with neither
+    needs ``fps``."""
+    file_fps = None
+    for key in ("mocap_framerate", "mocap_frame_rate"):
+        if key in keys:
+            file_fps = _scalar(data[key], path, key)
+            break
+    if fps is None and file_fps is None:
+        raise ValueError(f"{path}: no frame rate in the file (expected 'mocap_framerate' for SMPL-H or "
+                         "'mocap_frame_rate' for SMPL-X); pass fps= explicitly.")
+    return file_fps
 
 
 def save_amass_npz(seq: MotionSequence, path: str | Path, layout: str = "smplx", lossy: bool = False) -> Path:
