@@ -275,3 +275,19 @@ def test_report_without_per_sign_tables_says_means_only(tree):
     text = build_report(tree, profile="quick").read_text()
     line1 = next(l for l in text.splitlines() if l.startswith("- Table 1"))
     assert "**holds**" in line1 and "means only, no interval (no per-sign table for table1)" in line1
+
+
+def test_overview_table_of_notebooks():
+    """The report's notebook table on its own: a row a notebook, the ones without results marked,
+    the total over those with a wall time."""
+    from dexavatar.experiments.report import _overview_lines
+
+    info = {"05_fit": {"status": "ok", "duration": 90.0, "data": "synthetic:quick"},
+            "06_table": {"status": "failed", "duration": None, "data": None}}
+    kinds = {"05_fit": "embedded synthetic", "06_table": "not recorded"}
+    entries = [("05_fit", True), ("06_table", True), ("07_none", False)]
+    lines = _overview_lines(entries, info, kinds, {"duration_s": 120.0})
+    assert lines[:4] == ["## Notebooks", "", "| notebook | status | wall time | data |", "|---|---|---:|---|"]
+    assert lines[4] == "| 05_fit | ok | 1 min 30 s | embedded synthetic: synthetic:quick |"
+    assert lines[5] == "| 06_table | failed | n/a | not recorded |" and lines[6] == "| 07_none | no results | n/a | |"
+    assert lines[8] == "Total wall time of the notebooks: 1 min 30 s (whole reproduce run: 2 min 00 s)"

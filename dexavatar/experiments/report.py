@@ -367,10 +367,27 @@ def build_report(results_root=None, profile: str | None = "quick") -> Path:
     root = root.expanduser().resolve()
     root.mkdir(parents=True, exist_ok=True)
     summary = _read_json(root / "reproduce_summary.json")
-    summary_runs = {r.get("name"): r for r in summary.get("runs", []) if isinstance(r, dict)}
-    git = git_info()
     entries = notebook_entries(root)
+    info = _notebook_info(root, entries, summary)
+    kinds = {n: _data_kind(v["data"]) for n, v in info.items()}
+    lines = _report_header(root, profile, summary, info, kinds)
+    lines += _overview_lines(entries, info, kinds, summary)
+    lines += _ordering_lines(root, kinds)
+    # checks that must pass for the tables to be trusted
+    decision = check_hand_decision({n: v["metrics"] for n, v in info.items()})
+    if decision:
+        lines += ["## Checks", ""] + [c["line"] for c in decision] + [""]
+    for name, has in entries:
+        lines += _notebook_lines(root, name, info.get(name) if has else None, kinds.get(name))
+    path = root / REPORT_FILE
+    path.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
+    return path
 
+
+def _notebook_info(root: Path, entries: list, summary: dict) -> dict:
+    """Per notebook with results: its ``metrics``, ``prov`` (provenance), ``status``,
+    ``duration``, ``data``, body ``model`` and ``profile``, from its folder and the reproduce summary."""
+    summary_runs = {r.get("name"): r for r in summary.get("runs", []) if isinstance(r, dict)}
     info = {}
     for name, has in entries:
         if not has:
@@ -382,7 +399,13 @@ def build_report(results_root=None, profile: str | None = "quick") -> Path:
         info[name] = {"metrics": metrics, "prov": prov, "status": prov.get("status", run.get("status", "unknown")),
                       "duration": dur, "data": metrics.get("data"), "model": _body_model(metrics, prov),
                       "profile": prov.get("profile")}
+    return info
 
+
+def _report_header(root: Path, profile: str | None, summary: dict, info: dict, kinds: dict) -> list[str]:
+    """The title and the run's facts (date, commit, branch, profile, body model, results folder),
+    and the note on embedded synthetic data where a table ran on it."""
+    git = git_info()
     lines = ["# DexAvatar reproducibility kit: report", ""]
     commit = git.get("commit", "unknown")
     dirty = git.get("dirty")
@@ -401,14 +424,16 @@ def build_report(results_root=None, profile: str | None = "quick") -> Path:
     lines.append(f"- results: `{where}`" if not Path(where).is_absolute() else
                  f"- results: the folder of this report (`{root.name}`)")
     lines.append("")
-    kinds = {n: _data_kind(v["data"]) for n, v in info.items()}
     if any(k == "embedded synthetic" for k in kinds.values()):
         lines += ["> Tables marked *embedded synthetic* ran on the kit's synthetic stand-in data, not on the "
                   "paper's data: their numbers show the pipeline works and how methods order; they are **not** "
                   "comparable to the paper's values printed beside them.", ""]
+    return lines
 
-    # overview
-    lines += ["## Notebooks", "", "| notebook | status | wall time | data |", "|---|---|---:|---|"]
+
+def _overview_lines(entries: list, info: dict, kinds: dict, summary: dict) -> list[str]:
+    """The table of notebooks (status, wall time, data) and the total wall time."""
+    lines = ["## Notebooks", "", "| notebook | status | wall time | data |", "|---|---|---:|---|"]
     total = 0.0
     for name, has in entries:
         if not has:
@@ -421,14 +446,16 @@ def build_report(results_root=None, profile: str | None = "quick") -> Path:
     lines += ["", f"Total wall time of the notebooks: {_duration(total)}"
               + (f" (whole reproduce run: {_duration(summary.get('duration_s'))})" if summary.get("duration_s") else ""),
               ""]
+    return lines
 
-    # orderings
 
+def _ordering_lines(root: Path, kinds: dict) -> list[str]:
+    """The section on which of the paper's orderings hold: how verdicts are reached, one line a claim."""
     tables, per_sign = {}, {}
     for key, (nb, stem) in TABLE_FILES.items():
         tables[key] = read_kit_table(root / nb / "tables" / f"{stem}.csv")
         per_sign[key] = read_per_sign(root / nb / "tables" / f"{stem}{PER_SIGN_SUFFIX}.csv")
-    lines += ["## Which of the paper's orderings hold here", ""]
+    lines = ["## Which of the paper's orderings hold here", ""]
     data_note = {k: kinds.get(TABLE_FILES[k][0]) for k in tables if tables[k] is not None}
     if data_note:
         lines += ["Computed from the kit's rows of the tables below (" +
@@ -446,48 +473,46 @@ def build_report(results_root=None, profile: str | None = "quick") -> Path:
     for c in check_orderings(tables, per_sign):
         lines.append(f"- {c['claim']}: {VERDICT_WORDS[c['verdict']]} ({c['detail']})")
     lines.append("")
+    return lines
 
-    # checks that must pass for the tables to be trusted
-    decision = check_hand_decision({n: v["metrics"] for n, v in info.items()})
-    if decision:
-        lines += ["## Checks", ""] + [c["line"] for c in decision] + [""]
 
-    # per notebook
-    for name, has in entries:
-        lines.append(f"## {name}")
-        lines.append("")
-        if not has:
-            lines += [f"_No results: `{name}` has not been run (no `{name}/metrics.json`)._", ""]
-            continue
-        v = info[name]
-        lines.append(f"- status: {v['status']}, wall time {_duration(v['duration'])}")
-        if v["prov"].get("error"):
-            lines.append(f"- error: `{_md_cell(v['prov']['error'])}`")
-        lines.append(f"- data: {kinds[name]}" + (f" ({_md_cell(v['data'])})" if isinstance(v["data"], str) else ""))
-        lines.append("")
-        folder = root / name
-        mds = sorted((folder / "tables").glob("*.md"))
-        for md in mds:
-            if not md.stem.endswith(PER_SIGN_SUFFIX):
-                lines += [f"**{md.stem}**", "", md.read_text(encoding="utf-8").rstrip(), ""]
-        per_sign_files = sorted((folder / "tables").glob(f"*{PER_SIGN_SUFFIX}.csv"))
-        if per_sign_files:  # long (a row per method and sign): linked, not inlined
-            lines += ["Per-sign errors (what the intervals resample): "
-                      + ", ".join(f"[{f.stem}]({f.relative_to(root).as_posix()})" for f in per_sign_files), ""]
-        figs = sorted((folder / "figures").glob("*.png"))
-        uncommitted = git_ignored(figs)  # files git would not commit are named, never linked
-        linkable = [f for f in figs if f.resolve() not in uncommitted]
-        shown = [f for f in linkable if f.stat().st_size <= MAX_FIGURE_BYTES][:MAX_FIGURES]
-        for f in shown:
-            rel = f.relative_to(root).as_posix()
-            lines += [f"![{name}: {f.stem}]({rel})", ""]
-        rest = [f for f in figs if f not in shown]
-        kept = [f for f in rest if f.resolve() not in uncommitted]
-        if kept:
-            lines += ["Other figures: " + ", ".join(f"[{f.stem}]({f.relative_to(root).as_posix()})" for f in kept), ""]
-        if uncommitted:
-            lines += ["Not committed (git ignores them: too large to keep; written by the run): "
-                      + ", ".join(f"`{f.relative_to(root).as_posix()}`" for f in rest if f not in kept), ""]
-    path = root / REPORT_FILE
-    path.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
-    return path
+def _notebook_lines(root: Path, name: str, v: dict | None, kind: str | None) -> list[str]:
+    """A notebook's section: status, error, data, its tables inlined, its figures (``v`` its
+    :func:`_notebook_info` entry, None without results)."""
+    lines = [f"## {name}", ""]
+    if v is None:
+        return lines + [f"_No results: `{name}` has not been run (no `{name}/metrics.json`)._", ""]
+    lines.append(f"- status: {v['status']}, wall time {_duration(v['duration'])}")
+    if v["prov"].get("error"):
+        lines.append(f"- error: `{_md_cell(v['prov']['error'])}`")
+    lines.append(f"- data: {kind}" + (f" ({_md_cell(v['data'])})" if isinstance(v["data"], str) else ""))
+    lines.append("")
+    folder = root / name
+    for md in sorted((folder / "tables").glob("*.md")):
+        if not md.stem.endswith(PER_SIGN_SUFFIX):
+            lines += [f"**{md.stem}**", "", md.read_text(encoding="utf-8").rstrip(), ""]
+    per_sign_files = sorted((folder / "tables").glob(f"*{PER_SIGN_SUFFIX}.csv"))
+    if per_sign_files:  # long (a row per method and sign): linked, not inlined
+        lines += ["Per-sign errors (what the intervals resample): "
+                  + ", ".join(f"[{f.stem}]({f.relative_to(root).as_posix()})" for f in per_sign_files), ""]
+    return lines + _figure_lines(root, name, sorted((folder / "figures").glob("*.png")))
+
+
+def _figure_lines(root: Path, name: str, figs: list[Path]) -> list[str]:
+    """A notebook's figures: the first :data:`MAX_FIGURES` small enough shown, the other committed
+    ones linked, the ones git ignores named (never linked)."""
+    lines: list[str] = []
+    uncommitted = git_ignored(figs)
+    linkable = [f for f in figs if f.resolve() not in uncommitted]
+    shown = [f for f in linkable if f.stat().st_size <= MAX_FIGURE_BYTES][:MAX_FIGURES]
+    for f in shown:
+        rel = f.relative_to(root).as_posix()
+        lines += [f"![{name}: {f.stem}]({rel})", ""]
+    rest = [f for f in figs if f not in shown]
+    kept = [f for f in rest if f.resolve() not in uncommitted]
+    if kept:
+        lines += ["Other figures: " + ", ".join(f"[{f.stem}]({f.relative_to(root).as_posix()})" for f in kept), ""]
+    if uncommitted:
+        lines += ["Not committed (git ignores them: too large to keep; written by the run): "
+                  + ", ".join(f"`{f.relative_to(root).as_posix()}`" for f in rest if f not in kept), ""]
+    return lines
