@@ -282,3 +282,17 @@ def test_kernel_threads_default_to_one_and_reject_nonsense(monkeypatch):
     monkeypatch.setenv("DEXAVATAR_THREADS", "many")
     with pytest.raises(ValueError, match="DEXAVATAR_THREADS"):
         kernel_threads()
+
+
+def test_provenance_at_the_start_names_where_the_run_ends(tmp_path):
+    """provenance.json as a run starts: running, its paths and results_dir where the folder ends
+    (not the staging folder the notebook writes into), the kernel's threads recorded."""
+    from dexavatar.experiments.runner import RESULTS_PARAM, _start_provenance
+
+    stage, out, failed = tmp_path / ".stage", tmp_path / "05_fit", tmp_path / "05_fit.failed"
+    prov = _start_provenance("05_fit", tmp_path / "05_fit.ipynb", stage, out, failed,
+                             {"seed": 3, RESULTS_PARAM: str(stage)}, None, "tiny", {"n": 1}, "python3", 1)
+    assert prov["status"] == "running" and prov["end_time"] is None and prov["torch_threads"] == 1
+    assert prov["executed_notebook"] == str(out / "05_fit.ipynb") and prov["html"] == str(out / "05_fit.html")
+    assert prov["results_dir"] == str(out) and prov["parameters"][RESULTS_PARAM] == str(out)
+    assert prov["staged_in"] == str(stage) and prov["seed"] == 3 and prov["overrides"] == {"n": 1}

@@ -370,25 +370,57 @@ def _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, pro
              progress, timeout, start_timeout, outcome) -> None:
     """Run the notebook into the staging folder ``stage``; fills ``outcome`` (status, error, ...).
     Paths in provenance.json name where the folder ends: ``out_dir``, or ``failed_dir`` on failure."""
-    import papermill
-    from papermill.exceptions import PapermillExecutionError
-
     executed, html_path, prov_path = stage / f"{name}.ipynb", stage / f"{name}.html", stage / PROVENANCE_FILE
-    params = dict(params)
-    params[RESULTS_PARAM] = str(stage)
-
-    def final(path, ok=True):
-        return str((out_dir if ok else failed_dir) / Path(path).name)
-
+    params = {**params, RESULTS_PARAM: str(stage)}
     threads = kernel_threads()
-    provenance: dict[str, Any] = {
+    provenance = _start_provenance(name, nb_path, stage, out_dir, failed_dir, params, params_file, profile,
+                                   overrides, kernel, threads)
+    write_json(prov_path, provenance)
+    status, error, failed_cell, exc_to_raise, duration = _run_papermill(
+        nb_path, executed, params, kernel, progress, timeout, start_timeout, threads, provenance, prov_path, failed_dir)
+    ok = status == "ok"
+    html_out: Path | None = None
+    if executed.is_file():
+        _relocate(executed, stage, out_dir if ok else failed_dir)
+        try:
+            _export_html(executed, html_path)
+            html_out = html_path
+        except Exception as exc:  # the HTML is a convenience; never lose the run over it
+            provenance["html_error"] = f"{type(exc).__name__}: {exc}"
+    metrics = load_metrics(stage)
+    provenance.update(
+        status=status,
+        error=error,
+        failed_cell=failed_cell,
+        results_dir=str(out_dir if ok else failed_dir),
+        html=_final(html_out, out_dir, failed_dir, ok) if html_out else None,
+        executed_notebook=_final(executed, out_dir, failed_dir, ok) if executed.is_file() else None,
+        end_time=now_iso(),
+        duration_s=round(duration, 3),
+        metrics=metrics,
+    )
+    write_json(prov_path, provenance)
+    outcome.update(status=status, error=error, failed_cell=failed_cell, exc=exc_to_raise,
+                   duration=round(duration, 3), metrics=metrics)
+
+
+def _final(path, out_dir: Path, failed_dir: Path, ok: bool = True) -> str:
+    """Where ``path`` of the staging folder ends: in ``out_dir``, or ``failed_dir`` when not ``ok``."""
+    return str((out_dir if ok else failed_dir) / Path(path).name)
+
+
+def _start_provenance(name, nb_path, stage, out_dir, failed_dir, params, params_file, profile, overrides,
+                      kernel, threads: int) -> dict[str, Any]:
+    """provenance.json as a run starts (status ``running``): the notebook, its parameters (the
+    results folder where it ends), the code's commit, the interpreter, packages and environment."""
+    return {
         "name": name,
         "status": "running",
         "error": None,
         "failed_cell": None,
         "notebook": str(nb_path),
-        "executed_notebook": final(executed),
-        "html": final(html_path),
+        "executed_notebook": _final(stage / f"{name}.ipynb", out_dir, failed_dir),
+        "html": _final(stage / f"{name}.html", out_dir, failed_dir),
         "results_dir": str(out_dir),
         "staged_in": str(stage),
         "parameters": {**params, RESULTS_PARAM: str(out_dir)},
@@ -411,7 +443,15 @@ def _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, pro
         "end_time": None,
         "duration_s": None,
     }
-    write_json(prov_path, provenance)
+
+
+def _run_papermill(nb_path, executed: Path, params: dict, kernel, progress, timeout, start_timeout, threads: int,
+                   provenance: dict, prov_path: Path, failed_dir: Path):
+    """Execute the notebook with papermill into ``executed``, the kernel on ``threads`` threads
+    (its environment), its stderr relayed at the end. Returns ``(status, error, failed_cell,
+    exception to raise, seconds)``; an interrupt records ``interrupted`` in provenance and re-raises."""
+    import papermill
+    from papermill.exceptions import PapermillExecutionError
 
     status, error, failed_cell, exc_to_raise = "ok", None, None, None
     log_fd, kernel_log = tempfile.mkstemp(prefix="dexavatar-kernel-", suffix=".log")
@@ -442,8 +482,8 @@ def _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, pro
     except KeyboardInterrupt:
         interrupted = True
         provenance.update(status="interrupted", error="KeyboardInterrupt", end_time=now_iso(),
-                          results_dir=str(failed_dir), executed_notebook=final(executed, False), html=None,
-                          duration_s=round(time.perf_counter() - start, 3))  # fmt: skip
+                          results_dir=str(failed_dir), html=None, duration_s=round(time.perf_counter() - start, 3),
+                          executed_notebook=str(failed_dir / executed.name))  # fmt: skip
         write_json(prov_path, provenance)
         raise
     except Exception as exc:  # kernel died, timeout, kernel could not start ...
@@ -457,29 +497,4 @@ def _execute(name, nb_path, stage, out_dir, failed_dir, params, params_file, pro
             else:
                 os.environ[k] = v
         _relay_kernel_log(kernel_log, show=not interrupted)
-    duration = time.perf_counter() - start
-
-    ok = status == "ok"
-    html_out: Path | None = None
-    if executed.is_file():
-        _relocate(executed, stage, out_dir if ok else failed_dir)
-        try:
-            _export_html(executed, html_path)
-            html_out = html_path
-        except Exception as exc:  # the HTML is a convenience; never lose the run over it
-            provenance["html_error"] = f"{type(exc).__name__}: {exc}"
-    metrics = load_metrics(stage)
-    provenance.update(
-        status=status,
-        error=error,
-        failed_cell=failed_cell,
-        results_dir=str(out_dir if ok else failed_dir),
-        html=final(html_out, ok) if html_out else None,
-        executed_notebook=final(executed, ok) if executed.is_file() else None,
-        end_time=now_iso(),
-        duration_s=round(duration, 3),
-        metrics=metrics,
-    )
-    write_json(prov_path, provenance)
-    outcome.update(status=status, error=error, failed_cell=failed_cell, exc=exc_to_raise,
-                   duration=round(duration, 3), metrics=metrics)
+    return status, error, failed_cell, exc_to_raise, time.perf_counter() - start
