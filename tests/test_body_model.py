@@ -189,6 +189,23 @@ def test_open_model_metadata(body_model):
 
 
 @pytest.mark.slow
+def test_open_model_shape_basis_on_its_own():
+    """The shape PCA step: directions scaled by their standard deviation, each one's largest
+    entry positive, the same basis for samples given in another order or with flipped deviations."""
+    from dexavatar.body_model.open_model import N_BETAS, _shape_basis
+
+    rng = np.random.default_rng(1)
+    posed = rng.normal(size=(40, 30, 3)) * np.linspace(2.0, 0.1, 30)[None, :, None]
+    mean, dirs, std, explained = _shape_basis(posed)
+    assert np.allclose(mean, posed.mean(0)) and dirs.shape == (30, 3, N_BETAS) and 0 < explained <= 1
+    flat = dirs.transpose(2, 0, 1).reshape(N_BETAS, -1)
+    assert np.allclose(np.linalg.norm(flat, axis=1), std) and (np.diff(std) <= 1e-12).all()
+    assert all(row[np.argmax(np.abs(row))] > 0 for row in flat)
+    mirrored = 2 * posed.mean(0) - posed[::-1]  # deviations flipped, samples reversed
+    _, dirs2, std2, _ = _shape_basis(mirrored)
+    assert np.allclose(dirs2, dirs) and np.allclose(std2, std)
+
+
 def test_open_model_build_is_deterministic(open_model_path, tmp_path):
     from dexavatar.body_model.open_model import build_open_model
 

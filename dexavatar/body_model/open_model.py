@@ -35,6 +35,7 @@ import json
 import logging
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -466,7 +467,6 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
     if not force and _is_current(npz_path, meta_path):
         return npz_path
 
-    import torch
     from tqdm.auto import tqdm
 
     t0 = time.time()
@@ -476,29 +476,8 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
     steps.update()
 
     rig = _Rig(model.bone_labels, model.bone_parents)
-    rng = np.random.default_rng(SEED)
-    pheno = {k: rng.uniform(lo, hi, N_PHENOTYPES) for k, (lo, hi) in PHENOTYPE_RANGES.items()}
     steps.set_postfix_str("sampling phenotypes")
-    with torch.no_grad():
-        out = model(phenotype_kwargs={k: torch.as_tensor(v, dtype=torch.float64) for k, v in pheno.items()})
-        rest_v = out["rest_vertices"].double().numpy() @ ANNY_TO_SMPLX.T  # (S, V, 3)
-        rest_h = out["rest_bone_heads"].double().numpy() @ ANNY_TO_SMPLX.T  # (S, B, 3)
-        weights = model.dense_vertex_bone_weights.double().numpy()  # (V, B)
-        faces = model.faces.numpy().astype(np.int64)
-        base = (
-            model(
-                phenotype_kwargs={k: torch.tensor([float(np.mean(v))], dtype=torch.float64) for k, v in pheno.items()}
-            )["rest_vertices"][0]
-            .double()
-            .numpy()
-        )
-        expr = []
-        for name in EXPRESSIONS:
-            o = model(
-                phenotype_kwargs={k: torch.tensor([float(np.mean(v))], dtype=torch.float64) for k, v in pheno.items()},
-                facial_actions={name: 1.0},
-            )
-            expr.append((o["rest_vertices"][0].double().numpy() - base) @ ANNY_TO_SMPLX.T)
+    rest_v, rest_h, weights, faces, expr = _sample_anny(model)
     steps.update()
 
     steps.set_postfix_str("T-posing samples")
@@ -506,58 +485,23 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
     steps.update()
 
     steps.set_postfix_str("shape PCA")
-    S, nV, _ = posed_v.shape
-    mean = posed_v.mean(0)
-    X = (posed_v - mean).reshape(S, -1)
-    U, sig, Vt = np.linalg.svd(X, full_matrices=False)
-    comps = Vt[:N_BETAS]
-    for k in range(N_BETAS):  # deterministic sign: stature grows with the first coefficient, etc.
-        if comps[k][np.argmax(np.abs(comps[k]))] < 0:
-            comps[k] = -comps[k]
-    std = sig[:N_BETAS] / np.sqrt(S - 1)
-    explained = float(np.sum(sig[:N_BETAS] ** 2) / np.sum(sig**2))
-    shapedirs = (comps * std[:, None]).reshape(N_BETAS, nV, 3).transpose(1, 2, 0)  # (V, 3, 10)
+    mean, shapedirs, std, explained = _shape_basis(posed_v)
     exprdirs = np.stack(expr, axis=-1)  # (V, 3, 10); the head is not moved by T-posing
     steps.update()
 
     steps.set_postfix_str("joints and regressor")
     W = _merge_weights(weights, rig)
-    J = _joint_positions(posed_h, rig)
-    reg, residual_mm = _fit_regressor(posed_v, J, W)
-    J_mean = reg @ mean
-    landmarks = _landmarks(mean, W, J_mean)
-    reg[JOINT_NAMES.index("jaw")] = _jaw_regressor_row(landmarks, nV)
-    residual_mm[JOINT_NAMES.index("jaw")] = np.nan  # no anny bone to compare with
-    # place the body like SMPL-X's template (pelvis at PELVIS_REST; regressor rows sum to one)
-    offset = np.asarray(PELVIS_REST) - reg[0] @ mean
-    mean = mean + offset
+    mean, reg, residual_mm, landmarks = _joint_regressor(posed_v, posed_h, mean, W, rig)
     steps.update()
 
     steps.set_postfix_str("writing")
-    lmk_face = int(np.flatnonzero((faces == landmarks["nose"]).any(1))[0])
-    arrays = dict(
-        v_template=mean.astype(np.float64),
-        f=faces.astype(np.uint32),
-        shapedirs=np.concatenate([shapedirs, exprdirs], axis=-1),
-        posedirs=np.zeros((nV, 3, NUM_POSE_BASIS)),
-        J_regressor=reg,
-        kintree_table=np.stack([np.asarray(PARENTS, dtype=np.int64), np.arange(NUM_JOINTS)]),
-        weights=W,
-        # PCA hand basis in the SMPL-X layout: identity components and a flat-hand mean
-        hands_componentsl=np.eye(45),
-        hands_componentsr=np.eye(45),
-        hands_meanl=np.zeros(45),
-        hands_meanr=np.zeros(45),
-        # 51 facial-landmark slots smplx expects; the open model defines no iBUG landmarks,
-        # so every slot points at the nose-tip face (the kit never reads them)
-        lmk_faces_idx=np.full(51, lmk_face, dtype=np.int64),
-        lmk_bary_coords=np.tile([1.0, 0.0, 0.0], (51, 1)),
-    )
+    arrays = _model_arrays(mean, faces, np.concatenate([shapedirs, exprdirs], axis=-1), reg, W, landmarks)
     out_dir.mkdir(parents=True, exist_ok=True)
     tmp = npz_path.with_suffix(".tmp.npz")
     np.savez_compressed(tmp, **arrays)
     digest = hashlib.sha256(tmp.read_bytes()).hexdigest()
     tmp.replace(npz_path)
+    S, nV = posed_v.shape[:2]
     meta = {
         "name": "DexAvatar open SMPL-X-format model (from anny / MakeHuman, CC0 assets)",
         "recipe_version": RECIPE_VERSION,
@@ -584,3 +528,99 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
     steps.update()
     steps.close()
     return npz_path
+
+
+def _sample_anny(model) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
+    """anny at :data:`N_PHENOTYPES` phenotypes drawn from :data:`PHENOTYPE_RANGES` (seed
+    :data:`SEED`), in the SMPL-X frame: rest vertices (S, V, 3), rest bone heads (S, B, 3), the
+    skinning weights (V, B), the faces (F, 3), and per expression of :data:`EXPRESSIONS` its
+    displacement (V, 3) of the mean phenotype."""
+    import torch
+
+    rng = np.random.default_rng(SEED)
+    pheno = {k: rng.uniform(lo, hi, N_PHENOTYPES) for k, (lo, hi) in PHENOTYPE_RANGES.items()}
+    with torch.no_grad():
+        out = model(phenotype_kwargs={k: torch.as_tensor(v, dtype=torch.float64) for k, v in pheno.items()})
+        rest_v = out["rest_vertices"].double().numpy() @ ANNY_TO_SMPLX.T  # (S, V, 3)
+        rest_h = out["rest_bone_heads"].double().numpy() @ ANNY_TO_SMPLX.T  # (S, B, 3)
+        weights = model.dense_vertex_bone_weights.double().numpy()  # (V, B)
+        faces = model.faces.numpy().astype(np.int64)
+        base = (
+            model(
+                phenotype_kwargs={k: torch.tensor([float(np.mean(v))], dtype=torch.float64) for k, v in pheno.items()}
+            )["rest_vertices"][0]
+            .double()
+            .numpy()
+        )
+        expr = []
+        for name in EXPRESSIONS:
+            o = model(
+                phenotype_kwargs={k: torch.tensor([float(np.mean(v))], dtype=torch.float64) for k, v in pheno.items()},
+                facial_actions={name: 1.0},
+            )
+            expr.append((o["rest_vertices"][0].double().numpy() - base) @ ANNY_TO_SMPLX.T)
+    return rest_v, rest_h, weights, faces, expr
+
+
+def _shape_basis(posed_v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """The shape PCA of the T-posed samples ``posed_v`` (S, V, 3): the mean (V, 3), the
+    :data:`N_BETAS` directions scaled by their standard deviations (V, 3, N_BETAS) with a
+    deterministic sign (each direction's largest entry positive), the deviations and the share
+    of the variance they explain."""
+    S, nV, _ = posed_v.shape
+    mean = posed_v.mean(0)
+    X = (posed_v - mean).reshape(S, -1)
+    U, sig, Vt = np.linalg.svd(X, full_matrices=False)
+    comps = Vt[:N_BETAS]
+    for k in range(N_BETAS):  # deterministic sign: stature grows with the first coefficient, etc.
+        if comps[k][np.argmax(np.abs(comps[k]))] < 0:
+            comps[k] = -comps[k]
+    std = sig[:N_BETAS] / np.sqrt(S - 1)
+    explained = float(np.sum(sig[:N_BETAS] ** 2) / np.sum(sig**2))
+    shapedirs = (comps * std[:, None]).reshape(N_BETAS, nV, 3).transpose(1, 2, 0)  # (V, 3, 10)
+    return mean, shapedirs, std, explained
+
+
+def _joint_regressor(
+    posed_v: np.ndarray, posed_h: np.ndarray, mean: np.ndarray, W: np.ndarray, rig: _Rig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """The joint regressor (J, V) fitted to the samples' joints, its residual per joint (mm; NaN
+    for the jaw, placed at the hinge from landmarks), the landmarks, and the template ``mean``
+    moved so that the pelvis lies at :data:`PELVIS_REST` as in SMPL-X's; returns
+    ``(mean, regressor, residual_mm, landmarks)``."""
+    J = _joint_positions(posed_h, rig)
+    reg, residual_mm = _fit_regressor(posed_v, J, W)
+    J_mean = reg @ mean
+    landmarks = _landmarks(mean, W, J_mean)
+    reg[JOINT_NAMES.index("jaw")] = _jaw_regressor_row(landmarks, posed_v.shape[1])
+    residual_mm[JOINT_NAMES.index("jaw")] = np.nan  # no anny bone to compare with
+    # place the body like SMPL-X's template (pelvis at PELVIS_REST; regressor rows sum to one)
+    offset = np.asarray(PELVIS_REST) - reg[0] @ mean
+    return mean + offset, reg, residual_mm, landmarks
+
+
+def _model_arrays(
+    mean: np.ndarray, faces: np.ndarray, shapedirs: np.ndarray, reg: np.ndarray, W: np.ndarray, landmarks: dict
+) -> dict[str, Any]:
+    """The arrays of the model file in the SMPL-X layout (shape and expression directions in
+    ``shapedirs``, no pose correctives, identity hand PCA, landmark slots at the nose)."""
+    nV = len(mean)
+    lmk_face = int(np.flatnonzero((faces == landmarks["nose"]).any(1))[0])
+    return dict(
+        v_template=mean.astype(np.float64),
+        f=faces.astype(np.uint32),
+        shapedirs=shapedirs,
+        posedirs=np.zeros((nV, 3, NUM_POSE_BASIS)),
+        J_regressor=reg,
+        kintree_table=np.stack([np.asarray(PARENTS, dtype=np.int64), np.arange(NUM_JOINTS)]),
+        weights=W,
+        # PCA hand basis in the SMPL-X layout: identity components and a flat-hand mean
+        hands_componentsl=np.eye(45),
+        hands_componentsr=np.eye(45),
+        hands_meanl=np.zeros(45),
+        hands_meanr=np.zeros(45),
+        # 51 facial-landmark slots smplx expects; the open model defines no iBUG landmarks,
+        # so every slot points at the nose-tip face (the kit never reads them)
+        lmk_faces_idx=np.full(51, lmk_face, dtype=np.int64),
+        lmk_bary_coords=np.tile([1.0, 0.0, 0.0], (51, 1)),
+    )
