@@ -64,6 +64,7 @@ one reader / writer pair per format, each with its column layout, in
 :mod:`~dexavatar.io.motion.signavatars`; ``_files`` holds their shared file helpers (npz /
 pickle reading, array checks, the npz meta JSON). :func:`load_motion` is defined here.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -124,9 +125,15 @@ def load_motion(path: str | Path, **kw) -> MotionSequence:
             return load_amass_npz(path, **kw)
         if "body_pose" in keys:
             return load_smplx_params_npz(path, **kw)
-        raise ValueError(f"{path}: an .npz with keys {sorted(keys)} is none of the supported motion formats: "
-                         + "; ".join(SUPPORTED_FORMATS) + ".")
+        raise ValueError(
+            f"{path}: an .npz with keys {sorted(keys)} is none of the supported motion formats: "
+            + "; ".join(SUPPORTED_FORMATS)
+            + "."
+        )
     if suffix in (".pkl", ".pickle"):
         return load_signavatars_pkl(path, **kw)
-    raise ValueError(f"{path}: unsupported extension {suffix or '(none)'!r}; supported formats: "
-                     + "; ".join(SUPPORTED_FORMATS) + ".")
+    raise ValueError(
+        f"{path}: unsupported extension {suffix or '(none)'!r}; supported formats: "
+        + "; ".join(SUPPORTED_FORMATS)
+        + "."
+    )

@@ -1,13 +1,14 @@
 """Shared private helpers of the motion formats: npz / pickle reading with clear errors, array
 and scalar checks, and the npz ``meta`` / ``frame_data`` keys (the meta JSON). Imported by the
 format modules (and the ``load_motion`` dispatcher) only."""
+
 from __future__ import annotations
 
 import json
 import pickle
 import zipfile
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 import torch
@@ -55,8 +56,10 @@ def _read_npz(path: Path, allow_pickle: bool) -> dict[str, np.ndarray]:
                 out[key] = loaded[key]
             except ValueError as exc:  # object arrays without allow_pickle
                 if not allow_pickle:
-                    raise ValueError(f"{path}: key {key!r} holds Python objects ({exc}); pass allow_pickle=True "
-                                     "if you trust the file.") from None
+                    raise ValueError(
+                        f"{path}: key {key!r} holds Python objects ({exc}); pass allow_pickle=True "
+                        "if you trust the file."
+                    ) from None
                 try:
                     out[key] = npz_object_array(path, key)
                 except UnsafePickleError:
@@ -83,8 +86,10 @@ def _read_pickle(path: Path):
         try:
             return torch.load(path, map_location="cpu", weights_only=True)
         except Exception:  # noqa: BLE001
-            raise ValueError(f"{path}: cannot read as a pickle ({type(exc).__name__}: {exc}); expected a "
-                             "SignAvatars .pkl (a dict with 'smplx' (N, 182)).") from None
+            raise ValueError(
+                f"{path}: cannot read as a pickle ({type(exc).__name__}: {exc}); expected a "
+                "SignAvatars .pkl (a dict with 'smplx' (N, 182))."
+            ) from None
 
 
 def _array(data: Mapping, key: str, path: Path, width: int | None = None, ndim: int | None = None) -> np.ndarray:
@@ -144,13 +149,13 @@ def _meta_from_npz(data: Mapping[str, np.ndarray], used: set[str]) -> dict:
     for key, value in data.items():
         if key in used or key == _META_JSON_KEY or key.startswith(_FRAME_PREFIX):
             continue
-        name = key[len(_META_PREFIX):] if key.startswith(_META_PREFIX) else key
+        name = key[len(_META_PREFIX) :] if key.startswith(_META_PREFIX) else key
         meta[name] = _meta_value(value)
     return meta
 
 
 def _frame_data_from_npz(data: Mapping[str, np.ndarray]) -> dict:
-    return {k[len(_FRAME_PREFIX):]: v for k, v in data.items() if k.startswith(_FRAME_PREFIX)}
+    return {k[len(_FRAME_PREFIX) :]: v for k, v in data.items() if k.startswith(_FRAME_PREFIX)}
 
 
 def _write_npz(path: Path, arrays: dict, meta: dict, frame_data: dict) -> None:
@@ -166,8 +171,10 @@ def _write_npz(path: Path, arrays: dict, meta: dict, frame_data: dict) -> None:
         try:
             out[_META_JSON_KEY] = np.array(json.dumps(plain, default=_json_default))
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"{path}: meta entries {sorted(plain)} cannot be written ({exc}); use JSON-"
-                             "serialisable values or numpy arrays.") from None
+            raise ValueError(
+                f"{path}: meta entries {sorted(plain)} cannot be written ({exc}); use JSON-"
+                "serialisable values or numpy arrays."
+            ) from None
     for key, value in frame_data.items():
         out[_FRAME_PREFIX + str(key)] = np.asarray(value)
     path.parent.mkdir(parents=True, exist_ok=True)

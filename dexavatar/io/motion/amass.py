@@ -1,5 +1,6 @@
 """AMASS ``.npz`` (SMPL-H and SMPL-X releases): :func:`load_amass_npz`, :func:`save_amass_npz`
 and the ``poses`` column layouts (sources in the :mod:`dexavatar.io.motion` docstring)."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -75,8 +76,21 @@ def load_amass_npz(path: str | Path, fps: float | None = None, allow_pickle: boo
     keys = set(data)
     _check_motion_keys(keys, path)
     surface = _str_value(data.get("surface_model_type"), path, "surface_model_type")
-    used = {"poses", "trans", "betas", "gender", "mocap_framerate", "mocap_frame_rate", "surface_model_type",
-            "root_orient", "pose_body", "pose_hand", "pose_jaw", "pose_eye", "expression"}
+    used = {
+        "poses",
+        "trans",
+        "betas",
+        "gender",
+        "mocap_framerate",
+        "mocap_frame_rate",
+        "surface_model_type",
+        "root_orient",
+        "pose_body",
+        "pose_hand",
+        "pose_jaw",
+        "pose_eye",
+        "expression",
+    }
     layout, parts = _pose_parts(data, keys, surface, path)
     trans = _array(data, "trans", path, width=3)
     T = _frames_of({**parts, "trans": trans}, path)
@@ -91,16 +105,26 @@ def load_amass_npz(path: str | Path, fps: float | None = None, allow_pickle: boo
     meta.setdefault("hand_pose_convention", "flat")
     meta.setdefault("up_axis", "z")
 
+    rate = fps if fps is not None else file_fps
+    assert rate is not None  # a file without a frame rate needs fps= (refused above)
     zeros3 = np.zeros((T, 3), np.float32)
     seq = MotionSequence(
-        global_orient=parts["global_orient"], body_pose=parts["body_pose"],
+        global_orient=parts["global_orient"],
+        body_pose=parts["body_pose"],
         left_hand_pose=parts.get("left_hand_pose", np.zeros((T, 45), np.float32)),
         right_hand_pose=parts.get("right_hand_pose", np.zeros((T, 45), np.float32)),
-        jaw_pose=parts.get("jaw_pose", zeros3), transl=trans, betas=betas,
-        fps=fps if fps is not None else file_fps, expression=expression,
-        gender=_str_value(data.get("gender"), path, "gender"), source=str(path), layout=layout,
-        meta=meta, frame_data=_frame_data_from_npz(data),
-        leye_pose=parts.get("leye_pose"), reye_pose=parts.get("reye_pose"),
+        jaw_pose=parts.get("jaw_pose", zeros3),
+        transl=trans,
+        betas=betas,
+        fps=rate,
+        expression=expression,
+        gender=_str_value(data.get("gender"), path, "gender"),
+        source=str(path),
+        layout=layout,
+        meta=meta,
+        frame_data=_frame_data_from_npz(data),
+        leye_pose=parts.get("leye_pose"),
+        reye_pose=parts.get("reye_pose"),
     )
     return seq.validate()
 
@@ -117,8 +141,12 @@ def _check_motion_keys(keys: set, path: Path) -> None:
             "(T,156) SMPL-H or (T,165) SMPL-X, or the split keys 'root_orient' and 'pose_body' "
             "(+ 'pose_hand', 'pose_jaw', 'pose_eye'), together with 'trans' and a frame rate "
             "('mocap_framerate' / 'mocap_frame_rate')."
-            + (" (A file with only shape parameters, like AMASS's shape.npz, holds no motion.)"
-               if keys and keys <= {"betas", "gender", "num_betas", "surface_model_type", "v_template"} else ""))
+            + (
+                " (A file with only shape parameters, like AMASS's shape.npz, holds no motion.)"
+                if keys and keys <= {"betas", "gender", "num_betas", "surface_model_type", "v_template"}
+                else ""
+            )
+        )
 
 
 def _pose_parts(data, keys: set, surface: str | None, path: Path) -> tuple[str, dict[str, np.ndarray]]:
@@ -141,7 +169,8 @@ def _pose_parts(data, keys: set, surface: str | None, path: Path) -> tuple[str, 
                     raise ValueError(
                         f"{path}: the split key for {name!r} disagrees with its columns of 'poses' "
                         f"({layout} layout{'' if value.shape == ref.shape else f', shapes {value.shape} vs {ref.shape}'}); "
-                        "expected the same values (MoSh++ writes both from one full pose).")
+                        "expected the same values (MoSh++ writes both from one full pose)."
+                    )
     assert layout is not None  # _check_motion_keys: poses or the split keys
     if surface in _LAYOUTS and surface != layout:
         raise ValueError(f"{path}: 'surface_model_type' says {surface!r} but the pose data has the {layout} layout.")
@@ -160,15 +189,18 @@ def _poses_columns(data, path: Path) -> tuple[str, dict[str, np.ndarray]]:
         raise ValueError(
             f"{path}: 'poses' has shape {poses.shape}; expected (T, 156) for SMPL-H (root 3 + body 63 "
             "+ hands 90) or (T, 165) for SMPL-X (root 3 + body 63 + jaw 3 + eyes 6 + hands 90)"
-            + (" (72 columns is SMPL, which has no hands: not supported)." if width == 72 else "."))
+            + (" (72 columns is SMPL, which has no hands: not supported)." if width == 72 else ".")
+        )
     return layout, {name: poses[:, a:b] for name, (a, b) in columns.items()}
 
 
 def _split_pose_keys(data, keys: set, path: Path) -> dict[str, np.ndarray]:
     """The pose fields of the split keys: ``root_orient``, ``pose_body``, and where present
     ``pose_hand`` (left then right), ``pose_jaw``, ``pose_eye`` (left then right)."""
-    split = {"global_orient": _array(data, "root_orient", path, width=3),
-             "body_pose": _array(data, "pose_body", path, width=63)}
+    split = {
+        "global_orient": _array(data, "root_orient", path, width=3),
+        "body_pose": _array(data, "pose_body", path, width=63),
+    }
     if "pose_hand" in keys:
         hand = _array(data, "pose_hand", path, width=90)
         split["left_hand_pose"], split["right_hand_pose"] = hand[:, :45], hand[:, 45:]
@@ -199,8 +231,10 @@ def _file_fps(data, keys: set, fps: float | None, path: Path) -> float | None:
             file_fps = _scalar(data[key], path, key)
             break
     if fps is None and file_fps is None:
-        raise ValueError(f"{path}: no frame rate in the file (expected 'mocap_framerate' for SMPL-H or "
-                         "'mocap_frame_rate' for SMPL-X); pass fps= explicitly.")
+        raise ValueError(
+            f"{path}: no frame rate in the file (expected 'mocap_framerate' for SMPL-H or "
+            "'mocap_frame_rate' for SMPL-X); pass fps= explicitly."
+        )
     return file_fps
 
 
@@ -228,19 +262,35 @@ def save_amass_npz(seq: MotionSequence, path: str | Path, layout: str = "smplx",
     body = seq.body_pose.reshape(T, 63)
     out: dict[str, np.ndarray] = {"trans": seq.transl, "betas": betas, "num_betas": np.array(betas.shape[0])}
     if layout == "smplh":
-        dropped = [name for name, v in (("jaw_pose", seq.jaw_pose), ("leye_pose", leye), ("reye_pose", reye),
-                                        ("expression", seq.expression)) if v is not None and np.any(v != 0)]
+        dropped = [
+            name
+            for name, v in (
+                ("jaw_pose", seq.jaw_pose),
+                ("leye_pose", leye),
+                ("reye_pose", reye),
+                ("expression", seq.expression),
+            )
+            if v is not None and np.any(v != 0)
+        ]
         if dropped and not lossy:
-            raise ValueError(f"{seq.source}: SMPL-H has no {', '.join(dropped)} but the sequence has non-zero "
-                             "values there; write layout='smplx', or pass lossy=True to drop them.")
+            raise ValueError(
+                f"{seq.source}: SMPL-H has no {', '.join(dropped)} but the sequence has non-zero "
+                "values there; write layout='smplx', or pass lossy=True to drop them."
+            )
         out["poses"] = np.concatenate([seq.global_orient, body, lh, rh], axis=1)
         out["mocap_framerate"] = np.array(seq.fps)
     else:
         out["poses"] = np.concatenate([seq.global_orient, body, seq.jaw_pose, leye, reye, lh, rh], axis=1)
-        out.update(root_orient=seq.global_orient, pose_body=body, pose_hand=np.concatenate([lh, rh], axis=1),
-                   pose_jaw=seq.jaw_pose, pose_eye=np.concatenate([leye, reye], axis=1),
-                   mocap_frame_rate=np.array(seq.fps), surface_model_type=np.array("smplx"),
-                   mocap_time_length=np.array(T / seq.fps))
+        out.update(
+            root_orient=seq.global_orient,
+            pose_body=body,
+            pose_hand=np.concatenate([lh, rh], axis=1),
+            pose_jaw=seq.jaw_pose,
+            pose_eye=np.concatenate([leye, reye], axis=1),
+            mocap_frame_rate=np.array(seq.fps),
+            surface_model_type=np.array("smplx"),
+            mocap_time_length=np.array(T / seq.fps),
+        )
         if seq.expression is not None:
             out["expression"] = seq.expression
             out["num_expressions"] = np.array(seq.expression.shape[1])
@@ -259,6 +309,8 @@ def _sequence_betas(seq: MotionSequence, fmt: str) -> np.ndarray:
     if not seq.per_frame_betas:
         return seq.betas
     if not np.allclose(seq.betas, seq.betas[:1], atol=1e-6):
-        raise ValueError(f"{seq.source}: per-frame betas that change over time cannot be written to {fmt} "
-                         "(one shape per sequence); average or pick one first.")
+        raise ValueError(
+            f"{seq.source}: per-frame betas that change over time cannot be written to {fmt} "
+            "(one shape per sequence); average or pick one first."
+        )
     return seq.betas[0]

@@ -1,11 +1,13 @@
 """The in-memory pose sequence, :class:`MotionSequence` (SMPL-X parameters per frame; field
 shapes in the :mod:`dexavatar.io.motion` docstring), the per-frame field tables it checks
 against, and :data:`Z_UP_TO_Y_UP`."""
+
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 import numpy as np
 import roma
@@ -104,12 +106,14 @@ class MotionSequence:
 
     def __repr__(self) -> str:
         extra = f", expression={self.expression.shape[1]}" if self.expression is not None else ""
-        return (f"MotionSequence(T={len(self)}, fps={self.fps:g}, layout={self.layout!r}, "
-                f"gender={self.gender!r}, betas={tuple(self.betas.shape)}{extra}, source={self.source!r})")
+        return (
+            f"MotionSequence(T={len(self)}, fps={self.fps:g}, layout={self.layout!r}, "
+            f"gender={self.gender!r}, betas={tuple(self.betas.shape)}{extra}, source={self.source!r})"
+        )
 
     # -- checks --
 
-    def validate(self) -> "MotionSequence":
+    def validate(self) -> MotionSequence:
         """Check shapes, frame counts and values; raise ValueError naming the source and field.
 
         Returns ``self`` so loaders can ``return seq.validate()``.
@@ -122,18 +126,24 @@ class MotionSequence:
                 value = np.asarray(_to_numpy(value))
             if value is None:
                 if name in _FRAME_FIELDS:
-                    raise ValueError(f"{where}: field {name!r} is missing; expected an array of shape (T, {_fmt(trailing)}).")
+                    raise ValueError(
+                        f"{where}: field {name!r} is missing; expected an array of shape (T, {_fmt(trailing)})."
+                    )
                 continue
             ok = value.ndim == 1 + len(trailing) and all(
-                want is None or got == want for got, want in zip(value.shape[1:], trailing))
+                want is None or got == want for got, want in zip(value.shape[1:], trailing)
+            )
             if not ok:
-                raise ValueError(f"{where}: field {name!r} has shape {tuple(value.shape)}; "
-                                 f"expected (T, {_fmt(trailing)}).")
+                raise ValueError(
+                    f"{where}: field {name!r} has shape {tuple(value.shape)}; expected (T, {_fmt(trailing)})."
+                )
             if T is None:
                 T = value.shape[0]
             elif value.shape[0] != T:
-                raise ValueError(f"{where}: field {name!r} has {value.shape[0]} frames but "
-                                 f"'global_orient' has {T}; every per-frame field needs the same T.")
+                raise ValueError(
+                    f"{where}: field {name!r} has {value.shape[0]} frames but "
+                    f"'global_orient' has {T}; every per-frame field needs the same T."
+                )
             _check_finite(value, where, f"field {name!r}")
         if T == 0:
             raise ValueError(f"{where}: the sequence has no frames (T = 0).")
@@ -149,46 +159,62 @@ class MotionSequence:
             raise ValueError(f"{where}: field 'gender' is {self.gender!r}; expected a string or None.")
         for key, value in self.frame_data.items():
             if value.ndim == 0 or value.shape[0] != T:
-                raise ValueError(f"{where}: frame_data[{key!r}] has shape {tuple(value.shape)}; "
-                                 f"expected a leading dimension of T = {T}.")
+                raise ValueError(
+                    f"{where}: frame_data[{key!r}] has shape {tuple(value.shape)}; "
+                    f"expected a leading dimension of T = {T}."
+                )
         return self
 
     # -- views --
 
-    def slice(self, start: int | None = None, stop: int | None = None, step: int = 1) -> "MotionSequence":
+    def slice(self, start: int | None = None, stop: int | None = None, step: int = 1) -> MotionSequence:
         """Frames ``start:stop:step`` (Python slice semantics) as a new sequence; fps / step."""
         if step is None:
             step = 1
         if step < 1:
             raise ValueError(f"{self.source}: slice step must be a positive integer, got {step}.")
         sl = slice(start, stop, step)
-        kw = {name: (None if getattr(self, name) is None else getattr(self, name)[sl].copy())
-              for name in (*_FRAME_FIELDS, *_OPTIONAL_FRAME_FIELDS)}
+        kw: dict[str, Any] = {
+            name: (None if getattr(self, name) is None else getattr(self, name)[sl].copy())
+            for name in (*_FRAME_FIELDS, *_OPTIONAL_FRAME_FIELDS)
+        }
         betas = self.betas[sl].copy() if self.per_frame_betas else self.betas.copy()
         return MotionSequence(
-            **kw, betas=betas, fps=self.fps / step, gender=self.gender, source=self.source,
-            layout=self.layout, meta=dict(self.meta),
+            **kw,
+            betas=betas,
+            fps=self.fps / step,
+            gender=self.gender,
+            source=self.source,
+            layout=self.layout,
+            meta=dict(self.meta),
             frame_data={k: v[sl].copy() for k, v in self.frame_data.items()},
         )
 
-    def take(self, index) -> "MotionSequence":
+    def take(self, index) -> MotionSequence:
         """The frames picked by ``index`` (a boolean mask (T,) or integer indices) as a new
         sequence. The fps is kept; ``meta["frames_taken"]`` records that the frames may no
         longer be evenly spaced (filtered corpora)."""
         index = np.asarray(index)
         if index.dtype == bool and index.shape != (len(self),):
             raise ValueError(f"{self.source}: a frame mask must have shape ({len(self)},), got {index.shape}.")
-        kw = {name: (None if getattr(self, name) is None else getattr(self, name)[index].copy())
-              for name in (*_FRAME_FIELDS, *_OPTIONAL_FRAME_FIELDS)}
+        kw: dict[str, Any] = {
+            name: (None if getattr(self, name) is None else getattr(self, name)[index].copy())
+            for name in (*_FRAME_FIELDS, *_OPTIONAL_FRAME_FIELDS)
+        }
         betas = self.betas[index].copy() if self.per_frame_betas else self.betas.copy()
         return MotionSequence(
-            **kw, betas=betas, fps=self.fps, gender=self.gender, source=self.source,
-            layout=self.layout, meta=dict(self.meta, frames_taken=True),
+            **kw,
+            betas=betas,
+            fps=self.fps,
+            gender=self.gender,
+            source=self.source,
+            layout=self.layout,
+            meta=dict(self.meta, frames_taken=True),
             frame_data={k: v[index].copy() for k, v in self.frame_data.items()},
         )
 
     @classmethod
-    def concat(cls, sequences: Iterable["MotionSequence"]) -> "MotionSequence":
+    def concat(cls, sequences: Iterable[MotionSequence]) -> MotionSequence:
         """Frames of several sequences one after another.
 
         All must have the same fps and the same ``frame_data`` keys. Betas stay per-sequence
@@ -203,12 +229,16 @@ class MotionSequence:
         first = seqs[0]
         for s in seqs[1:]:
             if not math.isclose(s.fps, first.fps, rel_tol=1e-6):
-                raise ValueError(f"cannot concatenate {s.source} at {s.fps:g} fps with {first.source} "
-                                 f"at {first.fps:g} fps; resample first.")
+                raise ValueError(
+                    f"cannot concatenate {s.source} at {s.fps:g} fps with {first.source} "
+                    f"at {first.fps:g} fps; resample first."
+                )
             if set(s.frame_data) != set(first.frame_data):
-                raise ValueError(f"cannot concatenate {s.source} (frame_data keys {sorted(s.frame_data)}) with "
-                                 f"{first.source} (frame_data keys {sorted(first.frame_data)}).")
-        kw = {name: np.concatenate([getattr(s, name) for s in seqs]) for name in _FRAME_FIELDS}
+                raise ValueError(
+                    f"cannot concatenate {s.source} (frame_data keys {sorted(s.frame_data)}) with "
+                    f"{first.source} (frame_data keys {sorted(first.frame_data)})."
+                )
+        kw: dict[str, Any] = {name: np.concatenate([getattr(s, name) for s in seqs]) for name in _FRAME_FIELDS}
         for name in _OPTIONAL_FRAME_FIELDS:
             present = [getattr(s, name) for s in seqs if getattr(s, name) is not None]
             if not present:
@@ -217,18 +247,22 @@ class MotionSequence:
             width = max(p.shape[1] for p in present)
             kw[name] = np.concatenate([_pad_cols(getattr(s, name), len(s), width) for s in seqs])
         if all(not s.per_frame_betas for s in seqs) and all(
-                s.betas.shape == first.betas.shape and np.array_equal(s.betas, first.betas) for s in seqs):
+            s.betas.shape == first.betas.shape and np.array_equal(s.betas, first.betas) for s in seqs
+        ):
             betas = first.betas.copy()
         else:
             width = max(s.betas.shape[-1] for s in seqs)
-            betas = np.concatenate([_pad_cols(np.broadcast_to(s.betas, (len(s), s.betas.shape[-1])), len(s), width)
-                                    for s in seqs])
+            betas = np.concatenate(
+                [_pad_cols(np.broadcast_to(s.betas, (len(s), s.betas.shape[-1])), len(s), width) for s in seqs]
+            )
         genders = {s.gender for s in seqs}
         layouts = {s.layout for s in seqs}
         meta = dict(first.meta)
         meta["sources"] = [s.source for s in seqs]
         return cls(
-            **kw, betas=betas, fps=first.fps,
+            **kw,
+            betas=betas,
+            fps=first.fps,
             gender=genders.pop() if len(genders) == 1 else None,
             source=seqs[0].source if len(seqs) == 1 else "concat(" + ", ".join(s.source for s in seqs) + ")",
             layout=layouts.pop() if len(layouts) == 1 else "smplx",
@@ -236,7 +270,7 @@ class MotionSequence:
             frame_data={k: np.concatenate([s.frame_data[k] for s in seqs]) for k in first.frame_data},
         )
 
-    def rotate_world(self, R, root_rest) -> "MotionSequence":
+    def rotate_world(self, R, root_rest) -> MotionSequence:
         """The same motion seen in a world rotated by ``R`` (3, 3): every vertex v becomes R v.
 
         ``root_rest`` (3,) or (T, 3) is the rest-pose pelvis joint of this body (the body
@@ -261,8 +295,13 @@ class MotionSequence:
 
     # -- to / from the body model --
 
-    def to_params(self, device: str | torch.device | None = None, dtype: torch.dtype = torch.float32,
-                  num_betas: int | None = None, num_expression: int | None = None) -> dict[str, torch.Tensor]:
+    def to_params(
+        self,
+        device: str | torch.device | None = None,
+        dtype: torch.dtype = torch.float32,
+        num_betas: int | None = None,
+        num_expression: int | None = None,
+    ) -> dict[str, torch.Tensor]:
         """Keyword arguments for :class:`dexavatar.body_model.BodyModel` (``model(**params)``).
 
         Every tensor has leading dim T; betas are broadcast to (T, Nb). ``num_betas`` /
@@ -288,7 +327,7 @@ class MotionSequence:
         return params
 
     @classmethod
-    def from_params(cls, params: Mapping[str, Any], fps: float, **kw) -> "MotionSequence":
+    def from_params(cls, params: Mapping[str, Any], fps: float, **kw) -> MotionSequence:
         """A sequence from body-model keyword arguments (tensors or arrays, leading dim T).
 
         Missing poses and ``transl`` are zeros, missing betas zeros(10); other keyword
@@ -297,13 +336,24 @@ class MotionSequence:
         arrays = {k: np.asarray(_to_numpy(v), dtype=np.float32) for k, v in params.items() if v is not None}
         unknown = set(arrays) - set(_FRAME_FIELDS) - set(_OPTIONAL_FRAME_FIELDS) - {"betas"}
         if unknown:
-            raise ValueError(f"from_params: unknown parameter(s) {sorted(unknown)}; expected body-model "
-                             f"keywords {sorted([*_FRAME_FIELDS, *_OPTIONAL_FRAME_FIELDS, 'betas'])}.")
+            raise ValueError(
+                f"from_params: unknown parameter(s) {sorted(unknown)}; expected body-model "
+                f"keywords {sorted([*_FRAME_FIELDS, *_OPTIONAL_FRAME_FIELDS, 'betas'])}."
+            )
         T = _frames_of(arrays, "from_params")
-        full = {name: arrays.get(name, np.zeros((T, *trailing), np.float32)) for name, trailing in _FRAME_FIELDS.items()}
+        full: dict[str, Any] = {
+            name: arrays.get(name, np.zeros((T, *trailing), np.float32)) for name, trailing in _FRAME_FIELDS.items()
+        }
         betas = arrays.get("betas", np.zeros(10, np.float32))
-        return cls(**full, betas=betas, fps=fps, expression=arrays.get("expression"),
-                   leye_pose=arrays.get("leye_pose"), reye_pose=arrays.get("reye_pose"), **kw)
+        return cls(
+            **full,
+            betas=betas,
+            fps=fps,
+            expression=arrays.get("expression"),
+            leye_pose=arrays.get("leye_pose"),
+            reye_pose=arrays.get("reye_pose"),
+            **kw,
+        )
 
 
 # --- helpers -------------------------------------------------------------------------------
@@ -331,8 +381,9 @@ def _check_finite(a: np.ndarray, where: str, what: str, columns: bool = False) -
     if bad.any():
         idx = np.argwhere(bad)[0]
         loc = f"frame {idx[0]}" + (f", column {idx[1]}" if columns and len(idx) > 1 else "")
-        raise ValueError(f"{where}: {what} has {int(bad.sum())} NaN/inf value(s) (first at {loc}); "
-                         "expected finite numbers.")
+        raise ValueError(
+            f"{where}: {what} has {int(bad.sum())} NaN/inf value(s) (first at {loc}); expected finite numbers."
+        )
 
 
 def _frames_of(arrays: Mapping[str, np.ndarray], where) -> int:

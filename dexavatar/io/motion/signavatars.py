@@ -1,11 +1,13 @@
 """SignAvatars ``.pkl`` (a dict whose ``smplx`` is an (N, 182) array): :func:`load_signavatars_pkl`,
 :func:`save_signavatars_pkl` and the column layout (sources in the :mod:`dexavatar.io.motion`
 docstring)."""
+
 from __future__ import annotations
 
 import pickle
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -37,8 +39,9 @@ SIGNAVATARS_DEFAULT_FPS = 30.0
 # --- SignAvatars --------------------------------------------------------------------------
 
 
-def load_signavatars_pkl(path: str | Path, fps: float | None = None,
-                         hands_mean: tuple[np.ndarray, np.ndarray] | str | Path | None = None) -> MotionSequence:
+def load_signavatars_pkl(
+    path: str | Path, fps: float | None = None, hands_mean: tuple[np.ndarray, np.ndarray] | str | Path | None = None
+) -> MotionSequence:
     """Read a SignAvatars ``.pkl`` (a dict whose ``smplx`` is an (N, 182) array) as a sequence.
 
     Columns (:data:`SIGNAVATARS_COLUMNS`), as sliced by SignAvatars' own viewer scripts
@@ -68,19 +71,25 @@ def load_signavatars_pkl(path: str | Path, fps: float | None = None,
     if not isinstance(data, Mapping):
         raise ValueError(f"{path}: holds a {type(data).__name__}; expected a dict with key 'smplx' (N, 182).")
     if "smplx" not in data:
-        raise ValueError(f"{path}: no 'smplx' entry; found keys {sorted(map(str, data))}, expected 'smplx' "
-                         f"(N, {SIGNAVATARS_WIDTH}) = {_layout_text(SIGNAVATARS_COLUMNS)}.")
+        raise ValueError(
+            f"{path}: no 'smplx' entry; found keys {sorted(map(str, data))}, expected 'smplx' "
+            f"(N, {SIGNAVATARS_WIDTH}) = {_layout_text(SIGNAVATARS_COLUMNS)}."
+        )
     try:
         arr = np.asarray(_to_numpy(data["smplx"]), dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{path}: 'smplx' is not a numeric array ({exc}); expected (N, {SIGNAVATARS_WIDTH}).") from None
+        raise ValueError(
+            f"{path}: 'smplx' is not a numeric array ({exc}); expected (N, {SIGNAVATARS_WIDTH})."
+        ) from None
     if arr.ndim != 2 or arr.shape[1] != SIGNAVATARS_WIDTH:
-        raise ValueError(f"{path}: 'smplx' has shape {arr.shape}; expected (N, {SIGNAVATARS_WIDTH}) = "
-                         f"{_layout_text(SIGNAVATARS_COLUMNS)}.")
+        raise ValueError(
+            f"{path}: 'smplx' has shape {arr.shape}; expected (N, {SIGNAVATARS_WIDTH}) = "
+            f"{_layout_text(SIGNAVATARS_COLUMNS)}."
+        )
     if arr.shape[0] == 0:
         raise ValueError(f"{path}: 'smplx' has no frames (shape {arr.shape}).")
     _check_finite(arr, str(path), "'smplx'", columns=True)
-    parts = {name: arr[:, a:b].astype(np.float32) for name, (a, b) in SIGNAVATARS_COLUMNS.items()}
+    parts: dict[str, Any] = {name: arr[:, a:b].astype(np.float32) for name, (a, b) in SIGNAVATARS_COLUMNS.items()}
     meta = {str(k): _meta_value(v) for k, v in data.items() if k != "smplx"}
     meta["transl_frame"] = "camera"
     convention = "smplx_hands_mean_relative"
@@ -99,8 +108,9 @@ def load_signavatars_pkl(path: str | Path, fps: float | None = None,
     return seq.validate()
 
 
-def save_signavatars_pkl(seq: MotionSequence, path: str | Path,
-                         hands_mean: tuple[np.ndarray, np.ndarray] | str | Path | None = None) -> Path:
+def save_signavatars_pkl(
+    seq: MotionSequence, path: str | Path, hands_mean: tuple[np.ndarray, np.ndarray] | str | Path | None = None
+) -> Path:
     """Write ``seq`` as a SignAvatars-style pickle: ``{"smplx": (T, 182) float32, "fps": fps, ...}``.
 
     The inverse of :func:`load_signavatars_pkl`: ``hands_mean`` (if given) is subtracted
@@ -117,10 +127,16 @@ def save_signavatars_pkl(seq: MotionSequence, path: str | Path,
         lh, rh = lh - lm, rh - rm
     betas = np.broadcast_to(seq.betas, (T, seq.betas.shape[-1]))
     expr = seq.expression if seq.expression is not None else np.zeros((T, 10), np.float32)
-    cols = {"global_orient": seq.global_orient, "body_pose": seq.body_pose.reshape(T, 63), "left_hand_pose": lh,
-            "right_hand_pose": rh, "jaw_pose": seq.jaw_pose,
-            "betas": _fit_width(betas, 10, seq.source, "betas"),
-            "expression": _fit_width(expr, 10, seq.source, "expression"), "transl": seq.transl}
+    cols = {
+        "global_orient": seq.global_orient,
+        "body_pose": seq.body_pose.reshape(T, 63),
+        "left_hand_pose": lh,
+        "right_hand_pose": rh,
+        "jaw_pose": seq.jaw_pose,
+        "betas": _fit_width(betas, 10, seq.source, "betas"),
+        "expression": _fit_width(expr, 10, seq.source, "expression"),
+        "transl": seq.transl,
+    }
     arr = np.zeros((T, SIGNAVATARS_WIDTH), np.float32)
     for name, (a, b) in SIGNAVATARS_COLUMNS.items():
         arr[:, a:b] = cols[name]
@@ -142,8 +158,10 @@ def _layout_text(columns: dict) -> str:
 
 def _fit_width(a: np.ndarray, width: int, where: str, name: str) -> np.ndarray:
     if a.shape[1] > width and np.any(a[:, width:] != 0):
-        raise ValueError(f"{where}: {name} has {a.shape[1]} coefficients with non-zero values beyond {width}; "
-                         f"the format holds {width}.")
+        raise ValueError(
+            f"{where}: {name} has {a.shape[1]} coefficients with non-zero values beyond {width}; "
+            f"the format holds {width}."
+        )
     return _pad_cols(a[:, :width], a.shape[0], width)
 
 

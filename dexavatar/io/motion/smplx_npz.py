@@ -1,9 +1,10 @@
 """The plain SMPL-X parameter ``.npz`` (the kit's own format; also what fitters commonly dump):
 :func:`load_smplx_params_npz`, :func:`save_smplx_params_npz`."""
+
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
@@ -37,9 +38,11 @@ def load_smplx_params_npz(path: str | Path, fps: float | None = None, allow_pick
     path = Path(path)
     data = _read_npz(path, allow_pickle)
     if "body_pose" not in data:
-        raise ValueError(f"{path}: not an SMPL-X parameter file; found keys {sorted(data)}, expected "
-                         "'body_pose' (T,63) and optionally 'global_orient', 'left_hand_pose', "
-                         "'right_hand_pose', 'jaw_pose', 'leye_pose', 'reye_pose', 'betas', 'expression', 'transl'.")
+        raise ValueError(
+            f"{path}: not an SMPL-X parameter file; found keys {sorted(data)}, expected "
+            "'body_pose' (T,63) and optionally 'global_orient', 'left_hand_pose', "
+            "'right_hand_pose', 'jaw_pose', 'leye_pose', 'reye_pose', 'betas', 'expression', 'transl'."
+        )
     arrays: dict[str, np.ndarray] = {}
     arrays["body_pose"] = _pose_array(data, "body_pose", path, 21)
     for name in ("left_hand_pose", "right_hand_pose"):
@@ -65,20 +68,44 @@ def load_smplx_params_npz(path: str | Path, fps: float | None = None, allow_pick
     layout = _str_value(data.get("layout"), path, "layout") or "smplx"
     if layout not in _LAYOUTS:
         raise ValueError(f"{path}: 'layout' is {layout!r}; expected one of {_LAYOUTS}.")
-    used = {"body_pose", "left_hand_pose", "right_hand_pose", "global_orient", "jaw_pose", "leye_pose",
-            "reye_pose", "transl", "expression", "betas", "fps", "gender", "layout"}
+    used = {
+        "body_pose",
+        "left_hand_pose",
+        "right_hand_pose",
+        "global_orient",
+        "jaw_pose",
+        "leye_pose",
+        "reye_pose",
+        "transl",
+        "expression",
+        "betas",
+        "fps",
+        "gender",
+        "layout",
+    }
     meta = _meta_from_npz(data, used)
     if fps is not None and file_fps is not None:
         meta["file_fps"] = file_fps
+    rate = fps if fps is not None else file_fps
+    assert rate is not None  # a file without a frame rate needs fps= (refused above)
     zeros3 = np.zeros((T, 3), np.float32)
     seq = MotionSequence(
-        global_orient=arrays.get("global_orient", zeros3), body_pose=arrays["body_pose"],
+        global_orient=arrays.get("global_orient", zeros3),
+        body_pose=arrays["body_pose"],
         left_hand_pose=arrays.get("left_hand_pose", np.zeros((T, 15, 3), np.float32)),
         right_hand_pose=arrays.get("right_hand_pose", np.zeros((T, 15, 3), np.float32)),
-        jaw_pose=arrays.get("jaw_pose", zeros3), transl=arrays.get("transl", zeros3), betas=betas,
-        fps=fps if fps is not None else file_fps, expression=arrays.get("expression"),
-        gender=_str_value(data.get("gender"), path, "gender"), source=str(path), layout=layout, meta=meta,
-        frame_data=_frame_data_from_npz(data), leye_pose=arrays.get("leye_pose"), reye_pose=arrays.get("reye_pose"),
+        jaw_pose=arrays.get("jaw_pose", zeros3),
+        transl=arrays.get("transl", zeros3),
+        betas=betas,
+        fps=rate,
+        expression=arrays.get("expression"),
+        gender=_str_value(data.get("gender"), path, "gender"),
+        source=str(path),
+        layout=layout,
+        meta=meta,
+        frame_data=_frame_data_from_npz(data),
+        leye_pose=arrays.get("leye_pose"),
+        reye_pose=arrays.get("reye_pose"),
     )
     return seq.validate()
 
