@@ -40,7 +40,7 @@ test: setup osmesa browser model
 setup: $(STAMP) nbstripout lab
 
 # the fast lane of .ci/run (CONTRIBUTING.md): ruff on everything, ruff format and mypy on the lower
-# layers (mypy's file list is in pyproject.toml; io/motion joins both once the work on it has landed)
+# layers (mypy's file list is in pyproject.toml)
 LOWER_LAYERS := dexavatar/config.py dexavatar/paths.py dexavatar/camera.py dexavatar/staging.py \
 	dexavatar/rotations.py dexavatar/body_model dexavatar/anatomy dexavatar/io
 lint: setup
