@@ -501,8 +501,28 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
     np.savez_compressed(tmp, **arrays)
     digest = hashlib.sha256(tmp.read_bytes()).hexdigest()
     tmp.replace(npz_path)
-    S, nV = posed_v.shape[:2]
-    meta = {
+    meta = _model_meta(posed_v.shape[:2], len(faces), explained, std, landmarks, residual_mm, digest, t0)
+    meta_path.write_text(json.dumps(meta, indent=1))  # plain types; io.jsonio is a layer above body_model
+    steps.update()
+    steps.close()
+    return npz_path
+
+
+def _model_meta(
+    samples_vertices: tuple[int, int],
+    n_faces: int,
+    explained: float,
+    std: np.ndarray,
+    landmarks: dict,
+    residual_mm: np.ndarray,
+    digest: str,
+    t0: float,
+) -> dict[str, Any]:
+    """SMPLX_OPEN.json: the recipe (version, anny's, seed, phenotypes), the shape basis, the
+    landmarks, the joint regressor's residuals, the file's SHA-256 and the build's seconds;
+    ``samples_vertices`` (S, V)."""
+    S, nV = samples_vertices
+    return {
         "name": "DexAvatar open SMPL-X-format model (from anny / MakeHuman, CC0 assets)",
         "recipe_version": RECIPE_VERSION,
         "anny_version": _anny_version(),
@@ -514,7 +534,7 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
         "beta_rms_displacement_mm": (1000 * std / np.sqrt(nV)).round(2).tolist(),
         "expressions": list(EXPRESSIONS),
         "n_vertices": int(nV),
-        "n_faces": int(len(faces)),
+        "n_faces": int(n_faces),
         "landmarks": landmarks,
         "joint_regressor_rms_mm": {
             n: (None if np.isnan(r) else round(float(r), 3)) for n, r in zip(JOINT_NAMES, residual_mm)
@@ -524,10 +544,6 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
         "sha256": digest,
         "build_seconds": round(time.time() - t0, 1),
     }
-    meta_path.write_text(json.dumps(meta, indent=1))  # plain types; io.jsonio is a layer above body_model
-    steps.update()
-    steps.close()
-    return npz_path
 
 
 def _sample_anny(model) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
