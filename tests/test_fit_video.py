@@ -128,8 +128,9 @@ def tilted(env, shipped, body_model, tmp_path_factory):
     return fit, truth
 
 
-#: report.json's keys and value types on the demo clip (dicts whose keys are frames, flags or
-#: files only as "dict"), written by fit_video when its report was a plain dict
+#: report.json's keys (in order) and value types on the demo clip, dicts whose keys are frames,
+#: flags or files only as "dict"; made from the report.json of the fit of ``fitted`` before the
+#: report became a dataclass, so that the typed report writes the same file
 REPORT_STRUCTURE = Path(__file__).parent / "fixtures" / "video_report_structure.json"
 _VARIABLE_KEYS = {"flagged_frames", "flag_counts", "file_hashes"}
 

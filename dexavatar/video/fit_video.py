@@ -443,8 +443,8 @@ def _write_outputs(fit: VideoFit, folder: Path, body_model, export: bool, videos
 # ----------------------------------------------------------------------------------- the call
 @dataclass(frozen=True, kw_only=True)
 class VideoFitOptions:
-    """How :func:`fit_video` fits a clip; every field has today's default, and
-    ``fit_video(source, out, **fields)`` takes the same names as keywords.
+    """How :func:`fit_video` fits a clip; ``fit_video(source, out, **fields)`` takes the same
+    names as keywords, each replacing the field of the options given (or of the defaults).
 
     Attributes
     ----------

@@ -38,8 +38,8 @@ class VideoInput(DictReads):
     ``"frames"``, ``"image"``, ``"keypoints"`` or ``"<kind>+keypoints"`` for frames with a
     keypoint file), the seconds of reading and of detection, ``orientation`` (the input's
     orientation metadata, or None), ``hands`` (the hand fallback's report, or None) and
-    ``offimage_frames`` (frame numbers whose far off-image points were dropped). Also read as
-    the dict it was (``inp["keypoints"]``)."""
+    ``offimage_frames`` (frame numbers whose far off-image points were dropped). Its items read
+    as a dict's too (``inp["keypoints"]``)."""
 
     frames: np.ndarray | None
     keypoints: Keypoints2D

@@ -6,9 +6,8 @@ Hand Decision Maker's verdict, the tilt summary, the hand fallback's report, the
 refit, the whole-body plan) stay dicts. :meth:`VideoReport.to_dict` is the JSON written.
 
 :class:`DictReads` lets a report (and a section, and :class:`~dexavatar.video.inputs.VideoInput`)
-be read as the dict it replaces: ``report["reprojection_px"]["all"]``, ``report.get("files")``;
-an item read gives the JSON form (a section as its dict), so code written against the dict keeps
-working unchanged.
+be read like a dict: ``report["reprojection_px"]["all"]``, ``report.get("files")``; an item read
+gives the JSON form (a section as its dict), the values ``report.json`` holds.
 """
 from __future__ import annotations
 
