@@ -268,7 +268,7 @@ def test_rectifier_with_splay_scaling(hf):
 
 
 # ---------------------------------------------------------------------------------------------
-# hand frames for MANO-convention poses (hand_frames(convention="mano"))
+# hand frames for MANO-convention poses (hand_frames(convention="mano" / "mano_finger"))
 # ---------------------------------------------------------------------------------------------
 def _axis_rotation(axis, deg):
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
@@ -338,8 +338,92 @@ def test_mano_frames_need_a_relaxed_hand(body_model64):
         hand_frames(body_model64, "mano")  # the open model's hands_mean is zero
     with pytest.raises(ValueError, match="convention"):
         hand_frames(body_model64, "smplx")
+    with pytest.raises(ValueError, match="relaxed"):
+        hand_frames(body_model64, "mano_finger")
     with pytest.raises(ValueError, match=r"\(15, 3\)"):
         hand_frames(body_model64, "mano", relaxed=np.zeros((4, 3)))
+
+
+@pytest.fixture(scope="module")
+def finger_hand(hf):
+    """A stand-in for MANO's hand with straight fingers: one flexion axis b per finger (the thumb's
+    MCP and IP share one, its CMC has its own), the model's first-joint axis turned about the palm
+    normal and the bone by up to 15 degrees; each joint's t is its model bone made orthogonal to b.
+    Its relaxed hand flexes each joint about b."""
+    from dexavatar.anatomy import HandFrames
+
+    rng = np.random.default_rng(7)
+    F0 = hf.rotations.numpy().astype(np.float64)
+    F = F0.copy()
+    rays = [(0, 1, 2), (3, 4, 5), (6, 7, 8), (9, 10, 11), (12,), (13, 14)]
+    for s in range(2):
+        for ray in rays:
+            t, n, b = F0[s, ray[0]].T
+            b = _axis_rotation(n, rng.uniform(-15, 15)) @ _axis_rotation(t, rng.uniform(-15, 15)) @ b
+            for j in ray:
+                tj = F0[s, j, :, 0] - np.dot(F0[s, j, :, 0], b) * b
+                tj /= np.linalg.norm(tj)
+                F[s, j] = np.stack([tj, np.cross(b, tj), b], axis=-1)
+    frames = HandFrames(torch.as_tensor(F))
+    relaxed_angles = torch.zeros(15, 3, dtype=torch.float64)
+    relaxed_angles[:, 2] = torch.as_tensor(rng.uniform(10, 45, 15))
+    relaxed = {side: hand_angles_to_pose(relaxed_angles, side, frames) for side in ("left", "right")}
+    return frames, relaxed
+
+
+def test_model_hand_frames_are_the_rest_bones_and_untouched_by_the_mano_conventions(body_model, hf, finger_hand):
+    """The default frames (the synthetic world's and the fit's) stay the model's rest geometry, bit for bit."""
+    before = hand_frames(body_model).rotations.clone()
+    hand_frames(body_model, "mano_finger", relaxed=finger_hand[1])
+    hand_frames(body_model, "mano", relaxed=finger_hand[1])
+    after, named = hand_frames(body_model).rotations, hand_frames(body_model, "model").rotations
+    assert after.dtype == torch.float32 and torch.equal(after, before) and torch.equal(named, before)
+    out = body_model()
+    J = out.joints[0].detach().double().numpy()
+    for side in ("left", "right"):
+        s = 0 if side == "left" else 1
+        for j, name in enumerate(HAND_JOINTS):
+            if name.endswith("3"):
+                continue
+            d = J[joint_index(f"{side}_{name[:-1]}{int(name[-1]) + 1}")] - J[joint_index(f"{side}_{name}")]
+            t = torch.as_tensor(d / np.linalg.norm(d), dtype=torch.float32)
+            assert torch.equal(before[s, j, :, 0], t), f"{side} {name}: t is the rest bone direction"
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_mano_finger_reads_back_the_angles_of_a_straight_fingered_hand(body_model64, finger_hand, side):
+    frames, relaxed = finger_hand
+    ours = hand_frames(body_model64, "mano_finger", relaxed=relaxed)
+    assert_close(ours.rotations[..., 2], frames.rotations[..., 2], atol=1e-9, what="one flexion axis per finger")
+    angles = random_angles(100)
+    pose = hand_angles_to_pose(angles, side, frames)  # made in the stand-in's (MANO's) convention
+    assert_close(hand_pose_to_angles(pose, side, ours), angles, atol=1e-6, what=f"{side} (twist, splay, bend)")
+    zero = hand_pose_to_angles(torch.zeros(1, 15, 3, dtype=torch.float64), side, ours)
+    assert torch.all(zero == 0), "the flat hand (MANO's zero pose) reads as zero"
+    fist = hand_angles_to_pose(torch.as_tensor(demo_handshape_angles("fist"))[None], side, frames)
+    limits = load_hand_limits()
+    for name, p in (("relaxed", relaxed[side][None]), ("fist", fist)):
+        assert torch.all(violations(hand_pose_to_angles(p, side, ours), limits, tolerance=1e-6) == 0), f"{side} {name}"
+
+
+def test_mano_finger_keeps_a_rolled_dip_from_tilting_the_flexion_axis(body_model64, finger_hand):
+    """A relaxed DIP with a roll about its bone: "mano" takes the rolled axis for the DIP's flexion
+    axis, so a plain DIP flexion reads as twist; "mano_finger" keeps the finger's axis, so the
+    flexion reads as bend and the relaxed roll as twist."""
+    frames, relaxed = finger_hand
+    side, dip = "right", HAND_JOINTS.index("pinky3")
+    rel_angles = hand_pose_to_angles(relaxed[side], side, frames)
+    rel_angles[dip] = torch.tensor([15.0, 0.0, 12.0], dtype=torch.float64)  # 12 of flexion, rolled 15
+    rolled = {side: hand_angles_to_pose(rel_angles, side, frames), "left": relaxed["left"]}
+    flex = torch.zeros(1, 15, 3, dtype=torch.float64)
+    flex[0, dip, 2] = 60.0
+    pose = hand_angles_to_pose(flex, side, frames)
+    mano = hand_pose_to_angles(pose, side, hand_frames(body_model64, "mano", relaxed=rolled))[0, dip]
+    ours_frames = hand_frames(body_model64, "mano_finger", relaxed=rolled)
+    ours = hand_pose_to_angles(pose, side, ours_frames)[0, dip]
+    assert abs(float(mano[0])) > 30 and abs(float(ours[0])) < 3 and float(ours[2]) > 55, (mano, ours)
+    back = hand_pose_to_angles(rolled[side], side, ours_frames)[dip]
+    assert float(back[0]) > 10, "the relaxed roll stays visible as twist"
 
 
 def test_angles_from_matrices_match_the_axis_angle_route(body_model):

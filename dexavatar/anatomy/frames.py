@@ -20,7 +20,7 @@ twist and splay are mirrored into the right hand's convention, as the published 
 - splay > 0: towards the little-finger (ulnar) side;
 - twist > 0: right-handed about the distal bone direction of a right hand.
 
-Two conventions for the hand frames (:func:`hand_frames` ``convention``):
+Three conventions for the hand frames (:func:`hand_frames` ``convention``):
 
 - ``"model"`` (default): t from the model's own rest finger directions, as above. Right for poses
   made on that model: the synthetic world's hands (built from anatomical angles with these frames)
@@ -40,6 +40,15 @@ Two conventions for the hand frames (:func:`hand_frames` ``convention``):
   bend (twist = splay = 0); what the frames add is that every other pose is decomposed about
   MANO's flexion axes. The relaxed mean comes from the licensed model when it has one (its
   ``hands_meanl`` / ``hands_meanr``; the open model's are zero) or is passed as ``relaxed``.
+- ``"mano_finger"``: as ``"mano"``, but one flexion axis per finger, its hinge's: the axis of the
+  PIP's relaxed rotation for the MCP, PIP and DIP of a finger, of the IP's for the thumb's MCP and
+  IP (the thumb's CMC, a saddle joint, keeps its own). In the flat hand (MANO's zero pose) a finger
+  is straight and its joints flex about parallel axes; the PIP (the thumb's IP) is its pure hinge
+  and well flexed in the relaxed hand, whereas the MCP's relaxed rotation also holds abduction and
+  the DIP's short one mostly a roll about the bone (MANO's relaxed pinky DIP), which ``"mano"``
+  takes for that joint's flexion axis, so that every real flexion there reads as twist. Here a
+  relaxed MCP reads as bend and splay and a rolled DIP as twist: the relaxed hand is not pure bend
+  by construction (docs/decisions.md, "Real MANO hands against the hand table").
 
 Shapes: ``(..., 21, 3)`` body_pose / ``(..., 15, 3)`` hand pose in axis-angle; angles ``(..., 6, 3)``
 body and ``(..., 15, 3)`` hand, degrees.
@@ -154,22 +163,43 @@ def body_frames(model, mode: str = "geometric") -> BodyFrames:
 def hand_frames(model, convention: str = "model", relaxed=None, min_relaxed_deg: float = 3.0) -> HandFrames:
     """Anatomical frames of the 2 x 15 hand joints (see the module doc).
 
-    ``convention``: ``"model"`` (the model's rest geometry) or ``"mano"`` (MANO's flexion axes
-    from the relaxed mean hand, for real MANO-convention poses). ``relaxed`` (``"mano"`` only):
+    ``convention``: ``"model"`` (the model's rest geometry), ``"mano"`` (MANO's flexion axes
+    from the relaxed mean hand, for real MANO-convention poses) or ``"mano_finger"`` (one such axis
+    per finger). ``relaxed`` (the ``"mano"`` conventions only):
     the relaxed mean hand as ``{"left": (15, 3), "right": (15, 3)}`` axis-angle, a ``(2, 15, 3)``
     array (left, right), a right hand ``(15, 3)`` / ``(45,)`` (the left is its mirror,
     :func:`mirror_hand_pose`), or a path to an SMPL-X / SMPL-H model ``.npz`` with ``hands_meanl``
     / ``hands_meanr``; default: the model's own means (a licensed model's)."""
-    if convention not in ("model", "mano"):
-        raise ValueError(f"convention must be 'model' or 'mano', got {convention!r}")
+    if convention not in _HAND_CONVENTIONS:
+        raise ValueError(f"convention must be one of {_HAND_CONVENTIONS}, got {convention!r}")
     frames = _model_hand_frames(model)
-    if convention == "mano":
-        frames = _mano_frames(frames, _relaxed_hands(model, relaxed), min_relaxed_deg)
+    if convention != "model":
+        relaxed_axes = _relaxed_hands(model, relaxed)
+        if convention == "mano_finger":
+            relaxed_axes = _finger_axes(relaxed_axes, min_relaxed_deg)
+        frames = _mano_frames(frames, relaxed_axes, min_relaxed_deg)
     return HandFrames(torch.as_tensor(frames, dtype=model.v_template.dtype))
 
 
+_HAND_CONVENTIONS = ("model", "mano", "mano_finger")
+# "mano_finger": each joint -> the hinge whose relaxed axis it takes (a finger's PIP, the thumb's IP)
+_FINGER_HINGE = {3 * f + k: 3 * f + 1 for f in range(4) for k in range(3)} | {13: 14, 14: 14}
+
+
+def _finger_axes(relaxed: np.ndarray, min_deg: float) -> np.ndarray:
+    """(2, 15, 3) relaxed rotations turned onto their finger's hinge axis (module doc), each at its
+    own angle, so that :func:`_mano_frames` keeps its per-joint threshold and sign rule."""
+    out = relaxed.copy()
+    for s in range(2):
+        for j, h in _FINGER_HINGE.items():
+            hinge = relaxed[s, h]
+            if np.degrees(np.linalg.norm(hinge)) >= min_deg:
+                out[s, j] = _unit(hinge) * np.linalg.norm(relaxed[s, j])
+    return out
+
+
 def _relaxed_hands(model, relaxed) -> np.ndarray:
-    """(2, 15, 3) relaxed mean hand (left, right) for :func:`hand_frames` ``convention="mano"``."""
+    """(2, 15, 3) relaxed mean hand (left, right) for :func:`hand_frames` ``convention="mano"`` or ``"mano_finger"``."""
     if relaxed is None:
         path = getattr(model, "path", None)
         means = None
@@ -180,7 +210,7 @@ def _relaxed_hands(model, relaxed) -> np.ndarray:
                 means = None
         if means is None or not np.any(means[1]):
             raise ValueError(
-                "hand_frames(convention='mano') needs MANO's relaxed mean hand: this model has none "
+                "hand_frames(convention='mano' or 'mano_finger') needs MANO's relaxed mean hand: this model has none "
                 f"(model file {path}; the open model's hands_mean is zero). Pass relaxed= the licensed "
                 "SMPL-X / SMPL-H model .npz (its hands_meanl / hands_meanr) or the (15, 3) right-hand mean"
             )
