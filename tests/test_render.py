@@ -314,3 +314,32 @@ def test_save_video_without_ffmpeg_says_what_to_install(tmp_path, monkeypatch):
                         lambda name, *a: None if name == "imageio_ffmpeg" else real(name, *a))
     with pytest.raises(RuntimeError, match="pip install imageio-ffmpeg"):
         render.save_video([np.zeros((8, 8, 3), np.uint8)], tmp_path / "v.mp4")
+
+
+@pytest.mark.render
+def test_scene_gives_the_renderer_lights_and_meshes_in_the_order_added(rendering, sphere):
+    """pyrender keeps lights and meshes in sets (memory-address order); the shader sums the lights
+    in the order it gets them, so that order must be the one the scene was built in."""
+    from dexavatar.render.scene import _LIGHTS, _scene
+
+    vertices, faces = sphere
+    meshes = [(vertices + [0.1 * i, 0.0, 0.0], faces, None) for i in range(6)]
+    scene = _scene(render.backend._pyrender(), meshes, front_camera(width=32, height=32))
+    assert [n.light.intensity for n in scene.light_nodes] == [light[2] for light in _LIGHTS]
+    assert [float(n.mesh.primitives[0].positions[:, 0].min()) for n in scene.mesh_nodes] == pytest.approx(
+        [float(m[0][:, 0].min()) for m in meshes])
+
+
+@pytest.mark.render
+def test_a_figure_rendered_again_is_byte_identical(rendering, body_model, tmp_path):
+    """notebook 00's hand close-ups (one intensity level in a pixel or two moved between reruns),
+    rendered four times in one process with the heap moved between: the same PNG bytes."""
+    from dexavatar import scenes
+    from dexavatar.experiments import save_image
+
+    pngs, junk = [], []
+    for i in range(4):
+        junk.append([object() for _ in range(101 * (i + 1))])  # new nodes land at other addresses
+        path = save_image(scenes.render_hands(body_model, ("flat_hand", "point")), tmp_path / str(i), "hands")
+        pngs.append(path.read_bytes())
+    assert all(png == pngs[0] for png in pngs[1:])

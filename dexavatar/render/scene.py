@@ -80,9 +80,44 @@ def _light_pose(camera_pose: np.ndarray, up_deg: float, right_deg: float) -> np.
     return pose
 
 
+_ORDERED_SCENE: type | None = None
+
+
+def _ordered_scene_class(pyrender) -> type:
+    """A ``pyrender.Scene`` that gives the renderer its meshes and lights in the order they were added.
+
+    pyrender keeps them in sets, which iterate in the order of the nodes' memory addresses; the
+    shader sums the lights in that order (and draws the meshes in it), so float rounding moved a
+    few pixels by one intensity level from one run to the next (docs/decisions.md)."""
+    global _ORDERED_SCENE
+    if _ORDERED_SCENE is None:
+
+        class OrderedScene(pyrender.Scene):
+            def __init__(self, *args, **kwargs):
+                self._added: dict = {}  # every node ever added, in order (a dict keeps insertion order)
+                super().__init__(*args, **kwargs)
+
+            def add_node(self, node, parent_node=None):
+                super().add_node(node, parent_node)
+                self._added[node] = None
+
+            @property
+            def mesh_nodes(self):
+                return [n for n in self._added if n in self._mesh_nodes]
+
+            @property
+            def light_nodes(self):
+                lights = self._point_light_nodes | self._spot_light_nodes | self._directional_light_nodes
+                return [n for n in self._added if n in lights]
+
+        _ORDERED_SCENE = OrderedScene
+    return _ORDERED_SCENE
+
+
 def _scene(pyrender, meshes, camera: PinholeCamera, lit: bool = True, smooth: bool = True):
-    """A pyrender Scene holding ``meshes``, the camera and (if ``lit``) the :data:`_LIGHTS`."""
-    scene = pyrender.Scene(bg_color=[0.0, 0.0, 0.0, 0.0], ambient_light=[_AMBIENT] * 3)
+    """A pyrender Scene holding ``meshes``, the camera and (if ``lit``) the :data:`_LIGHTS`, which
+    renders them in that order (:func:`_ordered_scene_class`)."""
+    scene = _ordered_scene_class(pyrender)(bg_color=[0.0, 0.0, 0.0, 0.0], ambient_light=[_AMBIENT] * 3)
     for vertices, faces, colors in meshes:
         scene.add(_pyrender_mesh(pyrender, vertices, faces, colors, smooth=smooth))
     # pyrender's (cx, cy) are window coordinates, pixel centres at half-integers: shift by 0.5.
