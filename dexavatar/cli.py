@@ -182,6 +182,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--allow-mixed", action="store_true",
                     help="score sign folders that come from different runs (their fit.json) together, knowingly "
                          "(without it such a folder is refused, naming the runs and their signs)")
+    ev.add_argument("--overwrite", action="store_true",
+                    help="replace an earlier evaluation in --out whole (without it a used --out is refused; a "
+                         "folder that is not an evaluation's output never is)")
 
     try:
         from .video.cli import add_parser as _add_video
@@ -315,7 +318,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from .evaluation.folders import evaluate_command
 
     return evaluate_command(args.pred_dir, args.gt_dir, out=args.out, model_path=args.model, dominant=args.dominant,
-                            allow_missing=args.allow_missing, allow_mixed=args.allow_mixed)
+                            allow_missing=args.allow_missing, allow_mixed=args.allow_mixed,
+                            overwrite=args.overwrite)
 
 
 # -- commands ----------------------------------------------------------------------------------

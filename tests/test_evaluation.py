@@ -410,3 +410,31 @@ def test_evaluate_never_mixes_runs(sgnify_gt, tmp_path, body_model, capsys):
     (pred / "run.json").write_text(json.dumps({"run_id": "runC"}))  # signs agree, run.json does not
     with pytest.raises(EvaluationInputError, match=r"run runA \(method DexAvatar\): Hallo, Danke; run runC \(named by run.json\): no sign"):
         evaluate_folders(pred, sgnify_gt, model=body_model, progress=False)
+
+
+def test_evaluate_out_never_replaces_what_evaluate_did_not_write(sgnify_gt, tmp_path, body_model, monkeypatch, capsys):
+    """--out naming a notebook's results folder (its own metrics.json) is refused, untouched; an
+    earlier evaluation is replaced whole only with --overwrite."""
+    import dexavatar.evaluation.folders as folders
+    from dexavatar.cli import main
+
+    monkeypatch.setattr(folders, "_resolve_model", lambda m: body_model)
+    pred = _copy_predictions(sgnify_gt, tmp_path / "pred")
+    notebook = tmp_path / "results" / "06_main_table"
+    notebook.mkdir(parents=True)
+    (notebook / "metrics.json").write_text('{"kept": 1}')
+    assert main(["evaluate", str(pred), str(sgnify_gt), "--out", str(notebook), "--overwrite"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(notebook) in err[0] and "never" in err[0]
+    assert (notebook / "metrics.json").read_text() == '{"kept": 1}' and not (notebook / "evaluation.csv").exists()
+
+    out = tmp_path / "scores"
+    assert main(["evaluate", str(pred), str(sgnify_gt), "--out", str(out)]) == 0
+    (out / "evaluation_per_sign.csv").write_text("an earlier evaluation")
+    (out / "notes.txt").write_text("left by hand")
+    assert main(["evaluate", str(pred), str(sgnify_gt), "--out", str(out)]) == 2
+    assert "--overwrite" in capsys.readouterr().err and (out / "notes.txt").exists()
+    assert main(["evaluate", str(pred), str(sgnify_gt), "--out", str(out), "--overwrite"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["evaluation.csv", "evaluation_per_sign.csv", "metrics.json",
+                                                     "run.json"]
+    assert "Hallo" in (out / "evaluation_per_sign.csv").read_text()

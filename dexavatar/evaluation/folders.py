@@ -37,7 +37,7 @@ from dexavatar.body_model.layer import load_body_model
 from dexavatar.body_model.regions import vertex_regions
 from dexavatar.io.jsonio import write_json
 from dexavatar.io.sgnify import SgnifyEvalSet, SgnifyFormatError
-from dexavatar.staging import sha256_file
+from dexavatar.staging import OutputExistsError, check_target, sha256_file, staged_output
 
 from .metrics import Evaluation, evaluate_sequences
 
@@ -297,19 +297,32 @@ def evaluate_folders(pred_dir, gt_dir, model=None, dominant: str = "right", allo
     return result
 
 
+#: what marks a folder as an earlier ``dexavatar evaluate --out``: only such a folder is replaced
+#: (whole, with ``--overwrite``); any other non-empty folder (a notebook's results with its own
+#: metrics.json, a fit) is refused
+_EVALUATION_OUTPUT = ("evaluation.csv",)
+
+
 def evaluate_command(pred_dir, gt_dir, out=None, model_path=None, dominant: str = "right",
-                     allow_missing: bool = False, allow_mixed: bool = False) -> int:
+                     allow_missing: bool = False, allow_mixed: bool = False, overwrite: bool = False) -> int:
     """``dexavatar evaluate PRED_DIR GT_DIR``: print the pooled table as Markdown; with ``out``
     write ``evaluation.csv``, ``evaluation_per_sign.csv`` and ``metrics.json`` there.
 
+    ``out`` must be new, empty, or an earlier evaluation's folder, which ``overwrite`` replaces
+    whole; the files are written in a staging folder and swapped in when all are written.
     Returns 0, or 2 after printing one ``error: ...`` line (stderr) for invalid input (an ``out``
-    that is a file, or below one, is refused before anything is scored).
+    that is a file, or below one, or that may not be replaced, is refused before anything is scored).
     """
     if out is not None:
         problem = _not_a_folder(Path(out))
         if problem:
             print(f"error: --out {out}: {problem}; pass a folder for evaluation.csv, evaluation_per_sign.csv and "
                   "metrics.json", file=sys.stderr)
+            return 2
+        try:
+            check_target(Path(out).expanduser(), overwrite, "--out", recognise=_EVALUATION_OUTPUT)
+        except OutputExistsError as e:
+            print(f"error: {e}", file=sys.stderr)
             return 2
     try:
         result = evaluate_folders(pred_dir, gt_dir, model=model_path, dominant=dominant,
@@ -326,11 +339,13 @@ def evaluate_command(pred_dir, gt_dir, out=None, model_path=None, dominant: str 
         n = sum(len(v) for v in result.missing.values())
         print(f"\n(skipped {n} missing frame(s) in {len(result.missing)} sign(s))")
     if out is not None:
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        result.table.to_csv(out / "evaluation.csv")
-        result.per_sign.to_csv(out / "evaluation_per_sign.csv")
-        write_json(out / "metrics.json", result.to_dict())
+        out = Path(out).expanduser()
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with staged_output(out, overwrite=overwrite, what="--out", kind="evaluate",
+                           recognise=_EVALUATION_OUTPUT) as stage:
+            result.table.to_csv(stage / "evaluation.csv")
+            result.per_sign.to_csv(stage / "evaluation_per_sign.csv")
+            write_json(stage / "metrics.json", result.to_dict())
     return 0
 
 
@@ -347,7 +362,7 @@ def _not_a_folder(path: Path) -> str | None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m dexavatar.evaluation.folders PRED_DIR GT_DIR [--out DIR] [--model PATH]
-    [--dominant right|left] [--allow-missing]``."""
+    [--dominant right|left] [--allow-missing] [--allow-mixed] [--overwrite]``."""
     ap = argparse.ArgumentParser(prog="dexavatar evaluate", description=(
         "TR-V2V / MPVPE of predicted .obj meshes against an SGNify-layout ground-truth folder."))
     ap.add_argument("pred_dir")
@@ -357,9 +372,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--dominant", default="right", choices=("right", "left"))
     ap.add_argument("--allow-missing", action="store_true", help="skip missing frames instead of failing")
     ap.add_argument("--allow-mixed", action="store_true", help="score sign folders of different runs together")
+    ap.add_argument("--overwrite", action="store_true", help="replace an earlier evaluation in --out whole")
     a = ap.parse_args(argv)
     return evaluate_command(a.pred_dir, a.gt_dir, out=a.out, model_path=a.model, dominant=a.dominant,
-                            allow_missing=a.allow_missing, allow_mixed=a.allow_mixed)
+                            allow_missing=a.allow_missing, allow_mixed=a.allow_mixed, overwrite=a.overwrite)
 
 
 if __name__ == "__main__":  # pragma: no cover
