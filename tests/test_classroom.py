@@ -185,6 +185,10 @@ def test_html_export_embeds_gifs_with_alt_text_and_hides_paths(tmp_path):
     assert 'src="data:image/gif;base64,' in html and 'alt="The turntable: figure 1"' in html
     assert root not in html and str(paths.cache_dir()) not in html
     assert "results/00_body_model" in html and "results/checkpoints/x.pt" in html
+    # papermill gives its injected cell a new random id a run: the export does not show it
+    params["id"] = "b61c5d3e"
+    nbformat.write(nb, executed)
+    assert export_html(executed, tmp_path / "again.html").read_text(encoding="utf-8") == html
 
 
 def test_index_links_reports_and_report_sections(tmp_path):

@@ -10,7 +10,9 @@
 - absolute paths in the injected parameters cell and in text outputs (the ``results_dir`` the
   runner injects, the user's cache) are written relative to the repository (``results/NAME``) or
   the home folder (``~/...``);
-- widget outputs (they need a running kernel) are replaced by a short note.
+- widget outputs (they need a running kernel) are replaced by a short note;
+- the injected parameters cell gets a fixed cell id (papermill draws a random one a run), so a
+  rerun exports the same HTML.
 
 :func:`write_index` writes ``results/index.html``: every notebook with its section of the report,
 its HTML report and its files, and REPORT.md's sections (REPORT.md is rendered beside it as
@@ -89,6 +91,7 @@ def prepare_notebook(nb, title: str = "", figures: dict | None = None):
             continue
         if "injected-parameters" in cell.metadata.get("tags", []):
             cell.source = portable_text(cell.source)
+            cell["id"] = "injected-parameters"
         for out in cell.get("outputs", []):
             if out.get("output_type") == "stream":
                 out["text"] = portable_text("".join(out.get("text", "")))
