@@ -94,6 +94,12 @@ def test_read_frames_errors(tmp_path):
         read_frames(bad, progress=False)
     with pytest.raises(VideoInputError, match="no such file"):
         read_frames(tmp_path / "missing.mp4", progress=False)
+    (tmp_path / "empty.mp4").write_bytes(b"")
+    with pytest.raises(VideoInputError, match=r"empty.mp4: an empty file \(0 bytes\), not a video"):
+        read_frames(tmp_path / "empty.mp4", progress=False)
+    (tmp_path / "notes.mp4").write_text("hello, not a video\n")
+    with pytest.raises(VideoInputError, match="notes.mp4: a text file \\(it starts 'hello, not a video'\\), not a video"):
+        read_frames(tmp_path / "notes.mp4", progress=False)
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(VideoInputError, match="no image frames"):

@@ -177,6 +177,10 @@ def _read_video(path: Path, max_frames, stride, progress, info=None):
     hint = ("check that the file plays (e.g. `ffprobe FILE`), re-encode it "
             "(`ffmpeg -i FILE -c:v libx264 -pix_fmt yuv420p out.mp4`), or extract its frames to a "
             "folder of PNGs and pass the folder")
+    not_video = _not_a_video(path)
+    if not_video:
+        raise VideoInputError(f"{path}: {not_video}, not a video; pass the video file itself (.mp4, .mov, ...) or a "
+                              "folder of its frames")
     frames = []
     fps = None
     try:
@@ -236,6 +240,22 @@ def _read_video(path: Path, max_frames, stride, progress, info=None):
                                "applied": bool(rotation) if rotation is not None else False,
                                "applied_by": (None if not rotation else ("dexavatar" if applied_here else "ffmpeg"))}
     return frames, float(fps or 25.0)
+
+
+def _not_a_video(path: Path) -> str | None:
+    """What ``path`` holds when it plainly cannot be a video (nothing, or text), else None: ffmpeg's
+    message for both ("no moov atom": a recording cut off) would send the user looking for a camera fault."""
+    with open(path, "rb") as f:
+        head = f.read(512)
+    if not head:
+        return "an empty file (0 bytes)"
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError:  # binary: a container, or a damaged one (ffmpeg says which)
+        return None
+    if "\0" in text or not text.strip() or not all(c.isprintable() or c.isspace() for c in text):
+        return None
+    return f"a text file (it starts {' '.join(text.split())[:40]!r})"
 
 
 def _short(e: BaseException, n: int = 200) -> str:
