@@ -310,3 +310,32 @@ def test_fit_video_checks_keypoint_ranges_as_fit_does(tmp_path, capsys):
     assert inp["offimage_frames"] == [0, 1, 2]
     assert (inp["keypoints"].conf[:, [9, 10]] == 0).all() and (inp["keypoints"].conf[:, :9] > 0).all()
     assert load_video_input(_mmpose_file(tmp_path / "ok.json"), image_size=(640, 480))["offimage_frames"] == []
+
+
+def test_fit_video_reads_a_coco_wholebody_annotation_file(tmp_path):
+    """A COCO-WholeBody annotation file (images + annotations) was taken for a Sapiens file ("expected
+    a dict with 'instance_info'"); it is a clip, its images the frames in image-id order."""
+    from dexavatar.io.detections import COCO_WHOLEBODY_PARTS
+    from dexavatar.video.inputs import load_video_input
+
+    mmpose = json.loads(_mmpose_file(tmp_path / "kp.json").read_text())
+    images, annotations = [], []
+    for entry in reversed(mmpose):  # listed last frame first: the image ids order the frames
+        xy = np.asarray(entry["instances"][0]["keypoints"])
+        triples = np.column_stack([xy, np.full(133, 2.0)])
+        ann, start = {"id": 100 + entry["frame_id"], "image_id": 7 + entry["frame_id"], "category_id": 1}, 0
+        for key, n in COCO_WHOLEBODY_PARTS:
+            ann[key] = triples[start:start + n].ravel().tolist()
+            start += n
+        images.append({"id": 7 + entry["frame_id"], "width": 640, "height": 480})
+        annotations.append(ann)
+    coco = tmp_path / "person_keypoints_wholebody.json"
+    coco.write_text(json.dumps({"images": images, "annotations": annotations}))
+    got = load_video_input(coco)["keypoints"]
+    want = load_video_input(tmp_path / "kp.json", image_size=(640, 480))["keypoints"]
+    assert got.layout == "coco_wholebody" and got.image_size == (640, 480) and got.frame_ids == [7, 8, 9]
+    np.testing.assert_array_equal(got.xy, want.xy)
+    annotations.append(dict(annotations[0], id=999))  # a second person in image 9
+    coco.write_text(json.dumps({"images": images, "annotations": annotations}))
+    with pytest.raises(ValueError, match="image 9 has 2 person annotations; fit-video fits one signer a frame"):
+        load_video_input(coco)

@@ -45,8 +45,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                                    "report.json into --out.")
     p.add_argument("video", metavar="VIDEO",
                    help="video file (.mp4, .mov, ...), one image (.jpg, .png: a one-frame fit, overlay.png), folder "
-                        "of frames, .pose file, MMPose .json, an OpenPose *_keypoints.json, or a folder of "
-                        "Sapiens / OpenPose keypoint JSON files")
+                        "of frames, .pose file, MMPose .json, a COCO-WholeBody annotation .json (one signer an "
+                        "image), an OpenPose *_keypoints.json, or a folder of Sapiens / OpenPose keypoint JSON files")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (written only when the fit succeeded)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace an earlier fit-video output in --out whole (without it a used --out is refused; "

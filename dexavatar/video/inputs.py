@@ -1,5 +1,5 @@
 """What ``dexavatar fit-video`` reads: a video, an image folder, one image, or keypoints only (a
-``.pose`` file, an OpenPose / MMPose JSON file or folder), as frames and 2D keypoints."""
+``.pose`` file, an OpenPose / MMPose / COCO-WholeBody JSON file or folder), as frames and 2D keypoints."""
 from __future__ import annotations
 
 import json
@@ -12,6 +12,7 @@ from dexavatar.io.detections import (
     Keypoints2D,
     check_keypoint_range,
     is_openpose_json,
+    load_coco_wholebody,
     load_mmpose_wholebody,
     load_openpose_file,
     load_openpose_folder,
@@ -58,11 +59,33 @@ def _load_keypoint_file(path: Path, image_size):
             data = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
             raise ValueError(f"{path}: not a readable JSON file ({type(e).__name__}: {e})") from None
+        if isinstance(data, dict) and isinstance(data.get("annotations"), list):
+            return _load_coco_clip(path, data, image_size), None
         if isinstance(data, list) or (isinstance(data, dict) and "instance_info" in data and
                                       isinstance(data["instance_info"], list) and data["instance_info"]
                                       and "frame_id" in data["instance_info"][0]):
             return load_mmpose_wholebody(path, image_size=image_size), None
     return load_sapiens_json(path, image_size=image_size), None
+
+
+def _load_coco_clip(path: Path, data: dict, image_size) -> Keypoints2D:
+    """A COCO-WholeBody annotation file as a clip: its images are the frames, in image-id order,
+    with one signer annotated in each; the image size from ``images`` when they all share one."""
+    kp = load_coco_wholebody(path)
+    try:
+        image_ids = [int(a["image_id"]) for a in data["annotations"]]
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(f"{path}: every COCO annotation needs a whole-number 'image_id' (the frame it belongs "
+                         "to)") from None
+    repeated = sorted({i for i in image_ids if image_ids.count(i) > 1})
+    if repeated:
+        raise ValueError(f"{path}: image {repeated[0]} has {image_ids.count(repeated[0])} person annotations; "
+                         "fit-video fits one signer a frame, so keep one annotation per image (the signer's)")
+    sizes = {(im.get("width"), im.get("height")) for im in data.get("images") or [] if isinstance(im, dict)}
+    size = image_size or (next(iter(sizes)) if len(sizes) == 1 and None not in next(iter(sizes)) else None)
+    order = np.argsort(image_ids, kind="stable")
+    return Keypoints2D(kp.xy[order], kp.conf[order], "coco_wholebody", size, str(path),
+                       [image_ids[i] for i in order])
 
 
 def load_video_input(source, max_frames: int | None = None, stride: int = 1, image_size=None,
