@@ -226,6 +226,7 @@ def _announce_prior_training(method, budget: str | None, shipped: bool = False) 
 
 def _cmd_fit(args: argparse.Namespace) -> int:
     from .body_model import load_body_model
+    from .experiments.cluster import check_scheduler
     from .fitting.fit import fit_signs, load_priors, reprojection_error
     from .fitting.methods import load_method
     from .fitting.outputs import save_fit
@@ -257,6 +258,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         obs = [o for o in obs if o.name in args.signs]
     out = Path(args.out).expanduser()
     check_target(out, args.overwrite, "--out", recognise=_FIT_OUTPUT)  # before minutes of fitting
+    check_scheduler(args.scheduler)  # a broken cluster file fails here, even when the signs make one unit
     dropped = {}
     for o in obs:  # keypoints far outside the image: an error, or confidence 0 with --offimage-keypoints drop
         o.conf, dropped[o.name] = check_keypoint_range(o.kp2d, o.conf, o.image_size, frame_ids=o.frame_ids,
@@ -335,8 +337,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if not params_file.is_file():
             raise UsageError(f"parameter file {args.params} not found")
     if args.scheduler:  # the kernel reads it (dexavatar.experiments.cluster)
-        from .experiments.cluster import SCHEDULER_ENV
+        from .experiments.cluster import SCHEDULER_ENV, check_scheduler
 
+        check_scheduler(args.scheduler)
         os.environ[SCHEDULER_ENV] = args.scheduler
     try:
         rec = run_notebook(

@@ -241,6 +241,25 @@ def test_absurd_image_size_and_yaml_errors_are_one_line(kit: Path, capsys: pytes
     assert "bad_cluster.yaml: not valid YAML at line" in line
 
 
+def test_a_broken_cluster_file_fails_a_fit_of_one_unit(tmp_path, monkeypatch, capsys):
+    """A fit of one unit never starts the cluster, so a broken --scheduler file was ignored and
+    surfaced only on a later, larger run; it is checked before anything is loaded."""
+    monkeypatch.setenv("DEXAVATAR_RESULTS", str(tmp_path / "results"))
+    bad = tmp_path / "bad_cluster.yaml"
+    bad.write_text("kind: slurm\njobs: [1\n")
+    out = tmp_path / "fits"
+    assert cli.main(["fit", "synthetic:tiny", "--out", str(out), "--method", "init_only", "--scheduler", str(bad),
+                     "--no-progress"]) == 2
+    assert "bad_cluster.yaml: not valid YAML at line" in _only_line(capsys.readouterr().err) and not out.exists()
+
+
+def test_run_checks_its_cluster_file_even_for_a_notebook_that_fits_nothing(kit: Path, capsys):
+    (kit / "params" / "00_good.yaml").write_text("x: 1\n")
+    assert cli.main(["run", "00_good", "--scheduler", str(kit / "missing.yaml"), "--no-progress"]) == 2
+    assert "no such cluster file" in _only_line(capsys.readouterr().err)
+    assert not (kit / "results" / "00_good").exists()
+
+
 def test_a_cluster_file_whose_submit_command_is_missing_fails_at_once(tmp_path):
     """Issue 31: a valid SLURM cluster file on a machine without sbatch printed tracebacks and
     never exited (the cluster's shutdown hung). Now: one line naming the command, within 30 s."""

@@ -33,7 +33,7 @@ from typing import Any, Callable, Sequence
 from dexavatar.paths import positive_int_env, scoped_env
 
 __all__ = ["SCHEDULER_ENV", "scheduler_setting", "get_client", "close_client", "run_units", "describe",
-           "local_workers", "shared_scheduler", "jobqueue_spec", "ClusterStartError"]
+           "local_workers", "shared_scheduler", "jobqueue_spec", "check_scheduler", "ClusterStartError"]
 
 #: environment variable naming the scheduler (``serial``, ``local``, an address or a cluster file)
 SCHEDULER_ENV = "DEXAVATAR_SCHEDULER"
@@ -174,6 +174,19 @@ def _start_jobqueue(path: Path):
     return cluster, Client(cluster)
 
 
+def check_scheduler(scheduler: str | None = None) -> None:
+    """Raise for a cluster file that is missing or malformed (:func:`jobqueue_spec`), at once and
+    whether or not the run will have more than one unit to send there: a fit of one unit never
+    starts the cluster, so the broken file would only surface on a later, larger run. Starts nothing."""
+    s = scheduler_setting(scheduler)
+    if s.endswith((".yaml", ".yml")):
+        path = Path(s).expanduser()
+        if not path.is_file():
+            raise FileNotFoundError(f"scheduler {s!r}: no such cluster file; pass an address (tcp://HOST:PORT), "
+                                    f"'local', 'serial' or a dask-jobqueue file like params/cluster.example.yaml")
+        jobqueue_spec(path)
+
+
 def get_client(scheduler: str | None = None):
     """The Dask client for ``scheduler`` (:func:`scheduler_setting`), started on first use and
     kept for the process; None for ``serial``. Prints the dashboard link when it starts one."""
@@ -187,10 +200,8 @@ def get_client(scheduler: str | None = None):
         cluster, client = _start_local()
         what = f"LocalCluster with {len(cluster.workers)} workers x 1 thread"
     elif s.endswith((".yaml", ".yml")):
+        check_scheduler(s)
         path = Path(s).expanduser()
-        if not path.is_file():
-            raise FileNotFoundError(f"scheduler {s!r}: no such cluster file; pass an address (tcp://HOST:PORT), "
-                                    f"'local', 'serial' or a dask-jobqueue file like params/cluster.example.yaml")
         cluster, client = _start_jobqueue(path)
         what = f"dask-jobqueue cluster from {path}"
     else:
