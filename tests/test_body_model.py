@@ -258,8 +258,9 @@ def test_missing_and_wrong_format_files(tmp_path):
         read_model_file(pkl)
     garbage = tmp_path / "garbage.npz"
     garbage.write_bytes(b"not a zip")
-    with pytest.raises(ValueError, match="not a readable .npz"):
+    with pytest.raises(ValueError, match=r"not a readable .npz file \(not a zip archive of arrays\)") as err:
         read_model_file(garbage)
+    assert "unsafely" not in str(err.value) and "allow_pickle" not in str(err.value)  # numpy's advice for pickles
     with pytest.raises(FileNotFoundError, match="no SMPLX_NEUTRAL.npz"):
         read_model_file(tmp_path)
 

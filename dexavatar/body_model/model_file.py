@@ -108,6 +108,9 @@ def _read_cached(path_str: str, kind: str, _mtime: int) -> ModelArrays:
             f"{path}: the kit reads the .npz release of SMPL-X; download SMPLX_NEUTRAL.npz "
             f"({SMPLX_SOURCE}) instead of the .pkl."
         )
+    if path.is_file() and not zipfile.is_zipfile(path):
+        # np.load reads a non-zip file as a pickle and would advise loading it "unsafely"
+        raise ValueError(f"{path} is not a readable .npz file (not a zip archive of arrays); expected {SMPLX_SOURCE}.")
     try:
         data = np.load(path, allow_pickle=False)
         arrays = {k: data[k] for k in data.files}
