@@ -413,10 +413,10 @@ def test_missing_file(tmp_path):
 def test_unreadable_files(tmp_path):
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"this is not a zip archive")
-    with pytest.raises(ValueError, match=r"junk\.npz: cannot read as \.npz"):
-        load_motion(junk)
-    with pytest.raises(ValueError, match=r"junk\.npz: cannot read as \.npz"):
-        load_amass_npz(junk)
+    for loader in (load_motion, load_amass_npz):
+        with pytest.raises(ValueError, match=r"junk\.npz: cannot read as \.npz \(not a zip archive") as err:
+            loader(junk)
+        assert "unsafely" not in str(err.value)  # numpy's advice for a file it takes for a pickle
     npy = tmp_path / "single.npz"
     with open(npy, "wb") as fh:
         np.save(fh, np.zeros(3))

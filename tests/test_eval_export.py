@@ -201,8 +201,9 @@ def test_malformed_files_give_clear_errors(tiny, exported, tmp_path):
     ids = tiny.sign(2)["frame_ids"]
     bad = sign / "hamer" / f"{ids[1]:06d}.npz"
     bad.write_bytes(b"not a zip")
-    with pytest.raises(RegressorFormatError, match=f"{bad.name}: not a readable .npz"):
+    with pytest.raises(RegressorFormatError, match=rf"{bad.name}: not a readable .npz \(not a zip") as err:
         load_hamer_folder(sign / "hamer")
+    assert "unsafely" not in str(err.value)
     np.savez(bad, is_right=np.ones(1))
     with pytest.raises(RegressorFormatError, match=f"{bad.name}: missing key 'pred_mano_params"):
         load_hamer_folder(sign / "hamer")

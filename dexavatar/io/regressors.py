@@ -61,6 +61,7 @@ focal length and principal point over the frames (SMPLer-X's vary with the perso
 from __future__ import annotations
 
 import re
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -156,6 +157,8 @@ def _frame_number(stem: str, path) -> int:
 
 
 def _load_npz(path) -> dict:
+    if Path(path).is_file() and not zipfile.is_zipfile(path):  # np.load would call it a pickle to load "unsafely"
+        raise _fail(path, "not a readable .npz (not a zip archive of arrays)")
     try:
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}

@@ -27,7 +27,19 @@ def _require_file(path: Path) -> None:
         raise ValueError(f"{path}: is not a file (a folder?); expected a motion file.")
 
 
+def _require_zip(path: Path) -> None:
+    """A file that is not a zip (nor a .npy) is not an .npz: np.load would read it as a pickle and
+    advise loading it "unsafely"."""
+    if not path.is_file():
+        return  # np.load names the missing file
+    with open(path, "rb") as f:
+        is_npy = f.read(6) == b"\x93NUMPY"
+    if not is_npy and not zipfile.is_zipfile(path):
+        raise ValueError(f"{path}: cannot read as .npz (not a zip archive of arrays).")
+
+
 def _npz_keys(path: Path) -> set[str]:
+    _require_zip(path)
     try:
         loaded = np.load(path, allow_pickle=False)
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
@@ -42,6 +54,7 @@ def _read_npz(path: Path, allow_pickle: bool) -> dict[str, np.ndarray]:
     """Every array of the npz; with ``allow_pickle``, arrays of Python objects are read with the
     kit's allow-list (:func:`dexavatar.safe_pickle.load_npz`), never with numpy's unpickler."""
     _require_file(path)
+    _require_zip(path)
     try:
         loaded = np.load(path, allow_pickle=False)
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
