@@ -686,6 +686,125 @@ def _init_only(obs: SignObservations, method: Method, decision: dict) -> FitResu
                      obs.camera)
 
 
+def _batches(method: Method, n_frames: list[int]):
+    """The batches of a fit in their order, each a list of ``(sign, frame)`` rows (module doc):
+    windows of every sign (sequence), frame t of every sign (frame after frame), or all frames
+    in chunks of ``batch_size`` (independent presets)."""
+    if method.temporal and method.schedule == "sequence":
+        W = int(method.window) or max(n_frames)
+        cap = max(1, int(method.batch_size))
+        for k in range(-(-max(n_frames) // W)):  # window k of every sign after window k-1 of all
+            rows: list = []
+            for s in range(len(n_frames)):
+                win = [(s, t) for t in range(k * W, min((k + 1) * W, n_frames[s]))]
+                if not win:
+                    continue
+                if rows and len(rows) + len(win) > cap:
+                    yield rows
+                    rows = []
+                rows.extend(win)
+            if rows:
+                yield rows
+    elif method.temporal:
+        for t in range(max(n_frames)):
+            yield [(s, t) for s in range(len(n_frames)) if n_frames[s] > t]
+    else:
+        rows = [(s, t) for s in range(len(n_frames)) for t in range(n_frames[s])]
+        size = max(1, int(method.batch_size))
+        for i in range(0, len(rows), size):
+            yield rows[i:i + size]
+
+
+def _batch_bar(method: Method, n_frames: list[int], progress: bool):
+    """:func:`_batches` behind a progress bar (a batch a step; frames for frame after frame)."""
+    from tqdm.auto import tqdm
+
+    if method.temporal and method.schedule == "sequence":
+        plan = list(_batches(method, n_frames))
+        return tqdm(plan, total=len(plan), desc=f"fit {method.label} (windows of {int(method.window) or 'all'})",
+                    unit="batch", disable=not progress)
+    total = max(n_frames) if method.temporal else -(-sum(n_frames) // max(1, int(method.batch_size)))
+    return tqdm(_batches(method, n_frames), total=total, desc=f"fit {method.label}",
+                unit="frame" if method.temporal else "batch", disable=not progress)
+
+
+class _Outputs:
+    """The per-sign outputs of :func:`fit_signs`, filled batch by batch."""
+
+    def __init__(self, obs_list: list, n_frames: list[int]):
+        shapes = (("global_orient", (3,)), ("transl", (3,)), ("body_pose", (21, 3)), ("left_hand_pose", (15, 3)),
+                  ("right_hand_pose", (15, 3)), ("betas", (10,)))
+        self.n_frames = n_frames
+        self.params = [{k: np.zeros((n, *sh), np.float32) for k, sh in shapes} for n in n_frames]
+        self.latents: list[dict] = [{} for _ in obs_list]
+        self.flags = [[set() for _ in range(n)] for n in n_frames]
+        self.history: list[list] = [[] for _ in obs_list]
+        self.seconds = np.zeros(len(obs_list))
+        self.stage_params: list[list] = [[] for _ in obs_list]
+        self.stage_names: list[list] = [[] for _ in obs_list]
+        self.prev_vars: dict = {}  # sign -> its last fitted frame's variables (warm start)
+        self.prev_pose: dict = {}  # sign -> its last fitted frame's body pose (temporal term)
+
+    def batch(self, rows: list, obs_list: list, decisions: list, fitter: _Fitter) -> tuple[_Batch, dict | None]:
+        """The constants of a batch, its temporal references and (frame after frame) its warm start."""
+        method = fitter.m
+        b = _Batch(rows, obs_list, decisions, method, fitter.relaxed, fitter.dtype)
+        previous = None
+        if method.temporal:
+            ref = [self.prev_pose.get(s, obs_list[s].init["body_pose"][0]) for s, _ in rows]
+            b.temporal_ref = torch.as_tensor(np.stack(ref), dtype=fitter.dtype)
+        if method.temporal and method.schedule == "sequence":
+            where = {row: i for i, row in enumerate(rows)}
+            b.prev_index = torch.as_tensor([where.get((s, t - 1), -1) for s, t in rows], dtype=torch.long)
+            b.problem = torch.as_tensor([s for s, _ in rows], dtype=torch.long)  # a sign's window: one problem
+        elif method.temporal and method.warm_start and all(s in self.prev_vars for s, _ in rows):
+            previous = {k: torch.stack([self.prev_vars[s][k] for s, _ in rows]) for k in self.prev_vars[rows[0][0]]}
+        return b, previous
+
+    def store(self, rows: list, v: dict, fitter: _Fitter, flags: list, snaps: list, history: list,
+              seconds: float) -> None:
+        """One fitted batch's parameters, latents, flags, stage snapshots and loss history."""
+        with torch.no_grad():
+            p = fitter.decode(v)
+        for i, (s, t) in enumerate(rows):
+            for k in _PARAM_KEYS:
+                self.params[s][k][t] = p[k][i].detach().numpy()
+            self.params[s]["betas"][t] = p["betas"][i].detach().numpy()
+            for k in ("body", "left", "right"):
+                if k in v and fitter.priors.get("body" if k == "body" else "hand") is not None:
+                    lat = self.latents[s].setdefault(k, np.zeros((self.n_frames[s], v[k].shape[-1]), np.float32))
+                    lat[t] = v[k][i].detach().numpy()
+            self.flags[s][t] |= flags[i]
+            if not self.stage_params[s]:
+                self.stage_names[s] = [n for n, _ in snaps]
+                self.stage_params[s] = [{k: np.zeros_like(self.params[s][k]) for k in self.params[s]} for _ in snaps]
+            for j, (_, sp) in enumerate(snaps[:len(self.stage_params[s])]):
+                for k in self.stage_params[s][j]:
+                    self.stage_params[s][j][k][t] = sp[k][i].numpy()
+            self.prev_vars[s] = {k: x[i].detach() for k, x in v.items()}
+            self.prev_pose[s] = p["body_pose"][i].detach().numpy()
+        for si, step, vals, live in history:
+            for i, (s, t) in enumerate(rows):
+                if live is None or live[i]:  # an evaluation of the element's own problem
+                    self.history[s].append((t, si, step, *vals[i].tolist()))
+        for s, _ in rows:
+            self.seconds[s] += seconds / len(rows)
+
+    def results(self, obs_list: list, method: Method, decisions: list) -> list[FitResult]:
+        out = []
+        for s, o in enumerate(obs_list):
+            params, sp = self.params[s], self.stage_params[s]
+            if "betas" not in method.free:  # shape fixed: the regressor's betas, in every stage too
+                params["betas"] = o.init["betas"].copy()
+                for d in sp:
+                    d["betas"] = o.init["betas"].copy()
+            flags = [sorted(set(fi) | set(ff)) for fi, ff in zip(o.input_flags(), self.flags[s])]
+            hist = pd.DataFrame(self.history[s], columns=["frame", "stage", "step", *FIT_TERMS])
+            out.append(FitResult(o.name, method.name, params, self.latents[s], flags, hist, decisions[s],
+                                 float(self.seconds[s]), o.camera, sp, self.stage_names[s]))
+        return out
+
+
 def fit_signs(observations, method, body_model, priors: dict | None = None, progress: bool = True,
               train_if_missing: str | None = "fit") -> list[FitResult]:
     """Fit every sign of ``observations`` (a list of SignObservations) with ``method`` (a
@@ -701,113 +820,18 @@ def fit_signs(observations, method, body_model, priors: dict | None = None, prog
     priors = load_priors(method, body_model, train_if_missing) if priors is None else priors
     fitter = _Fitter(method, body_model, priors, progress)
     n_frames = [o.num_frames for o in obs_list]
-    out_params = [{k: np.zeros((n, *s), np.float32) for k, s in (("global_orient", (3,)), ("transl", (3,)),
-                   ("body_pose", (21, 3)), ("left_hand_pose", (15, 3)), ("right_hand_pose", (15, 3)), ("betas", (10,)))}
-                  for n in n_frames]
-    out_latents = [{} for _ in obs_list]
-    fit_flags = [[set() for _ in range(n)] for n in n_frames]
-    hist_rows = [[] for _ in obs_list]
-    seconds = np.zeros(len(obs_list))
-    stage_params = [[] for _ in obs_list]
-    stage_names = [[] for _ in obs_list]
-
-    sequence = bool(method.temporal) and method.schedule == "sequence"
-
-    def batches():
-        if sequence:
-            W = int(method.window) or max(n_frames)
-            cap = max(1, int(method.batch_size))
-            for k in range(-(-max(n_frames) // W)):  # window k of every sign after window k-1 of all
-                rows: list = []
-                for s in range(len(obs_list)):
-                    win = [(s, t) for t in range(k * W, min((k + 1) * W, n_frames[s]))]
-                    if not win:
-                        continue
-                    if rows and len(rows) + len(win) > cap:
-                        yield rows
-                        rows = []
-                    rows.extend(win)
-                if rows:
-                    yield rows
-        elif method.temporal:
-            for t in range(max(n_frames)):
-                yield [(s, t) for s in range(len(obs_list)) if n_frames[s] > t]
-        else:
-            rows = [(s, t) for s in range(len(obs_list)) for t in range(n_frames[s])]
-            size = max(1, int(method.batch_size))
-            for i in range(0, len(rows), size):
-                yield rows[i:i + size]
-
-    from tqdm.auto import tqdm
-
-    if sequence:
-        plan = list(batches())
-        bar = tqdm(plan, total=len(plan), desc=f"fit {method.label} (windows of {int(method.window) or 'all'})",
-                   unit="batch", disable=not progress)
-    else:
-        total = max(n_frames) if method.temporal else -(-sum(n_frames) // max(1, int(method.batch_size)))
-        bar = tqdm(batches(), total=total, desc=f"fit {method.label}", unit="frame" if method.temporal else "batch",
-                   disable=not progress)
-    prev_vars, prev_pose = {}, {}
+    out = _Outputs(obs_list, n_frames)
+    bar = _batch_bar(method, n_frames, progress)
     for rows in bar:
         t0 = time.perf_counter()
-        b = _Batch(rows, obs_list, decisions, method, fitter.relaxed, fitter.dtype)
-        previous = None
-        if sequence:
-            where = {row: i for i, row in enumerate(rows)}
-            b.prev_index = torch.as_tensor([where.get((s, t - 1), -1) for s, t in rows], dtype=torch.long)
-            b.problem = torch.as_tensor([s for s, _ in rows], dtype=torch.long)  # a sign's window: one problem
-            ref = [prev_pose.get(s, obs_list[s].init["body_pose"][0]) for s, _ in rows]
-            b.temporal_ref = torch.as_tensor(np.stack(ref), dtype=fitter.dtype)
-        elif method.temporal:
-            ref = [prev_pose.get(s, obs_list[s].init["body_pose"][0]) for s, _ in rows]
-            b.temporal_ref = torch.as_tensor(np.stack(ref), dtype=fitter.dtype)
-            if method.warm_start and all(s in prev_vars for s, _ in rows):
-                previous = {k: torch.stack([prev_vars[s][k] for s, _ in rows]) for k in prev_vars[rows[0][0]]}
+        b, previous = out.batch(rows, obs_list, decisions, fitter)
         v = fitter.init_vars(b, previous)
         history: list = []
-        flags = [set() for _ in rows]
+        flags: list = [set() for _ in rows]
         snaps: list = []
         v = fitter.run(b, v, history, flags, bar, snaps)
-        with torch.no_grad():
-            p = fitter.decode(v)
-        for i, (s, t) in enumerate(rows):
-            for k in _PARAM_KEYS:
-                out_params[s][k][t] = p[k][i].detach().numpy()
-            out_params[s]["betas"][t] = p["betas"][i].detach().numpy()
-            for k in ("body", "left", "right"):
-                if k in v and fitter.priors.get("body" if k == "body" else "hand") is not None:
-                    out_latents[s].setdefault(k, np.zeros((n_frames[s], v[k].shape[-1]), np.float32))[t] = v[k][i].detach().numpy()
-            fit_flags[s][t] |= flags[i]
-            if not stage_params[s]:
-                stage_names[s] = [n for n, _ in snaps]
-                stage_params[s] = [{k: np.zeros_like(out_params[s][k]) for k in out_params[s]} for _ in snaps]
-            for j, (_, sp) in enumerate(snaps[:len(stage_params[s])]):
-                for k in stage_params[s][j]:
-                    stage_params[s][j][k][t] = sp[k][i].numpy()
-            prev_vars[s] = {k: x[i].detach() for k, x in v.items()}
-            prev_pose[s] = p["body_pose"][i].detach().numpy()
-        for si, step, vals, live in history:
-            for i, (s, t) in enumerate(rows):
-                if live is None or live[i]:  # an evaluation of the element's own problem
-                    hist_rows[s].append((t, si, step, *vals[i].tolist()))
-        dt = time.perf_counter() - t0
-        for s, _ in rows:
-            seconds[s] += dt / len(rows)
-    results = []
-    for s, o in enumerate(obs_list):
-        params = out_params[s]
-        if "betas" not in method.free:
-            params["betas"] = o.init["betas"].copy()
-        flags = [sorted(set(fi) | set(ff)) for fi, ff in zip(o.input_flags(), fit_flags[s])]
-        hist = pd.DataFrame(hist_rows[s], columns=["frame", "stage", "step", *FIT_TERMS])
-        sp = stage_params[s]
-        if "betas" not in method.free:
-            for d in sp:
-                d["betas"] = o.init["betas"].copy()
-        results.append(FitResult(o.name, method.name, params, out_latents[s], flags, hist, decisions[s],
-                                 float(seconds[s]), o.camera, sp, stage_names[s]))
-    return results
+        out.store(rows, v, fitter, flags, snaps, history, time.perf_counter() - t0)
+    return out.results(obs_list, method, decisions)
 
 
 def fit_sign(observations: SignObservations, method, body_model, **kw) -> FitResult:
