@@ -207,9 +207,14 @@ def test_open_model_shape_basis_on_its_own():
 
 
 def test_open_model_build_is_deterministic(open_model_path, tmp_path):
+    """A fresh build gives the cached model's bytes, whatever BLAS thread count the caller runs
+    (the build fixes its own: a build on another split differs at 1e-11)."""
+    from threadpoolctl import threadpool_limits
+
     from dexavatar.body_model.open_model import build_open_model
 
-    again = build_open_model(force=True, out_dir=tmp_path, progress=False)
+    with threadpool_limits(limits=1, user_api="blas"):
+        again = build_open_model(force=True, out_dir=tmp_path, progress=False)
     a, b = np.load(open_model_path), np.load(again)
     assert sorted(a.files) == sorted(b.files)
     for k in a.files:

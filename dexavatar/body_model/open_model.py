@@ -455,6 +455,11 @@ def _load_anny():
         return anny.Anny(facial_actions=list(EXPRESSIONS))
 
 
+#: BLAS threads of the build, whatever the machine's cores (two: the split the published caches were
+#: built with; a build on another count differs at 1e-11 and moves every fit downstream)
+BUILD_BLAS_THREADS = 2
+
+
 def build_open_model(force: bool = False, out_dir: Path | None = None, progress: bool = True) -> Path:
     """Build (or reuse) the open SMPL-X-format model and return the path of its ``.npz``.
 
@@ -466,7 +471,15 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
     npz_path, meta_path = out_dir / "SMPLX_OPEN.npz", out_dir / "SMPLX_OPEN.json"
     if not force and _is_current(npz_path, meta_path):
         return npz_path
+    from threadpoolctl import threadpool_limits
 
+    # the PCA's and regressor's sums depend on how BLAS splits them: the same split on every machine
+    with threadpool_limits(limits=BUILD_BLAS_THREADS, user_api="blas"):
+        _build(npz_path, meta_path, out_dir, progress)
+    return npz_path
+
+
+def _build(npz_path: Path, meta_path: Path, out_dir: Path, progress: bool) -> None:
     from tqdm.auto import tqdm
 
     t0 = time.time()
@@ -505,7 +518,6 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
     meta_path.write_text(json.dumps(meta, indent=1))  # plain types; io.jsonio is a layer above body_model
     steps.update()
     steps.close()
-    return npz_path
 
 
 def _model_meta(
