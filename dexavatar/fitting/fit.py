@@ -543,15 +543,7 @@ class _Fitter:
             snapshot = {k: x.detach().clone() for k, x in v.items()}
             use_pen = self.pen is not None and w["collision"] > 0
             state = {"evals": 0, "pairs": None}
-            lb = m.lbfgs
-            if lb.get("optimizer", "batched") == "batched":
-                opt = BatchedLBFGS(params, groups=b.problem, lr=lb["lr"], max_iter=int(lb["iterations"]),
-                                   tolerance_grad=lb["tolerance_grad"], tolerance_change=lb["tolerance_change"],
-                                   history_size=int(lb["history_size"]))
-            else:
-                opt = torch.optim.LBFGS(params, lr=lb["lr"], max_iter=int(lb["iterations"]),
-                                        tolerance_grad=lb["tolerance_grad"], tolerance_change=lb["tolerance_change"],
-                                        history_size=int(lb["history_size"]), line_search_fn="strong_wolfe")
+            opt = self._optimizer(params, b)
 
             def closure():
                 opt.zero_grad()
@@ -593,26 +585,7 @@ class _Fitter:
                 return total.detach()  # per element (BatchedLBFGS); torch's LBFGS gets the sum
 
             try:
-                tol = m.lbfgs["tolerance_change"]
-                if isinstance(opt, torch.optim.LBFGS):
-                    prev = None
-                    for _ in range(int(m.lbfgs.get("steps", 1))):  # the released loop: step until the loss stalls
-                        loss = float(opt.step(lambda: (closure(), state["sum"])[1]).detach())
-                        if prev is not None and abs(prev - loss) <= tol * max(abs(prev), abs(loss), 1.0):
-                            break
-                        prev = loss
-                else:
-                    going, prev_g = None, None  # the same loop per problem: each stops when its own loss stalls
-                    for _ in range(int(m.lbfgs.get("steps", 1))):
-                        out = opt.step(closure, active=going)
-                        if prev_g is not None:
-                            stalled = (prev_g - out).abs() <= tol * torch.maximum(prev_g.abs(), out.abs()).clamp_min(1.0)
-                            going = going & ~stalled
-                            if not bool(going.any()):
-                                break
-                        else:
-                            going = torch.isfinite(out)
-                        prev_g = out
+                self._steps(opt, closure, state)
             except (RuntimeError, ValueError):
                 for k, x in v.items():
                     with torch.no_grad():
@@ -630,6 +603,41 @@ class _Fitter:
             if snaps is not None:
                 snaps.append((f"stage {si + 1}", self._snap(v)))
         return v
+
+    def _optimizer(self, params: list, b: _Batch):
+        """The stage's L-BFGS: one per problem of the batch (``batched``) or torch's over the sum."""
+        lb = self.m.lbfgs
+        if lb.get("optimizer", "batched") == "batched":
+            return BatchedLBFGS(params, groups=b.problem, lr=lb["lr"], max_iter=int(lb["iterations"]),
+                                tolerance_grad=lb["tolerance_grad"], tolerance_change=lb["tolerance_change"],
+                                history_size=int(lb["history_size"]))
+        return torch.optim.LBFGS(params, lr=lb["lr"], max_iter=int(lb["iterations"]),
+                                 tolerance_grad=lb["tolerance_grad"], tolerance_change=lb["tolerance_change"],
+                                 history_size=int(lb["history_size"]), line_search_fn="strong_wolfe")
+
+    def _steps(self, opt, closure, state: dict) -> None:
+        """``lbfgs.steps`` calls of ``opt.step``, the released outer loop: stop when the loss stalls
+        (per problem with :class:`BatchedLBFGS`, each problem on its own loss)."""
+        tol, steps = self.m.lbfgs["tolerance_change"], int(self.m.lbfgs.get("steps", 1))
+        if isinstance(opt, torch.optim.LBFGS):
+            prev = None
+            for _ in range(steps):
+                loss = float(opt.step(lambda: (closure(), state["sum"])[1]).detach())
+                if prev is not None and abs(prev - loss) <= tol * max(abs(prev), abs(loss), 1.0):
+                    break
+                prev = loss
+            return
+        going, prev_g = None, None
+        for _ in range(steps):
+            out = opt.step(closure, active=going)
+            if prev_g is not None:
+                stalled = (prev_g - out).abs() <= tol * torch.maximum(prev_g.abs(), out.abs()).clamp_min(1.0)
+                going = going & ~stalled
+                if not bool(going.any()):
+                    break
+            else:
+                going = torch.isfinite(out)
+            prev_g = out
 
     def _local_pairs(self, pairs: list) -> tuple | None:
         """Detected pairs (face ids, per element) -> the vertex subset ``(K,)`` they touch and the
