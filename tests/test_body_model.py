@@ -189,10 +189,32 @@ def test_open_model_metadata(body_model):
 
 
 @pytest.mark.slow
+def test_open_model_shape_basis_on_its_own():
+    """The shape PCA step: directions scaled by their standard deviation, each one's largest
+    entry positive, the same basis for samples given in another order or with flipped deviations."""
+    from dexavatar.body_model.open_model import N_BETAS, _shape_basis
+
+    rng = np.random.default_rng(1)
+    posed = rng.normal(size=(40, 30, 3)) * np.linspace(2.0, 0.1, 30)[None, :, None]
+    mean, dirs, std, explained = _shape_basis(posed)
+    assert np.allclose(mean, posed.mean(0)) and dirs.shape == (30, 3, N_BETAS) and 0 < explained <= 1
+    flat = dirs.transpose(2, 0, 1).reshape(N_BETAS, -1)
+    assert np.allclose(np.linalg.norm(flat, axis=1), std) and (np.diff(std) <= 1e-12).all()
+    assert all(row[np.argmax(np.abs(row))] > 0 for row in flat)
+    mirrored = 2 * posed.mean(0) - posed[::-1]  # deviations flipped, samples reversed
+    _, dirs2, std2, _ = _shape_basis(mirrored)
+    assert np.allclose(dirs2, dirs) and np.allclose(std2, std)
+
+
 def test_open_model_build_is_deterministic(open_model_path, tmp_path):
+    """A fresh build gives the cached model's bytes, whatever BLAS thread count the caller runs
+    (the build fixes its own: a build on another split differs at 1e-11)."""
+    from threadpoolctl import threadpool_limits
+
     from dexavatar.body_model.open_model import build_open_model
 
-    again = build_open_model(force=True, out_dir=tmp_path, progress=False)
+    with threadpool_limits(limits=1, user_api="blas"):
+        again = build_open_model(force=True, out_dir=tmp_path, progress=False)
     a, b = np.load(open_model_path), np.load(again)
     assert sorted(a.files) == sorted(b.files)
     for k in a.files:
@@ -258,8 +280,9 @@ def test_missing_and_wrong_format_files(tmp_path):
         read_model_file(pkl)
     garbage = tmp_path / "garbage.npz"
     garbage.write_bytes(b"not a zip")
-    with pytest.raises(ValueError, match="not a readable .npz"):
+    with pytest.raises(ValueError, match=r"not a readable .npz file \(not a zip archive of arrays\)") as err:
         read_model_file(garbage)
+    assert "unsafely" not in str(err.value) and "allow_pickle" not in str(err.value)  # numpy's advice for pickles
     with pytest.raises(FileNotFoundError, match="no SMPLX_NEUTRAL.npz"):
         read_model_file(tmp_path)
 

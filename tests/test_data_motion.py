@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import pickle
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -216,6 +217,22 @@ def test_amass_smplx_columns_and_split_keys(tmp_path):
         load_amass_npz(k)
 
 
+def test_amass_split_keys_are_the_poses_columns():
+    """The split keys' reader gives, field for field, the columns of ``poses`` they were cut from."""
+    from dexavatar.io.motion.amass import _poses_columns, _split_pose_keys
+
+    poses = marked_columns(165)
+    split = dict(root_orient=poses[:, 0:3], pose_body=poses[:, 3:66], pose_jaw=poses[:, 66:69],
+                 pose_eye=poses[:, 69:75], pose_hand=poses[:, 75:165])
+    layout, columns = _poses_columns({"poses": poses}, Path("x.npz"))
+    parts = _split_pose_keys(split, set(split), Path("x.npz"))
+    assert layout == "smplx" and set(parts) == set(columns) == set(AMASS_SMPLX_COLUMNS)
+    for name in parts:
+        assert np.array_equal(parts[name], columns[name]), name
+    with pytest.raises(ValueError, match=r"x\.npz: 'poses' has shape \(4, 72\).*SMPL, which has no hands"):
+        _poses_columns({"poses": np.zeros((4, 72), np.float32)}, Path("x.npz"))
+
+
 @pytest.mark.parametrize("layout", ["smplx", "smplh"])
 def test_amass_round_trip(tmp_path, layout):
     s = random_seq(expression=(layout == "smplx"), eyes=(layout == "smplx"))
@@ -413,10 +430,10 @@ def test_missing_file(tmp_path):
 def test_unreadable_files(tmp_path):
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"this is not a zip archive")
-    with pytest.raises(ValueError, match=r"junk\.npz: cannot read as \.npz"):
-        load_motion(junk)
-    with pytest.raises(ValueError, match=r"junk\.npz: cannot read as \.npz"):
-        load_amass_npz(junk)
+    for loader in (load_motion, load_amass_npz):
+        with pytest.raises(ValueError, match=r"junk\.npz: cannot read as \.npz \(not a zip archive") as err:
+            loader(junk)
+        assert "unsafely" not in str(err.value)  # numpy's advice for a file it takes for a pickle
     npy = tmp_path / "single.npz"
     with open(npy, "wb") as fh:
         np.save(fh, np.zeros(3))

@@ -35,6 +35,7 @@ import json
 import logging
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -454,6 +455,11 @@ def _load_anny():
         return anny.Anny(facial_actions=list(EXPRESSIONS))
 
 
+#: BLAS threads of the build, whatever the machine's cores (two: the split the published caches were
+#: built with; a build on another count differs at 1e-11 and moves every fit downstream)
+BUILD_BLAS_THREADS = 2
+
+
 def build_open_model(force: bool = False, out_dir: Path | None = None, progress: bool = True) -> Path:
     """Build (or reuse) the open SMPL-X-format model and return the path of its ``.npz``.
 
@@ -465,8 +471,15 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
     npz_path, meta_path = out_dir / "SMPLX_OPEN.npz", out_dir / "SMPLX_OPEN.json"
     if not force and _is_current(npz_path, meta_path):
         return npz_path
+    from threadpoolctl import threadpool_limits
 
-    import torch
+    # the PCA's and regressor's sums depend on how BLAS splits them: the same split on every machine
+    with threadpool_limits(limits=BUILD_BLAS_THREADS, user_api="blas"):
+        _build(npz_path, meta_path, out_dir, progress)
+    return npz_path
+
+
+def _build(npz_path: Path, meta_path: Path, out_dir: Path, progress: bool) -> None:
     from tqdm.auto import tqdm
 
     t0 = time.time()
@@ -476,9 +489,84 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
     steps.update()
 
     rig = _Rig(model.bone_labels, model.bone_parents)
+    steps.set_postfix_str("sampling phenotypes")
+    rest_v, rest_h, weights, faces, expr = _sample_anny(model)
+    steps.update()
+
+    steps.set_postfix_str("T-posing samples")
+    posed_v, posed_h = _pose_samples(rest_v, rest_h, weights, rig)
+    steps.update()
+
+    steps.set_postfix_str("shape PCA")
+    mean, shapedirs, std, explained = _shape_basis(posed_v)
+    exprdirs = np.stack(expr, axis=-1)  # (V, 3, 10); the head is not moved by T-posing
+    steps.update()
+
+    steps.set_postfix_str("joints and regressor")
+    W = _merge_weights(weights, rig)
+    mean, reg, residual_mm, landmarks = _joint_regressor(posed_v, posed_h, mean, W, rig)
+    steps.update()
+
+    steps.set_postfix_str("writing")
+    arrays = _model_arrays(mean, faces, np.concatenate([shapedirs, exprdirs], axis=-1), reg, W, landmarks)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tmp = npz_path.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    digest = hashlib.sha256(tmp.read_bytes()).hexdigest()
+    tmp.replace(npz_path)
+    meta = _model_meta(posed_v.shape[:2], len(faces), explained, std, landmarks, residual_mm, digest, t0)
+    meta_path.write_text(json.dumps(meta, indent=1))  # plain types; io.jsonio is a layer above body_model
+    steps.update()
+    steps.close()
+
+
+def _model_meta(
+    samples_vertices: tuple[int, int],
+    n_faces: int,
+    explained: float,
+    std: np.ndarray,
+    landmarks: dict,
+    residual_mm: np.ndarray,
+    digest: str,
+    t0: float,
+) -> dict[str, Any]:
+    """SMPLX_OPEN.json: the recipe (version, anny's, seed, phenotypes), the shape basis, the
+    landmarks, the joint regressor's residuals, the file's SHA-256 and the build's seconds;
+    ``samples_vertices`` (S, V)."""
+    S, nV = samples_vertices
+    return {
+        "name": "DexAvatar open SMPL-X-format model (from anny / MakeHuman, CC0 assets)",
+        "recipe_version": RECIPE_VERSION,
+        "anny_version": _anny_version(),
+        "seed": SEED,
+        "n_phenotype_samples": S,
+        "phenotype_ranges": PHENOTYPE_RANGES,
+        "n_betas": N_BETAS,
+        "shape_variance_explained": explained,
+        "beta_rms_displacement_mm": (1000 * std / np.sqrt(nV)).round(2).tolist(),
+        "expressions": list(EXPRESSIONS),
+        "n_vertices": int(nV),
+        "n_faces": int(n_faces),
+        "landmarks": landmarks,
+        "joint_regressor_rms_mm": {
+            n: (None if np.isnan(r) else round(float(r), 3)) for n, r in zip(JOINT_NAMES, residual_mm)
+        },
+        "jaw": "joint placed at the jaw hinge; no skinning weight (jaw pose has no effect)",
+        "joint_bones": dict(zip(JOINT_NAMES, JOINT_BONES)),
+        "sha256": digest,
+        "build_seconds": round(time.time() - t0, 1),
+    }
+
+
+def _sample_anny(model) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
+    """anny at :data:`N_PHENOTYPES` phenotypes drawn from :data:`PHENOTYPE_RANGES` (seed
+    :data:`SEED`), in the SMPL-X frame: rest vertices (S, V, 3), rest bone heads (S, B, 3), the
+    skinning weights (V, B), the faces (F, 3), and per expression of :data:`EXPRESSIONS` its
+    displacement (V, 3) of the mean phenotype."""
+    import torch
+
     rng = np.random.default_rng(SEED)
     pheno = {k: rng.uniform(lo, hi, N_PHENOTYPES) for k, (lo, hi) in PHENOTYPE_RANGES.items()}
-    steps.set_postfix_str("sampling phenotypes")
     with torch.no_grad():
         out = model(phenotype_kwargs={k: torch.as_tensor(v, dtype=torch.float64) for k, v in pheno.items()})
         rest_v = out["rest_vertices"].double().numpy() @ ANNY_TO_SMPLX.T  # (S, V, 3)
@@ -499,13 +587,14 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
                 facial_actions={name: 1.0},
             )
             expr.append((o["rest_vertices"][0].double().numpy() - base) @ ANNY_TO_SMPLX.T)
-    steps.update()
+    return rest_v, rest_h, weights, faces, expr
 
-    steps.set_postfix_str("T-posing samples")
-    posed_v, posed_h = _pose_samples(rest_v, rest_h, weights, rig)
-    steps.update()
 
-    steps.set_postfix_str("shape PCA")
+def _shape_basis(posed_v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """The shape PCA of the T-posed samples ``posed_v`` (S, V, 3): the mean (V, 3), the
+    :data:`N_BETAS` directions scaled by their standard deviations (V, 3, N_BETAS) with a
+    deterministic sign (each direction's largest entry positive), the deviations and the share
+    of the variance they explain."""
     S, nV, _ = posed_v.shape
     mean = posed_v.mean(0)
     X = (posed_v - mean).reshape(S, -1)
@@ -517,28 +606,38 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
     std = sig[:N_BETAS] / np.sqrt(S - 1)
     explained = float(np.sum(sig[:N_BETAS] ** 2) / np.sum(sig**2))
     shapedirs = (comps * std[:, None]).reshape(N_BETAS, nV, 3).transpose(1, 2, 0)  # (V, 3, 10)
-    exprdirs = np.stack(expr, axis=-1)  # (V, 3, 10); the head is not moved by T-posing
-    steps.update()
+    return mean, shapedirs, std, explained
 
-    steps.set_postfix_str("joints and regressor")
-    W = _merge_weights(weights, rig)
+
+def _joint_regressor(
+    posed_v: np.ndarray, posed_h: np.ndarray, mean: np.ndarray, W: np.ndarray, rig: _Rig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """The joint regressor (J, V) fitted to the samples' joints, its residual per joint (mm; NaN
+    for the jaw, placed at the hinge from landmarks), the landmarks, and the template ``mean``
+    moved so that the pelvis lies at :data:`PELVIS_REST` as in SMPL-X's; returns
+    ``(mean, regressor, residual_mm, landmarks)``."""
     J = _joint_positions(posed_h, rig)
     reg, residual_mm = _fit_regressor(posed_v, J, W)
     J_mean = reg @ mean
     landmarks = _landmarks(mean, W, J_mean)
-    reg[JOINT_NAMES.index("jaw")] = _jaw_regressor_row(landmarks, nV)
+    reg[JOINT_NAMES.index("jaw")] = _jaw_regressor_row(landmarks, posed_v.shape[1])
     residual_mm[JOINT_NAMES.index("jaw")] = np.nan  # no anny bone to compare with
     # place the body like SMPL-X's template (pelvis at PELVIS_REST; regressor rows sum to one)
     offset = np.asarray(PELVIS_REST) - reg[0] @ mean
-    mean = mean + offset
-    steps.update()
+    return mean + offset, reg, residual_mm, landmarks
 
-    steps.set_postfix_str("writing")
+
+def _model_arrays(
+    mean: np.ndarray, faces: np.ndarray, shapedirs: np.ndarray, reg: np.ndarray, W: np.ndarray, landmarks: dict
+) -> dict[str, Any]:
+    """The arrays of the model file in the SMPL-X layout (shape and expression directions in
+    ``shapedirs``, no pose correctives, identity hand PCA, landmark slots at the nose)."""
+    nV = len(mean)
     lmk_face = int(np.flatnonzero((faces == landmarks["nose"]).any(1))[0])
-    arrays = dict(
+    return dict(
         v_template=mean.astype(np.float64),
         f=faces.astype(np.uint32),
-        shapedirs=np.concatenate([shapedirs, exprdirs], axis=-1),
+        shapedirs=shapedirs,
         posedirs=np.zeros((nV, 3, NUM_POSE_BASIS)),
         J_regressor=reg,
         kintree_table=np.stack([np.asarray(PARENTS, dtype=np.int64), np.arange(NUM_JOINTS)]),
@@ -553,34 +652,3 @@ def build_open_model(force: bool = False, out_dir: Path | None = None, progress:
         lmk_faces_idx=np.full(51, lmk_face, dtype=np.int64),
         lmk_bary_coords=np.tile([1.0, 0.0, 0.0], (51, 1)),
     )
-    out_dir.mkdir(parents=True, exist_ok=True)
-    tmp = npz_path.with_suffix(".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    digest = hashlib.sha256(tmp.read_bytes()).hexdigest()
-    tmp.replace(npz_path)
-    meta = {
-        "name": "DexAvatar open SMPL-X-format model (from anny / MakeHuman, CC0 assets)",
-        "recipe_version": RECIPE_VERSION,
-        "anny_version": _anny_version(),
-        "seed": SEED,
-        "n_phenotype_samples": S,
-        "phenotype_ranges": PHENOTYPE_RANGES,
-        "n_betas": N_BETAS,
-        "shape_variance_explained": explained,
-        "beta_rms_displacement_mm": (1000 * std / np.sqrt(nV)).round(2).tolist(),
-        "expressions": list(EXPRESSIONS),
-        "n_vertices": int(nV),
-        "n_faces": int(len(faces)),
-        "landmarks": landmarks,
-        "joint_regressor_rms_mm": {
-            n: (None if np.isnan(r) else round(float(r), 3)) for n, r in zip(JOINT_NAMES, residual_mm)
-        },
-        "jaw": "joint placed at the jaw hinge; no skinning weight (jaw pose has no effect)",
-        "joint_bones": dict(zip(JOINT_NAMES, JOINT_BONES)),
-        "sha256": digest,
-        "build_seconds": round(time.time() - t0, 1),
-    }
-    meta_path.write_text(json.dumps(meta, indent=1))  # plain types; io.jsonio is a layer above body_model
-    steps.update()
-    steps.close()
-    return npz_path
