@@ -335,3 +335,28 @@ def test_importing_dask_jobqueue_leaves_ctrl_c_alone():
     before = signal.getsignal(signal.SIGINT)
     cls, _, _ = jobqueue_spec(Path(cli.__file__).parents[1] / "params" / "cluster.example.yaml")
     assert cls.__name__ == "SLURMCluster" and signal.getsignal(signal.SIGINT) is before
+
+
+def test_a_ctrl_c_that_a_library_swallows_still_ends_the_run(kit: Path, capfd: pytest.CaptureFixture, monkeypatch):
+    """nbclient's event loop can catch the KeyboardInterrupt of a Ctrl-C and let the notebook
+    finish; the run must still end as interrupted (exit 130, the kit's line), not as a success."""
+    import _thread
+    import threading
+    import time
+
+    import papermill
+
+    real = papermill.execute_notebook
+
+    def swallowing(*args, **kwargs):
+        threading.Timer(0.2, _thread.interrupt_main).start()
+        try:
+            time.sleep(3.0)  # the interrupt arrives here ...
+        except KeyboardInterrupt:
+            pass  # ... and is caught, as a library on the way may
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(papermill, "execute_notebook", swallowing)
+    code = cli.main(["run", "00_good", "--no-progress"])
+    assert code == 130
+    assert "interrupted" in _only_line(capfd.readouterr().err)

@@ -445,6 +445,35 @@ def _start_provenance(name, nb_path, stage, out_dir, failed_dir, params, params_
     }
 
 
+class _CtrlC:
+    """SIGINT during a run: raises KeyboardInterrupt as Python's own handler does, and remembers it,
+    so that an interrupt a library caught on the way still ends the run as interrupted. Only in
+    the main thread (the only one that may set handlers); elsewhere it changes nothing."""
+
+    def __init__(self):
+        self.hit = False
+        self._previous = None
+
+    def _handler(self, signum, frame):
+        self.hit = True
+        raise KeyboardInterrupt
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+        return False
+
+
 def _run_papermill(nb_path, executed: Path, params: dict, kernel, progress, timeout, start_timeout, threads: int,
                    provenance: dict, prov_path: Path, failed_dir: Path):
     """Execute the notebook with papermill into ``executed``, the kernel on ``threads`` threads
@@ -461,21 +490,25 @@ def _run_papermill(nb_path, executed: Path, params: dict, kernel, progress, time
     start = time.perf_counter()
     saved_env = {k: os.environ.get(k) for k in _THREAD_VARS}
     os.environ.update({k: str(threads) for k in _THREAD_VARS})  # the kernel inherits them
+    ctrl_c = _CtrlC()
     try:
-        papermill.execute_notebook(
-            str(nb_path),
-            str(executed),
-            parameters=params,
-            kernel_name=kernel,
-            language="python",
-            progress_bar=progress,
-            log_output=False,
-            request_save_on_cell_execute=True,
-            start_timeout=start_timeout,
-            execution_timeout=timeout,
-            cwd=str(paths.REPO_ROOT),
-            kernel_manager_class=manager,
-        )
+        with ctrl_c:
+            papermill.execute_notebook(
+                str(nb_path),
+                str(executed),
+                parameters=params,
+                kernel_name=kernel,
+                language="python",
+                progress_bar=progress,
+                log_output=False,
+                request_save_on_cell_execute=True,
+                start_timeout=start_timeout,
+                execution_timeout=timeout,
+                cwd=str(paths.REPO_ROOT),
+                kernel_manager_class=manager,
+            )
+        if ctrl_c.hit:  # a library on the way (nbclient's event loop) caught the KeyboardInterrupt
+            raise KeyboardInterrupt
     except PapermillExecutionError as exc:
         status, failed_cell, exc_to_raise = "failed", exc.exec_count, exc
         error = f"{exc.ename}: {exc.evalue}" if exc.evalue else str(exc.ename)
