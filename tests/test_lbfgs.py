@@ -51,3 +51,33 @@ def test_a_non_finite_trial_is_backtracked_not_taken():
         return loss
     final = opt.step(closure)
     assert torch.isfinite(final).all() and abs(float(x) - 1.0) < 1e-4
+
+
+def test_one_problem_takes_torchs_path():
+    """On one problem the per-problem L-BFGS is torch's strong-Wolfe LBFGS: the same final loss and
+    the same number of closure evaluations (Rosenbrock valleys, 30 iterations, step 0.5)."""
+    for scale in (1.0, 10.0, 100.0):
+        f = _problem([scale])
+        x = torch.tensor([[-1.2, 1.0]], dtype=torch.float64, requires_grad=True)
+        ref = torch.optim.LBFGS([x], lr=0.5, max_iter=30, line_search_fn="strong_wolfe", tolerance_grad=1e-9,
+                                tolerance_change=1e-9)
+        calls = [0]
+
+        def summed():
+            ref.zero_grad()
+            loss = f(x).sum()
+            loss.backward()
+            calls[0] += 1
+            return loss
+        ref.step(summed)
+        y = torch.tensor([[-1.2, 1.0]], dtype=torch.float64, requires_grad=True)
+        opt = BatchedLBFGS([y], lr=0.5, max_iter=30, tolerance_grad=1e-9, tolerance_change=1e-9)
+
+        def per_problem():
+            opt.zero_grad()
+            loss = f(y)
+            loss.sum().backward()
+            return loss
+        final = opt.step(per_problem)
+        assert opt.evaluations == calls[0]
+        assert torch.allclose(final, f(x.detach()), rtol=1e-10, atol=1e-14)
